@@ -1,0 +1,1 @@
+//! Periodic real-time executor (filled by the real-time loop issue).

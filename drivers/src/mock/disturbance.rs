@@ -39,7 +39,7 @@ pub fn preset_load_torque_nm() -> f64 {
 pub const PRESET_IMPULSE_DURATION_S: f64 = 0.05;
 
 /// Peak torque of E3's strike, N m (angular impulse `2/pi * peak * duration`).
-pub const PRESET_IMPULSE_PEAK_NM: f64 = 0.0236;
+pub const PRESET_IMPULSE_PEAK_NM: f64 = 0.035;
 
 /// A disturbance scenario as written in the config (`[mock.disturbance]`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

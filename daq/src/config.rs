@@ -1,0 +1,273 @@
+//! The daemon's configuration: one TOML file for plant, nominal model,
+//! gains, observer, filter, calibration and scenario, with the paper's
+//! values as defaults. Unknown keys and out-of-range values are refused with
+//! a message naming the key.
+//!
+//! ```
+//! let config = daq::Config::from_toml_str("[control.joint]\nkp = 0.05\n").unwrap();
+//! assert_eq!(config.control.joint.kp, 0.05);
+//! let error = daq::Config::from_toml_str("[observer]\nk1z = -1\n").unwrap_err();
+//! assert_eq!(error.to_string(), "observer.k1z: expected a number > 0");
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use drivers::mock::MockConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::calibration::CellCalibration;
+use crate::control::{ControllerMode, JointGains, OperationalGains};
+use crate::estimator::EstimatorConfig;
+use crate::model::NominalModel;
+use crate::observer::ObserverConfig;
+
+/// A configuration value that was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A key's value is outside its range.
+    #[error("{key}: expected {expected}")]
+    Invalid {
+        /// The dotted key, e.g. `observer.k1z`.
+        key: String,
+        /// What the key accepts.
+        expected: String,
+    },
+    /// The text is not valid TOML for this configuration.
+    #[error("{0}")]
+    Syntax(String),
+}
+
+impl ConfigError {
+    /// `Ok` when `ok`, else an [`ConfigError::Invalid`] for `key`.
+    pub fn require(key: &str, ok: bool, expected: &str) -> Result<(), ConfigError> {
+        if ok {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid {
+                key: key.to_owned(),
+                expected: expected.to_owned(),
+            })
+        }
+    }
+}
+
+/// A configuration file that could not be used: names the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {error}", path.display())]
+pub struct ConfigFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong with it.
+    pub error: ConfigFileProblem,
+}
+
+/// What is wrong with a configuration file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigFileProblem {
+    /// It could not be read.
+    #[error("cannot read: {0}")]
+    Read(std::io::Error),
+    /// Its content was refused.
+    #[error(transparent)]
+    Content(#[from] ConfigError),
+}
+
+/// The loop's rate (`[loop]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self { rate_hz: 1000.0 }
+    }
+}
+
+impl LoopConfig {
+    /// The tick period, s.
+    pub fn period(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+}
+
+/// Controller choice and limits (`[control]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// `joint` (Eq. 20) or `operational` (Eq. 23).
+    pub mode: ControllerMode,
+    /// Subtract the observer's estimate from `u` (the paper's
+    /// "compensation"). The observer runs either way, for the computed ZMP.
+    pub compensation: bool,
+    /// Voltage limit, V.
+    pub v_max: f64,
+    /// Joint-space gains.
+    pub joint: JointGains,
+    /// Operational-space gains.
+    pub operational: OperationalGains,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            mode: ControllerMode::Joint,
+            compensation: true,
+            v_max: 24.0,
+            joint: JointGains::default(),
+            operational: OperationalGains::default(),
+        }
+    }
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Loop rate.
+    #[serde(rename = "loop")]
+    pub loop_: LoopConfig,
+    /// The controller's nominal model.
+    pub model: NominalModel,
+    /// Controller choice, gains and voltage limit.
+    pub control: ControlConfig,
+    /// Disturbance observer gains.
+    pub observer: ObserverConfig,
+    /// Angle and rate estimation.
+    pub estimator: EstimatorConfig,
+    /// Load-cell calibration in force.
+    pub calibration: CellCalibration,
+    /// The simulated rig (truth and scenario).
+    pub mock: MockConfig,
+}
+
+impl Config {
+    /// Parses and validates a configuration from TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Syntax(describe_toml_error(text, &e)))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a configuration file.
+    pub fn load(path: &Path) -> Result<Self, ConfigFileError> {
+        let fail = |error| ConfigFileError {
+            path: path.to_path_buf(),
+            error,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| fail(ConfigFileProblem::Read(e)))?;
+        Self::from_toml_str(&text).map_err(|e| fail(e.into()))
+    }
+
+    /// The configuration as TOML text (what `--print-config` shows).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot render: {e}\n"))
+    }
+
+    /// Checks every section's ranges; the first problem names its key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        ConfigError::require(
+            "loop.rate_hz",
+            self.loop_.rate_hz >= 10.0 && self.loop_.rate_hz <= 20_000.0,
+            "a rate from 10 to 20000 Hz",
+        )?;
+        self.model.validate()?;
+        ConfigError::require(
+            "control.v_max",
+            self.control.v_max > 0.0 && self.control.v_max <= 48.0,
+            "a voltage above 0 and at most 48 V",
+        )?;
+        self.control.joint.validate()?;
+        self.control.operational.validate()?;
+        self.observer.validate()?;
+        self.estimator.validate(self.loop_.period())?;
+        self.calibration.validate()?;
+        self.mock.validate().map_err(|e| match e {
+            drivers::mock::MockConfigError::Invalid { key, expected } => ConfigError::Invalid {
+                key: format!("mock.{key}"),
+                expected: expected.to_owned(),
+            },
+            other => ConfigError::Syntax(other.to_string()),
+        })
+    }
+}
+
+/// One line from a TOML error: `line L, column C: message (in [table])`.
+fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
+    let message = error.message().trim();
+    let Some(span) = error.span() else {
+        return message.to_owned();
+    };
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    let table = before
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|t| format!(" (in {t})"))
+        .unwrap_or_default();
+    format!("line {line}, column {column}: {message}{table}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = Config::default();
+        assert_eq!((c.control.joint.kp, c.control.joint.kv), (0.04, 0.0025));
+        assert_eq!((c.control.operational.kp, c.control.operational.kv), (30.0, 1.0));
+        assert_eq!((c.observer.k1z, c.observer.k2z), (50.0, 50.0));
+        assert_eq!(c.control.v_max, 24.0);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_line_and_table() {
+        let e = Config::from_toml_str("[control]\nmode = \"joint\"\n\n[control.joint]\nkp = 0.04\nkp3 = 1\n").unwrap_err();
+        let text = e.to_string();
+        assert!(text.starts_with("line 6, column 1: unknown field `kp3`"), "{text}");
+        assert!(text.ends_with("(in [control.joint])"), "{text}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_their_key() {
+        let cases = [
+            ("[loop]\nrate_hz = 1\n", "loop.rate_hz"),
+            ("[model]\nra = 0\n", "model.ra"),
+            ("[control]\nv_max = 100\n", "control.v_max"),
+            ("[control.operational]\nq_limit_deg = 95\n", "control.operational.q_limit_deg"),
+            ("[estimator]\nvelocity_cutoff_hz = 900\n", "estimator.velocity_cutoff_hz"),
+            ("[calibration]\ngain = [1, 1, 0, 1]\n", "calibration.gain"),
+            ("[mock.plant]\nfc = -1\n", "mock.plant.fc"),
+            ("[mock.cells]\nadc_bits = 40\n", "mock.cells.adc_bits"),
+        ];
+        for (text, key) in cases {
+            let e = Config::from_toml_str(text).unwrap_err();
+            assert!(e.to_string().starts_with(&format!("{key}: expected")), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn wrong_type_and_bad_mode_are_refused_with_their_line() {
+        let e = Config::from_toml_str("[control]\nmode = \"sideways\"\n").unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+        assert!(e.to_string().contains("joint"), "{e}");
+        let e = Config::from_toml_str("[observer]\nk1z = \"fifty\"\n").unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn printed_config_reads_back_the_same() {
+        let mut c = Config::default();
+        c.mock.disturbance = drivers::mock::DisturbanceConfig::E3;
+        c.control.mode = ControllerMode::Operational;
+        let back = Config::from_toml_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+    }
+}

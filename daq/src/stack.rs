@@ -1,0 +1,194 @@
+//! One control tick's computation, from raw readings to the voltage and both
+//! ZMPs: estimate, observe, control, voltage law, ZMP. No clock, no I/O, no
+//! allocation: the caller reads the devices and writes the voltage.
+//!
+//! ```
+//! use daq::{Config, ControlStack, Reading};
+//!
+//! let mut stack = ControlStack::new(&Config::default());
+//! let out = stack.step(&Reading { counts: 10, cells: [3500; 4] });
+//! assert!(out.voltage.volts.abs() <= 24.0);
+//! ```
+
+use drivers::CELL_COUNT;
+
+use crate::calibration::CellCalibration;
+use crate::config::Config;
+use crate::control::{ControlError, Controller, ControllerMode, JointController, OperationalController};
+use crate::estimator::AngleEstimator;
+use crate::model::NominalModel;
+use crate::observer::DisturbanceObserver;
+use crate::voltage::{VoltageCommand, VoltageLaw};
+use crate::zmp::{ComputedZmp, MeasuredZmp, computed_zmp, measured_zmp};
+
+/// Below this share of the rig's nominal weight on the plate the measured
+/// ZMP is not valid.
+const MIN_WEIGHT_SHARE: f64 = 0.25;
+
+/// The raw readings of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    /// Encoder counter.
+    pub counts: i32,
+    /// Raw load-cell values.
+    pub cells: [i32; CELL_COUNT],
+}
+
+/// Everything one tick computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickOutput {
+    /// Angle, rad.
+    pub q: f64,
+    /// Filtered rate, rad/s.
+    pub qd: f64,
+    /// Observer's estimate of `tau_fp`, N m.
+    pub tau_hat: f64,
+    /// `u` the controller asked for (compensation included), N m.
+    pub u: f64,
+    /// The voltage: requested, applied, and the `u` it delivers.
+    pub voltage: VoltageCommand,
+    /// Computed ZMP.
+    pub zmp_computed: ComputedZmp,
+    /// Measured ZMP.
+    pub zmp_measured: MeasuredZmp,
+    /// Set when the controller refused to produce a command (the voltage is
+    /// then zero).
+    pub control_error: Option<ControlError>,
+}
+
+/// The rig's control stack in its configured form.
+#[derive(Debug, Clone)]
+pub struct ControlStack {
+    model: NominalModel,
+    estimator: AngleEstimator,
+    observer: DisturbanceObserver,
+    controller: Controller,
+    compensation: bool,
+    law: VoltageLaw,
+    calibration: CellCalibration,
+    min_weight: f64,
+}
+
+impl ControlStack {
+    /// The stack a configuration describes. The configuration must be valid
+    /// ([`Config::validate`]).
+    pub fn new(config: &Config) -> Self {
+        let dt = config.loop_.period();
+        let model = config.model;
+        let min_weight = MIN_WEIGHT_SHARE * (model.m1 + model.m2) * model.g;
+        let mut stack = Self {
+            model,
+            estimator: AngleEstimator::new(&config.estimator, dt),
+            observer: DisturbanceObserver::new(&config.observer, model.inertia(), dt),
+            controller: Controller::Joint(JointController::new(config.control.joint)),
+            compensation: config.control.compensation,
+            law: VoltageLaw::new(model, config.control.v_max),
+            calibration: config.calibration,
+            min_weight,
+        };
+        stack.select(config, config.control.mode);
+        stack
+    }
+
+    /// Switches to the `mode` controller with the gains in `config`.
+    pub fn select(&mut self, config: &Config, mode: ControllerMode) {
+        self.controller = match mode {
+            ControllerMode::Joint => Controller::Joint(JointController::new(config.control.joint)),
+            ControllerMode::Operational => Controller::Operational(OperationalController::new(
+                config.control.operational,
+                self.model.inertia(),
+            )),
+        };
+    }
+
+    /// Turns the disturbance compensation on or off.
+    pub fn set_compensation(&mut self, on: bool) {
+        self.compensation = on;
+    }
+
+    /// Replaces the load-cell calibration.
+    pub fn set_calibration(&mut self, calibration: CellCalibration) {
+        self.calibration = calibration;
+    }
+
+    /// The controller in force.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// Whether compensation is on.
+    pub fn compensation(&self) -> bool {
+        self.compensation
+    }
+
+    /// The nominal model.
+    pub fn model(&self) -> &NominalModel {
+        &self.model
+    }
+
+    /// One tick: readings in, voltage and ZMPs out. The returned voltage is
+    /// what the observer was told was applied, so the caller must write
+    /// exactly `voltage.volts` (or tell the stack otherwise with
+    /// [`Self::override_applied`]).
+    pub fn step(&mut self, reading: &Reading) -> TickOutput {
+        let (q, qd) = self.estimator.step(reading.counts);
+        let tau_hat = self.observer.step(q);
+        let (u, control_error) = match self.controller.command(q, qd) {
+            Ok(u) if self.compensation => (u - tau_hat, None),
+            Ok(u) => (u, None),
+            Err(e) => (0.0, Some(e)),
+        };
+        let voltage = match control_error {
+            None => self.law.command(u, q, qd),
+            Some(_) => self.zero_volts(q, qd),
+        };
+        self.observer.applied(voltage.u_applied);
+        TickOutput {
+            q,
+            qd,
+            tau_hat,
+            u,
+            voltage,
+            zmp_computed: computed_zmp(&self.model, q, qd, voltage.volts, tau_hat),
+            zmp_measured: measured_zmp(&self.calibration, &reading.cells, self.min_weight),
+            control_error,
+        }
+    }
+
+    fn zero_volts(&self, q: f64, qd: f64) -> VoltageCommand {
+        VoltageCommand {
+            requested: 0.0,
+            volts: 0.0,
+            u_applied: self.law.applied_u(0.0, q, qd),
+            saturated: false,
+        }
+    }
+
+    /// Tells the stack that this tick's output was not what [`Self::step`]
+    /// returned (the supervisor cut it, the device clamped it): the observer
+    /// is fed what really reached the plant. `volts = None` means the bridge
+    /// was open (no current), so the plant received only gravity.
+    pub fn override_applied(&mut self, out: &mut TickOutput, volts: Option<f64>) {
+        let u = match volts {
+            Some(v) => self.law.applied_u(v, out.q, out.qd),
+            None => self.model.gravity_torque(out.q),
+        };
+        self.observer.applied(u);
+        out.voltage.volts = volts.unwrap_or(0.0);
+        out.voltage.u_applied = u;
+        out.zmp_computed = computed_zmp(&self.model, out.q, out.qd, out.voltage.volts, out.tau_hat);
+    }
+
+    /// Makes the current encoder position the zero and settles the observer
+    /// there.
+    pub fn zero_encoder(&mut self) {
+        self.estimator.zero_here();
+        self.observer.settle_at(0.0);
+    }
+
+    /// Restarts the observer from rest at `q` (on arming: never from a stale
+    /// state).
+    pub fn reset_observer(&mut self, q: f64) {
+        self.observer.settle_at(q);
+    }
+}

@@ -146,7 +146,8 @@ pub struct Config {
 impl Config {
     /// Parses and validates a configuration from TOML text.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Syntax(describe_toml_error(text, &e)))?;
+        let config: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(describe_toml_error(text, &e)))?;
         config.validate()?;
         Ok(config)
     }
@@ -221,7 +222,10 @@ mod tests {
     fn defaults_are_the_papers() {
         let c = Config::default();
         assert_eq!((c.control.joint.kp, c.control.joint.kv), (0.04, 0.0025));
-        assert_eq!((c.control.operational.kp, c.control.operational.kv), (30.0, 1.0));
+        assert_eq!(
+            (c.control.operational.kp, c.control.operational.kv),
+            (30.0, 1.0)
+        );
         assert_eq!((c.observer.k1z, c.observer.k2z), (50.0, 50.0));
         assert_eq!(c.control.v_max, 24.0);
         c.validate().unwrap();
@@ -229,9 +233,15 @@ mod tests {
 
     #[test]
     fn unknown_key_is_named_with_line_and_table() {
-        let e = Config::from_toml_str("[control]\nmode = \"joint\"\n\n[control.joint]\nkp = 0.04\nkp3 = 1\n").unwrap_err();
+        let e = Config::from_toml_str(
+            "[control]\nmode = \"joint\"\n\n[control.joint]\nkp = 0.04\nkp3 = 1\n",
+        )
+        .unwrap_err();
         let text = e.to_string();
-        assert!(text.starts_with("line 6, column 1: unknown field `kp3`"), "{text}");
+        assert!(
+            text.starts_with("line 6, column 1: unknown field `kp3`"),
+            "{text}"
+        );
         assert!(text.ends_with("(in [control.joint])"), "{text}");
     }
 
@@ -241,15 +251,24 @@ mod tests {
             ("[loop]\nrate_hz = 1\n", "loop.rate_hz"),
             ("[model]\nra = 0\n", "model.ra"),
             ("[control]\nv_max = 100\n", "control.v_max"),
-            ("[control.operational]\nq_limit_deg = 95\n", "control.operational.q_limit_deg"),
-            ("[estimator]\nvelocity_cutoff_hz = 900\n", "estimator.velocity_cutoff_hz"),
+            (
+                "[control.operational]\nq_limit_deg = 95\n",
+                "control.operational.q_limit_deg",
+            ),
+            (
+                "[estimator]\nvelocity_cutoff_hz = 900\n",
+                "estimator.velocity_cutoff_hz",
+            ),
             ("[calibration]\ngain = [1, 1, 0, 1]\n", "calibration.gain"),
             ("[mock.plant]\nfc = -1\n", "mock.plant.fc"),
             ("[mock.cells]\nadc_bits = 40\n", "mock.cells.adc_bits"),
         ];
         for (text, key) in cases {
             let e = Config::from_toml_str(text).unwrap_err();
-            assert!(e.to_string().starts_with(&format!("{key}: expected")), "{text}: {e}");
+            assert!(
+                e.to_string().starts_with(&format!("{key}: expected")),
+                "{text}: {e}"
+            );
         }
     }
 

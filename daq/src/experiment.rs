@@ -222,7 +222,11 @@ impl Experiment {
 
     /// Runs the experiment in lockstep on `base`, handing every tick to
     /// `on_tick`, and returns its figures.
-    pub fn run(&self, base: &Config, mut on_tick: impl FnMut(&LockstepTick)) -> Result<Summary, ExperimentError> {
+    pub fn run(
+        &self,
+        base: &Config,
+        mut on_tick: impl FnMut(&LockstepTick),
+    ) -> Result<Summary, ExperimentError> {
         let config = self.configure(base);
         let mut sim = Lockstep::new(&config)?;
         let mut summary = SummaryBuilder::new(self.duration_s, config.model.half_base());
@@ -231,5 +235,43 @@ impl Experiment {
             on_tick(t);
         })?;
         Ok(summary.finish(self.paper))
+    }
+}
+
+/// One acceptance check of a run against the paper.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    /// What is checked, with its bound.
+    pub what: String,
+    /// Whether the run passes it.
+    pub pass: bool,
+}
+
+impl Experiment {
+    /// What "reproduces the paper" means for this experiment: the paper's
+    /// reported angle within its tolerance, and both ZMPs inside the support
+    /// polygon throughout.
+    pub fn checks(&self, s: &Summary) -> Vec<Check> {
+        let check = |what: &str, pass: bool| Check {
+            what: what.to_owned(),
+            pass,
+        };
+        let mut checks = match self.name {
+            "e1" => vec![check(
+                "steady lean 3.5 +- 0.5 deg",
+                (s.q_ss_deg.abs() - 3.5).abs() <= 0.5,
+            )],
+            "e2" => vec![check("steady lean under 0.2 deg", s.q_ss_deg.abs() < 0.2)],
+            "e3" => vec![
+                check("peak 9.5 +- 1.5 deg", (s.q_max_deg - 9.5).abs() <= 1.5),
+                check("steady lean under 0.2 deg", s.q_ss_deg.abs() < 0.2),
+            ],
+            _ => Vec::new(),
+        };
+        checks.push(check(
+            "p_xc and p_xm inside +-c/2 throughout",
+            s.zmp_inside_support,
+        ));
+        checks
     }
 }

@@ -79,7 +79,11 @@ impl Lockstep {
 
     /// Runs for `duration` seconds of virtual time, handing each tick to
     /// `on_tick`.
-    pub fn run(&mut self, duration: f64, mut on_tick: impl FnMut(&LockstepTick)) -> Result<(), DriverError> {
+    pub fn run(
+        &mut self,
+        duration: f64,
+        mut on_tick: impl FnMut(&LockstepTick),
+    ) -> Result<(), DriverError> {
         let ticks = (duration / self.dt).round() as u64;
         for _ in 0..ticks {
             let tick = self.step()?;

@@ -93,8 +93,16 @@ impl NominalModel {
         for (key, value) in positive {
             ConfigError::require(key, value.is_finite() && value > 0.0, "a finite number > 0")?;
         }
-        for (key, value) in [("model.a", self.a), ("model.b", self.b), ("model.kb", self.kb)] {
-            ConfigError::require(key, value.is_finite() && value >= 0.0, "a finite number >= 0")?;
+        for (key, value) in [
+            ("model.a", self.a),
+            ("model.b", self.b),
+            ("model.kb", self.kb),
+        ] {
+            ConfigError::require(
+                key,
+                value.is_finite() && value >= 0.0,
+                "a finite number >= 0",
+            )?;
         }
         Ok(())
     }

@@ -43,8 +43,16 @@ impl Default for ObserverConfig {
 impl ObserverConfig {
     /// Both gains must be positive (both poles in the left half plane).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require("observer.k1z", self.k1z.is_finite() && self.k1z > 0.0, "a number > 0")?;
-        ConfigError::require("observer.k2z", self.k2z.is_finite() && self.k2z > 0.0, "a number > 0")
+        ConfigError::require(
+            "observer.k1z",
+            self.k1z.is_finite() && self.k1z > 0.0,
+            "a number > 0",
+        )?;
+        ConfigError::require(
+            "observer.k2z",
+            self.k2z.is_finite() && self.k2z > 0.0,
+            "a number > 0",
+        )
     }
 
     /// The continuous-time poles (alpha, beta) of `s^2 + k2z s + k1z`, as
@@ -209,7 +217,10 @@ mod tests {
         let t_star = (b / a).ln() / (a - b);
         let h_peak = 50.0 / (a - b) * ((a * t_star).exp() - (b * t_star).exp());
         let expected = tau * width * h_peak;
-        assert!((peak - expected).abs() < 0.02 * expected, "peak {peak} vs {expected}");
+        assert!(
+            (peak - expected).abs() < 0.02 * expected,
+            "peak {peak} vs {expected}"
+        );
         assert!(last.abs() < 1e-3 * peak, "after 8 s: {last}");
     }
 }

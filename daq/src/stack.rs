@@ -14,7 +14,9 @@ use drivers::CELL_COUNT;
 
 use crate::calibration::CellCalibration;
 use crate::config::Config;
-use crate::control::{ControlError, Controller, ControllerMode, JointController, OperationalController};
+use crate::control::{
+    ControlError, Controller, ControllerMode, JointController, OperationalController,
+};
 use crate::estimator::AngleEstimator;
 use crate::model::NominalModel;
 use crate::observer::DisturbanceObserver;

@@ -37,7 +37,13 @@ pub struct ComputedZmp {
 }
 
 /// Eq. 6 and 9 from the estimated state.
-pub fn computed_zmp(model: &NominalModel, q: f64, qd: f64, volts: f64, tau_fp_hat: f64) -> ComputedZmp {
+pub fn computed_zmp(
+    model: &NominalModel,
+    q: f64,
+    qd: f64,
+    volts: f64,
+    tau_fp_hat: f64,
+) -> ComputedZmp {
     let m = model;
     let tau2 = m.motor_torque(volts, qd) + tau_fp_hat;
     let qdd = (tau2 + m.gravity_torque(q)) / m.inertia();
@@ -75,9 +81,9 @@ pub fn measured_zmp(cal: &CellCalibration, raw: &[i32; CELL_COUNT], min_total: f
     let total: f64 = forces.iter().sum();
     let mut mx = 0.0;
     let mut my = 0.0;
-    for i in 0..CELL_COUNT {
-        mx += forces[i] * cal.x[i];
-        my += forces[i] * cal.y[i];
+    for ((f, x), y) in forces.iter().zip(&cal.x).zip(&cal.y) {
+        mx += f * x;
+        my += f * y;
     }
     let valid = total.is_finite() && total > min_total;
     let (x, y) = if valid {

@@ -26,8 +26,16 @@ impl Default for JointGains {
 impl JointGains {
     /// Both gains finite and non-negative, `kp` positive.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require("control.joint.kp", self.kp.is_finite() && self.kp > 0.0, "a number > 0 (N m/rad)")?;
-        ConfigError::require("control.joint.kv", self.kv.is_finite() && self.kv >= 0.0, "a number >= 0 (N m s/rad)")
+        ConfigError::require(
+            "control.joint.kp",
+            self.kp.is_finite() && self.kp > 0.0,
+            "a number > 0 (N m/rad)",
+        )?;
+        ConfigError::require(
+            "control.joint.kv",
+            self.kv.is_finite() && self.kv >= 0.0,
+            "a number >= 0 (N m s/rad)",
+        )
     }
 }
 

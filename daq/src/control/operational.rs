@@ -39,8 +39,16 @@ impl Default for OperationalGains {
 impl OperationalGains {
     /// Gains finite and non-negative, `kp` positive, limit inside (0, 90).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require("control.operational.kp", self.kp.is_finite() && self.kp > 0.0, "a number > 0 (1/s^2)")?;
-        ConfigError::require("control.operational.kv", self.kv.is_finite() && self.kv >= 0.0, "a number >= 0 (1/s)")?;
+        ConfigError::require(
+            "control.operational.kp",
+            self.kp.is_finite() && self.kp > 0.0,
+            "a number > 0 (1/s^2)",
+        )?;
+        ConfigError::require(
+            "control.operational.kv",
+            self.kv.is_finite() && self.kv >= 0.0,
+            "a number >= 0 (1/s)",
+        )?;
         ConfigError::require(
             "control.operational.q_limit_deg",
             self.q_limit_deg > 0.0 && self.q_limit_deg < 90.0,
@@ -69,7 +77,7 @@ impl OperationalController {
 
     /// `u`, N m, or a refusal beyond the angle limit.
     pub fn command(&self, q: f64, qd: f64) -> Result<f64, ControlError> {
-        if !(q.abs() < self.q_limit) {
+        if q.is_nan() || q.abs() >= self.q_limit {
             return Err(ControlError::OutOfDomain);
         }
         let g = &self.gains;
@@ -90,7 +98,10 @@ mod tests {
     fn refused_beyond_its_limit() {
         let c = OperationalController::new(OperationalGains::default(), 6.3e-4);
         assert!(c.command(59f64.to_radians(), 0.0).is_ok());
-        assert_eq!(c.command(61f64.to_radians(), 0.0), Err(ControlError::OutOfDomain));
+        assert_eq!(
+            c.command(61f64.to_radians(), 0.0),
+            Err(ControlError::OutOfDomain)
+        );
         assert_eq!(c.command(f64::NAN, 0.0), Err(ControlError::OutOfDomain));
     }
 }

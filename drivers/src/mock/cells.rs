@@ -63,13 +63,19 @@ impl Default for CellsConfig {
 impl CellsConfig {
     /// Checks every value's range; names the first bad key.
     pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
-        if self.gain.iter().any(|g| !(*g > 0.0) || !g.is_finite()) {
+        if self.gain.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
             return Err(("gain", "four finite numbers > 0 (N per count)"));
         }
-        if self.offset.iter().chain(&self.x).chain(&self.y).any(|v| !v.is_finite()) {
+        if self
+            .offset
+            .iter()
+            .chain(&self.x)
+            .chain(&self.y)
+            .any(|v| !v.is_finite())
+        {
             return Err(("offset/x/y", "finite numbers"));
         }
-        if !(self.noise >= 0.0) || !self.noise.is_finite() {
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
             return Err(("noise", "a finite number >= 0 (counts)"));
         }
         if !(8..=31).contains(&self.adc_bits) {

@@ -160,7 +160,7 @@ impl Disturbance {
                 if !(start_s.is_finite() && *start_s >= 0.0) {
                     return invalid("start_s", "a finite time >= 0 (s)");
                 }
-                if !(end_s > start_s) {
+                if end_s.is_nan() || end_s <= start_s {
                     return invalid("end_s", "a time after start_s (s), or inf");
                 }
                 if !torque_nm.is_finite() {
@@ -273,7 +273,13 @@ fn parse_profile(file: &Path, text: &str) -> Result<Vec<(f64, f64)>, Disturbance
         }
         let fields: Vec<&str> = row.split(',').map(str::trim).collect();
         if fields.len() != 2 {
-            return Err(bad(line, format!("expected 2 fields `time_s,torque_nm`, found {}", fields.len())));
+            return Err(bad(
+                line,
+                format!(
+                    "expected 2 fields `time_s,torque_nm`, found {}",
+                    fields.len()
+                ),
+            ));
         }
         let (Ok(t), Ok(tau)) = (fields[0].parse::<f64>(), fields[1].parse::<f64>()) else {
             if points.is_empty() && fields[0].parse::<f64>().is_err() && line == 1 {
@@ -284,10 +290,13 @@ fn parse_profile(file: &Path, text: &str) -> Result<Vec<(f64, f64)>, Disturbance
         if !t.is_finite() || !tau.is_finite() {
             return Err(bad(line, "time and torque must be finite".into()));
         }
-        if let Some(last) = points.last() {
-            if t <= last.0 {
-                return Err(bad(line, format!("time {t} s is not after the previous row's {} s", last.0)));
-            }
+        if let Some(last) = points.last()
+            && t <= last.0
+        {
+            return Err(bad(
+                line,
+                format!("time {t} s is not after the previous row's {} s", last.0),
+            ));
         }
         points.push((t, tau));
     }
@@ -313,9 +322,15 @@ mod tests {
     #[test]
     fn profile_errors_name_file_and_line() {
         let e = parse_profile(Path::new("p.csv"), "0,1\n0.5,x\n").unwrap_err();
-        assert_eq!(e.to_string(), "p.csv:2: expected two numbers, found `0.5,x`");
+        assert_eq!(
+            e.to_string(),
+            "p.csv:2: expected two numbers, found `0.5,x`"
+        );
         let e = parse_profile(Path::new("p.csv"), "0,1\n0,2\n").unwrap_err();
-        assert!(e.to_string().starts_with("p.csv:2: time 0 s is not after"), "{e}");
+        assert!(
+            e.to_string().starts_with("p.csv:2: time 0 s is not after"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -328,7 +343,10 @@ mod tests {
         let dt = 1e-5;
         let area: f64 = (0..200_000).map(|k| d.torque_at(k as f64 * dt) * dt).sum();
         let expected = 2.0 / std::f64::consts::PI * 0.02 * 0.05;
-        assert!((area - expected).abs() < 1e-3 * expected, "{area} vs {expected}");
+        assert!(
+            (area - expected).abs() < 1e-3 * expected,
+            "{area} vs {expected}"
+        );
     }
 
     #[test]

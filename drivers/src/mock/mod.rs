@@ -94,10 +94,16 @@ impl MockConfig {
             .validate()
             .map_err(|(k, e)| invalid(format!("cells.{k}"), e))?;
         if !self.q0_deg.is_finite() || self.q0_deg.abs() >= self.plant.end_stop_deg {
-            return Err(invalid("q0_deg".into(), "a finite angle inside the end stops (degrees)"));
+            return Err(invalid(
+                "q0_deg".into(),
+                "a finite angle inside the end stops (degrees)",
+            ));
         }
         if !(1..=1_000_000).contains(&self.encoder_lines) {
-            return Err(invalid("encoder_lines".into(), "a whole number from 1 to 1000000"));
+            return Err(invalid(
+                "encoder_lines".into(),
+                "a whole number from 1 to 1000000",
+            ));
         }
         if !(self.supply_v > 0.0 && self.supply_v.is_finite()) {
             return Err(invalid("supply_v".into(), "a finite voltage > 0 (V)"));
@@ -177,7 +183,9 @@ impl MockRig {
 
     /// The true state of the rig now.
     pub fn truth(&self) -> GroundTruth {
-        let forces = self.plant.forces(self.drive, self.disturbance.torque_at(self.time));
+        let forces = self
+            .plant
+            .forces(self.drive, self.disturbance.torque_at(self.time));
         let state = self.plant.state();
         GroundTruth {
             time: self.time,
@@ -214,7 +222,9 @@ impl Encoder for MockRig {
 
 impl LoadCells for MockRig {
     fn read_raw(&mut self, raw: &mut [i32; CELL_COUNT]) -> Result<(), DriverError> {
-        let forces = self.plant.forces(self.drive, self.disturbance.torque_at(self.time));
+        let forces = self
+            .plant
+            .forces(self.drive, self.disturbance.torque_at(self.time));
         let on_cells = self.cells.spread(forces.r_v, forces.zmp_x);
         *raw = self.cells.read(&on_cells, &mut self.rng);
         Ok(())
@@ -230,7 +240,10 @@ impl VoltageOutput for MockRig {
         };
         if !volts.is_finite() {
             self.drive = Drive::Open;
-            return Err(DriverError::new(crate::Device::Output, crate::ErrorKind::OutOfRange));
+            return Err(DriverError::new(
+                crate::Device::Output,
+                crate::ErrorKind::OutOfRange,
+            ));
         }
         self.drive = Drive::Volts(applied);
         Ok(applied)
@@ -305,7 +318,10 @@ mod tests {
             .sum();
         let p = &config.plant;
         let expected = (p.m1 + p.m2) * p.g;
-        assert!((weight - expected).abs() < 4.0 * 0.5 * c.gain[0], "{weight} vs {expected}");
+        assert!(
+            (weight - expected).abs() < 4.0 * 0.5 * c.gain[0],
+            "{weight} vs {expected}"
+        );
     }
 
     #[test]

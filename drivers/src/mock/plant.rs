@@ -97,7 +97,7 @@ impl PlantParams {
             ("step_s", self.step_s),
         ];
         for (key, value) in positive {
-            if !(value > 0.0) {
+            if value.is_nan() || value <= 0.0 {
                 return Err((key, "a number > 0"));
             }
         }
@@ -109,7 +109,7 @@ impl PlantParams {
             ("fv", self.fv),
         ];
         for (key, value) in non_negative {
-            if !(value >= 0.0) || !value.is_finite() {
+            if !(value.is_finite() && value >= 0.0) {
                 return Err((key, "a finite number >= 0"));
             }
         }
@@ -236,7 +236,7 @@ impl Plant {
     /// disturbance torque given as a function of the time since the start of
     /// this call. Uses RK4 at the configured step or finer.
     pub fn advance(&mut self, dt: f64, drive: Drive, mut tau_p: impl FnMut(f64) -> f64) {
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             return;
         }
         let steps = (dt / self.params.step_s).ceil().max(1.0) as usize;
@@ -303,9 +303,12 @@ impl Plant {
             turn.qd = 0.0;
             let t_turn = t + alpha * h;
             next = match self.motion_direction(turn, drive, tau_p(t_turn)) {
-                None => turn,
-                Some(d) if d == direction => turn,
-                Some(d) => self.rk4(turn, t_turn, (1.0 - alpha) * h, drive, d, tau_p),
+                // Stuck at the turning point, or pushed on the same way
+                // (rounding): either way the step ends there.
+                Some(d) if d * direction < 0.0 => {
+                    self.rk4(turn, t_turn, (1.0 - alpha) * h, drive, d, tau_p)
+                }
+                _ => turn,
             };
         }
         if next.q.abs() >= self.stop {
@@ -330,7 +333,11 @@ impl Plant {
         let driving = self.driving_torque(s, drive, tau_p);
         let direction = if s.qd == 0.0 { 0.0 } else { s.qd.signum() };
         let (friction, stuck) = self.friction(s, driving, direction);
-        let qdd = if stuck { 0.0 } else { (driving - friction) / self.inertia };
+        let qdd = if stuck {
+            0.0
+        } else {
+            (driving - friction) / self.inertia
+        };
         let (sin, cos) = s.q.sin_cos();
         let push_x = -tau_p / p.contact_height;
         let r_h = p.m2 * p.l * sin * s.qd * s.qd - p.m2 * p.l * cos * qdd - push_x;
@@ -375,7 +382,11 @@ mod tests {
             worst = worst.max((params.energy(&plant.state()) - e0).abs());
         }
         let scale = params.m2 * params.g * params.l;
-        assert!(worst / scale < 1e-9, "relative energy drift {}", worst / scale);
+        assert!(
+            worst / scale < 1e-9,
+            "relative energy drift {}",
+            worst / scale
+        );
     }
 
     #[test]
@@ -398,7 +409,11 @@ mod tests {
             let f = plant.forces(Drive::Volts(hold), 0.0);
             let expected = -params.m2 * params.l * q.sin() / (params.m1 + params.m2);
             assert!(f.qdd.abs() < 1e-12);
-            assert!((f.zmp_x - expected).abs() < 1e-12, "q {q_deg}: {} vs {expected}", f.zmp_x);
+            assert!(
+                (f.zmp_x - expected).abs() < 1e-12,
+                "q {q_deg}: {} vs {expected}",
+                f.zmp_x
+            );
         }
     }
 

@@ -1,0 +1,111 @@
+//! `daq-experiment`: plays the paper's experiments E1-E3 on the mock rig in
+//! lockstep and writes, per scenario, the per-tick trace as CSV, and a
+//! summary beside the paper's figures (`summary.json`, `summary.md`).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use daq::Config;
+use daq::experiment::{Experiment, experiments, find};
+use tools::report::{ScenarioReport, to_json, to_markdown};
+use tools::trace;
+
+/// Play the paper's experiments on the simulated rig.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// Which experiment: e1, e2, e3 or all.
+    #[arg(default_value = "all")]
+    scenario: String,
+    /// Output folder (created if missing).
+    #[arg(long, default_value = "out/experiments")]
+    out: PathBuf,
+    /// Base configuration (defaults: the paper's values).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(all_pass) => {
+            if all_pass {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("daq-experiment: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<bool> {
+    let base = match &args.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    let chosen: Vec<Experiment> = match args.scenario.as_str() {
+        "all" => experiments().into_iter().collect(),
+        name => match find(name) {
+            Some(e) => vec![e],
+            None => bail!("unknown scenario `{name}`: expected e1, e2, e3 or all"),
+        },
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the folder", args.out.display()))?;
+    let mut runs = Vec::new();
+    for e in chosen {
+        let csv_path = args.out.join(format!("{}.csv", e.name));
+        let mut csv = BufWriter::new(
+            File::create(&csv_path)
+                .with_context(|| format!("{}: cannot create", csv_path.display()))?,
+        );
+        trace::write_header(&mut csv)?;
+        let mut io_error = None;
+        let summary = e.run(&base, |t| {
+            if io_error.is_none() {
+                io_error = trace::write_row(&mut csv, t).err();
+            }
+        })?;
+        if let Some(err) = io_error {
+            return Err(err).with_context(|| format!("{}: cannot write", csv_path.display()));
+        }
+        csv.flush()
+            .with_context(|| format!("{}: cannot write", csv_path.display()))?;
+        let checks = e.checks(&summary);
+        let verdict = if checks.iter().all(|c| c.pass) {
+            "reproduced"
+        } else {
+            "NOT reproduced"
+        };
+        println!(
+            "{}: |q|max {:6.2} deg, q_ss {:5.2} deg, |p_xc|max {:5.2} mm, |p_xm|max {:5.2} mm, |v|max {:5.2} V  -> {verdict}",
+            e.name,
+            summary.q_max_deg,
+            summary.q_ss_deg,
+            summary.pxc_max_m * 1e3,
+            summary.pxm_max_m * 1e3,
+            summary.v_max
+        );
+        runs.push((e, ScenarioReport { summary, checks }));
+    }
+    let by_name: BTreeMap<String, ScenarioReport> = runs
+        .iter()
+        .map(|(e, r)| (e.name.to_owned(), r.clone()))
+        .collect();
+    let json_path = args.out.join("summary.json");
+    std::fs::write(&json_path, to_json(&by_name))
+        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    let md_path = args.out.join("summary.md");
+    std::fs::write(&md_path, to_markdown(&runs))
+        .with_context(|| format!("{}: cannot write", md_path.display()))?;
+    println!("wrote {} and {}", json_path.display(), md_path.display());
+    Ok(runs.iter().all(|(_, r)| r.checks.iter().all(|c| c.pass)))
+}

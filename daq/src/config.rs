@@ -18,8 +18,10 @@ use serde::{Deserialize, Serialize};
 use crate::calibration::CellCalibration;
 use crate::control::{ControllerMode, JointGains, OperationalGains};
 use crate::estimator::EstimatorConfig;
+use crate::ipc::IpcConfig;
 use crate::model::NominalModel;
 use crate::observer::ObserverConfig;
+use crate::supervisor::SupervisorConfig;
 
 /// A configuration value that was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -72,17 +74,63 @@ pub enum ConfigFileProblem {
     Content(#[from] ConfigError),
 }
 
-/// The loop's rate (`[loop]`).
+/// How the loop is paced (`[loop] pacing`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum PacingConfig {
+    /// Absolute deadlines on CLOCK_MONOTONIC.
+    Timer,
+    /// The device's sample clock paces the loop.
+    Device,
+    /// Virtual time, as fast as possible.
+    Lockstep,
+}
+
+impl PacingConfig {
+    /// The executor's pacing.
+    pub fn to_rt(self) -> rt_loop::Pacing {
+        match self {
+            PacingConfig::Timer => rt_loop::Pacing::Timer,
+            PacingConfig::Device => rt_loop::Pacing::Device,
+            PacingConfig::Lockstep => rt_loop::Pacing::Lockstep,
+        }
+    }
+}
+
+/// The loop's rate, pacing and real-time settings (`[loop]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoopConfig {
     /// Tick rate, Hz.
     pub rate_hz: f64,
+    /// `timer`, `device` or `lockstep`.
+    pub pacing: PacingConfig,
+    /// Pin the loop's thread to this CPU (absent: no pinning).
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority, 1-99 (0: stay SCHED_OTHER).
+    pub priority: u8,
+    /// Lock all memory (mlockall).
+    pub lock_memory: bool,
+    /// Stack to pre-fault before the first tick, KiB.
+    pub prefault_stack_kib: usize,
+    /// Timer pacing: spin this long before each deadline, us.
+    pub spin_us: u32,
+    /// Refuse to run unless SCHED_FIFO, mlockall and pinning are granted.
+    pub require_rt: bool,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { rate_hz: 1000.0 }
+        Self {
+            rate_hz: 1000.0,
+            pacing: PacingConfig::Timer,
+            cpu: None,
+            priority: 80,
+            lock_memory: true,
+            prefault_stack_kib: 256,
+            spin_us: 0,
+            require_rt: false,
+        }
     }
 }
 
@@ -91,6 +139,64 @@ impl LoopConfig {
     pub fn period(&self) -> f64 {
         1.0 / self.rate_hz
     }
+
+    /// The tick period, whole ns.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz).round() as u64
+    }
+}
+
+/// The range each gain may be set to by command (`[control.bounds]`):
+/// `[min, max]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GainBounds {
+    /// Joint kp1, N m/rad.
+    pub joint_kp: [f64; 2],
+    /// Joint kv1, N m s/rad.
+    pub joint_kv: [f64; 2],
+    /// Operational kp2, 1/s^2.
+    pub operational_kp: [f64; 2],
+    /// Operational kv2, 1/s.
+    pub operational_kv: [f64; 2],
+}
+
+impl Default for GainBounds {
+    fn default() -> Self {
+        Self {
+            joint_kp: [0.005, 0.2],
+            joint_kv: [0.0, 0.02],
+            operational_kp: [1.0, 100.0],
+            operational_kv: [0.0, 20.0],
+        }
+    }
+}
+
+impl GainBounds {
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (key, [lo, hi]) in [
+            ("control.bounds.joint_kp", self.joint_kp),
+            ("control.bounds.joint_kv", self.joint_kv),
+            ("control.bounds.operational_kp", self.operational_kp),
+            ("control.bounds.operational_kv", self.operational_kv),
+        ] {
+            ConfigError::require(
+                key,
+                lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi,
+                "[min, max] with 0 <= min <= max",
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Which rig the daemon drives (`[driver]`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DriverConfig {
+    /// The simulated rig of `[mock]`.
+    #[default]
+    Mock,
 }
 
 /// Controller choice and limits (`[control]`).
@@ -108,6 +214,8 @@ pub struct ControlConfig {
     pub joint: JointGains,
     /// Operational-space gains.
     pub operational: OperationalGains,
+    /// What gains a command may set.
+    pub bounds: GainBounds,
 }
 
 impl Default for ControlConfig {
@@ -118,6 +226,7 @@ impl Default for ControlConfig {
             v_max: 24.0,
             joint: JointGains::default(),
             operational: OperationalGains::default(),
+            bounds: GainBounds::default(),
         }
     }
 }
@@ -139,6 +248,12 @@ pub struct Config {
     pub estimator: EstimatorConfig,
     /// Load-cell calibration in force.
     pub calibration: CellCalibration,
+    /// Safety supervisor limits.
+    pub supervisor: SupervisorConfig,
+    /// IPC services.
+    pub ipc: IpcConfig,
+    /// Which rig to drive.
+    pub driver: DriverConfig,
     /// The simulated rig (truth and scenario).
     pub mock: MockConfig,
 }
@@ -174,7 +289,24 @@ impl Config {
             self.loop_.rate_hz >= 10.0 && self.loop_.rate_hz <= 20_000.0,
             "a rate from 10 to 20000 Hz",
         )?;
+        ConfigError::require(
+            "loop.priority",
+            self.loop_.priority <= 99,
+            "0 (no SCHED_FIFO) or 1 to 99",
+        )?;
+        ConfigError::require("loop.spin_us", self.loop_.spin_us < 1000, "below 1000 us")?;
+        ConfigError::require(
+            "loop.prefault_stack_kib",
+            self.loop_.prefault_stack_kib <= 8192,
+            "at most 8192 KiB",
+        )?;
+        if let Some(cpu) = self.loop_.cpu {
+            ConfigError::require("loop.cpu", cpu < 1024, "a CPU number below 1024")?;
+        }
         self.model.validate()?;
+        self.supervisor.validate()?;
+        self.ipc.validate()?;
+        self.control.bounds.validate()?;
         ConfigError::require(
             "control.v_max",
             self.control.v_max > 0.0 && self.control.v_max <= 48.0,

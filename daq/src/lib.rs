@@ -10,12 +10,15 @@
 pub mod calibration;
 pub mod config;
 pub mod control;
+pub mod daemon;
 pub mod estimator;
 pub mod experiment;
+pub mod ipc;
 pub mod lockstep;
 pub mod model;
 pub mod observer;
 pub mod stack;
+pub mod supervisor;
 pub mod voltage;
 pub mod zmp;
 

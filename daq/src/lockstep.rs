@@ -35,6 +35,7 @@ pub struct Lockstep {
     rig: MockRig,
     stack: ControlStack,
     dt: f64,
+    period_ns: u64,
     tick: u64,
 }
 
@@ -48,6 +49,7 @@ impl Lockstep {
             rig,
             stack: ControlStack::new(config),
             dt: config.loop_.period(),
+            period_ns: config.loop_.period_ns(),
             tick: 0,
         })
     }
@@ -72,7 +74,7 @@ impl Lockstep {
             out,
             truth,
         };
-        self.rig.advance(self.dt);
+        self.rig.advance_ns(self.period_ns);
         self.tick += 1;
         Ok(tick)
     }

@@ -144,10 +144,18 @@ impl DisturbanceObserver {
         self.inertia * (self.k1z * q + self.z[0])
     }
 
-    /// Sets the state of rest at `q`: zero estimate, no transient.
+    /// Sets the state of rest at `q`: zero estimate, no transient. The next
+    /// step starts from the first angle it is given.
     pub fn settle_at(&mut self, q: f64) {
         self.z = Vector2::new(-self.k1z * q, -self.k2z * q);
         self.last = None;
+    }
+
+    /// Restarts from rest at `q` (zero estimate) but keeps this tick's
+    /// angle and applied input, so that the next step integrates on from
+    /// them: used when arming, so the estimate never carries a stale state.
+    pub fn restart_at(&mut self, q: f64) {
+        self.z = Vector2::new(-self.k1z * q, -self.k2z * q);
     }
 }
 

@@ -189,8 +189,13 @@ impl ControlStack {
     }
 
     /// Restarts the observer from rest at `q` (on arming: never from a stale
-    /// state).
+    /// state), keeping this tick's input for the next step.
     pub fn reset_observer(&mut self, q: f64) {
-        self.observer.settle_at(q);
+        self.observer.restart_at(q);
+    }
+
+    /// The unwrapped encoder count.
+    pub fn counts(&self) -> i64 {
+        self.estimator.counts()
     }
 }

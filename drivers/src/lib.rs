@@ -11,4 +11,4 @@ pub mod mock;
 mod traits;
 
 pub use error::{Device, DriverError, ErrorKind};
-pub use traits::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
+pub use traits::{CELL_COUNT, Encoder, LoadCells, Rig, VoltageOutput};

@@ -5,6 +5,7 @@
 //! (the mock rig, the serial DAQ board), so the loop never knows which.
 
 use crate::DriverError;
+use crate::mock::{GroundTruth, MockRig};
 
 /// Number of load cells under the plate.
 pub const CELL_COUNT: usize = 4;
@@ -40,4 +41,35 @@ pub trait VoltageOutput {
 
     /// Whether the output is currently driving the motor.
     fn is_enabled(&self) -> bool;
+}
+
+/// A whole rig as the daemon sees it: encoder, load cells and output, plus
+/// what a simulated rig needs from the loop (time) and offers it (truth).
+///
+/// Assembled at start from configuration and used as `Box<dyn Rig>`: the
+/// real-time loop never knows which rig it drives.
+pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
+    /// A simulated rig moves its plant on to `t_ns` since the loop started;
+    /// real hardware ignores it.
+    fn advance_to(&mut self, t_ns: u64) {
+        let _ = t_ns;
+    }
+
+    /// Device pacing: blocks until the device's next sample, or fails with
+    /// a timeout after `timeout_ns`.
+    fn wait_for_sample(&mut self, timeout_ns: u64) -> Result<(), DriverError>;
+
+    /// What really happened, when the rig is simulated.
+    fn truth(&self) -> Option<GroundTruth> {
+        None
+    }
+
+    /// The simulation itself, when the rig is simulated (scenario and test
+    /// commands act on it).
+    fn simulation(&mut self) -> Option<&mut MockRig> {
+        None
+    }
+
+    /// One line saying what this rig is.
+    fn describe(&self) -> String;
 }

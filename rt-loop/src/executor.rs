@@ -311,7 +311,11 @@ mod tests {
                 std::thread::sleep(std::time::Duration::from_micros(3500));
             }
             self.ticks += 1;
-            if self.ticks == self.stop_at { Flow::Stop } else { Flow::Continue }
+            if self.ticks == self.stop_at {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
         }
         fn finish(self, _: &LoopStats) -> Vec<TickInfo> {
             self.seen
@@ -342,7 +346,10 @@ mod tests {
             stall_at: None,
             seen: Vec::new(),
         };
-        let done = spawn(config(Pacing::Lockstep), move |_| Ok(task)).unwrap().join().unwrap();
+        let done = spawn(config(Pacing::Lockstep), move |_| Ok(task))
+            .unwrap()
+            .join()
+            .unwrap();
         assert_eq!(done.stats.ticks, 100);
         assert_eq!(done.stats.overruns, 0);
         for (k, info) in done.output.iter().enumerate() {
@@ -359,19 +366,26 @@ mod tests {
             stall_at: Some(5),
             seen: Vec::new(),
         };
-        let done = spawn(config(Pacing::Timer), move |_| Ok(task)).unwrap().join().unwrap();
+        let done = spawn(config(Pacing::Timer), move |_| Ok(task))
+            .unwrap()
+            .join()
+            .unwrap();
         assert!(done.stats.overruns >= 1);
         // Tick 5 took 3.5 ms: deadlines 6, 7, 8 were gone when it ended.
         let after = done.output[6];
         assert!(after.skipped >= 3, "{after:?}");
         assert_eq!(after.index, 6 + after.skipped);
-        assert_eq!(after.deadline_ns, done.output[5].deadline_ns + (1 + after.skipped) * 1_000_000);
+        assert_eq!(
+            after.deadline_ns,
+            done.output[5].deadline_ns + (1 + after.skipped) * 1_000_000
+        );
         assert!(after.consecutive_overruns >= 1);
     }
 
     #[test]
     fn a_failing_set_up_is_reported() {
-        let err = spawn::<Counter, _>(config(Pacing::Timer), |_| Err("no port".into())).unwrap_err();
+        let err =
+            spawn::<Counter, _>(config(Pacing::Timer), |_| Err("no port".into())).unwrap_err();
         assert_eq!(err.to_string(), "no port");
     }
 }

@@ -90,6 +90,33 @@ impl Histogram {
         max_us
     }
 
+    /// Several quantiles (each 0 to 1, ascending) in one pass, us, as
+    /// [`Self::quantile_us`] gives them.
+    pub fn quantiles_us<const N: usize>(&self, ps: [f64; N]) -> [f64; N] {
+        let mut out = [0.0; N];
+        if self.count == 0 {
+            return out;
+        }
+        let max_us = self.max_ns as f64 / 1000.0;
+        let ranks = ps.map(|p| ((p.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1));
+        let mut next = 0;
+        let mut seen = 0;
+        for (us, n) in self.bins.iter().enumerate() {
+            seen += n;
+            while next < N && seen >= ranks[next] {
+                out[next] = ((us + 1) as f64).min(max_us);
+                next += 1;
+            }
+            if next == N {
+                return out;
+            }
+        }
+        for o in &mut out[next..] {
+            *o = max_us;
+        }
+        out
+    }
+
     /// Counts in power-of-two microsecond bins: bin 0 is below 1 us, bin i
     /// is [2^(i-1), 2^i) us, the last bin takes everything beyond.
     pub fn log2_bins<const N: usize>(&self) -> [u64; N] {
@@ -101,7 +128,11 @@ impl Histogram {
             if *n == 0 {
                 continue;
             }
-            let bin = if us == 0 { 0 } else { (usize::BITS - us.leading_zeros()) as usize };
+            let bin = if us == 0 {
+                0
+            } else {
+                (usize::BITS - us.leading_zeros()) as usize
+            };
             out[bin.min(N - 1)] += n;
         }
         out[N - 1] += self.overflow;
@@ -133,6 +164,7 @@ mod tests {
         assert_eq!(h.quantile_us(0.99), 990.0);
         assert_eq!(h.quantile_us(1.0), 999.5);
         assert_eq!(h.max_ns(), 999_500);
+        assert_eq!(h.quantiles_us([0.5, 0.99, 1.0]), [500.0, 990.0, 999.5]);
     }
 
     #[test]

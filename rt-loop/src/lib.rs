@@ -39,7 +39,8 @@ mod rt_setup;
 
 pub use clock::{monotonic_ns, sleep_until, wait_until};
 pub use executor::{
-    DeviceWait, ExecutorConfig, Finished, Flow, LoopStats, Pacing, Periodic, Running, StartError, TickInfo, run, spawn,
+    DeviceWait, ExecutorConfig, Finished, Flow, LoopStats, Pacing, Periodic, Running, StartError,
+    TickInfo, run, spawn,
 };
 pub use histogram::{BINS, Histogram};
 pub use rt_setup::{Grant, RtReport, RtRequest, apply, probe, rt_throttling};

@@ -92,13 +92,17 @@ impl RtReport {
 
     /// The refusals, one line each.
     pub fn refusals(&self) -> Vec<String> {
-        [("CPU affinity", &self.affinity), ("SCHED_FIFO", &self.fifo), ("mlockall", &self.memory_lock)]
-            .into_iter()
-            .filter_map(|(what, g)| match g {
-                Grant::Refused(why) => Some(format!("{what}: {why}")),
-                _ => None,
-            })
-            .collect()
+        [
+            ("CPU affinity", &self.affinity),
+            ("SCHED_FIFO", &self.fifo),
+            ("mlockall", &self.memory_lock),
+        ]
+        .into_iter()
+        .filter_map(|(what, g)| match g {
+            Grant::Refused(why) => Some(format!("{what}: {why}")),
+            _ => None,
+        })
+        .collect()
     }
 }
 
@@ -107,14 +111,21 @@ impl fmt::Display for RtReport {
         writeln!(f, "CPU affinity: {}", self.affinity)?;
         writeln!(f, "SCHED_FIFO:   {}", self.fifo)?;
         writeln!(f, "mlockall:     {}", self.memory_lock)?;
-        writeln!(f, "stack:        {} KiB pre-faulted", self.stack_prefaulted / 1024)?;
+        writeln!(
+            f,
+            "stack:        {} KiB pre-faulted",
+            self.stack_prefaulted / 1024
+        )?;
         match self.rt_throttling {
             Some((-1, _)) => write!(f, "RT throttling: off (sched_rt_runtime_us = -1)"),
             Some((runtime, period)) => write!(
                 f,
                 "RT throttling: {runtime} us of every {period} us (real-time threads are stopped for the rest)"
             ),
-            None => write!(f, "RT throttling: unknown (/proc/sys/kernel/sched_rt_* unreadable)"),
+            None => write!(
+                f,
+                "RT throttling: unknown (/proc/sys/kernel/sched_rt_* unreadable)"
+            ),
         }
     }
 }
@@ -226,7 +237,11 @@ pub fn rt_throttling() -> Option<(i64, i64)> {
 pub fn apply(request: &RtRequest) -> RtReport {
     RtReport {
         affinity: request.cpu.map_or(Grant::NotRequested, pin),
-        memory_lock: if request.lock_memory { lock_memory() } else { Grant::NotRequested },
+        memory_lock: if request.lock_memory {
+            lock_memory()
+        } else {
+            Grant::NotRequested
+        },
         fifo: request.fifo_priority.map_or(Grant::NotRequested, fifo),
         stack_prefaulted: prefault_stack(request.prefault_stack),
         rt_throttling: rt_throttling(),

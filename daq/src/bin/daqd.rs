@@ -1,8 +1,194 @@
-//! daqd: for now, runs the paper's E2 in lockstep and prints its figures.
-fn main() {
-    let base = daq::Config::default();
-    for e in daq::experiment::experiments() {
-        let s = e.run(&base, |_| {}).unwrap();
-        println!("{} {:?}", e.name, s);
+//! `daqd`: the balance rig's data-acquisition and control daemon.
+//!
+//! Runs the 1 kHz control loop on a real-time thread against the configured
+//! rig (the simulated rig by default), publishes every tick on iceoryx2, and
+//! takes commands. `daqd --help` lists the options.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use daq::config::PacingConfig;
+use daq::control::ControllerMode;
+use daq::daemon::{RunOptions, run};
+use daq::{Config, experiment};
+
+/// The configuration `daqd` runs without `--config`.
+const EMBEDDED_DEFAULT: &str = include_str!("../../config/daqd.toml");
+
+/// The balance rig's data-acquisition and control daemon.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// Configuration file (TOML). Without it: the embedded default (mock rig, timer pacing,
+    /// joint controller with the observer, the E2 load, armed at start).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// Loop pacing.
+    #[arg(long, value_enum)]
+    pacing: Option<PacingConfig>,
+    /// Stop by itself after this many seconds (loop time).
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// A scenario of the paper on the mock rig: none, e1, e2 or e3 (sets the disturbance, the controller and
+    /// the compensation).
+    #[arg(long, value_name = "NAME")]
+    scenario: Option<String>,
+    /// Controller.
+    #[arg(long, value_parser = ["joint", "operational"])]
+    controller: Option<String>,
+    /// Run without the disturbance compensation.
+    #[arg(long)]
+    no_observer: bool,
+    /// Exit with an error unless SCHED_FIFO, mlockall and pinning are all granted.
+    #[arg(long)]
+    require_rt: bool,
+    /// Print the effective configuration as TOML and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// Validate the configuration and the environment, report what is and is not real-time capable, exit.
+    #[arg(long)]
+    check: bool,
+    /// Write the run's summary as JSON to this file at exit.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
+    /// Override the IPC service prefix (`[ipc] prefix`).
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// Do not print the once-a-second status line.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Lockstep: wait before the first tick until N subscribers are on the state service.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    wait_for_subscribers: usize,
+}
+
+fn effective_config(args: &Args) -> Result<Config, String> {
+    let mut config = match &args.config {
+        Some(path) => Config::load(path).map_err(|e| e.to_string())?,
+        None => {
+            Config::from_toml_str(EMBEDDED_DEFAULT).map_err(|e| format!("embedded default: {e}"))?
+        }
+    };
+    if let Some(name) = &args.scenario {
+        match name.as_str() {
+            "none" => config.mock.disturbance = drivers::mock::DisturbanceConfig::None,
+            other => match experiment::find(other) {
+                Some(e) => config = e.configure(&config),
+                None => {
+                    return Err(format!(
+                        "--scenario: unknown scenario `{other}`: expected none, e1, e2 or e3"
+                    ));
+                }
+            },
+        }
     }
+    if let Some(pacing) = args.pacing {
+        config.loop_.pacing = pacing;
+    }
+    if let Some(controller) = &args.controller {
+        config.control.mode = if controller == "operational" {
+            ControllerMode::Operational
+        } else {
+            ControllerMode::Joint
+        };
+    }
+    if args.no_observer {
+        config.control.compensation = false;
+    }
+    if args.require_rt {
+        config.loop_.require_rt = true;
+    }
+    if let Some(prefix) = &args.ipc_prefix {
+        config.ipc.prefix = prefix.clone();
+    }
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(format!(
+            "--duration: expected a number of seconds > 0, got {d}"
+        ));
+    }
+    config.validate().map_err(|e| match &args.config {
+        Some(path) => format!("{}: {e}", path.display()),
+        None => e.to_string(),
+    })?;
+    Ok(config)
+}
+
+fn check(config: &Config) -> ExitCode {
+    println!("configuration: valid");
+    let executor = daq::daemon::executor_config(config);
+    let report = rt_loop::probe(&executor.rt);
+    println!("{report}");
+    let rt_ok = report.fully_granted();
+    match daq::ipc::node(&config.ipc, "daqd_check") {
+        Ok(_) => println!(
+            "iceoryx2: node created (root {})",
+            if config.ipc.root.is_empty() {
+                "/tmp/iceoryx2"
+            } else {
+                &config.ipc.root
+            }
+        ),
+        Err(e) => {
+            println!("iceoryx2: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    match daq::daemon::build_rig(config) {
+        Ok(rig) => println!("rig: {}", rig.describe()),
+        Err(e) => {
+            println!("rig: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    if rt_ok {
+        println!("real time: every request can be granted");
+        ExitCode::SUCCESS
+    } else if config.loop_.require_rt {
+        println!("real time: REFUSED and required: daqd would not start");
+        ExitCode::from(1)
+    } else {
+        println!("real time: degraded (daqd runs, with the refusals above in its figures)");
+        ExitCode::SUCCESS
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let config = match effective_config(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("daqd: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if args.print_config {
+        print!("{}", config.to_toml());
+        return ExitCode::SUCCESS;
+    }
+    if args.check {
+        return check(&config);
+    }
+    let options = RunOptions {
+        duration_s: args.duration,
+        status_lines: !args.quiet,
+        wait_for_subscribers: args.wait_for_subscribers,
+    };
+    let summary = match run(config, &options, |line| eprintln!("{line}")) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("daqd: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    eprintln!("{}", summary.to_text());
+    if let Some(path) = &args.summary_json
+        && let Err(e) = std::fs::write(path, summary.to_json())
+    {
+        eprintln!("daqd: {}: cannot write the summary: {e}", path.display());
+        return ExitCode::from(1);
+    }
+    ExitCode::SUCCESS
 }

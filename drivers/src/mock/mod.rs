@@ -18,6 +18,7 @@
 
 mod cells;
 mod disturbance;
+mod fault;
 mod plant;
 
 pub use cells::{CellArray, CellsConfig, NOMINAL_GAIN_N_PER_COUNT};
@@ -25,13 +26,14 @@ pub use disturbance::{
     Disturbance, DisturbanceConfig, DisturbanceError, PRESET_IMPULSE_DURATION_S,
     PRESET_IMPULSE_PEAK_NM, PRESET_START_S, leaning_push_n, preset_load_torque_nm,
 };
+pub use fault::{FaultConfig, FaultConfigError};
 pub use plant::{Drive, Plant, PlantForces, PlantParams, PlantState};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::{CELL_COUNT, DriverError, Encoder, LoadCells, VoltageOutput};
+use crate::{CELL_COUNT, Device, DriverError, Encoder, ErrorKind, LoadCells, Rig, VoltageOutput};
 
 /// The simulated rig's configuration (`[mock]` in the daemon's config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,6 +53,8 @@ pub struct MockConfig {
     pub cells: CellsConfig,
     /// The disturbance scenario.
     pub disturbance: DisturbanceConfig,
+    /// The fault scenario.
+    pub fault: FaultConfig,
 }
 
 impl Default for MockConfig {
@@ -63,6 +67,7 @@ impl Default for MockConfig {
             plant: PlantParams::default(),
             cells: CellsConfig::default(),
             disturbance: DisturbanceConfig::None,
+            fault: FaultConfig::None,
         }
     }
 }
@@ -81,6 +86,9 @@ pub enum MockConfigError {
     /// The disturbance could not be set up.
     #[error(transparent)]
     Disturbance(#[from] DisturbanceError),
+    /// The fault scenario is malformed.
+    #[error(transparent)]
+    Fault(#[from] FaultConfigError),
 }
 
 impl MockConfig {
@@ -109,6 +117,7 @@ impl MockConfig {
             return Err(invalid("supply_v".into(), "a finite voltage > 0 (V)"));
         }
         Disturbance::from_config(&self.disturbance)?;
+        self.fault.validate()?;
         Ok(())
     }
 }
@@ -141,10 +150,16 @@ pub struct MockRig {
     cells: CellArray,
     disturbance: Disturbance,
     rng: ChaCha8Rng,
+    time_ns: u64,
     time: f64,
     drive: Drive,
     supply_v: f64,
     counts_per_rad: f64,
+    fault: FaultConfig,
+    stalled: bool,
+    disturbance_offset: f64,
+    next_sample: Option<std::time::Instant>,
+    period_ns: u64,
 }
 
 impl MockRig {
@@ -160,20 +175,84 @@ impl MockRig {
             cells: CellArray::new(config.cells.clone()),
             disturbance: Disturbance::from_config(&config.disturbance)?,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
+            time_ns: 0,
             time: 0.0,
             drive: Drive::Open,
             supply_v: config.supply_v,
             counts_per_rad: f64::from(config.encoder_lines) * 4.0 / std::f64::consts::TAU,
+            fault: config.fault.clone(),
+            stalled: false,
+            disturbance_offset: 0.0,
+            next_sample: None,
+            period_ns: 1_000_000,
         })
     }
 
-    /// Moves simulated time on by `dt` seconds with the output held.
+    /// Sets the period of the mock's own sample clock (device pacing), ns.
+    pub fn set_sample_period_ns(&mut self, period_ns: u64) {
+        self.period_ns = period_ns;
+    }
+
+    /// Replaces the disturbance with `config`, its times counted from now.
+    /// Profiles (which read a file) are refused: they are for start-up.
+    pub fn start_disturbance(
+        &mut self,
+        config: &DisturbanceConfig,
+    ) -> Result<(), DisturbanceError> {
+        if matches!(config, DisturbanceConfig::Profile { .. }) {
+            return Err(DisturbanceError::Invalid {
+                key: "kind",
+                expected: "a scenario that needs no file (profiles are loaded at start)",
+            });
+        }
+        self.disturbance = Disturbance::from_config(config)?;
+        self.disturbance_offset = self.time;
+        Ok(())
+    }
+
+    fn disturbance_now(&self) -> f64 {
+        self.disturbance
+            .torque_at(self.time - self.disturbance_offset)
+    }
+
+    /// Moves simulated time on to `t_ns` nanoseconds since start (no-op if
+    /// that is not later than now).
+    pub fn advance_to_ns(&mut self, t_ns: u64) {
+        self.advance_ns(t_ns.saturating_sub(self.time_ns));
+    }
+
+    /// Blocks for the stall fault, once, when its time has come.
+    fn stall_now(&mut self) {
+        if let Some((start, duration)) = self.fault.stall()
+            && !self.stalled
+            && self.time >= start
+        {
+            self.stalled = true;
+            std::thread::sleep(std::time::Duration::from_secs_f64(duration));
+        }
+    }
+
+    /// Moves simulated time on by `dt` seconds with the output held
+    /// (rounded to whole nanoseconds: simulated time is kept in ns so that
+    /// every way of stepping it gives the same plant).
     pub fn advance(&mut self, dt: f64) {
-        let t0 = self.time;
+        if dt > 0.0 {
+            self.advance_ns((dt * 1e9).round() as u64);
+        }
+    }
+
+    /// Moves simulated time on by `dt_ns` nanoseconds with the output held.
+    pub fn advance_ns(&mut self, dt_ns: u64) {
+        if dt_ns == 0 {
+            return;
+        }
+        let t0 = self.time - self.disturbance_offset;
         let disturbance = &self.disturbance;
-        self.plant
-            .advance(dt, self.drive, |s| disturbance.torque_at(t0 + s));
-        self.time += dt;
+        self.plant.advance(dt_ns as f64 * 1e-9, self.drive, |s| {
+            disturbance.torque_at(t0 + s)
+        });
+        self.time_ns += dt_ns;
+        self.time = self.time_ns as f64 * 1e-9;
     }
 
     /// Simulated time since start, s.
@@ -183,9 +262,7 @@ impl MockRig {
 
     /// The true state of the rig now.
     pub fn truth(&self) -> GroundTruth {
-        let forces = self
-            .plant
-            .forces(self.drive, self.disturbance.torque_at(self.time));
+        let forces = self.plant.forces(self.drive, self.disturbance_now());
         let state = self.plant.state();
         GroundTruth {
             time: self.time,
@@ -214,25 +291,47 @@ impl MockRig {
 
 impl Encoder for MockRig {
     fn read_counts(&mut self) -> Result<i32, DriverError> {
+        self.stall_now();
+        if self.fault.encoder_fails(self.time) {
+            let kind = if self.fault.disconnected(self.time) {
+                ErrorKind::Disconnected
+            } else {
+                ErrorKind::Timeout
+            };
+            return Err(DriverError::new(Device::Encoder, kind));
+        }
         // A quadrature counter changes at edges: the count is the floor.
         let counts = (self.plant.state().q * self.counts_per_rad).floor() as i64;
-        Ok(counts as i32)
+        Ok((counts as i32).wrapping_add(self.fault.encoder_offset(self.time)))
     }
 }
 
 impl LoadCells for MockRig {
     fn read_raw(&mut self, raw: &mut [i32; CELL_COUNT]) -> Result<(), DriverError> {
-        let forces = self
-            .plant
-            .forces(self.drive, self.disturbance.torque_at(self.time));
+        if self.fault.cells_fail(self.time) {
+            let kind = if self.fault.disconnected(self.time) {
+                ErrorKind::Disconnected
+            } else {
+                ErrorKind::Timeout
+            };
+            return Err(DriverError::new(Device::LoadCells, kind));
+        }
+        let forces = self.plant.forces(self.drive, self.disturbance_now());
         let on_cells = self.cells.spread(forces.r_v, forces.zmp_x);
         *raw = self.cells.read(&on_cells, &mut self.rng);
+        if let Some((cell, counts)) = self.fault.stuck_cell(self.time) {
+            raw[cell] = counts;
+        }
         Ok(())
     }
 }
 
 impl VoltageOutput for MockRig {
     fn set_voltage(&mut self, volts: f64) -> Result<f64, DriverError> {
+        if self.fault.output_refuses(self.time) || self.fault.disconnected(self.time) {
+            self.drive = Drive::Open;
+            return Err(DriverError::new(Device::Output, ErrorKind::Refused));
+        }
         let applied = if volts.is_finite() {
             volts.clamp(-self.supply_v, self.supply_v)
         } else {
@@ -256,6 +355,52 @@ impl VoltageOutput for MockRig {
 
     fn is_enabled(&self) -> bool {
         matches!(self.drive, Drive::Volts(_))
+    }
+}
+
+impl Rig for MockRig {
+    fn advance_to(&mut self, t_ns: u64) {
+        self.advance_to_ns(t_ns);
+    }
+
+    fn wait_for_sample(&mut self, timeout_ns: u64) -> Result<(), DriverError> {
+        use std::time::{Duration, Instant};
+        let now = Instant::now();
+        let due = *self.next_sample.get_or_insert(now);
+        let limit = now + Duration::from_nanos(timeout_ns);
+        let stalled_until = self.fault.stall().and_then(|(start, duration)| {
+            (!self.stalled && self.time + self.period_ns as f64 * 1e-9 >= start)
+                .then(|| due + Duration::from_secs_f64(duration))
+        });
+        let arrives = stalled_until.unwrap_or(due);
+        if arrives > limit {
+            std::thread::sleep(limit.saturating_duration_since(now));
+            if stalled_until.is_some() && Instant::now() >= stalled_until.unwrap_or(now) {
+                self.stalled = true;
+            }
+            return Err(DriverError::new(Device::SampleClock, ErrorKind::Timeout));
+        }
+        std::thread::sleep(arrives.saturating_duration_since(now));
+        if stalled_until.is_some() {
+            self.stalled = true;
+        }
+        // The sample clock ticks on whatever happened: the next sample is
+        // one period after the one just taken.
+        self.next_sample = Some(arrives + Duration::from_nanos(self.period_ns));
+        self.advance_ns(self.period_ns);
+        Ok(())
+    }
+
+    fn truth(&self) -> Option<GroundTruth> {
+        Some(MockRig::truth(self))
+    }
+
+    fn simulation(&mut self) -> Option<&mut MockRig> {
+        Some(self)
+    }
+
+    fn describe(&self) -> String {
+        "mock rig (simulated plant)".to_owned()
     }
 }
 

@@ -1,0 +1,169 @@
+//! Commands: decoding and checking what arrives on the command service (on
+//! the housekeeping thread), and applying it (on the loop's thread).
+//!
+//! What can be checked without the loop's state (unknown kinds, gains out of
+//! bounds, bad names) is refused before it reaches the loop; what depends on
+//! the state (arming needs the body upright) is decided in the tick. Reasons
+//! are static strings, so the loop never formats or allocates.
+
+use crate::config::Config;
+use crate::control::ControllerMode;
+use crate::experiment::{Experiment, find};
+use crate::ipc::{Command, IPC_VERSION, command_kind, from_fixed};
+
+/// A checked command, ready for the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Request {
+    /// Arm.
+    Arm,
+    /// Disarm.
+    Disarm,
+    /// Clear a latched fault.
+    ClearFault,
+    /// Zero the encoder.
+    ZeroEncoder,
+    /// Choose the controller.
+    SetController(ControllerMode),
+    /// Compensation on or off.
+    SetCompensation(bool),
+    /// New gains for one controller.
+    SetGains {
+        /// Which controller.
+        mode: ControllerMode,
+        /// kp.
+        kp: f64,
+        /// kv.
+        kv: f64,
+    },
+    /// Start a mock scenario (`None`: no disturbance).
+    StartScenario(Option<Experiment>),
+}
+
+/// The loop's answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Done, with what was done.
+    Accepted(&'static str),
+    /// Not done, with why.
+    Refused(&'static str),
+}
+
+fn mode_of(a: f64) -> Result<ControllerMode, String> {
+    match a {
+        0.0 => Ok(ControllerMode::Joint),
+        1.0 => Ok(ControllerMode::Operational),
+        other => Err(format!(
+            "controller must be 0 (joint) or 1 (operational), got {other}"
+        )),
+    }
+}
+
+fn within(name: &str, value: f64, [lo, hi]: [f64; 2]) -> Result<(), String> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{name} = {value} is outside its bounds [{lo}, {hi}] (config [control.bounds])"
+        ))
+    }
+}
+
+/// Decodes and checks a command against the configuration; a refusal says
+/// why.
+pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
+    if command.version != IPC_VERSION {
+        return Err(format!(
+            "payload version {} is not this daemon's {IPC_VERSION}",
+            command.version
+        ));
+    }
+    let b = &config.control.bounds;
+    Ok(match command.kind {
+        command_kind::ARM => Request::Arm,
+        command_kind::DISARM => Request::Disarm,
+        command_kind::CLEAR_FAULT => Request::ClearFault,
+        command_kind::ZERO_ENCODER => Request::ZeroEncoder,
+        command_kind::SET_CONTROLLER => Request::SetController(mode_of(command.a)?),
+        command_kind::SET_COMPENSATION => match command.a {
+            0.0 => Request::SetCompensation(false),
+            1.0 => Request::SetCompensation(true),
+            other => {
+                return Err(format!(
+                    "compensation must be 0 (off) or 1 (on), got {other}"
+                ));
+            }
+        },
+        command_kind::SET_GAINS => {
+            let mode = mode_of(command.a)?;
+            let (kp_bounds, kv_bounds) = match mode {
+                ControllerMode::Joint => (b.joint_kp, b.joint_kv),
+                ControllerMode::Operational => (b.operational_kp, b.operational_kv),
+            };
+            within("kp", command.b, kp_bounds)?;
+            within("kv", command.c, kv_bounds)?;
+            Request::SetGains {
+                mode,
+                kp: command.b,
+                kv: command.c,
+            }
+        }
+        command_kind::START_SCENARIO => {
+            let name = from_fixed(&command.text);
+            match name.as_str() {
+                "none" => Request::StartScenario(None),
+                other => match find(other) {
+                    Some(e) => Request::StartScenario(Some(e)),
+                    None => {
+                        return Err(format!(
+                            "unknown scenario `{other}`: expected none, e1, e2 or e3"
+                        ));
+                    }
+                },
+            }
+        }
+        other => {
+            return Err(format!(
+                "unknown command kind {other}: expected 1 arm, 2 disarm, 3 clear-fault, 4 zero-encoder, \
+                 5 controller, 6 compensation, 7 gains, 8 scenario"
+            ));
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn out_of_bounds_gains_and_unknown_kinds_are_refused_with_reasons() {
+        let config = Config::default();
+        let e = check(
+            &Command::new(command_kind::SET_GAINS, 0.0, 5.0, 0.001),
+            &config,
+        )
+        .unwrap_err();
+        assert!(
+            e.starts_with("kp = 5 is outside its bounds [0.005, 0.2]"),
+            "{e}"
+        );
+        let e = check(&Command::new(99, 0.0, 0.0, 0.0), &config).unwrap_err();
+        assert!(e.starts_with("unknown command kind 99"), "{e}");
+        let e = check(
+            &Command::with_text(command_kind::START_SCENARIO, "e9"),
+            &config,
+        )
+        .unwrap_err();
+        assert!(e.contains("unknown scenario `e9`"), "{e}");
+        assert_eq!(
+            check(
+                &Command::new(command_kind::SET_GAINS, 1.0, 40.0, 2.0),
+                &config
+            ),
+            Ok(Request::SetGains {
+                mode: ControllerMode::Operational,
+                kp: 40.0,
+                kv: 2.0
+            })
+        );
+    }
+}

@@ -1,0 +1,222 @@
+//! The daemon `daqd`: assembles the rig from the configuration, runs the
+//! control tick on the real-time loop, serves commands and prints status on
+//! the housekeeping thread, and stops cleanly (output off first) on SIGINT,
+//! SIGTERM or at the end of `--duration`.
+
+pub mod commands;
+mod report;
+pub mod task;
+
+pub use report::{RunSummary, status_line};
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use drivers::Rig;
+use drivers::mock::MockRig;
+use iceoryx2::active_request::ActiveRequest;
+use rt_loop::{ExecutorConfig, RtReport, RtRequest, spawn};
+
+use crate::config::{Config, DriverConfig};
+use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed};
+use commands::{Outcome, check};
+use task::{RigTask, Shared, TaskParts};
+
+/// How a run is asked for (the command line's part of it).
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Stop after this many seconds (of loop time).
+    pub duration_s: Option<f64>,
+    /// Print the status line once a second.
+    pub status_lines: bool,
+    /// Lockstep: wait (before the first tick) until this many subscribers
+    /// have connected to the state service, for up to 30 s.
+    pub wait_for_subscribers: usize,
+}
+
+/// Builds the rig the configuration names.
+pub fn build_rig(config: &Config) -> Result<Box<dyn Rig>, String> {
+    match config.driver {
+        DriverConfig::Mock => {
+            let mut rig = MockRig::new(&config.mock).map_err(|e| e.to_string())?;
+            rig.set_sample_period_ns(config.loop_.period_ns());
+            Ok(Box::new(rig))
+        }
+    }
+}
+
+/// The executor's settings from the configuration.
+pub fn executor_config(config: &Config) -> ExecutorConfig {
+    let l = &config.loop_;
+    ExecutorConfig {
+        period_ns: l.period_ns(),
+        pacing: l.pacing.to_rt(),
+        spin_ns: u64::from(l.spin_us) * 1000,
+        rt: RtRequest {
+            cpu: l.cpu,
+            fifo_priority: (l.priority > 0).then_some(l.priority),
+            lock_memory: l.lock_memory,
+            prefault_stack: l.prefault_stack_kib * 1024,
+        },
+        require_rt: l.require_rt,
+        thread_name: "daqd-rt".into(),
+    }
+}
+
+fn rt_bits(rt: &RtReport) -> u32 {
+    u32::from(rt.fifo.is_granted())
+        | u32::from(rt.memory_lock.is_granted()) << 1
+        | u32::from(rt.affinity.is_granted()) << 2
+}
+
+/// Installs the SIGINT/SIGTERM flag. The housekeeping thread passes it on
+/// to the loop, which switches the output off before anything else.
+fn signal_flag() -> Result<Arc<AtomicBool>, String> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&flag))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    }
+    Ok(flag)
+}
+
+/// Stops the loop if the housekeeping side unwinds (a bug): the loop then
+/// switches the output off.
+struct StopOnDrop(Arc<Shared>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Runs the daemon until a signal or the end of the duration. Returns the
+/// run's summary; the output is off when it returns.
+pub fn run(
+    config: Config,
+    options: &RunOptions,
+    mut on_event: impl FnMut(&str),
+) -> Result<RunSummary, String> {
+    let signals = signal_flag()?;
+    let shared = Arc::new(Shared::new());
+    let _guard = StopOnDrop(Arc::clone(&shared));
+    let executor = executor_config(&config);
+    let rig = build_rig(&config)?;
+    let rig_line = rig.describe();
+    let loop_config = config.clone();
+    let loop_shared = Arc::clone(&shared);
+    let duration_s = options.duration_s;
+    let wait_subscribers = options.wait_for_subscribers;
+    let running = spawn(executor, move |rt| {
+        let node = ipc::node(&loop_config.ipc, "daqd_rt").map_err(|e| e.to_string())?;
+        let services = ipc::Services::create(&node, &loop_config.ipc).map_err(|e| e.to_string())?;
+        if wait_subscribers > 0 {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while services.state_subscribers() < wait_subscribers {
+                if Instant::now() > deadline {
+                    return Err(format!(
+                        "no {wait_subscribers} subscriber(s) on the state service within 30 s"
+                    ));
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        Ok(RigTask::new(TaskParts {
+            rig,
+            config: loop_config,
+            node,
+            services,
+            shared: loop_shared,
+            duration_s,
+            rt_granted: rt_bits(rt),
+        }))
+    })
+    .map_err(|e| e.to_string())?;
+    let rt = running.rt().clone();
+    on_event(&format!(
+        "daqd: {rig_line}; pacing {}",
+        config.loop_.pacing.to_rt().as_str()
+    ));
+    for line in rt.to_string().lines() {
+        on_event(&format!("daqd: {line}"));
+    }
+    if !rt.fully_granted() {
+        on_event(
+            "daqd: WARNING: running degraded, without all real-time guarantees (see above; --require-rt refuses this)",
+        );
+    }
+
+    let node = ipc::node(&config.ipc, "daqd").map_err(|e| e.to_string())?;
+    let server = ipc::command_server(&node, &config.ipc).map_err(|e| e.to_string())?;
+    let mut pending: Vec<(
+        u64,
+        ActiveRequest<iceoryx2::service::ipc::Service, Command, (), Reply, ()>,
+    )> = Vec::new();
+    let mut token = 0u64;
+    let started = Instant::now();
+    while !running.is_finished() {
+        if signals.load(Ordering::Relaxed) {
+            shared.stop.store(true, Ordering::Relaxed);
+        }
+        while let Ok(Some(request)) = server.receive() {
+            let command = *request.payload();
+            match check(&command, &config) {
+                Ok(req) => {
+                    token += 1;
+                    if shared.commands.push((token, req)).is_ok() {
+                        pending.push((token, request));
+                    } else {
+                        let _ = request.send_copy(refusal(
+                            "the loop is busy: too many commands queued",
+                            0,
+                            0,
+                        ));
+                    }
+                }
+                Err(reason) => {
+                    let _ = request.send_copy(refusal(&reason, 0, 0));
+                }
+            }
+        }
+        while let Some((done, outcome, state, faults)) = shared.outcomes.pop() {
+            if let Some(i) = pending.iter().position(|(t, _)| *t == done) {
+                let (_, request) = pending.swap_remove(i);
+                let reply = match outcome {
+                    Outcome::Accepted(what) => Reply {
+                        version: IPC_VERSION,
+                        accepted: 1,
+                        state: state as u32,
+                        faults,
+                        reason: to_fixed(what),
+                    },
+                    Outcome::Refused(why) => refusal(why, state as u32, faults),
+                };
+                let _ = request.send_copy(reply);
+            }
+        }
+        while let Some(status) = shared.status.pop() {
+            if options.status_lines {
+                on_event(&status_line(&status));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let finished = running
+        .join()
+        .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
+    for (_, request) in pending.drain(..) {
+        let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
+    }
+    Ok(RunSummary::new(&config, &rt, &finished, started.elapsed()))
+}
+
+fn refusal(reason: &str, state: u32, faults: u32) -> Reply {
+    Reply {
+        version: IPC_VERSION,
+        accepted: 0,
+        state,
+        faults,
+        reason: to_fixed(reason),
+    }
+}

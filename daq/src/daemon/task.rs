@@ -1,0 +1,543 @@
+//! The daemon's tick on the real-time thread: read, estimate, control,
+//! supervise, write, publish. Everything it needs is built before the first
+//! tick; the tick itself allocates nothing, takes no lock and logs nothing.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use crossbeam::queue::ArrayQueue;
+use drivers::Rig;
+use iceoryx2::prelude::{Node, ipc};
+use rt_loop::{DeviceWait, Flow, LoopStats, Pacing, Periodic, TickInfo};
+
+use super::commands::{Outcome, Request};
+use crate::config::Config;
+use crate::control::ControllerMode;
+use crate::ipc::{Event, Health, IPC_VERSION, Services, TickState, event_kind, flags};
+use crate::stack::{ControlStack, Reading, TickOutput};
+use crate::supervisor::{Observation, State, Supervisor, fault};
+
+/// A command token and its request, housekeeping to loop.
+pub type CommandIn = ArrayQueue<(u64, Request)>;
+/// A command token and its outcome with the state after it, loop to
+/// housekeeping.
+pub type CommandOut = ArrayQueue<(u64, Outcome, State, u32)>;
+
+/// What the loop shares with the housekeeping thread, all lock-free.
+#[derive(Debug)]
+pub struct Shared {
+    /// Set by the housekeeping thread (signal): output off, then stop.
+    pub stop: AtomicBool,
+    /// Commands for the loop.
+    pub commands: CommandIn,
+    /// Outcomes for the housekeeping thread.
+    pub outcomes: CommandOut,
+    /// The latest status, once a second.
+    pub status: ArrayQueue<Status>,
+    /// CLOCK_MONOTONIC of the last tick, ns (the watchdog's heartbeat).
+    pub heartbeat_ns: AtomicU64,
+    /// Whether the loop has passed its first tick.
+    pub running: AtomicBool,
+}
+
+impl Shared {
+    /// Queues sized for the command rate a human or a script makes.
+    pub fn new() -> Self {
+        Self {
+            stop: AtomicBool::new(false),
+            commands: ArrayQueue::new(32),
+            outcomes: ArrayQueue::new(32),
+            status: ArrayQueue::new(4),
+            heartbeat_ns: AtomicU64::new(0),
+            running: AtomicBool::new(false),
+        }
+    }
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A once-a-second status for the status line.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Status {
+    /// Seconds since start.
+    pub time_s: f64,
+    /// The latest tick.
+    pub state: TickState,
+    /// The health figures.
+    pub health: Health,
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// `--duration` reached.
+    Duration,
+}
+
+/// What the loop hands back at the end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskOutput {
+    /// Why it stopped.
+    pub reason: StopReason,
+    /// The last tick published.
+    pub last: TickState,
+    /// The last health figures.
+    pub health: Health,
+    /// Every fault bit that tripped during the run.
+    pub faults_seen: u32,
+    /// Whether the output was off when the loop ended.
+    pub output_off: bool,
+}
+
+/// The daemon's periodic task.
+pub struct RigTask {
+    rig: Box<dyn Rig>,
+    stack: ControlStack,
+    supervisor: Supervisor,
+    services: Services,
+    _node: Node<ipc::Service>,
+    config: Config,
+    shared: Arc<Shared>,
+    pacing: Pacing,
+    rate: u64,
+    start_ns: u64,
+    end_tick: Option<u64>,
+    reading: Reading,
+    seq: u64,
+    event_seq: u64,
+    health_seq: u64,
+    last_state: State,
+    last_faults: u32,
+    faults_seen: u32,
+    sensor_errors: u64,
+    publish_failures: u64,
+    missing_streak: u32,
+    rt_granted: u32,
+    calibration_hash: u64,
+    last: TickState,
+    health: Health,
+}
+
+/// How the task is built (all of it before the first tick).
+pub struct TaskParts {
+    /// The rig.
+    pub rig: Box<dyn Rig>,
+    /// The configuration.
+    pub config: Config,
+    /// The loop's iceoryx2 node (it outlives the publishers).
+    pub node: Node<ipc::Service>,
+    /// The publishers.
+    pub services: Services,
+    /// Shared with the housekeeping thread.
+    pub shared: Arc<Shared>,
+    /// Stop after this many seconds.
+    pub duration_s: Option<f64>,
+    /// The real-time grants (bits as in `Health::rt_granted`).
+    pub rt_granted: u32,
+}
+
+impl RigTask {
+    /// Builds the task. Arms at once if the configuration says so.
+    pub fn new(parts: TaskParts) -> Self {
+        let config = parts.config;
+        let dt = config.loop_.period();
+        let rate = config.loop_.rate_hz.round() as u64;
+        Self {
+            rig: parts.rig,
+            stack: ControlStack::new(&config),
+            supervisor: Supervisor::new(config.supervisor, config.model.half_base(), dt),
+            services: parts.services,
+            _node: parts.node,
+            pacing: config.loop_.pacing.to_rt(),
+            rate: rate.max(1),
+            start_ns: 0,
+            end_tick: parts
+                .duration_s
+                .map(|d| (d * config.loop_.rate_hz).round() as u64),
+            reading: Reading::default(),
+            seq: 0,
+            event_seq: 0,
+            health_seq: 0,
+            last_state: State::Disabled,
+            last_faults: 0,
+            faults_seen: 0,
+            sensor_errors: 0,
+            publish_failures: 0,
+            missing_streak: 0,
+            rt_granted: parts.rt_granted,
+            calibration_hash: 0,
+            last: TickState::default(),
+            health: Health::default(),
+            shared: parts.shared,
+            config,
+        }
+    }
+
+    /// How many subscribers the state service has.
+    pub fn state_subscribers(&self) -> usize {
+        self.services.state_subscribers()
+    }
+
+    fn now_ns(&self, info: &TickInfo) -> u64 {
+        match self.pacing {
+            Pacing::Lockstep => info.deadline_ns,
+            _ => info.deadline_ns + info.latency_ns,
+        }
+    }
+
+    fn apply(&mut self, request: Request, out: &TickOutput) -> Outcome {
+        match request {
+            Request::Arm => match self.supervisor.arm(out.q) {
+                Ok(()) => {
+                    self.stack.reset_observer(out.q);
+                    Outcome::Accepted("armed")
+                }
+                Err(e) => Outcome::Refused(match e {
+                    crate::supervisor::ArmRefusal::Faulted => "a fault is latched: clear it first",
+                    crate::supervisor::ArmRefusal::AlreadyArmed => "already armed",
+                    crate::supervisor::ArmRefusal::NotUpright => {
+                        "the body is not upright (beyond the arm window)"
+                    }
+                }),
+            },
+            Request::Disarm => {
+                self.supervisor.disarm();
+                Outcome::Accepted("disarmed: output off")
+            }
+            Request::ClearFault => {
+                if self.supervisor.clear_fault() {
+                    Outcome::Accepted("fault cleared: disabled, arm to drive again")
+                } else {
+                    Outcome::Refused("no fault is latched")
+                }
+            }
+            Request::ZeroEncoder => {
+                if self.supervisor.state() == State::Disabled {
+                    self.stack.zero_encoder();
+                    Outcome::Accepted("encoder zeroed here")
+                } else {
+                    Outcome::Refused("zeroing is allowed only while disabled")
+                }
+            }
+            Request::SetController(mode) => {
+                self.config.control.mode = mode;
+                self.stack.select(&self.config, mode);
+                Outcome::Accepted(match mode {
+                    ControllerMode::Joint => "joint controller",
+                    ControllerMode::Operational => "operational controller",
+                })
+            }
+            Request::SetCompensation(on) => {
+                self.stack.set_compensation(on);
+                Outcome::Accepted(if on {
+                    "compensation on"
+                } else {
+                    "compensation off"
+                })
+            }
+            Request::SetGains { mode, kp, kv } => {
+                match mode {
+                    ControllerMode::Joint => {
+                        self.config.control.joint.kp = kp;
+                        self.config.control.joint.kv = kv;
+                    }
+                    ControllerMode::Operational => {
+                        self.config.control.operational.kp = kp;
+                        self.config.control.operational.kv = kv;
+                    }
+                }
+                if self.stack.controller().mode() == mode {
+                    self.stack.select(&self.config, mode);
+                }
+                Outcome::Accepted("gains set")
+            }
+            Request::StartScenario(experiment) => {
+                let Some(sim) = self.rig.simulation() else {
+                    return Outcome::Refused("scenarios exist only on the simulated rig");
+                };
+                let disturbance = experiment
+                    .as_ref()
+                    .map_or(drivers::mock::DisturbanceConfig::None, |e| {
+                        e.disturbance.clone()
+                    });
+                if sim.start_disturbance(&disturbance).is_err() {
+                    return Outcome::Refused("the scenario could not be started");
+                }
+                if let Some(e) = experiment {
+                    self.config.control.mode = e.mode;
+                    self.stack.select(&self.config, e.mode);
+                    self.stack.set_compensation(e.compensation);
+                }
+                Outcome::Accepted("scenario started")
+            }
+        }
+    }
+
+    fn publish_event(&mut self, kind: u32, code: u32, time_ns: u64) {
+        self.event_seq += 1;
+        let event = Event {
+            version: IPC_VERSION,
+            kind,
+            seq: self.event_seq,
+            time_ns,
+            tick_seq: self.seq,
+            state: self.supervisor.state() as u32,
+            faults: self.supervisor.faults(),
+            code,
+            reserved: 0,
+        };
+        if let Ok(sample) = self.services.events.loan_uninit() {
+            let _ = sample.write_payload(event).send();
+        }
+    }
+
+    fn fill_health(&mut self, stats: &LoopStats, time_ns: u64) {
+        self.health_seq += 1;
+        let q = [0.5, 0.99, 0.999, 1.0];
+        self.health = Health {
+            version: IPC_VERSION,
+            state: self.supervisor.state() as u32,
+            seq: self.health_seq,
+            time_ns,
+            ticks: stats.ticks,
+            overruns: stats.overruns,
+            skipped: stats.skipped,
+            missing_samples: stats.missing_samples,
+            sensor_errors: self.sensor_errors,
+            publish_failures: self.publish_failures,
+            wake_us: stats.wake.quantiles_us(q),
+            work_us: stats.work.quantiles_us(q),
+            wake_log2_us: stats.wake.log2_bins(),
+            faults: self.supervisor.faults(),
+            rt_granted: self.rt_granted,
+        };
+    }
+
+    /// Output off: called on every way out of the loop.
+    fn output_off(&mut self) -> bool {
+        self.rig.disable().is_ok() && !self.rig.is_enabled()
+    }
+}
+
+impl Drop for RigTask {
+    /// Whatever ends the task (a panic included), the motor is left off.
+    fn drop(&mut self) {
+        let _ = self.rig.disable();
+    }
+}
+
+impl Periodic for RigTask {
+    type Output = TaskOutput;
+
+    fn wait_for_sample(&mut self, timeout_ns: u64) -> DeviceWait {
+        match self.rig.wait_for_sample(timeout_ns) {
+            Ok(()) => DeviceWait::Sample,
+            Err(_) => DeviceWait::Timeout,
+        }
+    }
+
+    fn tick(&mut self, info: &TickInfo, stats: &LoopStats) -> Flow {
+        let now = self.now_ns(info);
+        if self.seq == 0 {
+            self.start_ns = now;
+        }
+        if self.shared.stop.load(Ordering::Relaxed) {
+            let _ = self.output_off();
+            return Flow::Stop;
+        }
+        let elapsed = now - self.start_ns;
+        if self.pacing != Pacing::Device {
+            self.rig.advance_to(elapsed);
+        }
+        // Read; a failed read keeps the last good value and is counted.
+        let mut sensors_ok = true;
+        match self.rig.read_counts() {
+            Ok(c) => self.reading.counts = c,
+            Err(_) => sensors_ok = false,
+        }
+        let mut cells = self.reading.cells;
+        match self.rig.read_raw(&mut cells) {
+            Ok(()) => self.reading.cells = cells,
+            Err(_) => sensors_ok = false,
+        }
+        if !sensors_ok {
+            self.sensor_errors += 1;
+        }
+        let mut out = self.stack.step(&self.reading);
+        if self.seq == 0 && self.config.supervisor.arm_at_start {
+            let _ = self.apply(Request::Arm, &out);
+        }
+        while let Some((token, request)) = self.shared.commands.pop() {
+            let outcome = self.apply(request, &out);
+            let _ = self.shared.outcomes.force_push((
+                token,
+                outcome,
+                self.supervisor.state(),
+                self.supervisor.faults(),
+            ));
+        }
+        // Supervise.
+        self.missing_streak = if info.sample_missing {
+            self.missing_streak + 1
+        } else {
+            0
+        };
+        let finite = [
+            out.u,
+            out.tau_hat,
+            out.voltage.volts,
+            out.voltage.requested,
+            out.zmp_computed.x,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        let observation = Observation {
+            q: out.q,
+            qd: out.qd,
+            values_finite: finite,
+            sensors_ok,
+            consecutive_overruns: info.consecutive_overruns.max(self.missing_streak),
+            zmp_x: out.zmp_measured.valid.then_some(out.zmp_measured.x),
+            control_refused: out.control_error.is_some(),
+        };
+        let verdict = self.supervisor.check(&observation);
+        // Write, or keep the output off.
+        let mut enabled = false;
+        if verdict.state.drives() {
+            let volts = out.voltage.volts * verdict.scale;
+            match self.rig.set_voltage(volts) {
+                Ok(applied) => {
+                    enabled = true;
+                    if applied != out.voltage.volts {
+                        self.stack.override_applied(&mut out, Some(applied));
+                    }
+                }
+                Err(_) => {
+                    self.supervisor.trip(fault::OUTPUT);
+                    let _ = self.rig.disable();
+                    self.stack.override_applied(&mut out, None);
+                }
+            }
+        } else {
+            let _ = self.rig.disable();
+            self.stack.override_applied(&mut out, None);
+        }
+        let state = self.supervisor.state();
+        let faults = self.supervisor.faults();
+        self.faults_seen |= faults;
+        // Publish.
+        self.seq += 1;
+        let truth = self.rig.truth();
+        let mut f = 0;
+        for (bit, on) in [
+            (flags::OUTPUT_ENABLED, enabled),
+            (flags::SATURATED, out.voltage.saturated),
+            (flags::COMPENSATION, self.stack.compensation()),
+            (
+                flags::OPERATIONAL,
+                self.stack.controller().mode() == ControllerMode::Operational,
+            ),
+            (flags::ZMP_MEASURED_VALID, out.zmp_measured.valid),
+            (flags::TRUTH_VALID, truth.is_some()),
+            (flags::SENSOR_STALE, !sensors_ok),
+        ] {
+            if on {
+                f |= bit;
+            }
+        }
+        let t = truth.unwrap_or_default();
+        let tick = TickState {
+            version: IPC_VERSION,
+            state: state as u32,
+            seq: self.seq,
+            time_ns: now,
+            tick: info.index,
+            counts: self.stack.counts(),
+            q: out.q,
+            qd: out.qd,
+            u: out.u,
+            tau_hat: out.tau_hat,
+            v_cmd: out.voltage.requested,
+            v_applied: if enabled { out.voltage.volts } else { 0.0 },
+            pxc: out.zmp_computed.x,
+            pxm: out.zmp_measured.x,
+            pym: out.zmp_measured.y,
+            cell_force: out.zmp_measured.forces,
+            cell_raw: self.reading.cells,
+            faults,
+            warnings: self.supervisor.warnings(),
+            flags: f,
+            wake_latency_ns: info.latency_ns.min(u64::from(u32::MAX)) as u32,
+            work_ns: info.last_work_ns.min(u64::from(u32::MAX)) as u32,
+            skipped: info.skipped.min(u64::from(u32::MAX)) as u32,
+            truth_q: t.q,
+            truth_qd: t.qd,
+            truth_tau_p: t.forces.tau_p,
+            truth_zmp: t.forces.zmp_x,
+            calibration_hash: self.calibration_hash,
+        };
+        match self.services.state.loan_uninit() {
+            Ok(sample) => {
+                if sample.write_payload(tick).send().is_err() {
+                    self.publish_failures += 1;
+                }
+            }
+            Err(_) => self.publish_failures += 1,
+        }
+        self.last = tick;
+        if state != self.last_state {
+            self.publish_event(event_kind::STATE, state as u32, now);
+            self.last_state = state;
+        }
+        if faults != self.last_faults {
+            self.publish_event(event_kind::FAULT, faults & !self.last_faults, now);
+            self.last_faults = faults;
+        }
+        if self.seq % self.rate == 0 {
+            self.fill_health(stats, now);
+            if let Ok(sample) = self.services.health.loan_uninit() {
+                let _ = sample.write_payload(self.health).send();
+            }
+            let _ = self.shared.status.force_push(Status {
+                time_s: elapsed as f64 * 1e-9,
+                state: tick,
+                health: self.health,
+            });
+        }
+        self.shared.heartbeat_ns.store(now, Ordering::Relaxed);
+        self.shared.running.store(true, Ordering::Relaxed);
+        if self.end_tick.is_some_and(|end| self.seq >= end) {
+            let _ = self.output_off();
+            return Flow::Stop;
+        }
+        Flow::Continue
+    }
+
+    fn finish(mut self, stats: &LoopStats) -> TaskOutput {
+        let output_off = self.output_off();
+        let reason = if self.shared.stop.load(Ordering::Relaxed) {
+            StopReason::Signal
+        } else {
+            StopReason::Duration
+        };
+        self.fill_health(stats, self.last.time_ns);
+        self.publish_event(
+            event_kind::STOP,
+            if reason == StopReason::Signal { 1 } else { 2 },
+            self.last.time_ns,
+        );
+        TaskOutput {
+            reason,
+            last: self.last,
+            health: self.health,
+            faults_seen: self.faults_seen,
+            output_off,
+        }
+    }
+}

@@ -1,0 +1,22 @@
+//! The daemon's inter-process interface on iceoryx2: the payloads and the
+//! services they travel on.
+//!
+//! | service | pattern | payload | when |
+//! |---|---|---|---|
+//! | `<prefix>state` | publish-subscribe | [`TickState`] | every tick |
+//! | `<prefix>health` | publish-subscribe | [`Health`] | once a second |
+//! | `<prefix>events` | publish-subscribe | [`Event`] | on state changes, faults, commands |
+//! | `<prefix>command` | request-response | [`Command`] -> [`Reply`] | on request |
+//!
+//! Each publish-subscribe service admits one publisher (the daemon); the
+//! publisher never blocks on a subscriber (a full subscriber buffer loses
+//! its oldest sample, and the sequence numbers say what was lost).
+
+mod payload;
+mod services;
+
+pub use payload::*;
+pub use services::{
+    IpcConfig, IpcError, Services, command_client, command_server, node, open_events_subscriber,
+    open_health_subscriber, open_state_subscriber, service_name,
+};

@@ -1,0 +1,302 @@
+//! The payloads on the daemon's iceoryx2 services: `#[repr(C)]`, fixed
+//! size, no pointers, versioned. `docs/ipc.md` gives every field's offset,
+//! type and unit (a test checks the table against these definitions).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of every payload layout below; bumped on any change.
+pub const IPC_VERSION: u32 = 1;
+
+/// `TickState::flags` bits.
+pub mod flags {
+    /// The output drove the motor this tick.
+    pub const OUTPUT_ENABLED: u32 = 1 << 0;
+    /// The voltage was clamped.
+    pub const SATURATED: u32 = 1 << 1;
+    /// Disturbance compensation is on.
+    pub const COMPENSATION: u32 = 1 << 2;
+    /// The operational controller runs (else the joint one).
+    pub const OPERATIONAL: u32 = 1 << 3;
+    /// The measured ZMP is valid (enough weight on the plate).
+    pub const ZMP_MEASURED_VALID: u32 = 1 << 4;
+    /// The `truth_*` fields hold the simulation's ground truth.
+    pub const TRUTH_VALID: u32 = 1 << 5;
+    /// A sensor read failed this tick; the last good reading was used.
+    pub const SENSOR_STALE: u32 = 1 << 6;
+}
+
+/// One tick of the loop (service `<prefix>state`, every tick).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rig::TickState")]
+#[repr(C)]
+pub struct TickState {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// Supervisor state: 0 disabled, 1 armed, 2 balancing, 3 fault.
+    pub state: u32,
+    /// Sequence number, +1 every published tick: a gap is a lost sample.
+    pub seq: u64,
+    /// Tick time, ns: CLOCK_MONOTONIC (timer, device) or virtual since
+    /// start (lockstep).
+    pub time_ns: u64,
+    /// The executor's tick index (counts skipped ticks).
+    pub tick: u64,
+    /// Encoder count, unwrapped.
+    pub counts: i64,
+    /// Angle, rad.
+    pub q: f64,
+    /// Filtered rate, rad/s.
+    pub qd: f64,
+    /// Input u of the feedback linearisation (with compensation), N m.
+    pub u: f64,
+    /// Observer's estimate of tau_fp, N m.
+    pub tau_hat: f64,
+    /// Voltage Eq. 14 asked for, V.
+    pub v_cmd: f64,
+    /// Voltage applied to the motor, V (0 with the output off).
+    pub v_applied: f64,
+    /// Computed ZMP x, m.
+    pub pxc: f64,
+    /// Measured ZMP x, m (NaN when not valid).
+    pub pxm: f64,
+    /// Measured ZMP y, m (NaN when not valid).
+    pub pym: f64,
+    /// Calibrated force of each cell, N.
+    pub cell_force: [f64; 4],
+    /// Raw reading of each cell, ADC counts.
+    pub cell_raw: [i32; 4],
+    /// Latched fault bits (see `daq::supervisor::fault`).
+    pub faults: u32,
+    /// Warning bits of this tick (see `daq::supervisor::warning`).
+    pub warnings: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Wake-up latency of this tick, ns (saturates at u32::MAX).
+    pub wake_latency_ns: u32,
+    /// Work time of the previous tick, ns.
+    pub work_ns: u32,
+    /// Ticks skipped just before this one after an overrun.
+    pub skipped: u32,
+    /// Simulation only: true angle, rad.
+    pub truth_q: f64,
+    /// Simulation only: true rate, rad/s.
+    pub truth_qd: f64,
+    /// Simulation only: true disturbance torque, N m.
+    pub truth_tau_p: f64,
+    /// Simulation only: true ZMP x, m.
+    pub truth_zmp: f64,
+    /// Hash of the load-cell calibration in force (0: the defaults).
+    pub calibration_hash: u64,
+}
+
+/// Timing and health figures (service `<prefix>health`, once a second).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rig::Health")]
+#[repr(C)]
+pub struct Health {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// Supervisor state.
+    pub state: u32,
+    /// Sequence number of this report.
+    pub seq: u64,
+    /// Time of the report, ns (as `TickState::time_ns`).
+    pub time_ns: u64,
+    /// Ticks run since start.
+    pub ticks: u64,
+    /// Ticks that overran since start.
+    pub overruns: u64,
+    /// Deadlines skipped since start.
+    pub skipped: u64,
+    /// Device samples that did not arrive in time since start.
+    pub missing_samples: u64,
+    /// Sensor reads that failed since start.
+    pub sensor_errors: u64,
+    /// Tick samples that could not be published since start.
+    pub publish_failures: u64,
+    /// Wake-up latency since start, us: p50, p99, p99.9, max.
+    pub wake_us: [f64; 4],
+    /// Tick work time since start, us: p50, p99, p99.9, max.
+    pub work_us: [f64; 4],
+    /// Wake-up latency histogram: bin 0 below 1 us, bin i in
+    /// [2^(i-1), 2^i) us, the last bin everything beyond.
+    pub wake_log2_us: [u64; 16],
+    /// Latched fault bits.
+    pub faults: u32,
+    /// Real-time grants: bit 0 SCHED_FIFO, bit 1 mlockall, bit 2 CPU pinned.
+    pub rt_granted: u32,
+}
+
+/// `Event::kind` values.
+pub mod event_kind {
+    /// The supervisor changed state (`code` = new state).
+    pub const STATE: u32 = 1;
+    /// A fault tripped (`code` = the new fault bits).
+    pub const FAULT: u32 = 2;
+    /// A command was applied (`code` = command kind).
+    pub const COMMAND: u32 = 3;
+    /// The daemon is stopping (`code` = 1 by signal, 2 by duration, 3 by error).
+    pub const STOP: u32 = 4;
+}
+
+/// Something that happened (service `<prefix>events`, when it happens).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rig::Event")]
+#[repr(C)]
+pub struct Event {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// [`event_kind`] value.
+    pub kind: u32,
+    /// Sequence number of this event.
+    pub seq: u64,
+    /// Tick time, ns (as `TickState::time_ns`).
+    pub time_ns: u64,
+    /// The tick's `TickState::seq`.
+    pub tick_seq: u64,
+    /// Supervisor state after the event.
+    pub state: u32,
+    /// Latched fault bits after the event.
+    pub faults: u32,
+    /// Kind-specific code.
+    pub code: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// `Command::kind` values.
+pub mod command_kind {
+    /// Arm (|q| must be within the arm window).
+    pub const ARM: u32 = 1;
+    /// Disarm: output off.
+    pub const DISARM: u32 = 2;
+    /// Clear a latched fault (back to disabled).
+    pub const CLEAR_FAULT: u32 = 3;
+    /// Make the current encoder position zero (only while disabled).
+    pub const ZERO_ENCODER: u32 = 4;
+    /// Choose the controller: `a` = 0 joint, 1 operational.
+    pub const SET_CONTROLLER: u32 = 5;
+    /// Compensation: `a` = 0 off, 1 on.
+    pub const SET_COMPENSATION: u32 = 6;
+    /// Gains: `a` = 0 joint, 1 operational; `b` = kp, `c` = kv.
+    pub const SET_GAINS: u32 = 7;
+    /// Mock only: start the scenario named in `text` (none, e1, e2, e3).
+    pub const START_SCENARIO: u32 = 8;
+}
+
+/// A request on the command service (`<prefix>command`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rig::Command")]
+#[repr(C)]
+pub struct Command {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// [`command_kind`] value.
+    pub kind: u32,
+    /// First argument.
+    pub a: f64,
+    /// Second argument.
+    pub b: f64,
+    /// Third argument.
+    pub c: f64,
+    /// Text argument, UTF-8, zero-padded.
+    pub text: [u8; 32],
+}
+
+/// The answer to a [`Command`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rig::Reply")]
+#[repr(C)]
+pub struct Reply {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// 1 accepted, 0 refused.
+    pub accepted: u32,
+    /// Supervisor state after the command.
+    pub state: u32,
+    /// Latched fault bits after the command.
+    pub faults: u32,
+    /// Why it was refused (or what was done), UTF-8, zero-padded.
+    pub reason: [u8; 96],
+}
+
+impl Default for Reply {
+    fn default() -> Self {
+        Self {
+            version: IPC_VERSION,
+            accepted: 0,
+            state: 0,
+            faults: 0,
+            reason: [0; 96],
+        }
+    }
+}
+
+/// Copies `text` into a zero-padded buffer, cut at a character boundary.
+pub fn to_fixed<const N: usize>(text: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = text.len().min(N);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&text.as_bytes()[..end]);
+    out
+}
+
+/// The text in a zero-padded buffer (up to the first zero; invalid UTF-8
+/// is replaced).
+pub fn from_fixed(bytes: &[u8]) -> String {
+    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+impl Command {
+    /// A command of `kind` with numeric arguments.
+    pub fn new(kind: u32, a: f64, b: f64, c: f64) -> Self {
+        Self {
+            version: IPC_VERSION,
+            kind,
+            a,
+            b,
+            c,
+            text: [0; 32],
+        }
+    }
+
+    /// A command of `kind` with a text argument.
+    pub fn with_text(kind: u32, text: &str) -> Self {
+        Self {
+            text: to_fixed(text),
+            ..Self::new(kind, 0.0, 0.0, 0.0)
+        }
+    }
+}
+
+impl Reply {
+    /// The reason as text.
+    pub fn reason(&self) -> String {
+        from_fixed(&self.reason)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_fixed_and_padding_free() {
+        assert_eq!(size_of::<TickState>(), 224);
+        assert_eq!(size_of::<Health>(), 296);
+        assert_eq!(size_of::<Event>(), 48);
+        assert_eq!(size_of::<Command>(), 64);
+        assert_eq!(size_of::<Reply>(), 112);
+    }
+
+    #[test]
+    fn fixed_text_round_trips_and_cuts_at_a_char_boundary() {
+        let b: [u8; 8] = to_fixed("e1");
+        assert_eq!(from_fixed(&b), "e1");
+        let b: [u8; 4] = to_fixed("aé€");
+        assert_eq!(from_fixed(&b), "aé");
+    }
+}

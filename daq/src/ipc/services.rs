@@ -1,0 +1,311 @@
+//! Opening the daemon's iceoryx2 services, for the daemon and for the tools,
+//! with the same settings on both sides.
+
+use iceoryx2::port::client::Client;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::payload::{Command, Event, Health, Reply, TickState};
+use crate::config::ConfigError;
+
+/// Settings of the IPC services (`[ipc]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// Prefix of every service name.
+    pub prefix: String,
+    /// iceoryx2's root folder for its service files (under systemd: the
+    /// unit's RuntimeDirectory). Empty: iceoryx2's default (/tmp/iceoryx2).
+    pub root: String,
+    /// Largest buffer a state subscriber may ask for, samples (1024 = 1 s).
+    pub state_buffer: usize,
+    /// Most subscribers per service.
+    pub max_subscribers: usize,
+    /// Most command clients.
+    pub max_clients: usize,
+    /// Events a subscriber gets on connecting (the latest ones).
+    pub events_history: usize,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        Self {
+            prefix: "rig/".into(),
+            root: String::new(),
+            state_buffer: 1024,
+            max_subscribers: 8,
+            max_clients: 8,
+            events_history: 16,
+        }
+    }
+}
+
+impl IpcConfig {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        ConfigError::require(
+            "ipc.prefix",
+            !self.prefix.is_empty()
+                && self.prefix.len() <= 200
+                && self
+                    .prefix
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "/_-.".contains(c)),
+            "a non-empty name of letters, digits and / _ - . (at most 200)",
+        )?;
+        ConfigError::require(
+            "ipc.root",
+            self.root.is_empty() || self.root.starts_with('/'),
+            "an absolute folder, or empty for iceoryx2's default",
+        )?;
+        ConfigError::require(
+            "ipc.state_buffer",
+            (1..=1 << 20).contains(&self.state_buffer),
+            "1 to 1048576 samples",
+        )?;
+        ConfigError::require(
+            "ipc.max_subscribers",
+            (1..=64).contains(&self.max_subscribers),
+            "1 to 64",
+        )?;
+        ConfigError::require(
+            "ipc.max_clients",
+            (1..=64).contains(&self.max_clients),
+            "1 to 64",
+        )?;
+        ConfigError::require(
+            "ipc.events_history",
+            self.events_history <= 1024,
+            "0 to 1024",
+        )
+    }
+}
+
+/// An IPC set-up failure, naming the service.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{what}: {reason}")]
+pub struct IpcError {
+    /// The service or port.
+    pub what: String,
+    /// iceoryx2's reason.
+    pub reason: String,
+}
+
+fn fail(what: impl Into<String>) -> impl FnOnce(String) -> IpcError {
+    let what = what.into();
+    move |reason| IpcError { what, reason }
+}
+
+/// The full name of service `leaf` under the configured prefix.
+pub fn service_name(config: &IpcConfig, leaf: &str) -> String {
+    format!("{}{leaf}", config.prefix)
+}
+
+fn name(config: &IpcConfig, leaf: &str) -> Result<ServiceName, IpcError> {
+    let full = service_name(config, leaf);
+    ServiceName::new(&full).map_err(|e| fail(format!("service name {full}"))(format!("{e:?}")))
+}
+
+/// An iceoryx2 node for this process, under the configured root, with
+/// iceoryx2's own signal handling off (the daemon handles SIGINT/SIGTERM)
+/// and its log quiet but for errors.
+pub fn node(config: &IpcConfig, node_name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    set_log_level(LogLevel::Error);
+    let mut ice = Config::global_config().clone();
+    if !config.root.is_empty() {
+        let root =
+            Path::new(config.root.as_bytes()).map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
+        ice.global.set_root_path(&root);
+    }
+    let node_name = NodeName::new(node_name).map_err(|e| fail("node name")(format!("{e:?}")))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(&ice)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| fail("iceoryx2 node")(format!("{e:?}")))?;
+    // A daemon killed earlier leaves its ports registered: remove them so
+    // that the single-publisher services admit the new one.
+    let _ = Node::<ipc::Service>::list(&ice, |state| {
+        if let NodeState::Dead(dead) = state {
+            let _ = dead.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+    Ok(node)
+}
+
+type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+
+fn state_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<TickState>, IpcError> {
+    node.service_builder(&name(c, "state")?)
+        .publish_subscribe::<TickState>()
+        .max_publishers(1)
+        .max_subscribers(c.max_subscribers)
+        .subscriber_max_buffer_size(c.state_buffer)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| fail(service_name(c, "state"))(format!("{e:?}")))
+}
+
+fn health_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Health>, IpcError> {
+    node.service_builder(&name(c, "health")?)
+        .publish_subscribe::<Health>()
+        .max_publishers(1)
+        .max_subscribers(c.max_subscribers)
+        .subscriber_max_buffer_size(64)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| fail(service_name(c, "health"))(format!("{e:?}")))
+}
+
+fn events_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Event>, IpcError> {
+    node.service_builder(&name(c, "events")?)
+        .publish_subscribe::<Event>()
+        .max_publishers(1)
+        .max_subscribers(c.max_subscribers)
+        .subscriber_max_buffer_size(1024)
+        .history_size(c.events_history)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
+}
+
+type ReqRes = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    Command,
+    (),
+    Reply,
+    (),
+>;
+
+fn command_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<ReqRes, IpcError> {
+    node.service_builder(&name(c, "command")?)
+        .request_response::<Command, Reply>()
+        .max_servers(1)
+        .max_clients(c.max_clients)
+        .max_active_requests_per_client(4)
+        .open_or_create()
+        .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
+}
+
+/// The daemon's publishers, created on the loop's thread.
+#[derive(Debug)]
+pub struct Services {
+    /// Tick state, every tick.
+    pub state: Publisher<ipc::Service, TickState, ()>,
+    /// Health, once a second.
+    pub health: Publisher<ipc::Service, Health, ()>,
+    /// Events.
+    pub events: Publisher<ipc::Service, Event, ()>,
+    state_factory: PubSub<TickState>,
+}
+
+impl Services {
+    /// Creates the three publish-subscribe services and their single
+    /// publishers; a second daemon on the same prefix is refused here.
+    pub fn create(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<Self, IpcError> {
+        let state_factory = state_service(node, c)?;
+        let publisher = |what: String| {
+            move |e: String| IpcError {
+                what,
+                reason: if e.contains("ExceedsMaxSupportedPublishers") {
+                    "already has its publisher: is another daqd running on this prefix?".into()
+                } else {
+                    e
+                },
+            }
+        };
+        let state = state_factory
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| publisher(service_name(c, "state"))(format!("{e:?}")))?;
+        let health = health_service(node, c)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| publisher(service_name(c, "health"))(format!("{e:?}")))?;
+        let events = events_service(node, c)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| publisher(service_name(c, "events"))(format!("{e:?}")))?;
+        Ok(Self {
+            state,
+            health,
+            events,
+            state_factory,
+        })
+    }
+
+    /// How many subscribers the state service has now.
+    pub fn state_subscribers(&self) -> usize {
+        self.state_factory.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// A subscriber to the tick state with a buffer of `buffer` samples.
+pub fn open_state_subscriber(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+    buffer: usize,
+) -> Result<Subscriber<ipc::Service, TickState, ()>, IpcError> {
+    state_service(node, c)?
+        .subscriber_builder()
+        .buffer_size(buffer.min(c.state_buffer))
+        .create()
+        .map_err(|e| fail(service_name(c, "state"))(format!("{e:?}")))
+}
+
+/// A subscriber to the health reports.
+pub fn open_health_subscriber(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<Subscriber<ipc::Service, Health, ()>, IpcError> {
+    health_service(node, c)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| fail(service_name(c, "health"))(format!("{e:?}")))
+}
+
+/// A subscriber to the events (it receives the latest few on connecting).
+pub fn open_events_subscriber(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<Subscriber<ipc::Service, Event, ()>, IpcError> {
+    events_service(node, c)?
+        .subscriber_builder()
+        .history_request(c.events_history)
+        .create()
+        .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
+}
+
+/// The command server (the daemon's housekeeping thread holds it).
+pub fn command_server(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<Server<ipc::Service, Command, (), Reply, ()>, IpcError> {
+    command_service(node, c)?
+        .server_builder()
+        .create()
+        .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
+}
+
+/// A command client.
+pub fn command_client(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<Client<ipc::Service, Command, (), Reply, ()>, IpcError> {
+    command_service(node, c)?
+        .client_builder()
+        .create()
+        .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
+}

@@ -1,0 +1,557 @@
+//! The safety supervisor: when the motor may be driven, and when it must
+//! not.
+//!
+//! ```text
+//! disabled --arm (|q| small)--> armed --ramp done--> balancing
+//!     ^                           |                      |
+//!     +-------- disarm -----------+----------------------+
+//! any state --trip--> fault (latched: output off until an explicit clear,
+//!                            which returns to disabled; never re-arms itself)
+//! ```
+//!
+//! Every trip is named by a bit, the output is off in the tick that detects
+//! it, and the trip stays latched. The supervisor holds no clock and does
+//! no I/O: it is told each tick what happened.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// Supervisor states, as published (`TickState::state`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum State {
+    /// Output off; waiting for an arm command.
+    Disabled = 0,
+    /// Output on, command ramping in.
+    Armed = 1,
+    /// Output on, full command.
+    Balancing = 2,
+    /// Latched fault: output off until cleared.
+    Fault = 3,
+}
+
+impl State {
+    /// Lower-case name for status lines.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            State::Disabled => "disabled",
+            State::Armed => "armed",
+            State::Balancing => "balancing",
+            State::Fault => "FAULT",
+        }
+    }
+
+    /// The state with this published code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        [
+            State::Disabled,
+            State::Armed,
+            State::Balancing,
+            State::Fault,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == code)
+    }
+
+    /// Whether the output may drive the motor in this state.
+    pub const fn drives(self) -> bool {
+        matches!(self, State::Armed | State::Balancing)
+    }
+}
+
+/// The fault bits (`TickState::faults`), one per kind of trip.
+pub mod fault {
+    /// |q| beyond the angle limit.
+    pub const ANGLE: u32 = 1 << 0;
+    /// |qd| beyond the rate limit.
+    pub const RATE: u32 = 1 << 1;
+    /// A non-finite number in the state or the command.
+    pub const NON_FINITE: u32 = 1 << 2;
+    /// The encoder or the load cells failed to read for too many ticks.
+    pub const SENSOR: u32 = 1 << 3;
+    /// Too many overruns in a row, or device samples missing.
+    pub const TIMING: u32 = 1 << 4;
+    /// Writing the voltage failed.
+    pub const OUTPUT: u32 = 1 << 5;
+    /// The measured ZMP stayed outside the support polygon.
+    pub const ZMP: u32 = 1 << 6;
+    /// The controller refused (operational law out of its domain).
+    pub const CONTROL: u32 = 1 << 7;
+
+    /// Every bit with its name.
+    pub const NAMES: [(u32, &str); 8] = [
+        (ANGLE, "angle limit"),
+        (RATE, "rate limit"),
+        (NON_FINITE, "non-finite value"),
+        (SENSOR, "sensor failure"),
+        (TIMING, "timing fault"),
+        (OUTPUT, "output failure"),
+        (ZMP, "ZMP outside the support polygon"),
+        (CONTROL, "controller out of its domain"),
+    ];
+
+    /// The names of the bits set in `bits`, comma separated.
+    pub fn describe(bits: u32) -> String {
+        let names: Vec<&str> = NAMES
+            .iter()
+            .filter(|(b, _)| bits & b != 0)
+            .map(|(_, n)| *n)
+            .collect();
+        if names.is_empty() {
+            "none".to_owned()
+        } else {
+            names.join(", ")
+        }
+    }
+}
+
+/// Warning bits (`TickState::warnings`): reported, not tripped on.
+pub mod warning {
+    /// The measured ZMP is outside the support polygon (ZMP action `warn`).
+    pub const ZMP: u32 = 1 << 0;
+    /// The voltage is saturated.
+    pub const SATURATED: u32 = 1 << 1;
+    /// A sensor read failed this tick (the last good value was used).
+    pub const SENSOR: u32 = 1 << 2;
+    /// This tick came after an overrun.
+    pub const OVERRUN: u32 = 1 << 3;
+}
+
+/// What the supervisor does about the ZMP leaving the support polygon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZmpAction {
+    /// Trip a fault.
+    Trip,
+    /// Only raise a warning bit.
+    Warn,
+    /// Ignore it.
+    Off,
+}
+
+/// Limits and counts (`[supervisor]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// Arm as soon as the loop runs (the mock's embedded default does).
+    pub arm_at_start: bool,
+    /// |q| must be within this to arm, degrees.
+    pub arm_window_deg: f64,
+    /// The command ramps from zero to full over this time after arming, s.
+    pub ramp_s: f64,
+    /// Angle limit, degrees.
+    pub q_limit_deg: f64,
+    /// Rate limit, rad/s.
+    pub qd_limit: f64,
+    /// Consecutive failed reads that trip a sensor fault.
+    pub sensor_fail_ticks: u32,
+    /// Consecutive overruns (or missing device samples) that trip a timing
+    /// fault.
+    pub timing_fault_ticks: u32,
+    /// What to do when the measured ZMP leaves the support polygon.
+    pub zmp_action: ZmpAction,
+    /// Consecutive ticks outside before the action, ticks.
+    pub zmp_ticks: u32,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            arm_at_start: false,
+            arm_window_deg: 3.0,
+            ramp_s: 0.2,
+            q_limit_deg: 30.0,
+            qd_limit: 20.0,
+            sensor_fail_ticks: 5,
+            timing_fault_ticks: 5,
+            zmp_action: ZmpAction::Trip,
+            zmp_ticks: 50,
+        }
+    }
+}
+
+impl SupervisorConfig {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let in_range = |key: &str, v: f64, lo: f64, hi: f64, what: &str| {
+            ConfigError::require(key, v.is_finite() && v > lo && v <= hi, what)
+        };
+        in_range(
+            "supervisor.arm_window_deg",
+            self.arm_window_deg,
+            0.0,
+            45.0,
+            "an angle above 0 and at most 45 degrees",
+        )?;
+        ConfigError::require(
+            "supervisor.ramp_s",
+            self.ramp_s.is_finite() && (0.0..=10.0).contains(&self.ramp_s),
+            "a time from 0 to 10 s",
+        )?;
+        in_range(
+            "supervisor.q_limit_deg",
+            self.q_limit_deg,
+            0.0,
+            80.0,
+            "an angle above 0 and at most 80 degrees",
+        )?;
+        in_range(
+            "supervisor.qd_limit",
+            self.qd_limit,
+            0.0,
+            1000.0,
+            "a rate above 0 and at most 1000 rad/s",
+        )?;
+        ConfigError::require(
+            "supervisor.sensor_fail_ticks",
+            self.sensor_fail_ticks >= 1,
+            "at least 1 tick",
+        )?;
+        ConfigError::require(
+            "supervisor.timing_fault_ticks",
+            self.timing_fault_ticks >= 1,
+            "at least 1 tick",
+        )?;
+        ConfigError::require(
+            "supervisor.zmp_ticks",
+            self.zmp_ticks >= 1,
+            "at least 1 tick",
+        )
+    }
+}
+
+/// What happened this tick, as the supervisor needs to know it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Observation {
+    /// Angle, rad.
+    pub q: f64,
+    /// Rate, rad/s.
+    pub qd: f64,
+    /// The commanded voltage and the other computed values: any non-finite
+    /// one trips.
+    pub values_finite: bool,
+    /// Whether every sensor read this tick.
+    pub sensors_ok: bool,
+    /// Consecutive overruns so far (or 1 for a missing device sample).
+    pub consecutive_overruns: u32,
+    /// Measured ZMP x, m, when valid.
+    pub zmp_x: Option<f64>,
+    /// Whether the controller refused this tick.
+    pub control_refused: bool,
+}
+
+/// Why an arm request was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ArmRefusal {
+    /// A fault is latched: clear it first.
+    #[error("a fault is latched: clear it first")]
+    Faulted,
+    /// Already armed or balancing.
+    #[error("already armed")]
+    AlreadyArmed,
+    /// The body is not near upright.
+    #[error("the body is not upright (|q| beyond the arm window)")]
+    NotUpright,
+}
+
+/// The supervisor's verdict for this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    /// The state after this tick's checks.
+    pub state: State,
+    /// Faults that tripped in this very tick.
+    pub tripped: u32,
+    /// Factor on the command (the arm ramp), 0 to 1.
+    pub scale: f64,
+}
+
+/// The supervisor.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    config: SupervisorConfig,
+    half_base: f64,
+    dt: f64,
+    state: State,
+    faults: u32,
+    warnings: u32,
+    sensor_fails: u32,
+    zmp_outside: u32,
+    ramp: f64,
+}
+
+impl Supervisor {
+    /// A supervisor in `disabled`, for a support polygon of +-`half_base`
+    /// metres and a tick of `dt` seconds.
+    pub fn new(config: SupervisorConfig, half_base: f64, dt: f64) -> Self {
+        Self {
+            config,
+            half_base,
+            dt,
+            state: State::Disabled,
+            faults: 0,
+            warnings: 0,
+            sensor_fails: 0,
+            zmp_outside: 0,
+            ramp: 0.0,
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The latched fault bits.
+    pub fn faults(&self) -> u32 {
+        self.faults
+    }
+
+    /// This tick's warning bits.
+    pub fn warnings(&self) -> u32 {
+        self.warnings
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.config
+    }
+
+    /// Operator asks to arm at angle `q`.
+    pub fn arm(&mut self, q: f64) -> Result<(), ArmRefusal> {
+        match self.state {
+            State::Fault => Err(ArmRefusal::Faulted),
+            State::Armed | State::Balancing => Err(ArmRefusal::AlreadyArmed),
+            State::Disabled
+                if q.abs() > self.config.arm_window_deg.to_radians() || !q.is_finite() =>
+            {
+                Err(ArmRefusal::NotUpright)
+            }
+            State::Disabled => {
+                self.state = State::Armed;
+                self.ramp = 0.0;
+                Ok(())
+            }
+        }
+    }
+
+    /// Operator asks to disarm: output off, no fault.
+    pub fn disarm(&mut self) {
+        if self.state != State::Fault {
+            self.state = State::Disabled;
+        }
+    }
+
+    /// Operator clears a latched fault: back to disabled (never armed).
+    /// Returns whether there was a fault to clear.
+    pub fn clear_fault(&mut self) -> bool {
+        let had = self.state == State::Fault;
+        if had {
+            self.state = State::Disabled;
+            self.faults = 0;
+            self.sensor_fails = 0;
+            self.zmp_outside = 0;
+        }
+        had
+    }
+
+    /// Latches `bits` and switches to fault.
+    pub fn trip(&mut self, bits: u32) {
+        self.faults |= bits;
+        self.state = State::Fault;
+    }
+
+    /// This tick's checks. The caller must keep the output off unless the
+    /// returned state drives ([`State::drives`]).
+    pub fn check(&mut self, o: &Observation) -> Verdict {
+        let c = self.config;
+        let mut trip = 0;
+        self.warnings = 0;
+        if !o.values_finite || !o.q.is_finite() || !o.qd.is_finite() {
+            trip |= fault::NON_FINITE;
+        }
+        if o.q.abs() > c.q_limit_deg.to_radians() {
+            trip |= fault::ANGLE;
+        }
+        if o.qd.abs() > c.qd_limit {
+            trip |= fault::RATE;
+        }
+        if o.sensors_ok {
+            self.sensor_fails = 0;
+        } else {
+            self.sensor_fails += 1;
+            self.warnings |= warning::SENSOR;
+            if self.sensor_fails >= c.sensor_fail_ticks {
+                trip |= fault::SENSOR;
+            }
+        }
+        if o.consecutive_overruns > 0 {
+            self.warnings |= warning::OVERRUN;
+        }
+        if o.consecutive_overruns >= c.timing_fault_ticks {
+            trip |= fault::TIMING;
+        }
+        let outside = o.zmp_x.is_some_and(|x| x.abs() > self.half_base);
+        self.zmp_outside = if outside { self.zmp_outside + 1 } else { 0 };
+        if self.zmp_outside >= c.zmp_ticks {
+            match c.zmp_action {
+                ZmpAction::Trip => trip |= fault::ZMP,
+                ZmpAction::Warn => self.warnings |= warning::ZMP,
+                ZmpAction::Off => {}
+            }
+        }
+        if o.control_refused && self.state.drives() {
+            trip |= fault::CONTROL;
+        }
+        // Limits trip only while driving: a body lying on its stop with the
+        // output off is no fault, but failing sensors and timing are.
+        let driving_only = fault::ANGLE | fault::RATE | fault::ZMP | fault::CONTROL;
+        if !self.state.drives() {
+            trip &= !driving_only;
+        }
+        let tripped = trip & !self.faults;
+        if trip != 0 {
+            self.trip(trip);
+        }
+        let scale = match self.state {
+            State::Armed => {
+                self.ramp += if c.ramp_s > 0.0 {
+                    self.dt / c.ramp_s
+                } else {
+                    1.0
+                };
+                if self.ramp >= 1.0 {
+                    self.state = State::Balancing;
+                    1.0
+                } else {
+                    self.ramp
+                }
+            }
+            State::Balancing => 1.0,
+            State::Disabled | State::Fault => 0.0,
+        };
+        Verdict {
+            state: self.state,
+            tripped,
+            scale,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn calm() -> Observation {
+        Observation {
+            q: 0.0,
+            qd: 0.0,
+            values_finite: true,
+            sensors_ok: true,
+            consecutive_overruns: 0,
+            zmp_x: Some(0.0),
+            control_refused: false,
+        }
+    }
+
+    fn balancing() -> Supervisor {
+        let mut s = Supervisor::new(
+            SupervisorConfig {
+                ramp_s: 0.0,
+                ..SupervisorConfig::default()
+            },
+            0.0185,
+            1e-3,
+        );
+        s.arm(0.0).unwrap();
+        assert_eq!(s.check(&calm()).state, State::Balancing);
+        s
+    }
+
+    #[test]
+    fn every_trip_latches_in_the_tick_it_is_seen() {
+        let cases: [(u32, Box<dyn Fn(&mut Observation)>); 6] = [
+            (fault::ANGLE, Box::new(|o| o.q = 0.6)),
+            (fault::RATE, Box::new(|o| o.qd = -25.0)),
+            (fault::NON_FINITE, Box::new(|o| o.values_finite = false)),
+            (fault::NON_FINITE, Box::new(|o| o.qd = f64::NAN)),
+            (fault::TIMING, Box::new(|o| o.consecutive_overruns = 5)),
+            (fault::CONTROL, Box::new(|o| o.control_refused = true)),
+        ];
+        for (bit, spoil) in cases {
+            let mut s = balancing();
+            let mut o = calm();
+            spoil(&mut o);
+            let v = s.check(&o);
+            assert_eq!(
+                (v.state, v.tripped & bit, v.scale),
+                (State::Fault, bit, 0.0)
+            );
+            // Latched: calm ticks do not bring it back.
+            for _ in 0..100 {
+                assert_eq!(s.check(&calm()).state, State::Fault);
+            }
+            assert_eq!(s.arm(0.0), Err(ArmRefusal::Faulted));
+            assert!(s.clear_fault());
+            assert_eq!(
+                s.check(&calm()).state,
+                State::Disabled,
+                "clearing never re-arms"
+            );
+        }
+    }
+
+    #[test]
+    fn sensor_and_zmp_trips_wait_for_their_tick_counts() {
+        let mut s = balancing();
+        let bad = Observation {
+            sensors_ok: false,
+            ..calm()
+        };
+        for _ in 0..4 {
+            assert_eq!(s.check(&bad).state, State::Balancing);
+        }
+        assert_eq!(s.check(&bad).tripped, fault::SENSOR);
+        let mut s = balancing();
+        let out = Observation {
+            zmp_x: Some(0.02),
+            ..calm()
+        };
+        for _ in 0..49 {
+            assert_eq!(s.check(&out).state, State::Balancing);
+        }
+        assert_eq!(s.check(&out).tripped, fault::ZMP);
+    }
+
+    #[test]
+    fn arming_needs_upright_and_ramps_in() {
+        let mut s = Supervisor::new(SupervisorConfig::default(), 0.0185, 1e-3);
+        assert_eq!(s.arm(0.1), Err(ArmRefusal::NotUpright));
+        s.arm(0.01).unwrap();
+        let first = s.check(&calm());
+        assert_eq!(first.state, State::Armed);
+        assert!((first.scale - 0.005).abs() < 1e-12);
+        for _ in 0..199 {
+            s.check(&calm());
+        }
+        assert_eq!(s.check(&calm()).state, State::Balancing);
+        s.disarm();
+        assert_eq!(s.check(&calm()).state, State::Disabled);
+    }
+
+    #[test]
+    fn limits_do_not_trip_with_the_output_off_but_sensors_do() {
+        let mut s = Supervisor::new(SupervisorConfig::default(), 0.0185, 1e-3);
+        let lying = Observation { q: 1.5, ..calm() };
+        assert_eq!(s.check(&lying).state, State::Disabled);
+        let bad = Observation {
+            sensors_ok: false,
+            ..calm()
+        };
+        for _ in 0..5 {
+            s.check(&bad);
+        }
+        assert_eq!(s.state(), State::Fault);
+        assert_eq!(fault::describe(s.faults()), "sensor failure");
+    }
+}

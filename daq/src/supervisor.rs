@@ -146,8 +146,8 @@ pub struct SupervisorConfig {
     pub qd_limit: f64,
     /// Consecutive failed reads that trip a sensor fault.
     pub sensor_fail_ticks: u32,
-    /// Consecutive overruns (or missing device samples) that trip a timing
-    /// fault.
+    /// Deadlines missed in a row (overruns, ticks skipped after one, or
+    /// missing device samples) that trip a timing fault.
     pub timing_fault_ticks: u32,
     /// What to do when the measured ZMP leaves the support polygon.
     pub zmp_action: ZmpAction,
@@ -233,7 +233,8 @@ pub struct Observation {
     pub values_finite: bool,
     /// Whether every sensor read this tick.
     pub sensors_ok: bool,
-    /// Consecutive overruns so far (or 1 for a missing device sample).
+    /// Deadlines missed in a row: overruns, skipped ticks, missing device
+    /// samples.
     pub consecutive_overruns: u32,
     /// Measured ZMP x, m, when valid.
     pub zmp_x: Option<f64>,

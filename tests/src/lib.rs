@@ -1,6 +1,14 @@
 //! Workspace-level integration tests: the tests live in `tests/`; this
 //! library holds what several of them share.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use daq::config::PacingConfig;
+use daq::daemon::{RunOptions, RunSummary};
+use daq::ipc::{self, TickState};
 use daq::{Config, Lockstep, LockstepTick};
 
 /// Runs `config` in lockstep for `seconds` and returns every tick.
@@ -16,4 +24,94 @@ pub fn run_lockstep(config: &Config, seconds: f64) -> Vec<LockstepTick> {
 pub fn mean_after(ticks: &[LockstepTick], from: f64, f: impl Fn(&LockstepTick) -> f64) -> f64 {
     let tail: Vec<f64> = ticks.iter().filter(|t| t.time >= from).map(f).collect();
     tail.iter().sum::<f64>() / tail.len() as f64
+}
+
+/// An IPC prefix no other test (or daemon) uses.
+pub fn unique_prefix(test: &str) -> String {
+    format!("test-{}-{test}/", std::process::id())
+}
+
+/// The daemon's configuration for tests: the mock in lockstep, armed at
+/// start without a ramp, no disturbance, a state buffer deep enough to hold
+/// a whole run, on its own prefix.
+pub fn daemon_config(test: &str) -> Config {
+    let mut c = Config::default();
+    c.loop_.pacing = PacingConfig::Lockstep;
+    c.loop_.lock_memory = false;
+    c.supervisor.arm_at_start = true;
+    c.supervisor.ramp_s = 0.0;
+    c.ipc.prefix = unique_prefix(test);
+    c.ipc.state_buffer = 32_768;
+    c
+}
+
+/// A daemon running in this process on its own thread.
+pub struct Daemon {
+    handle: JoinHandle<Result<RunSummary, String>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Daemon {
+    /// Starts `config` for `duration_s`; in lockstep it waits for one
+    /// subscriber on the state service first.
+    pub fn start(config: Config, duration_s: f64) -> Self {
+        let wait = usize::from(config.loop_.pacing == PacingConfig::Lockstep);
+        let stop = Arc::new(AtomicBool::new(false));
+        let options = RunOptions {
+            duration_s: Some(duration_s),
+            status_lines: false,
+            wait_for_subscribers: wait,
+            stop: Some(Arc::clone(&stop)),
+        };
+        let handle = std::thread::spawn(move || daq::daemon::run(config, &options, |_| {}));
+        Self { handle, stop }
+    }
+
+    /// Asks it to stop as SIGTERM would.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether it has stopped.
+    pub fn is_finished(&self) -> bool {
+        self.handle.is_finished()
+    }
+
+    /// Waits for it to stop.
+    pub fn join(self) -> RunSummary {
+        self.handle
+            .join()
+            .expect("daemon thread")
+            .expect("daemon run")
+    }
+}
+
+/// Subscribes to `config`'s state service, starts the daemon, and collects
+/// every sample until it stops.
+pub fn run_and_collect(config: Config, duration_s: f64) -> (Vec<TickState>, RunSummary) {
+    let node = ipc::node(&config.ipc, "test_subscriber").expect("node");
+    let subscriber = ipc::open_state_subscriber(&node, &config.ipc, config.ipc.state_buffer)
+        .expect("subscriber");
+    let daemon = Daemon::start(config, duration_s);
+    let mut states = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let finished = daemon.is_finished();
+        while let Ok(Some(sample)) = subscriber.receive() {
+            states.push(*sample.payload());
+        }
+        if finished || Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    (states, daemon.join())
+}
+
+/// Asserts that the sequence numbers run 1, 2, 3, ... without a gap.
+pub fn assert_no_gap(states: &[TickState]) {
+    assert!(!states.is_empty(), "no samples received");
+    for (i, s) in states.iter().enumerate() {
+        assert_eq!(s.seq, i as u64 + 1, "sequence gap before sample {i}");
+    }
 }

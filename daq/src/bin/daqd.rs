@@ -175,6 +175,7 @@ fn main() -> ExitCode {
         duration_s: args.duration,
         status_lines: !args.quiet,
         wait_for_subscribers: args.wait_for_subscribers,
+        stop: None,
     };
     let summary = match run(config, &options, |line| eprintln!("{line}")) {
         Ok(s) => s,

@@ -33,6 +33,8 @@ pub struct RunOptions {
     /// Lockstep: wait (before the first tick) until this many subscribers
     /// have connected to the state service, for up to 30 s.
     pub wait_for_subscribers: usize,
+    /// Set to stop the daemon as a signal would (for embedding it).
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Builds the rig the configuration names.
@@ -55,7 +57,10 @@ pub fn executor_config(config: &Config) -> ExecutorConfig {
         spin_ns: u64::from(l.spin_us) * 1000,
         rt: RtRequest {
             cpu: l.cpu,
-            fifo_priority: (l.priority > 0).then_some(l.priority),
+            // Lockstep runs flat out: at SCHED_FIFO it would starve the
+            // machine, so it stays a normal thread.
+            fifo_priority: (l.priority > 0 && l.pacing != crate::config::PacingConfig::Lockstep)
+                .then_some(l.priority),
             lock_memory: l.lock_memory,
             prefault_stack: l.prefault_stack_kib * 1024,
         },
@@ -156,11 +161,18 @@ pub fn run(
     let mut token = 0u64;
     let started = Instant::now();
     while !running.is_finished() {
-        if signals.load(Ordering::Relaxed) {
+        if signals.load(Ordering::Relaxed)
+            || options
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
             shared.stop.store(true, Ordering::Relaxed);
         }
         while let Ok(Some(request)) = server.receive() {
             let command = *request.payload();
+            let word = shared.state_word.load(Ordering::Relaxed);
+            let (state_now, faults_now) = ((word >> 32) as u32, word as u32);
             match check(&command, &config) {
                 Ok(req) => {
                     token += 1;
@@ -175,7 +187,7 @@ pub fn run(
                     }
                 }
                 Err(reason) => {
-                    let _ = request.send_copy(refusal(&reason, 0, 0));
+                    let _ = request.send_copy(refusal(&reason, state_now, faults_now));
                 }
             }
         }

@@ -38,6 +38,9 @@ pub struct Shared {
     pub heartbeat_ns: AtomicU64,
     /// Whether the loop has passed its first tick.
     pub running: AtomicBool,
+    /// Supervisor state (high 32 bits) and latched faults (low 32 bits),
+    /// every tick.
+    pub state_word: AtomicU64,
 }
 
 impl Shared {
@@ -50,6 +53,7 @@ impl Shared {
             status: ArrayQueue::new(4),
             heartbeat_ns: AtomicU64::new(0),
             running: AtomicBool::new(false),
+            state_word: AtomicU64::new(0),
         }
     }
 }
@@ -319,6 +323,21 @@ impl RigTask {
         };
     }
 
+    /// Republishes the last tick with the output shown off, as the last
+    /// sample of the run.
+    fn publish_stopped(&mut self, now: u64) {
+        self.seq += 1;
+        let mut last = self.last;
+        last.seq = self.seq;
+        last.time_ns = now;
+        last.v_applied = 0.0;
+        last.flags &= !flags::OUTPUT_ENABLED;
+        if let Ok(sample) = self.services.state.loan_uninit() {
+            let _ = sample.write_payload(last).send();
+        }
+        self.last = last;
+    }
+
     /// Output off: called on every way out of the loop.
     fn output_off(&mut self) -> bool {
         self.rig.disable().is_ok() && !self.rig.is_enabled()
@@ -348,7 +367,9 @@ impl Periodic for RigTask {
             self.start_ns = now;
         }
         if self.shared.stop.load(Ordering::Relaxed) {
+            // Output off before anything else, then say so on the bus.
             let _ = self.output_off();
+            self.publish_stopped(now);
             return Flow::Stop;
         }
         let elapsed = now - self.start_ns;
@@ -402,7 +423,12 @@ impl Periodic for RigTask {
             qd: out.qd,
             values_finite: finite,
             sensors_ok,
-            consecutive_overruns: info.consecutive_overruns.max(self.missing_streak),
+            // Deadlines missed in a row: overruns, the ticks one overrun
+            // skipped, or device samples that did not come.
+            consecutive_overruns: info
+                .consecutive_overruns
+                .max(info.skipped.min(u64::from(u32::MAX)) as u32)
+                .max(self.missing_streak),
             zmp_x: out.zmp_measured.valid.then_some(out.zmp_measured.x),
             control_refused: out.control_error.is_some(),
         };
@@ -511,9 +537,14 @@ impl Periodic for RigTask {
             });
         }
         self.shared.heartbeat_ns.store(now, Ordering::Relaxed);
+        self.shared.state_word.store(
+            u64::from(state as u32) << 32 | u64::from(faults),
+            Ordering::Relaxed,
+        );
         self.shared.running.store(true, Ordering::Relaxed);
         if self.end_tick.is_some_and(|end| self.seq >= end) {
             let _ = self.output_off();
+            self.publish_stopped(now);
             return Flow::Stop;
         }
         Flow::Continue

@@ -17,6 +17,6 @@ mod services;
 
 pub use payload::*;
 pub use services::{
-    IpcConfig, IpcError, Services, command_client, command_server, node, open_events_subscriber,
-    open_health_subscriber, open_state_subscriber, service_name,
+    CommandClient, IpcConfig, IpcError, Services, command_client, command_server, node,
+    open_events_subscriber, open_health_subscriber, open_state_subscriber, request, service_name,
 };

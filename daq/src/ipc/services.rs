@@ -300,12 +300,39 @@ pub fn command_server(
 }
 
 /// A command client.
-pub fn command_client(
-    node: &Node<ipc::Service>,
-    c: &IpcConfig,
-) -> Result<Client<ipc::Service, Command, (), Reply, ()>, IpcError> {
+pub fn command_client(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<CommandClient, IpcError> {
     command_service(node, c)?
         .client_builder()
         .create()
         .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
+}
+
+/// A client of the command service.
+pub type CommandClient = Client<ipc::Service, Command, (), Reply, ()>;
+
+/// Sends `command` and waits up to `timeout` for the daemon's reply.
+pub fn request(
+    client: &CommandClient,
+    command: Command,
+    timeout: std::time::Duration,
+) -> Result<Reply, String> {
+    let pending = client
+        .send_copy(command)
+        .map_err(|e| format!("cannot send the command: {e:?}"))?;
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        match pending.receive() {
+            Ok(Some(reply)) => return Ok(*reply.payload()),
+            Ok(None) => {}
+            Err(e) => return Err(format!("cannot receive the reply: {e:?}")),
+        }
+        if std::time::Instant::now() > deadline {
+            return Err(if pending.number_of_server_connections() == 0 {
+                "no daqd is serving commands on this prefix".to_owned()
+            } else {
+                format!("no reply within {:.1} s", timeout.as_secs_f64())
+            });
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
 }

@@ -1,0 +1,189 @@
+//! `daqctl`: sends one command to a running `daqd` and prints its answer,
+//! or shows the daemon's latest state.
+//!
+//! Exit code: 0 accepted, 1 refused, 2 bad usage or no daemon.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use daq::Config;
+use daq::ipc::{self, Command, command_kind};
+use daq::supervisor::{State, fault};
+
+/// Send a command to the running daqd.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// The daemon's configuration file (for its `[ipc]` settings).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// IPC service prefix (overrides the configuration's).
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// How long to wait for the answer, s.
+    #[arg(long, default_value_t = 2.0)]
+    timeout: f64,
+    #[command(subcommand)]
+    what: What,
+}
+
+#[derive(Debug, Subcommand)]
+enum What {
+    /// Arm: the output drives the motor (the body must be near upright).
+    Arm,
+    /// Disarm: the output off.
+    Disarm,
+    /// Clear a latched fault (the daemon goes to disabled; arm again to drive).
+    ClearFault,
+    /// Make the current encoder position zero (only while disabled).
+    ZeroEncoder,
+    /// Choose the controller.
+    Controller {
+        /// joint or operational.
+        #[arg(value_parser = ["joint", "operational"])]
+        mode: String,
+    },
+    /// Disturbance compensation on or off.
+    Compensation {
+        /// on or off.
+        #[arg(value_parser = ["on", "off"])]
+        on: String,
+    },
+    /// Set a controller's gains (within the daemon's [control.bounds]).
+    Gains {
+        /// joint or operational.
+        #[arg(value_parser = ["joint", "operational"])]
+        mode: String,
+        /// kp (joint: N m/rad; operational: 1/s^2).
+        kp: f64,
+        /// kv (joint: N m s/rad; operational: 1/s).
+        kv: f64,
+    },
+    /// Mock only: start a scenario of the paper (none, e1, e2, e3).
+    Scenario {
+        /// The scenario.
+        name: String,
+    },
+    /// Print the daemon's latest tick state and health.
+    Status,
+}
+
+fn command(what: &What) -> Option<Command> {
+    let mode = |m: &str| if m == "operational" { 1.0 } else { 0.0 };
+    Some(match what {
+        What::Arm => Command::new(command_kind::ARM, 0.0, 0.0, 0.0),
+        What::Disarm => Command::new(command_kind::DISARM, 0.0, 0.0, 0.0),
+        What::ClearFault => Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0),
+        What::ZeroEncoder => Command::new(command_kind::ZERO_ENCODER, 0.0, 0.0, 0.0),
+        What::Controller { mode: m } => {
+            Command::new(command_kind::SET_CONTROLLER, mode(m), 0.0, 0.0)
+        }
+        What::Compensation { on } => Command::new(
+            command_kind::SET_COMPENSATION,
+            if on == "on" { 1.0 } else { 0.0 },
+            0.0,
+            0.0,
+        ),
+        What::Gains { mode: m, kp, kv } => Command::new(command_kind::SET_GAINS, mode(m), *kp, *kv),
+        What::Scenario { name } => Command::with_text(command_kind::START_SCENARIO, name),
+        What::Status => return None,
+    })
+}
+
+fn status(config: &Config, timeout: Duration) -> Result<(), String> {
+    let node = ipc::node(&config.ipc, "daqctl").map_err(|e| e.to_string())?;
+    let state = ipc::open_state_subscriber(&node, &config.ipc, 1).map_err(|e| e.to_string())?;
+    let health = ipc::open_health_subscriber(&node, &config.ipc).map_err(|e| e.to_string())?;
+    let deadline = std::time::Instant::now() + timeout;
+    let mut last = None;
+    while last.is_none() {
+        while let Ok(Some(sample)) = state.receive() {
+            last = Some(*sample.payload());
+        }
+        if std::time::Instant::now() > deadline {
+            return Err(format!(
+                "no tick state on {} within {:.1} s: is daqd running?",
+                ipc::service_name(&config.ipc, "state"),
+                timeout.as_secs_f64()
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let t = last.unwrap_or_default();
+    println!(
+        "seq {} state {} faults {} q {:+.3} deg qd {:+.3} rad/s v {:+.3} V pxc {:+.2} mm pxm {:+.2} mm",
+        t.seq,
+        State::from_code(t.state).map_or("?", State::as_str),
+        fault::describe(t.faults),
+        t.q.to_degrees(),
+        t.qd,
+        t.v_applied,
+        t.pxc * 1e3,
+        t.pxm * 1e3
+    );
+    if let Ok(Some(h)) = health.receive() {
+        let h = h.payload();
+        println!(
+            "ticks {} overruns {} wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}",
+            h.ticks, h.overruns, h.wake_us[0], h.wake_us[1], h.wake_us[2], h.wake_us[3]
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let mut config = match &args.config {
+        Some(path) => match Config::load(path) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("daqctl: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => Config::default(),
+    };
+    if let Some(prefix) = &args.ipc_prefix {
+        config.ipc.prefix = prefix.clone();
+    }
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        eprintln!("daqctl: --timeout: expected seconds > 0");
+        return ExitCode::from(2);
+    }
+    let timeout = Duration::from_secs_f64(args.timeout);
+    let Some(cmd) = command(&args.what) else {
+        return match status(&config, timeout) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("daqctl: {e}");
+                ExitCode::from(2)
+            }
+        };
+    };
+    let reply = ipc::node(&config.ipc, "daqctl")
+        .and_then(|node| ipc::command_client(&node, &config.ipc).map(|c| (node, c)))
+        .map_err(|e| e.to_string())
+        .and_then(|(_node, client)| ipc::request(&client, cmd, timeout));
+    match reply {
+        Ok(r) => {
+            let state = State::from_code(r.state).map_or("?", State::as_str);
+            if r.accepted == 1 {
+                println!("accepted: {} (state {state})", r.reason());
+                ExitCode::SUCCESS
+            } else {
+                println!(
+                    "refused: {} (state {state}, faults: {})",
+                    r.reason(),
+                    fault::describe(r.faults)
+                );
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("daqctl: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

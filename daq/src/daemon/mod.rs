@@ -4,6 +4,7 @@
 //! SIGTERM or at the end of `--duration`.
 
 pub mod commands;
+pub mod relay;
 mod report;
 pub mod task;
 
@@ -112,32 +113,24 @@ pub fn run(
     let loop_config = config.clone();
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
-    let wait_subscribers = options.wait_for_subscribers;
+    let (relay, publisher) = relay::start(&config.ipc, options.wait_for_subscribers)?;
     let running = spawn(executor, move |rt| {
-        let node = ipc::node(&loop_config.ipc, "daqd_rt").map_err(|e| e.to_string())?;
-        let services = ipc::Services::create(&node, &loop_config.ipc).map_err(|e| e.to_string())?;
-        if wait_subscribers > 0 {
-            let deadline = Instant::now() + Duration::from_secs(30);
-            while services.state_subscribers() < wait_subscribers {
-                if Instant::now() > deadline {
-                    return Err(format!(
-                        "no {wait_subscribers} subscriber(s) on the state service within 30 s"
-                    ));
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        }
         Ok(RigTask::new(TaskParts {
             rig,
             config: loop_config,
-            node,
-            services,
+            relay,
             shared: loop_shared,
             duration_s,
             rt_granted: rt_bits(rt),
         }))
-    })
-    .map_err(|e| e.to_string())?;
+    });
+    let running = match running {
+        Ok(r) => r,
+        Err(e) => {
+            publisher.finish();
+            return Err(e.to_string());
+        }
+    };
     let rt = running.rt().clone();
     on_event(&format!(
         "daqd: {rig_line}; pacing {}",
@@ -214,13 +207,20 @@ pub fn run(
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    let finished = running
-        .join()
+    let finished = running.join();
+    let published = publisher.finish();
+    let finished = finished
         .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
     for (_, request) in pending.drain(..) {
         let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
     }
-    Ok(RunSummary::new(&config, &rt, &finished, started.elapsed()))
+    Ok(RunSummary::new(
+        &config,
+        &rt,
+        &finished,
+        published,
+        started.elapsed(),
+    ))
 }
 
 fn refusal(reason: &str, state: u32, faults: u32) -> Reply {

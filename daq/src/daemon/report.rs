@@ -6,6 +6,7 @@ use std::time::Duration;
 use rt_loop::{Finished, RtReport};
 use serde::Serialize;
 
+use super::relay::PublisherReport;
 use super::task::{Status, StopReason, TaskOutput};
 use crate::config::Config;
 use crate::supervisor::{State, fault};
@@ -83,9 +84,10 @@ pub struct RunSummary {
     pub skipped: u64,
     /// Device samples missing.
     pub missing_samples: u64,
-    /// Tick samples published (the last sequence number).
+    /// Tick samples produced (the last sequence number).
     pub published: u64,
-    /// Publications that failed.
+    /// Messages (ticks, health, events) that did not reach the bus: the
+    /// hand-off queue was full, or iceoryx2 had no free sample.
     pub publish_failures: u64,
     /// Sensor reads that failed.
     pub sensor_errors: u64,
@@ -115,6 +117,7 @@ impl RunSummary {
         config: &Config,
         rt: &RtReport,
         finished: &Finished<TaskOutput>,
+        publisher: PublisherReport,
         wall: Duration,
     ) -> Self {
         let out = &finished.output;
@@ -126,7 +129,7 @@ impl RunSummary {
             skipped: finished.stats.skipped,
             missing_samples: finished.stats.missing_samples,
             published: out.last.seq,
-            publish_failures: h.publish_failures,
+            publish_failures: h.publish_failures + publisher.failed,
             sensor_errors: h.sensor_errors,
             wake_latency_us: Percentiles::of(h.wake_us),
             work_us: Percentiles::of(h.work_us),

@@ -7,13 +7,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crossbeam::queue::ArrayQueue;
 use drivers::Rig;
-use iceoryx2::prelude::{Node, ipc};
 use rt_loop::{DeviceWait, Flow, LoopStats, Pacing, Periodic, TickInfo};
 
 use super::commands::{Outcome, Request};
+use super::relay::{Outgoing, Relay};
 use crate::config::Config;
 use crate::control::ControllerMode;
-use crate::ipc::{Event, Health, IPC_VERSION, Services, TickState, event_kind, flags};
+use crate::ipc::{Event, Health, IPC_VERSION, TickState, event_kind, flags};
 use crate::stack::{ControlStack, Reading, TickOutput};
 use crate::supervisor::{Observation, State, Supervisor, fault};
 
@@ -104,8 +104,7 @@ pub struct RigTask {
     rig: Box<dyn Rig>,
     stack: ControlStack,
     supervisor: Supervisor,
-    services: Services,
-    _node: Node<ipc::Service>,
+    relay: Relay,
     config: Config,
     shared: Arc<Shared>,
     pacing: Pacing,
@@ -134,10 +133,8 @@ pub struct TaskParts {
     pub rig: Box<dyn Rig>,
     /// The configuration.
     pub config: Config,
-    /// The loop's iceoryx2 node (it outlives the publishers).
-    pub node: Node<ipc::Service>,
-    /// The publishers.
-    pub services: Services,
+    /// The hand-off to the publisher thread.
+    pub relay: Relay,
     /// Shared with the housekeeping thread.
     pub shared: Arc<Shared>,
     /// Stop after this many seconds.
@@ -156,8 +153,7 @@ impl RigTask {
             rig: parts.rig,
             stack: ControlStack::new(&config),
             supervisor: Supervisor::new(config.supervisor, config.model.half_base(), dt),
-            services: parts.services,
-            _node: parts.node,
+            relay: parts.relay,
             pacing: config.loop_.pacing.to_rt(),
             rate: rate.max(1),
             start_ns: 0,
@@ -181,11 +177,6 @@ impl RigTask {
             shared: parts.shared,
             config,
         }
-    }
-
-    /// How many subscribers the state service has.
-    pub fn state_subscribers(&self) -> usize {
-        self.services.state_subscribers()
     }
 
     fn now_ns(&self, info: &TickInfo) -> u64 {
@@ -296,8 +287,8 @@ impl RigTask {
             code,
             reserved: 0,
         };
-        if let Ok(sample) = self.services.events.loan_uninit() {
-            let _ = sample.write_payload(event).send();
+        if !self.relay.send(Outgoing::Event(event)) {
+            self.publish_failures += 1;
         }
     }
 
@@ -332,8 +323,8 @@ impl RigTask {
         last.time_ns = now;
         last.v_applied = 0.0;
         last.flags &= !flags::OUTPUT_ENABLED;
-        if let Ok(sample) = self.services.state.loan_uninit() {
-            let _ = sample.write_payload(last).send();
+        if !self.relay.send(Outgoing::State(last)) {
+            self.publish_failures += 1;
         }
         self.last = last;
     }
@@ -508,13 +499,8 @@ impl Periodic for RigTask {
             truth_zmp: t.forces.zmp_x,
             calibration_hash: self.calibration_hash,
         };
-        match self.services.state.loan_uninit() {
-            Ok(sample) => {
-                if sample.write_payload(tick).send().is_err() {
-                    self.publish_failures += 1;
-                }
-            }
-            Err(_) => self.publish_failures += 1,
+        if !self.relay.send(Outgoing::State(tick)) {
+            self.publish_failures += 1;
         }
         self.last = tick;
         if state != self.last_state {
@@ -527,8 +513,8 @@ impl Periodic for RigTask {
         }
         if self.seq % self.rate == 0 {
             self.fill_health(stats, now);
-            if let Ok(sample) = self.services.health.loan_uninit() {
-                let _ = sample.write_payload(self.health).send();
+            if !self.relay.send(Outgoing::Health(self.health)) {
+                self.publish_failures += 1;
             }
             let _ = self.shared.status.force_push(Status {
                 time_s: elapsed as f64 * 1e-9,

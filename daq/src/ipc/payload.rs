@@ -286,7 +286,7 @@ mod tests {
     #[test]
     fn sizes_are_fixed_and_padding_free() {
         assert_eq!(size_of::<TickState>(), 224);
-        assert_eq!(size_of::<Health>(), 296);
+        assert_eq!(size_of::<Health>(), 272);
         assert_eq!(size_of::<Event>(), 48);
         assert_eq!(size_of::<Command>(), 64);
         assert_eq!(size_of::<Reply>(), 112);

@@ -1,0 +1,177 @@
+//! The hand-off from the loop to iceoryx2.
+//!
+//! iceoryx2 0.10 allocates a small reference-counted block for every
+//! sample it loans (`ChunkMutSharedState::new`), so publishing from the
+//! loop's thread would put the heap allocator (and its locks) into every
+//! tick. Instead the loop pushes each message into a fixed-capacity,
+//! lock-free queue and wakes the publisher thread, which loans, writes and
+//! sends. The loop never allocates, never locks, and never waits for the
+//! publisher or any subscriber: when the queue is full the message is
+//! dropped and counted, and the sequence number shows the gap.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::{self, JoinHandle, Thread};
+use std::time::{Duration, Instant};
+
+use crossbeam::queue::ArrayQueue;
+
+use crate::ipc::{self, Event, Health, IpcConfig, Services, TickState};
+
+/// Messages in flight: four seconds of ticks at 1 kHz.
+pub const RELAY_CAPACITY: usize = 4096;
+
+/// A message for the bus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outgoing {
+    /// A tick's state.
+    State(TickState),
+    /// Health figures.
+    Health(Health),
+    /// An event.
+    Event(Event),
+}
+
+/// The loop's end of the hand-off.
+#[derive(Debug, Clone)]
+pub struct Relay {
+    queue: Arc<ArrayQueue<Outgoing>>,
+    publisher: Thread,
+}
+
+impl Relay {
+    /// Queues `message` and wakes the publisher. Returns false (and drops
+    /// the message) when the queue is full. Never blocks, never allocates.
+    #[inline]
+    pub fn send(&self, message: Outgoing) -> bool {
+        let queued = self.queue.push(message).is_ok();
+        self.publisher.unpark();
+        queued
+    }
+}
+
+/// What the publisher thread did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PublisherReport {
+    /// Messages published.
+    pub published: u64,
+    /// Messages iceoryx2 refused (no free sample).
+    pub failed: u64,
+}
+
+/// The publisher thread and its controls.
+#[derive(Debug)]
+pub struct Publisher {
+    handle: JoinHandle<PublisherReport>,
+    done: Arc<AtomicBool>,
+    subscribers: Arc<AtomicU64>,
+}
+
+impl Publisher {
+    /// How many subscribers the state service had at the publisher's last
+    /// look.
+    pub fn state_subscribers(&self) -> u64 {
+        self.subscribers.load(Ordering::Relaxed)
+    }
+
+    /// Publishes what is still queued, then ends the thread.
+    pub fn finish(self) -> PublisherReport {
+        self.done.store(true, Ordering::Relaxed);
+        self.handle.thread().unpark();
+        self.handle.join().unwrap_or_default()
+    }
+}
+
+fn publish(services: &Services, message: &Outgoing) -> bool {
+    fn send<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+        publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
+        value: T,
+    ) -> bool {
+        match publisher.loan_uninit() {
+            Ok(sample) => sample.write_payload(value).send().is_ok(),
+            Err(_) => false,
+        }
+    }
+    match *message {
+        Outgoing::State(s) => send(&services.state, s),
+        Outgoing::Health(h) => send(&services.health, h),
+        Outgoing::Event(e) => send(&services.events, e),
+    }
+}
+
+/// Starts the publisher thread: it creates the services (a second daemon on
+/// the same prefix is refused here), optionally waits for `wait_for`
+/// subscribers on the state service (up to 30 s), and returns the loop's
+/// end of the queue once it is ready.
+pub fn start(config: &IpcConfig, wait_for: usize) -> Result<(Relay, Publisher), String> {
+    let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
+    let done = Arc::new(AtomicBool::new(false));
+    let subscribers = Arc::new(AtomicU64::new(0));
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
+    let config = config.clone();
+    let (q, d, subs) = (
+        Arc::clone(&queue),
+        Arc::clone(&done),
+        Arc::clone(&subscribers),
+    );
+    let handle = thread::Builder::new()
+        .name("daqd-publish".into())
+        .spawn(move || {
+            let services = match ipc::node(&config, "daqd_publisher")
+                .and_then(|node| ipc::Services::create(&node, &config).map(|s| (node, s)))
+            {
+                Ok(ns) => ns,
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e.to_string()));
+                    return PublisherReport::default();
+                }
+            };
+            let (_node, services) = services;
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while services.state_subscribers() < wait_for {
+                if Instant::now() > deadline {
+                    let _ = ready_tx.send(Err(format!(
+                        "no {wait_for} subscriber(s) on the state service within 30 s"
+                    )));
+                    return PublisherReport::default();
+                }
+                thread::sleep(Duration::from_millis(2));
+            }
+            let _ = ready_tx.send(Ok(()));
+            let mut report = PublisherReport::default();
+            loop {
+                let finishing = d.load(Ordering::Relaxed);
+                while let Some(message) = q.pop() {
+                    if publish(&services, &message) {
+                        report.published += 1;
+                    } else {
+                        report.failed += 1;
+                    }
+                }
+                subs.store(services.state_subscribers() as u64, Ordering::Relaxed);
+                if finishing {
+                    return report;
+                }
+                thread::park_timeout(Duration::from_millis(20));
+            }
+        })
+        .map_err(|e| format!("cannot start the publisher thread: {e}"))?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok((
+            Relay {
+                queue,
+                publisher: handle.thread().clone(),
+            },
+            Publisher {
+                handle,
+                done,
+                subscribers,
+            },
+        )),
+        Ok(Err(e)) => {
+            let _ = handle.join();
+            Err(e)
+        }
+        Err(_) => Err("the publisher thread ended during set-up".into()),
+    }
+}

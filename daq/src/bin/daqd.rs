@@ -18,7 +18,7 @@ const EMBEDDED_DEFAULT: &str = include_str!("../../config/daqd.toml");
 
 /// The balance rig's data-acquisition and control daemon.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None)]
+#[command(version, about, long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// Configuration file (TOML). Without it: the embedded default (mock rig, timer pacing,
     /// joint controller with the observer, the E2 load, armed at start).

@@ -1,0 +1,45 @@
+//! Soak: the daemon on the mock rig, timer pacing at 1 kHz on the real
+//! clock, watched through a real subscriber: no fault, and every sample
+//! arrives. The short soak runs by default (about 30 s); the long one runs
+//! with `DAQ_SOAK_SECONDS=3600 cargo test --release -p tests --test soak --
+//! --ignored --nocapture`.
+
+use daq::config::PacingConfig;
+use daq::daemon::RunSummary;
+use tests::{assert_no_gap, daemon_config, run_and_collect};
+
+fn soak(name: &str, seconds: f64) -> RunSummary {
+    let mut config = daemon_config(name);
+    config.loop_.pacing = PacingConfig::Timer;
+    config.loop_.priority = 80;
+    config.ipc.state_buffer = 8192;
+    config.mock.disturbance = drivers::mock::DisturbanceConfig::E2;
+    let (states, summary) = run_and_collect(config, seconds);
+    assert_no_gap(&states);
+    let ticks = (seconds * 1000.0).round() as u64;
+    assert_eq!(states.len() as u64, ticks + 1, "every tick and the final sample");
+    assert!(summary.faults.is_empty(), "faults: {:?}", summary.faults);
+    assert!(states.iter().all(|s| s.faults == 0));
+    assert!(summary.output_off);
+    assert_eq!(summary.publish_failures, 0);
+    let w = &summary.wake_latency_us;
+    let k = &summary.work_us;
+    println!(
+        "soak {seconds} s: {} ticks, {} overruns, {} skipped, 0 faults, 0 gaps; wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}; \
+         work us p50 {:.1} p99 {:.1} max {:.1}; SCHED_FIFO {}",
+        summary.ticks, summary.overruns, summary.skipped, w.p50, w.p99, w.p999, w.max, k.p50, k.p99, k.max, summary.rt.fifo
+    );
+    summary
+}
+
+#[test]
+fn short_real_time_soak_keeps_every_sample_without_a_fault() {
+    soak("soak", 30.0);
+}
+
+#[test]
+#[ignore = "an hour by default: set DAQ_SOAK_SECONDS and run with --ignored"]
+fn long_real_time_soak() {
+    let seconds = std::env::var("DAQ_SOAK_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3600.0);
+    soak("long-soak", seconds);
+}

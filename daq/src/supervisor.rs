@@ -471,13 +471,14 @@ mod tests {
 
     #[test]
     fn every_trip_latches_in_the_tick_it_is_seen() {
-        let cases: [(u32, Box<dyn Fn(&mut Observation)>); 6] = [
-            (fault::ANGLE, Box::new(|o| o.q = 0.6)),
-            (fault::RATE, Box::new(|o| o.qd = -25.0)),
-            (fault::NON_FINITE, Box::new(|o| o.values_finite = false)),
-            (fault::NON_FINITE, Box::new(|o| o.qd = f64::NAN)),
-            (fault::TIMING, Box::new(|o| o.consecutive_overruns = 5)),
-            (fault::CONTROL, Box::new(|o| o.control_refused = true)),
+        type Spoil = fn(&mut Observation);
+        let cases: [(u32, Spoil); 6] = [
+            (fault::ANGLE, |o| o.q = 0.6),
+            (fault::RATE, |o| o.qd = -25.0),
+            (fault::NON_FINITE, |o| o.values_finite = false),
+            (fault::NON_FINITE, |o| o.qd = f64::NAN),
+            (fault::TIMING, |o| o.consecutive_overruns = 5),
+            (fault::CONTROL, |o| o.control_refused = true),
         ];
         for (bit, spoil) in cases {
             let mut s = balancing();

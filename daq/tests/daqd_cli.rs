@@ -27,7 +27,14 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
     let node = ipc::node(&ipc_config, "cli_test").unwrap();
     let subscriber = ipc::open_state_subscriber(&node, &ipc_config, 1024).unwrap();
     let mut child = daqd()
-        .args(["--quiet", "--duration", "60", "--ipc-prefix", &prefix, "--summary-json"])
+        .args([
+            "--quiet",
+            "--duration",
+            "60",
+            "--ipc-prefix",
+            &prefix,
+            "--summary-json",
+        ])
         .arg(&summary)
         .stderr(Stdio::null())
         .spawn()
@@ -38,7 +45,8 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
     while !driving {
         assert!(Instant::now() < deadline, "daqd never drove the output");
         while let Ok(Some(s)) = subscriber.receive() {
-            driving |= s.flags & flags::OUTPUT_ENABLED != 0 && State::from_code(s.state) == Some(State::Balancing);
+            driving |= s.flags & flags::OUTPUT_ENABLED != 0
+                && State::from_code(s.state) == Some(State::Balancing);
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -51,7 +59,11 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
         last = Some(*s.payload());
     }
     let last = last.expect("samples after the signal");
-    assert_eq!(last.flags & flags::OUTPUT_ENABLED, 0, "the last sample shows the output off");
+    assert_eq!(
+        last.flags & flags::OUTPUT_ENABLED,
+        0,
+        "the last sample shows the output off"
+    );
     assert_eq!(last.v_applied, 0.0);
     let json = std::fs::read_to_string(&summary).unwrap();
     assert!(json.contains("\"output_off\": true"), "{json}");
@@ -63,9 +75,17 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
 fn run_with_config(name: &str, text: &str) -> (i32, String) {
     let path = temp(name);
     std::fs::write(&path, text).unwrap();
-    let out = daqd().arg("--config").arg(&path).arg("--check").output().unwrap();
+    let out = daqd()
+        .arg("--config")
+        .arg(&path)
+        .arg("--check")
+        .output()
+        .unwrap();
     let _ = std::fs::remove_file(&path);
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -73,15 +93,26 @@ fn a_bad_config_names_the_file_and_the_key_and_exits_non_zero() {
     let (code, err) = run_with_config("unknown.toml", "[control.joint]\nkp = 0.04\nkp3 = 1\n");
     assert_eq!(code, 2);
     assert_eq!(err.lines().count(), 1, "one line: {err}");
-    assert!(err.contains("unknown.toml: line 3, column 1: unknown field `kp3`"), "{err}");
+    assert!(
+        err.contains("unknown.toml: line 3, column 1: unknown field `kp3`"),
+        "{err}"
+    );
     assert!(err.contains("(in [control.joint])"), "{err}");
     let (code, err) = run_with_config("range.toml", "[supervisor]\nq_limit_deg = 120\n");
     assert_eq!(code, 2);
-    assert!(err.contains("range.toml: supervisor.q_limit_deg: expected an angle above 0 and at most 80 degrees"), "{err}");
+    assert!(
+        err.contains(
+            "range.toml: supervisor.q_limit_deg: expected an angle above 0 and at most 80 degrees"
+        ),
+        "{err}"
+    );
     let (code, err) = run_with_config("type.toml", "[loop]\npacing = \"sometimes\"\n");
     assert_eq!(code, 2);
     assert!(err.contains("type.toml: line 2"), "{err}");
-    let out = daqd().args(["--config", "/nonexistent/daqd.toml"]).output().unwrap();
+    let out = daqd()
+        .args(["--config", "/nonexistent/daqd.toml"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/daqd.toml: cannot read"));
 }
@@ -89,8 +120,14 @@ fn a_bad_config_names_the_file_and_the_key_and_exits_non_zero() {
 #[test]
 fn bad_arguments_are_refused_with_one_line() {
     for (args, expected) in [
-        (vec!["--duration", "-3"], "--duration: expected a number of seconds > 0"),
-        (vec!["--scenario", "e9"], "--scenario: unknown scenario `e9`"),
+        (
+            vec!["--duration", "-3"],
+            "--duration: expected a number of seconds > 0",
+        ),
+        (
+            vec!["--scenario", "e9"],
+            "--scenario: unknown scenario `e9`",
+        ),
     ] {
         let out = daqd().args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -103,12 +140,21 @@ fn bad_arguments_are_refused_with_one_line() {
 
 #[test]
 fn printed_config_is_valid_and_check_reports_real_time_capability() {
-    let out = daqd().args(["--print-config", "--scenario", "e3"]).output().unwrap();
+    let out = daqd()
+        .args(["--print-config", "--scenario", "e3"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     let config = Config::from_toml_str(&text).unwrap();
-    assert_eq!(config.control.mode, daq::control::ControllerMode::Operational);
-    assert_eq!(config.mock.disturbance, drivers::mock::DisturbanceConfig::E3);
+    assert_eq!(
+        config.control.mode,
+        daq::control::ControllerMode::Operational
+    );
+    assert_eq!(
+        config.mock.disturbance,
+        drivers::mock::DisturbanceConfig::E3
+    );
     let out = daqd().arg("--check").output().unwrap();
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();

@@ -139,7 +139,7 @@ pub trait Periodic {
 pub enum StartError {
     /// Real-time conditions were required and refused.
     #[error("real-time operation required but refused: {}", .0.refusals().join("; "))]
-    RtRefused(RtReport),
+    RtRefused(Box<RtReport>),
     /// The task could not be built.
     #[error("{0}")]
     Setup(String),
@@ -203,7 +203,7 @@ where
         .spawn(move || {
             let rt = rt_setup::apply(&config.rt);
             if config.require_rt && !rt.fully_granted() {
-                let _ = ready_tx.send(Err(StartError::RtRefused(rt)));
+                let _ = ready_tx.send(Err(StartError::RtRefused(Box::new(rt))));
                 return None;
             }
             let task = match make(&rt) {

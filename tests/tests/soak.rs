@@ -17,7 +17,11 @@ fn soak(name: &str, seconds: f64) -> RunSummary {
     let (states, summary) = run_and_collect(config, seconds);
     assert_no_gap(&states);
     let ticks = (seconds * 1000.0).round() as u64;
-    assert_eq!(states.len() as u64, ticks + 1, "every tick and the final sample");
+    assert_eq!(
+        states.len() as u64,
+        ticks + 1,
+        "every tick and the final sample"
+    );
     assert!(summary.faults.is_empty(), "faults: {:?}", summary.faults);
     assert!(states.iter().all(|s| s.faults == 0));
     assert!(summary.output_off);
@@ -27,7 +31,17 @@ fn soak(name: &str, seconds: f64) -> RunSummary {
     println!(
         "soak {seconds} s: {} ticks, {} overruns, {} skipped, 0 faults, 0 gaps; wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}; \
          work us p50 {:.1} p99 {:.1} max {:.1}; SCHED_FIFO {}",
-        summary.ticks, summary.overruns, summary.skipped, w.p50, w.p99, w.p999, w.max, k.p50, k.p99, k.max, summary.rt.fifo
+        summary.ticks,
+        summary.overruns,
+        summary.skipped,
+        w.p50,
+        w.p99,
+        w.p999,
+        w.max,
+        k.p50,
+        k.p99,
+        k.max,
+        summary.rt.fifo
     );
     summary
 }
@@ -40,6 +54,9 @@ fn short_real_time_soak_keeps_every_sample_without_a_fault() {
 #[test]
 #[ignore = "an hour by default: set DAQ_SOAK_SECONDS and run with --ignored"]
 fn long_real_time_soak() {
-    let seconds = std::env::var("DAQ_SOAK_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3600.0);
+    let seconds = std::env::var("DAQ_SOAK_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3600.0);
     soak("long-soak", seconds);
 }

@@ -40,6 +40,9 @@ struct Args {
     /// Run without the disturbance compensation.
     #[arg(long)]
     no_observer: bool,
+    /// Pin the loop's thread to this CPU (`[loop] cpu`).
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
     /// Exit with an error unless SCHED_FIFO, mlockall and pinning are all granted.
     #[arg(long)]
     require_rt: bool,
@@ -95,6 +98,9 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     }
     if args.no_observer {
         config.control.compensation = false;
+    }
+    if let Some(cpu) = args.cpu {
+        config.loop_.cpu = Some(cpu);
     }
     if args.require_rt {
         config.loop_.require_rt = true;

@@ -24,6 +24,9 @@ use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed};
 use commands::{Outcome, check};
 use task::{RigTask, Shared, TaskParts};
 
+/// A command the loop has not answered yet.
+type PendingCommand = ActiveRequest<iceoryx2::service::ipc::Service, Command, (), Reply, ()>;
+
 /// How a run is asked for (the command line's part of it).
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
@@ -147,10 +150,7 @@ pub fn run(
 
     let node = ipc::node(&config.ipc, "daqd").map_err(|e| e.to_string())?;
     let server = ipc::command_server(&node, &config.ipc).map_err(|e| e.to_string())?;
-    let mut pending: Vec<(
-        u64,
-        ActiveRequest<iceoryx2::service::ipc::Service, Command, (), Reply, ()>,
-    )> = Vec::new();
+    let mut pending: Vec<(u64, PendingCommand)> = Vec::new();
     let mut token = 0u64;
     let started = Instant::now();
     while !running.is_finished() {

@@ -511,7 +511,7 @@ impl Periodic for RigTask {
             self.publish_event(event_kind::FAULT, faults & !self.last_faults, now);
             self.last_faults = faults;
         }
-        if self.seq % self.rate == 0 {
+        if self.seq.is_multiple_of(self.rate) {
             self.fill_health(stats, now);
             if !self.relay.send(Outgoing::Health(self.health)) {
                 self.publish_failures += 1;

@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Wake-up latency of daqd's loop beside cyclictest's, measured in one go on
+# the same CPU at the same SCHED_FIFO priority, alternating twice:
+#   cyclictest, daqd, cyclictest, daqd   (each for SECONDS, 1 ms period)
+# and printed as p50 / p99 / p99.9 / max with the daqd/cyclictest ratios, and
+# the daemon's own tick cost against its 1 ms budget.
+#
+#   bench/latency.sh [SECONDS=30] [CPU=1]
+#
+# Needs root (or CAP_SYS_NICE and an RLIMIT_RTPRIO) for SCHED_FIFO; installs
+# cyclictest (Debian's rt-tests) when it is missing.
+set -euo pipefail
+seconds=${1:-30}
+cpu=${2:-1}
+prio=80
+cd "$(dirname "$0")/.."
+
+if ! command -v cyclictest >/dev/null; then
+    echo "== installing rt-tests (cyclictest)"
+    if [ "$(id -u)" -ne 0 ]; then
+        echo "cyclictest is missing and this is not root: apt-get install rt-tests" >&2
+        exit 1
+    fi
+    apt-get update -qq && apt-get install -y -qq rt-tests >/dev/null
+fi
+echo "== building daqd (release)"
+cargo build --release -q -p daq --bins
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+for round in 1 2; do
+    echo "== round $round: cyclictest ${seconds} s on CPU $cpu at FIFO $prio"
+    cyclictest -m -p"$prio" -i1000 -a"$cpu" -t1 -D"$seconds" -q -h10000 >"$out/cyclictest$round.txt"
+    echo "== round $round: daqd ${seconds} s on CPU $cpu at FIFO $prio (timer pacing, mock rig, E2 load)"
+    target/release/daqd --quiet --duration "$seconds" --cpu "$cpu" --ipc-prefix "bench-$$/" \
+        --summary-json "$out/daqd$round.json" 2>"$out/daqd$round.log" || { cat "$out/daqd$round.log" >&2; exit 1; }
+done
+
+python3 - "$out" "$(uname -r)" "$(nproc)" <<'PY'
+import json, sys, re
+out, kernel, cpus = sys.argv[1], sys.argv[2], sys.argv[3]
+
+def cyclictest(path):
+    bins, overflow, mx = [], 0, 0.0
+    for line in open(path):
+        m = re.match(r"^(\d{6}) (\d+)", line)
+        if m:
+            bins.append(int(m.group(2)))
+        elif line.startswith("# Max Latencies:"):
+            mx = float(line.split()[-1])
+        elif line.startswith("# Histogram Overflows:"):
+            overflow = int(line.split()[-1])
+    total = sum(bins) + overflow
+    def q(p):
+        rank, seen = max(1, int(-(-p * total // 1))), 0
+        for us, n in enumerate(bins):
+            seen += n
+            if seen >= rank:
+                return min(us + 1, mx)
+        return mx
+    return [q(0.5), q(0.99), q(0.999), mx]
+
+def daqd(path):
+    s = json.load(open(path))
+    w, k = s["wake_latency_us"], s["work_us"]
+    return [w["p50"], w["p99"], w["p999"], w["max"]], [k["p50"], k["p99"], k["p999"], k["max"]], s
+
+print(f"\nwake-up latency, us (kernel {kernel}, {cpus} CPUs)")
+print(f"{'run':<16}{'p50':>8}{'p99':>8}{'p99.9':>8}{'max':>9}")
+ratios = []
+for r in (1, 2):
+    c = cyclictest(f"{out}/cyclictest{r}.txt")
+    d, work, s = daqd(f"{out}/daqd{r}.json")
+    print(f"{'cyclictest ' + str(r):<16}" + "".join(f"{v:>8.0f}" for v in c[:3]) + f"{c[3]:>9.0f}")
+    print(f"{'daqd ' + str(r):<16}" + "".join(f"{v:>8.0f}" for v in d[:3]) + f"{d[3]:>9.0f}")
+    ratios.append([dv / cv if cv else float("nan") for dv, cv in zip(d, c)])
+    print(f"{'  ratio':<16}" + "".join(f"{v:>8.2f}" for v in ratios[-1][:3]) + f"{ratios[-1][3]:>9.2f}")
+    print(f"  daqd tick work us: p50 {work[0]:.1f}, p99 {work[1]:.1f}, p99.9 {work[2]:.1f}, max {work[3]:.1f} "
+          f"({100 * work[1] / 1000:.2f} % of the 1 ms budget at p99); overruns {s['overruns']}, faults {s['faults'] or 'none'}, "
+          f"SCHED_FIFO {s['rt']['fifo']}, mlockall {s['rt']['memory_locked']}, pinned {s['rt']['pinned']}")
+PY

@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Print the balance rig's live state from daqd, with the official iceoryx2
+Python bindings (pip install iceoryx2==0.10.0).
+
+    python3 examples/python/live_state.py [--prefix rig/] [--count N]
+
+The structures mirror docs/ipc.md field for field; the type names must be
+those the daemon registers ("rig::TickState", "rig::Health").
+"""
+
+import argparse
+import ctypes
+import math
+import sys
+
+import iceoryx2 as iox2
+
+
+class TickState(ctypes.Structure):
+    """rig::TickState, 224 bytes (docs/ipc.md)."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("state", ctypes.c_uint32),
+        ("seq", ctypes.c_uint64),
+        ("time_ns", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("counts", ctypes.c_int64),
+        ("q", ctypes.c_double),
+        ("qd", ctypes.c_double),
+        ("u", ctypes.c_double),
+        ("tau_hat", ctypes.c_double),
+        ("v_cmd", ctypes.c_double),
+        ("v_applied", ctypes.c_double),
+        ("pxc", ctypes.c_double),
+        ("pxm", ctypes.c_double),
+        ("pym", ctypes.c_double),
+        ("cell_force", ctypes.c_double * 4),
+        ("cell_raw", ctypes.c_int32 * 4),
+        ("faults", ctypes.c_uint32),
+        ("warnings", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("wake_latency_ns", ctypes.c_uint32),
+        ("work_ns", ctypes.c_uint32),
+        ("skipped", ctypes.c_uint32),
+        ("truth_q", ctypes.c_double),
+        ("truth_qd", ctypes.c_double),
+        ("truth_tau_p", ctypes.c_double),
+        ("truth_zmp", ctypes.c_double),
+        ("calibration_hash", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The name daqd registers the payload under."""
+        return "rig::TickState"
+
+
+assert ctypes.sizeof(TickState) == 224, "TickState must be 224 bytes (docs/ipc.md)"
+
+STATES = {0: "disabled", 1: "armed", 2: "balancing", 3: "FAULT"}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--prefix", default="rig/", help="daqd's [ipc] prefix")
+    parser.add_argument("--count", type=int, default=0, help="stop after N lines (0: run until Ctrl-C)")
+    parser.add_argument("--every", type=int, default=100, help="print one line every N ticks")
+    parser.add_argument("--timeout", type=float, default=10.0, help="give up after this many seconds without a sample")
+    args = parser.parse_args()
+
+    iox2.set_log_level(iox2.LogLevel.Error)
+    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    service = (
+        node.service_builder(iox2.ServiceName.new(args.prefix + "state"))
+        .publish_subscribe(TickState)
+        .open_or_create()
+    )
+    subscriber = service.subscriber_builder().create()
+
+    printed, last_seq, lost, idle = 0, None, 0, 0.0
+    step = iox2.Duration.from_millis(10)
+    while args.count == 0 or printed < args.count:
+        try:
+            node.wait(step)
+        except iox2.NodeWaitFailure:
+            break
+        got = False
+        while True:
+            sample = subscriber.receive()
+            if sample is None:
+                break
+            got = True
+            s = sample.payload().contents
+            if last_seq is not None and s.seq != last_seq + 1:
+                lost += s.seq - last_seq - 1
+            last_seq = s.seq
+            if s.seq % args.every == 0:
+                pxm = "   nan" if math.isnan(s.pxm) else f"{s.pxm * 1e3:+6.2f}"
+                print(
+                    f"seq {s.seq:8d}  q {math.degrees(s.q):+7.3f} deg  v {s.v_applied:+6.2f} V  "
+                    f"pxc {s.pxc * 1e3:+6.2f} mm  pxm {pxm} mm  {STATES.get(s.state, '?')}  lost {lost}",
+                    flush=True,
+                )
+                printed += 1
+        idle = 0.0 if got else idle + 0.01
+        if idle > args.timeout:
+            print(f"no sample on {args.prefix}state for {args.timeout} s: is daqd running?", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

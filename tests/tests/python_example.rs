@@ -1,0 +1,62 @@
+//! The shipped Python example reads the live state through the official
+//! iceoryx2 Python bindings, which proves `docs/ipc.md`'s layout from
+//! outside this project's code. CI installs the bindings
+//! (`pip install iceoryx2==0.10.0`) and sets `DAQ_REQUIRE_PYTHON=1`; without
+//! them elsewhere the test says so and passes.
+
+use std::process::Command;
+
+use daq::config::PacingConfig;
+use tests::{Daemon, daemon_config};
+
+fn bindings_present() -> bool {
+    Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+#[test]
+fn python_example_prints_the_live_state_without_loss() {
+    if !bindings_present() {
+        assert!(
+            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
+            "DAQ_REQUIRE_PYTHON is set but python3 cannot import iceoryx2"
+        );
+        eprintln!("skipped: python3 has no iceoryx2 bindings (pip install iceoryx2==0.10.0)");
+        return;
+    }
+    let mut config = daemon_config("python");
+    config.loop_.pacing = PacingConfig::Timer;
+    config.loop_.priority = 0;
+    config.supervisor.timing_fault_ticks = u32::MAX;
+    let prefix = config.ipc.prefix.clone();
+    let daemon = Daemon::start(config, 20.0);
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/python/live_state.py"
+    );
+    let out = Command::new("python3")
+        .args([script, "--prefix", &prefix, "--count", "5", "--every", "50"])
+        .output()
+        .expect("python3 runs");
+    daemon.stop();
+    let summary = daemon.join();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 5, "{text}");
+    for line in lines {
+        assert!(
+            line.contains("balancing") && line.ends_with("lost 0"),
+            "{line}"
+        );
+        let seq: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+        assert_eq!(seq % 50, 0);
+        assert!(seq <= summary.published);
+    }
+}

@@ -17,6 +17,7 @@ pub mod ipc;
 pub mod lockstep;
 pub mod model;
 pub mod observer;
+pub mod record;
 pub mod stack;
 pub mod supervisor;
 pub mod voltage;

@@ -62,6 +62,7 @@ impl Daemon {
             status_lines: false,
             wait_for_subscribers: wait,
             stop: Some(Arc::clone(&stop)),
+            record: None,
         };
         let handle = std::thread::spawn(move || daq::daemon::run(config, &options, |_| {}));
         Self { handle, stop }

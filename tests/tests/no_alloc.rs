@@ -110,7 +110,7 @@ fn the_daemon_tick_does_not_allocate_after_warm_up() {
     let mut config = tests::daemon_config("noalloc");
     config.mock.disturbance = DisturbanceConfig::E2;
     let shared = Arc::new(Shared::new());
-    let (relay, publisher) = daq::daemon::relay::start(&config.ipc, 0).unwrap();
+    let (relay, publisher) = daq::daemon::relay::start(&config.ipc, 0, None).unwrap();
     // A live subscriber on each service, connected before the count starts.
     let sub_node = ipc::node(&config.ipc, "noalloc_sub").unwrap();
     let state_sub = ipc::open_state_subscriber(&sub_node, &config.ipc, 64).unwrap();

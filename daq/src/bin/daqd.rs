@@ -61,6 +61,9 @@ struct Args {
     /// Do not print the once-a-second status line.
     #[arg(long, short)]
     quiet: bool,
+    /// Record every sample to this MCAP file (on a non-real-time thread, as `daq-log` would).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
     /// Lockstep: wait before the first tick until N subscribers are on the state service.
     #[arg(long, value_name = "N", default_value_t = 0)]
     wait_for_subscribers: usize,
@@ -182,6 +185,12 @@ fn main() -> ExitCode {
         status_lines: !args.quiet,
         wait_for_subscribers: args.wait_for_subscribers,
         stop: None,
+        record: args.record.as_ref().map(|path| daq::record::LogOptions {
+            path: path.clone(),
+            split: daq::record::Split::default(),
+            buffer: config.ipc.state_buffer,
+            duration: None,
+        }),
     };
     let summary = match run(config, &options, |line| eprintln!("{line}")) {
         Ok(s) => s,

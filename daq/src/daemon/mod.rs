@@ -39,6 +39,9 @@ pub struct RunOptions {
     pub wait_for_subscribers: usize,
     /// Set to stop the daemon as a signal would (for embedding it).
     pub stop: Option<Arc<AtomicBool>>,
+    /// Record every sample to MCAP on a non-real-time thread of the daemon
+    /// (`--record FILE`), through the same IPC path as `daq-log`.
+    pub record: Option<crate::record::LogOptions>,
 }
 
 /// Builds the rig the configuration names.
@@ -116,7 +119,16 @@ pub fn run(
     let loop_config = config.clone();
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
-    let (relay, publisher) = relay::start(&config.ipc, options.wait_for_subscribers)?;
+    let logger = match &options.record {
+        Some(log) => Some(start_logger(&config, log)?),
+        None => None,
+    };
+    let wait = options.wait_for_subscribers
+        + usize::from(
+            logger.is_some() && config.loop_.pacing == crate::config::PacingConfig::Lockstep,
+        );
+    let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), 0));
+    let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce))?;
     let running = spawn(executor, move |rt| {
         Ok(RigTask::new(TaskParts {
             rig,
@@ -209,18 +221,52 @@ pub fn run(
     }
     let finished = running.join();
     let published = publisher.finish();
+    let recorded = logger.map(|(stop, handle)| {
+        stop.store(true, Ordering::Relaxed);
+        handle
+            .join()
+            .unwrap_or_else(|_| Err("the recorder thread panicked".into()))
+    });
     let finished = finished
         .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
     for (_, request) in pending.drain(..) {
         let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
     }
-    Ok(RunSummary::new(
-        &config,
-        &rt,
-        &finished,
-        published,
-        started.elapsed(),
-    ))
+    let mut summary = RunSummary::new(&config, &rt, &finished, published, started.elapsed());
+    match recorded {
+        Some(Ok(report)) => summary.record = Some(report),
+        Some(Err(e)) => return Err(format!("recording: {e}")),
+        None => {}
+    }
+    Ok(summary)
+}
+
+type Logger = (
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<Result<crate::record::RecordReport, String>>,
+);
+
+/// Starts the recorder thread and returns once it has subscribed.
+fn start_logger(config: &Config, log: &crate::record::LogOptions) -> Result<Logger, String> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
+    let (ipc_config, log, thread_stop) = (config.ipc.clone(), log.clone(), Arc::clone(&stop));
+    let handle = std::thread::Builder::new()
+        .name("daqd-record".into())
+        .spawn(move || {
+            let result = crate::record::record(&ipc_config, &log, &thread_stop, || {
+                let _ = ready_tx.send(());
+            });
+            result
+        })
+        .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+    if ready_rx.recv().is_err() {
+        return Err(match handle.join() {
+            Ok(Err(e)) => format!("recording: {e}"),
+            _ => "recording: the recorder thread ended during set-up".into(),
+        });
+    }
+    Ok((stop, handle))
 }
 
 fn refusal(reason: &str, state: u32, faults: u32) -> Reply {

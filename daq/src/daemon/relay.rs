@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
 
-use crate::ipc::{self, Event, Health, IpcConfig, Services, TickState};
+use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState};
 
 /// Messages in flight: four seconds of ticks at 1 kHz.
 pub const RELAY_CAPACITY: usize = 4096;
@@ -103,7 +103,11 @@ fn publish(services: &Services, message: &Outgoing) -> bool {
 /// the same prefix is refused here), optionally waits for `wait_for`
 /// subscribers on the state service (up to 30 s), and returns the loop's
 /// end of the queue once it is ready.
-pub fn start(config: &IpcConfig, wait_for: usize) -> Result<(Relay, Publisher), String> {
+pub fn start(
+    config: &IpcConfig,
+    wait_for: usize,
+    announce: Option<Box<ConfigText>>,
+) -> Result<(Relay, Publisher), String> {
     let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
     let done = Arc::new(AtomicBool::new(false));
     let subscribers = Arc::new(AtomicU64::new(0));
@@ -127,6 +131,11 @@ pub fn start(config: &IpcConfig, wait_for: usize) -> Result<(Relay, Publisher), 
                 }
             };
             let (_node, services) = services;
+            if let Some(text) = announce
+                && let Ok(sample) = services.config.loan_uninit()
+            {
+                let _ = sample.write_payload(*text).send();
+            }
             let deadline = Instant::now() + Duration::from_secs(30);
             while services.state_subscribers() < wait_for {
                 if Instant::now() > deadline {

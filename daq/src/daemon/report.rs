@@ -109,6 +109,8 @@ pub struct RunSummary {
     pub wall_s: f64,
     /// Real-time grants.
     pub rt: RtSummary,
+    /// What `--record` wrote.
+    pub record: Option<crate::record::RecordReport>,
 }
 
 impl RunSummary {
@@ -155,6 +157,7 @@ impl RunSummary {
                 pinned: rt.affinity.is_granted(),
                 detail: rt.to_string().lines().map(str::to_owned).collect(),
             },
+            record: None,
         }
     }
 
@@ -167,11 +170,23 @@ impl RunSummary {
     pub fn to_text(&self) -> String {
         let w = &self.wake_latency_us;
         let k = &self.work_us;
+        let record = self.record.as_ref().map_or(String::new(), |r| {
+            format!(
+                "\ndaqd: recorded {} ticks, {} health, {} events, {} gaps ({} missing), {} bytes in {}",
+                r.states,
+                r.health,
+                r.events,
+                r.gaps,
+                r.missing,
+                r.bytes,
+                r.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+            )
+        });
         format!(
             "daqd: {} ticks ({} pacing) in {:.1} s, {} overruns, {} skipped, {} published, {} publish failures, {} sensor errors\n\
              daqd: wake-up latency us: p50 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}\n\
              daqd: tick work us:       p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}\n\
-             daqd: faults: {}; final state {}; output {}; stopped by {}",
+             daqd: faults: {}; final state {}; output {}; stopped by {}{record}",
             self.ticks,
             self.pacing,
             self.wall_s,

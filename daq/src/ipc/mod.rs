@@ -6,6 +6,7 @@
 //! | `<prefix>state` | publish-subscribe | [`TickState`] | every tick |
 //! | `<prefix>health` | publish-subscribe | [`Health`] | once a second |
 //! | `<prefix>events` | publish-subscribe | [`Event`] | on state changes, faults, commands |
+//! | `<prefix>config` | publish-subscribe | [`ConfigText`] | at start (history 1) |
 //! | `<prefix>command` | request-response | [`Command`] -> [`Reply`] | on request |
 //!
 //! Each publish-subscribe service admits one publisher (the daemon); the
@@ -18,5 +19,6 @@ mod services;
 pub use payload::*;
 pub use services::{
     CommandClient, IpcConfig, IpcError, Services, command_client, command_server, node,
-    open_events_subscriber, open_health_subscriber, open_state_subscriber, request, service_name,
+    open_config_subscriber, open_events_subscriber, open_health_subscriber, open_state_subscriber,
+    request, service_name,
 };

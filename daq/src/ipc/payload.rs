@@ -3,6 +3,12 @@
 //! type and unit (a test checks the table against these definitions).
 
 use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Reads a number or `null` (how JSON writes NaN) as f64.
+fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
 
 /// Version of every payload layout below; bumped on any change.
 pub const IPC_VERSION: u32 = 1;
@@ -26,7 +32,7 @@ pub mod flags {
 }
 
 /// One tick of the loop (service `<prefix>state`, every tick).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rig::TickState")]
 #[repr(C)]
 pub struct TickState {
@@ -44,22 +50,31 @@ pub struct TickState {
     /// Encoder count, unwrapped.
     pub counts: i64,
     /// Angle, rad.
+    #[serde(deserialize_with = "nan_if_null")]
     pub q: f64,
     /// Filtered rate, rad/s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub qd: f64,
     /// Input u of the feedback linearisation (with compensation), N m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub u: f64,
     /// Observer's estimate of tau_fp, N m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub tau_hat: f64,
     /// Voltage Eq. 14 asked for, V.
+    #[serde(deserialize_with = "nan_if_null")]
     pub v_cmd: f64,
     /// Voltage applied to the motor, V (0 with the output off).
+    #[serde(deserialize_with = "nan_if_null")]
     pub v_applied: f64,
     /// Computed ZMP x, m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub pxc: f64,
     /// Measured ZMP x, m (NaN when not valid).
+    #[serde(deserialize_with = "nan_if_null")]
     pub pxm: f64,
     /// Measured ZMP y, m (NaN when not valid).
+    #[serde(deserialize_with = "nan_if_null")]
     pub pym: f64,
     /// Calibrated force of each cell, N.
     pub cell_force: [f64; 4],
@@ -78,19 +93,23 @@ pub struct TickState {
     /// Ticks skipped just before this one after an overrun.
     pub skipped: u32,
     /// Simulation only: true angle, rad.
+    #[serde(deserialize_with = "nan_if_null")]
     pub truth_q: f64,
     /// Simulation only: true rate, rad/s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub truth_qd: f64,
     /// Simulation only: true disturbance torque, N m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub truth_tau_p: f64,
     /// Simulation only: true ZMP x, m.
+    #[serde(deserialize_with = "nan_if_null")]
     pub truth_zmp: f64,
     /// Hash of the load-cell calibration in force (0: the defaults).
     pub calibration_hash: u64,
 }
 
 /// Timing and health figures (service `<prefix>health`, once a second).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rig::Health")]
 #[repr(C)]
 pub struct Health {
@@ -140,7 +159,7 @@ pub mod event_kind {
 }
 
 /// Something that happened (service `<prefix>events`, when it happens).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rig::Event")]
 #[repr(C)]
 pub struct Event {
@@ -162,6 +181,47 @@ pub struct Event {
     pub code: u32,
     /// Reserved, zero.
     pub reserved: u32,
+}
+
+/// Largest configuration text [`ConfigText`] carries, bytes.
+pub const CONFIG_TEXT_MAX: usize = 16 * 1024;
+
+/// The daemon's effective configuration as TOML (service `<prefix>config`,
+/// at start and whenever it changes; history 1, so a late subscriber gets
+/// it). The calibration in force is its `[calibration]` table.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rig::ConfigText")]
+#[repr(C)]
+pub struct ConfigText {
+    /// [`IPC_VERSION`].
+    pub version: u32,
+    /// Bytes of `text` in use.
+    pub len: u32,
+    /// Hash of the load-cell calibration in force (as `TickState`).
+    pub calibration_hash: u64,
+    /// The daemon's version (`CARGO_PKG_VERSION`), zero-padded.
+    pub daemon_version: [u8; 32],
+    /// The configuration, TOML, UTF-8.
+    pub text: [u8; CONFIG_TEXT_MAX],
+}
+
+impl ConfigText {
+    /// The text for `toml` (cut at [`CONFIG_TEXT_MAX`] bytes).
+    pub fn new(toml: &str, calibration_hash: u64) -> Self {
+        let text: [u8; CONFIG_TEXT_MAX] = to_fixed(toml);
+        Self {
+            version: IPC_VERSION,
+            len: toml.len().min(CONFIG_TEXT_MAX) as u32,
+            calibration_hash,
+            daemon_version: to_fixed(env!("CARGO_PKG_VERSION")),
+            text,
+        }
+    }
+
+    /// The configuration text.
+    pub fn toml(&self) -> String {
+        String::from_utf8_lossy(&self.text[..(self.len as usize).min(CONFIG_TEXT_MAX)]).into_owned()
+    }
 }
 
 /// `Command::kind` values.

@@ -8,7 +8,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::payload::{Command, Event, Health, Reply, TickState};
+use super::payload::{Command, ConfigText, Event, Health, Reply, TickState};
 use crate::config::ConfigError;
 
 /// Settings of the IPC services (`[ipc]`).
@@ -177,6 +177,21 @@ fn events_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Eve
         .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
 }
 
+fn config_service(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<PubSub<ConfigText>, IpcError> {
+    node.service_builder(&name(c, "config")?)
+        .publish_subscribe::<ConfigText>()
+        .max_publishers(1)
+        .max_subscribers(c.max_subscribers)
+        .subscriber_max_buffer_size(2)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| fail(service_name(c, "config"))(format!("{e:?}")))
+}
+
 type ReqRes = iceoryx2::service::port_factory::request_response::PortFactory<
     ipc::Service,
     Command,
@@ -204,6 +219,8 @@ pub struct Services {
     pub health: Publisher<ipc::Service, Health, ()>,
     /// Events.
     pub events: Publisher<ipc::Service, Event, ()>,
+    /// The effective configuration.
+    pub config: Publisher<ipc::Service, ConfigText, ()>,
     state_factory: PubSub<TickState>,
 }
 
@@ -238,10 +255,16 @@ impl Services {
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|e| publisher(service_name(c, "events"))(format!("{e:?}")))?;
+        let config = config_service(node, c)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| publisher(service_name(c, "config"))(format!("{e:?}")))?;
         Ok(Self {
             state,
             health,
             events,
+            config,
             state_factory,
         })
     }
@@ -286,6 +309,19 @@ pub fn open_events_subscriber(
         .history_request(c.events_history)
         .create()
         .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
+}
+
+/// A subscriber to the daemon's configuration (it receives the latest on
+/// connecting).
+pub fn open_config_subscriber(
+    node: &Node<ipc::Service>,
+    c: &IpcConfig,
+) -> Result<Subscriber<ipc::Service, ConfigText, ()>, IpcError> {
+    config_service(node, c)?
+        .subscriber_builder()
+        .history_request(1)
+        .create()
+        .map_err(|e| fail(service_name(c, "config"))(format!("{e:?}")))
 }
 
 /// The command server (the daemon's housekeeping thread holds it).

@@ -1,0 +1,121 @@
+//! The logger: subscribes to the daemon's services and records them. The
+//! same code runs as `daq-log` and inside `daqd --record` (on its own
+//! non-real-time thread, reading from the same IPC path as any tool).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use super::writer::{RecordReport, Recorder, Split};
+use crate::config::Config;
+use crate::ipc::{self, IpcConfig};
+
+/// What and how to record.
+#[derive(Debug, Clone)]
+pub struct LogOptions {
+    /// The output file (the first of a split series).
+    pub path: PathBuf,
+    /// When to start a new file.
+    pub split: Split,
+    /// The state subscriber's buffer, samples (at most `[ipc] state_buffer`).
+    pub buffer: usize,
+    /// Stop by itself after this long (wall time).
+    pub duration: Option<Duration>,
+}
+
+/// The `daqd` metadata record from the daemon's announced configuration.
+fn metadata(
+    config_toml: &str,
+    daemon_version: &str,
+    calibration_hash: u64,
+) -> BTreeMap<String, String> {
+    let calibration = Config::from_toml_str(config_toml)
+        .ok()
+        .map(|c| toml::to_string_pretty(&c.calibration).unwrap_or_default())
+        .unwrap_or_default();
+    let now = std::time::SystemTime::now();
+    let unix = now
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    BTreeMap::from([
+        ("config".to_owned(), config_toml.to_owned()),
+        ("calibration".to_owned(), calibration),
+        (
+            "calibration_hash".to_owned(),
+            format!("{calibration_hash:016x}"),
+        ),
+        ("daemon_version".to_owned(), daemon_version.to_owned()),
+        (
+            "logger_version".to_owned(),
+            env!("CARGO_PKG_VERSION").to_owned(),
+        ),
+        (
+            "wall_clock_start".to_owned(),
+            humantime::format_rfc3339_millis(now).to_string(),
+        ),
+        ("wall_clock_start_unix_s".to_owned(), format!("{unix:.3}")),
+    ])
+}
+
+/// Records until `stop` is set (then drains what is buffered) or the
+/// duration ends. Called `on_start` once subscribed, so that a caller can
+/// start the daemon only then.
+pub fn record(
+    ipc_config: &IpcConfig,
+    options: &LogOptions,
+    stop: &AtomicBool,
+    on_start: impl FnOnce(),
+) -> Result<RecordReport, String> {
+    let node = ipc::node(ipc_config, "daq_log").map_err(|e| e.to_string())?;
+    let state =
+        ipc::open_state_subscriber(&node, ipc_config, options.buffer).map_err(|e| e.to_string())?;
+    let health = ipc::open_health_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
+    let events = ipc::open_events_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
+    let config = ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
+    let mut recorder = Recorder::create(&options.path, options.split).map_err(|e| e.to_string())?;
+    on_start();
+    let started = Instant::now();
+    let mut have_metadata = false;
+    loop {
+        let stopping = stop.load(Ordering::Relaxed)
+            || options.duration.is_some_and(|d| started.elapsed() >= d);
+        let mut busy = false;
+        if !have_metadata && let Ok(Some(c)) = config.receive() {
+            let c = c.payload();
+            let m = metadata(
+                &c.toml(),
+                &ipc::from_fixed(&c.daemon_version),
+                c.calibration_hash,
+            );
+            recorder.set_metadata(m).map_err(|e| e.to_string())?;
+            have_metadata = true;
+        }
+        while let Ok(Some(sample)) = state.receive() {
+            recorder
+                .state(sample.payload())
+                .map_err(|e| e.to_string())?;
+            busy = true;
+        }
+        while let Ok(Some(sample)) = health.receive() {
+            recorder
+                .health(sample.payload())
+                .map_err(|e| e.to_string())?;
+            busy = true;
+        }
+        while let Ok(Some(sample)) = events.receive() {
+            recorder
+                .event(sample.payload())
+                .map_err(|e| e.to_string())?;
+            busy = true;
+        }
+        recorder.maintain().map_err(|e| e.to_string())?;
+        if stopping && !busy {
+            break;
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    recorder.finish().map_err(|e| e.to_string())
+}

@@ -1,0 +1,18 @@
+//! Recording the daemon's services as MCAP, and reading recordings back.
+//!
+//! Messages are JSON, each channel's schema a JSON Schema embedded in the
+//! file (see [`schema`]): Foxglove and the official Python `mcap` readers
+//! decode them with nothing of ours. Chunks are zstd-compressed, closed and
+//! synced to disk at least once a second.
+
+mod logger;
+mod read;
+pub mod schema;
+mod writer;
+
+pub use logger::{LogOptions, record};
+pub use read::{ReadError, Recording, Recovered, read_recording, recover};
+pub use writer::{
+    EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, RecordError, RecordReport, Recorder,
+    STATE_TOPIC, Split,
+};

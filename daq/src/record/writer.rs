@@ -1,0 +1,374 @@
+//! Writing a recording: MCAP, zstd-compressed chunks, one channel per
+//! service, metadata, and durability: at least once a second the current
+//! chunk is closed and the file synced, so a crash or a power cut loses at
+//! most about a second.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions, Writer};
+use serde::Serialize;
+
+use super::schema;
+use crate::ipc::{Event, Health, TickState};
+
+/// Topic of the tick state channel.
+pub const STATE_TOPIC: &str = "rig/state";
+/// Topic of the health channel.
+pub const HEALTH_TOPIC: &str = "rig/health";
+/// Topic of the events channel.
+pub const EVENTS_TOPIC: &str = "rig/events";
+/// Topic of the logger's own gap reports.
+pub const GAPS_TOPIC: &str = "daq-log/gaps";
+/// Name of the metadata record.
+pub const METADATA_NAME: &str = "daqd";
+
+/// A recording failure, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created, written or synced.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The reason.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("{}: {source}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The reason.
+        source: mcap::McapError,
+    },
+}
+
+/// When to start a new file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Split {
+    /// After the file reaches this many bytes.
+    pub size: Option<u64>,
+    /// After the file has covered this long (wall time).
+    pub time: Option<Duration>,
+}
+
+/// A message on the gaps channel.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Gap {
+    first_missing: u64,
+    missing: u64,
+    time_ns: u64,
+}
+
+/// What a recording holds, at the end.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct RecordReport {
+    /// The files written, in order.
+    pub files: Vec<PathBuf>,
+    /// Tick state messages.
+    pub states: u64,
+    /// Health messages.
+    pub health: u64,
+    /// Event messages.
+    pub events: u64,
+    /// Runs of missing tick sequence numbers.
+    pub gaps: u64,
+    /// Tick sequence numbers missing in all.
+    pub missing: u64,
+    /// Bytes on disk.
+    pub bytes: u64,
+}
+
+struct Channels {
+    state: u16,
+    health: u16,
+    events: u16,
+    gaps: u16,
+}
+
+struct OpenFile {
+    writer: Writer<BufWriter<File>>,
+    sync: File,
+    path: PathBuf,
+    opened: Instant,
+    channels: Channels,
+    sequence: u32,
+}
+
+impl OpenFile {
+    fn create(
+        path: &Path,
+        metadata: Option<&BTreeMap<String, String>>,
+    ) -> Result<Self, RecordError> {
+        let io = |source| RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mc = |source| RecordError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::create(path).map_err(io)?;
+        let sync = file.try_clone().map_err(io)?;
+        let options = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .chunk_size(Some(4 << 20))
+            .profile("")
+            .library(concat!("daq-log ", env!("CARGO_PKG_VERSION")));
+        let mut writer = options.create(BufWriter::new(file)).map_err(mc)?;
+        let none = BTreeMap::new();
+        let mut channel = |topic: &str, name: &str, data: Vec<u8>| -> Result<u16, RecordError> {
+            let schema = writer.add_schema(name, "jsonschema", &data).map_err(mc)?;
+            writer.add_channel(schema, topic, "json", &none).map_err(mc)
+        };
+        let channels = Channels {
+            state: channel(STATE_TOPIC, "rig::TickState", schema::tick_state())?,
+            health: channel(HEALTH_TOPIC, "rig::Health", schema::health())?,
+            events: channel(EVENTS_TOPIC, "rig::Event", schema::event())?,
+            gaps: channel(GAPS_TOPIC, "daq_log::Gap", schema::gap())?,
+        };
+        let mut open = Self {
+            writer,
+            sync,
+            path: path.to_path_buf(),
+            opened: Instant::now(),
+            channels,
+            sequence: 0,
+        };
+        if let Some(m) = metadata {
+            open.metadata(m)?;
+        }
+        Ok(open)
+    }
+
+    fn metadata(&mut self, m: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        let record = mcap::records::Metadata {
+            name: METADATA_NAME.to_owned(),
+            metadata: m.clone(),
+        };
+        self.writer
+            .write_metadata(&record)
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    fn write(&mut self, channel: u16, time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: time_ns,
+            publish_time: time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    /// Closes the current chunk and syncs the data to disk.
+    fn sync(&mut self) -> Result<u64, RecordError> {
+        self.writer.flush().map_err(|source| RecordError::Mcap {
+            path: self.path.clone(),
+            source,
+        })?;
+        let io = |source| RecordError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.sync.sync_data().map_err(io)?;
+        Ok(self.sync.metadata().map_err(io)?.len())
+    }
+
+    fn finish(mut self) -> Result<u64, RecordError> {
+        self.writer.finish().map_err(|source| RecordError::Mcap {
+            path: self.path.clone(),
+            source,
+        })?;
+        drop(self.writer);
+        let io = |source| RecordError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.sync.sync_all().map_err(io)?;
+        Ok(self.sync.metadata().map_err(io)?.len())
+    }
+}
+
+/// A recording in progress: one file, or a series of split files.
+pub struct Recorder {
+    base: PathBuf,
+    split: Split,
+    index: u32,
+    file: Option<OpenFile>,
+    metadata: Option<BTreeMap<String, String>>,
+    last_sync: Instant,
+    last_seq: Option<u64>,
+    report: RecordReport,
+    buffer: Vec<u8>,
+}
+
+impl Recorder {
+    /// Starts a recording at `path` (with splitting: `stem-0000.mcap`,
+    /// `stem-0001.mcap`, ...).
+    pub fn create(path: &Path, split: Split) -> Result<Self, RecordError> {
+        let mut recorder = Self {
+            base: path.to_path_buf(),
+            split,
+            index: 0,
+            file: None,
+            metadata: None,
+            last_sync: Instant::now(),
+            last_seq: None,
+            report: RecordReport::default(),
+            buffer: Vec::with_capacity(2048),
+        };
+        recorder.open_next()?;
+        Ok(recorder)
+    }
+
+    fn next_path(&self) -> PathBuf {
+        if self.split == Split::default() {
+            return self.base.clone();
+        }
+        let stem = self
+            .base
+            .file_stem()
+            .map_or("record".into(), |s| s.to_string_lossy().into_owned());
+        let ext = self
+            .base
+            .extension()
+            .map_or("mcap".into(), |s| s.to_string_lossy().into_owned());
+        self.base
+            .with_file_name(format!("{stem}-{:04}.{ext}", self.index))
+    }
+
+    fn open_next(&mut self) -> Result<(), RecordError> {
+        let path = self.next_path();
+        self.index += 1;
+        self.file = Some(OpenFile::create(&path, self.metadata.as_ref())?);
+        self.report.files.push(path);
+        Ok(())
+    }
+
+    fn current(&mut self) -> &mut OpenFile {
+        self.file.as_mut().expect("a file is open while recording")
+    }
+
+    /// Sets (and writes) the file's metadata: every later split file gets
+    /// it too.
+    pub fn set_metadata(&mut self, metadata: BTreeMap<String, String>) -> Result<(), RecordError> {
+        self.current().metadata(&metadata)?;
+        self.metadata = Some(metadata);
+        Ok(())
+    }
+
+    fn encode<T: Serialize>(&mut self, value: &T) {
+        self.buffer.clear();
+        // Writing JSON into a Vec cannot fail for these plain structures.
+        let _ = serde_json::to_writer(&mut self.buffer, value);
+    }
+
+    /// Records a tick, noting any gap in the sequence numbers.
+    pub fn state(&mut self, s: &TickState) -> Result<(), RecordError> {
+        if let Some(last) = self.last_seq
+            && s.seq > last + 1
+        {
+            let gap = Gap {
+                first_missing: last + 1,
+                missing: s.seq - last - 1,
+                time_ns: s.time_ns,
+            };
+            self.report.gaps += 1;
+            self.report.missing += gap.missing;
+            self.encode(&gap);
+            let (ch, data) = (
+                self.current().channels.gaps,
+                std::mem::take(&mut self.buffer),
+            );
+            self.current().write(ch, s.time_ns, &data)?;
+            self.buffer = data;
+        }
+        self.last_seq = Some(s.seq);
+        self.report.states += 1;
+        self.encode(s);
+        let (ch, data) = (
+            self.current().channels.state,
+            std::mem::take(&mut self.buffer),
+        );
+        let result = self.current().write(ch, s.time_ns, &data);
+        self.buffer = data;
+        result
+    }
+
+    /// Records health figures.
+    pub fn health(&mut self, h: &Health) -> Result<(), RecordError> {
+        self.report.health += 1;
+        self.encode(h);
+        let (ch, data) = (
+            self.current().channels.health,
+            std::mem::take(&mut self.buffer),
+        );
+        let result = self.current().write(ch, h.time_ns, &data);
+        self.buffer = data;
+        result
+    }
+
+    /// Records an event.
+    pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
+        self.report.events += 1;
+        self.encode(e);
+        let (ch, data) = (
+            self.current().channels.events,
+            std::mem::take(&mut self.buffer),
+        );
+        let result = self.current().write(ch, e.time_ns, &data);
+        self.buffer = data;
+        result
+    }
+
+    /// Once a second: closes the chunk and syncs; starts the next file when
+    /// the split policy says so. Call it often.
+    pub fn maintain(&mut self) -> Result<(), RecordError> {
+        if self.last_sync.elapsed() < Duration::from_secs(1) {
+            return Ok(());
+        }
+        self.last_sync = Instant::now();
+        let bytes = self.current().sync()?;
+        let opened = self.current().opened;
+        let by_size = self.split.size.is_some_and(|limit| bytes >= limit);
+        let by_time = self
+            .split
+            .time
+            .is_some_and(|limit| opened.elapsed() >= limit);
+        if by_size || by_time {
+            if let Some(file) = self.file.take() {
+                self.report.bytes += file.finish()?;
+            }
+            self.open_next()?;
+        }
+        Ok(())
+    }
+
+    /// What has been recorded so far.
+    pub fn report(&self) -> &RecordReport {
+        &self.report
+    }
+
+    /// Finishes the last file (summary, index, footer) and reports.
+    pub fn finish(mut self) -> Result<RecordReport, RecordError> {
+        if let Some(file) = self.file.take() {
+            self.report.bytes += file.finish()?;
+        }
+        Ok(self.report)
+    }
+}

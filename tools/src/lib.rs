@@ -1,5 +1,9 @@
 //! Tools around the balance-rig daemon. Each binary in `src/bin` is one
 //! tool; the modules here are what they share.
 
+pub mod cli;
+pub mod csv;
+pub mod monitor;
+pub mod plot;
 pub mod report;
-pub mod trace;
+pub mod tick;

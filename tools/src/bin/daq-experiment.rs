@@ -1,6 +1,7 @@
 //! `daq-experiment`: plays the paper's experiments E1-E3 on the mock rig in
-//! lockstep and writes, per scenario, the per-tick trace as CSV, and a
-//! summary beside the paper's figures (`summary.json`, `summary.md`).
+//! lockstep and writes, per scenario, the per-tick trace as CSV and as an
+//! MCAP record, a figure like the paper's (PNG), and a summary beside the
+//! paper's figures (`summary.json`, `summary.md`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -12,8 +13,10 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use daq::Config;
 use daq::experiment::{Experiment, experiments, find};
+use daq::record::{Recorder, Split};
+use tools::plot::{Figure, draw_file};
 use tools::report::{ScenarioReport, to_json, to_markdown};
-use tools::trace;
+use tools::{csv, tick};
 
 /// Play the paper's experiments on the simulated rig.
 #[derive(Debug, Parser)]
@@ -63,22 +66,62 @@ fn run(args: Args) -> anyhow::Result<bool> {
     let mut runs = Vec::new();
     for e in chosen {
         let csv_path = args.out.join(format!("{}.csv", e.name));
-        let mut csv = BufWriter::new(
+        let mcap_path = args.out.join(format!("{}.mcap", e.name));
+        let png_path = args.out.join(format!("{}.png", e.name));
+        let mut out = BufWriter::new(
             File::create(&csv_path)
                 .with_context(|| format!("{}: cannot create", csv_path.display()))?,
         );
-        trace::write_header(&mut csv)?;
-        let mut io_error = None;
+        csv::write_header(&mut out)?;
+        let mut recorder = Recorder::create(&mcap_path, Split::default())?;
+        let config = e.configure(&base);
+        recorder.set_metadata(BTreeMap::from([
+            ("config".to_owned(), config.to_toml()),
+            (
+                "calibration".to_owned(),
+                toml::to_string_pretty(&config.calibration).unwrap_or_default(),
+            ),
+            ("experiment".to_owned(), format!("{}: {}", e.name, e.title)),
+            (
+                "daemon_version".to_owned(),
+                env!("CARGO_PKG_VERSION").to_owned(),
+            ),
+        ]))?;
+        let mut states = Vec::new();
+        let mut failure: Option<anyhow::Error> = None;
         let summary = e.run(&base, |t| {
-            if io_error.is_none() {
-                io_error = trace::write_row(&mut csv, t).err();
+            let s = tick::from_lockstep(t);
+            if failure.is_none() {
+                failure = csv::write_row(&mut out, &s, 0)
+                    .map_err(|err| {
+                        anyhow::Error::new(err)
+                            .context(format!("{}: cannot write", csv_path.display()))
+                    })
+                    .and_then(|()| recorder.state(&s).map_err(anyhow::Error::new))
+                    .err();
             }
+            states.push(s);
         })?;
-        if let Some(err) = io_error {
-            return Err(err).with_context(|| format!("{}: cannot write", csv_path.display()));
+        if let Some(err) = failure {
+            return Err(err);
         }
-        csv.flush()
+        out.flush()
             .with_context(|| format!("{}: cannot write", csv_path.display()))?;
+        recorder.finish()?;
+        let title = format!(
+            "{}: {} (simulated, lockstep)",
+            e.name.to_uppercase(),
+            e.title
+        );
+        draw_file(
+            &png_path,
+            &Figure {
+                states: &states,
+                half_base: config.model.half_base(),
+                title: &title,
+            },
+        )
+        .map_err(anyhow::Error::msg)?;
         let checks = e.checks(&summary);
         let verdict = if checks.iter().all(|c| c.pass) {
             "reproduced"

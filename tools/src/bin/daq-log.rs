@@ -1,0 +1,168 @@
+//! `daq-log`: records the daemon's services to MCAP, recovers a recording a
+//! crash cut short, and tells what a recording holds.
+//!
+//!     daq-log record run.mcap [--split-size 500M] [--split-time 10m]
+//!     daq-log recover crashed.mcap saved.mcap
+//!     daq-log info run.mcap
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+
+use clap::{Parser, Subcommand};
+use daq::record::{LogOptions, Split, read_recording, record, recover};
+use tools::cli::{ipc_config, parse_duration, parse_size, stop_flag};
+
+/// Record daqd to MCAP.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    #[command(subcommand)]
+    what: What,
+}
+
+#[derive(Debug, Subcommand)]
+enum What {
+    /// Subscribe to daqd and record until Ctrl-C / SIGTERM (or --duration).
+    Record {
+        /// Output file (with splitting: stem-0000.mcap, stem-0001.mcap, ...).
+        file: PathBuf,
+        /// Start a new file at this size (e.g. 500M, 2G).
+        #[arg(long, value_parser = parse_size)]
+        split_size: Option<u64>,
+        /// Start a new file after this long (e.g. 10m, 1h).
+        #[arg(long, value_parser = parse_duration)]
+        split_time: Option<std::time::Duration>,
+        /// Stop by itself after this long (e.g. 30s).
+        #[arg(long, value_parser = parse_duration)]
+        duration: Option<std::time::Duration>,
+        /// The daemon's configuration file (for its [ipc] settings).
+        #[arg(long, short)]
+        config: Option<PathBuf>,
+        /// IPC service prefix.
+        #[arg(long)]
+        ipc_prefix: Option<String>,
+    },
+    /// Save every complete chunk of a cut-short recording into a whole file.
+    Recover {
+        /// The damaged recording.
+        input: PathBuf,
+        /// The new file.
+        output: PathBuf,
+    },
+    /// Print what a recording holds.
+    Info {
+        /// The recording.
+        file: PathBuf,
+    },
+}
+
+fn run(args: Args) -> Result<(), String> {
+    match args.what {
+        What::Record {
+            file,
+            split_size,
+            split_time,
+            duration,
+            config,
+            ipc_prefix,
+        } => {
+            let ipc = ipc_config(config.as_deref(), ipc_prefix.as_deref())?;
+            let stop = stop_flag()?;
+            let options = LogOptions {
+                path: file,
+                split: Split {
+                    size: split_size,
+                    time: split_time,
+                },
+                buffer: ipc.state_buffer,
+                duration,
+            };
+            let report = record(&ipc, &options, &stop, || {
+                eprintln!(
+                    "daq-log: recording {} to {}",
+                    ipc.prefix,
+                    options.path.display()
+                );
+            })?;
+            eprintln!(
+                "daq-log: {} ticks, {} health, {} events; {} gaps ({} ticks missing); {} bytes ({:.0} per tick) in {} file(s){}",
+                report.states,
+                report.health,
+                report.events,
+                report.gaps,
+                report.missing,
+                report.bytes,
+                report.bytes as f64 / report.states.max(1) as f64,
+                report.files.len(),
+                if stop.load(Ordering::Relaxed) {
+                    "; stopped by signal"
+                } else {
+                    ""
+                }
+            );
+            if report.gaps > 0 {
+                eprintln!(
+                    "daq-log: WARNING: samples were lost: the gaps are in the file on daq-log/gaps"
+                );
+            }
+            Ok(())
+        }
+        What::Recover { input, output } => {
+            let r = recover(&input, &output).map_err(|e| e.to_string())?;
+            println!(
+                "{}: {} messages saved to {}{}",
+                input.display(),
+                r.messages,
+                output.display(),
+                if r.was_truncated {
+                    " (the input was cut short)"
+                } else {
+                    " (the input was whole)"
+                }
+            );
+            Ok(())
+        }
+        What::Info { file } => {
+            let rec = read_recording(&file, true).map_err(|e| e.to_string())?;
+            let first = rec.states.first().map_or(0, |s| s.seq);
+            let last = rec.states.last().map_or(0, |s| s.seq);
+            let span = match (rec.states.first(), rec.states.last()) {
+                (Some(a), Some(b)) => b.time_ns.saturating_sub(a.time_ns) as f64 * 1e-9,
+                _ => 0.0,
+            };
+            println!("{}", file.display());
+            println!(
+                "  ticks:   {} (seq {first}..{last}, {span:.3} s)",
+                rec.states.len()
+            );
+            println!("  health:  {}", rec.health.len());
+            println!("  events:  {}", rec.events.len());
+            println!("  gaps:    {} reported by the logger", rec.gap_reports);
+            if let Some(why) = &rec.truncated {
+                println!("  TRUNCATED: {why} (`daq-log recover` makes a whole copy)");
+            }
+            for key in [
+                "daemon_version",
+                "logger_version",
+                "wall_clock_start",
+                "calibration_hash",
+            ] {
+                if let Some(v) = rec.metadata.get(key) {
+                    println!("  {key}: {v}");
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("daq-log: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

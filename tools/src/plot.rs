@@ -1,0 +1,204 @@
+//! Figures like the paper's Figures 5-7 from a recording: the angle, the
+//! voltage, the computed against the measured ZMP with the support
+//! polygon's edges, and the observer's estimate; in simulated records the
+//! ground truth beside the estimates.
+
+use std::path::Path;
+use std::sync::Once;
+
+use daq::ipc::{TickState, flags};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+/// DejaVu Sans (see `assets/DejaVuSans-LICENSE.txt`): bundled so that no
+/// system font library is needed.
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// What to draw.
+#[derive(Debug, Clone, Copy)]
+pub struct Figure<'a> {
+    /// The ticks, in time order.
+    pub states: &'a [TickState],
+    /// Half the base length, m: the support polygon's edges.
+    pub half_base: f64,
+    /// Title over the figure.
+    pub title: &'a str,
+}
+
+/// Points of one series, thinned to about `max` for drawing.
+fn series(
+    states: &[TickState],
+    t0: u64,
+    max: usize,
+    f: impl Fn(&TickState) -> f64,
+) -> Vec<(f64, f64)> {
+    let step = (states.len() / max.max(1)).max(1);
+    states
+        .iter()
+        .step_by(step)
+        .map(|s| (s.time_ns.saturating_sub(t0) as f64 * 1e-9, f(s)))
+        .filter(|(_, v)| v.is_finite())
+        .collect()
+}
+
+fn range(all: &[&[(f64, f64)]], floor: f64) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for s in all {
+        for (_, v) in s.iter() {
+            lo = lo.min(*v);
+            hi = hi.max(*v);
+        }
+    }
+    if !lo.is_finite() {
+        return (-floor, floor);
+    }
+    let pad = ((hi - lo) * 0.08).max(floor);
+    (lo - pad, hi + pad)
+}
+
+type Area<'a, DB> = DrawingArea<DB, Shift>;
+
+fn panel<DB: DrawingBackend>(
+    area: &Area<'_, DB>,
+    caption: &str,
+    y_label: &str,
+    t_end: f64,
+    lines: &[(&str, RGBColor, &[(f64, f64)])],
+    extra_y: &[f64],
+) -> Result<(), String> {
+    let mut all: Vec<&[(f64, f64)]> = lines.iter().map(|l| l.2).collect();
+    let marks: Vec<(f64, f64)> = extra_y.iter().map(|y| (0.0, *y)).collect();
+    all.push(&marks);
+    let (lo, hi) = range(&all, 1e-6);
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 20))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..t_end.max(1e-3), lo..hi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_label)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (name, color, points) in lines {
+        let color = *color;
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    for y in extra_y {
+        let y = *y;
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, y), (t_end, y)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(), String> {
+    register_font();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (Some(first), Some(last)) = (fig.states.first(), fig.states.last()) else {
+        return Err("no tick in the record".into());
+    };
+    let t0 = first.time_ns;
+    let t_end = last.time_ns.saturating_sub(t0) as f64 * 1e-9;
+    let titled = root
+        .titled(fig.title, ("sans-serif", 26))
+        .map_err(|e| e.to_string())?;
+    let rows = titled.split_evenly((4, 1));
+    let truth = fig.states.iter().any(|s| s.flags & flags::TRUTH_VALID != 0);
+    let n = 3000;
+    let q = series(fig.states, t0, n, |s| s.q.to_degrees());
+    let q_true = series(fig.states, t0, n, |s| s.truth_q.to_degrees());
+    let mut q_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![("q (encoder)", BLUE, &q)];
+    if truth {
+        q_lines.push(("q true", RGBColor(120, 120, 120), &q_true));
+    }
+    panel(&rows[0], "Angle", "q [deg]", t_end, &q_lines, &[])?;
+    let v = series(fig.states, t0, n, |s| s.v_applied);
+    panel(
+        &rows[1],
+        "Armature voltage",
+        "v [V]",
+        t_end,
+        &[("v applied", RED, &v)],
+        &[],
+    )?;
+    let pxc = series(fig.states, t0, n, |s| s.pxc * 1e3);
+    let pxm = series(fig.states, t0, n, |s| s.pxm * 1e3);
+    let zt = series(fig.states, t0, n, |s| s.truth_zmp * 1e3);
+    let edge = fig.half_base * 1e3;
+    let mut z_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![
+        ("p_xm measured", RGBColor(0, 150, 0), &pxm),
+        ("p_xc computed", MAGENTA, &pxc),
+    ];
+    if truth {
+        z_lines.push(("ZMP true", RGBColor(120, 120, 120), &zt));
+    }
+    panel(
+        &rows[2],
+        &format!("ZMP (support polygon +-{edge:.1} mm in black)"),
+        "ZMP [mm]",
+        t_end,
+        &z_lines,
+        &[edge, -edge],
+    )?;
+    let hat = series(fig.states, t0, n, |s| s.tau_hat * 1e3);
+    let tau = series(fig.states, t0, n, |s| s.truth_tau_p * 1e3);
+    let mut t_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![("tau_fp estimate", BLUE, &hat)];
+    if truth {
+        t_lines.push(("tau_p true (no friction)", RGBColor(120, 120, 120), &tau));
+    }
+    panel(
+        &rows[3],
+        "Disturbance observer",
+        "torque [mN m]",
+        t_end,
+        &t_lines,
+        &[],
+    )?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Draws `fig` into `path`: PNG, or SVG when the name ends in `.svg`.
+pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
+    let size = (1200, 1400);
+    let result = if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+    {
+        draw(&SVGBackend::new(path, size).into_drawing_area(), fig)
+    } else {
+        draw(&BitMapBackend::new(path, size).into_drawing_area(), fig)
+    };
+    result.map_err(|e| format!("{}: cannot draw: {e}", path.display()))
+}

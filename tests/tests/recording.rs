@@ -1,0 +1,252 @@
+//! Recording: the daemon in lockstep, the logger on the bus, the file read
+//! back (with this project's reader, with the embedded schemas only, and by
+//! the official Python reader), and a file cut mid-chunk.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use daq::ipc::{self, TickState};
+use daq::record::{LogOptions, STATE_TOPIC, Split, read_recording, record, recover};
+use drivers::mock::DisturbanceConfig;
+use tests::{Daemon, daemon_config};
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("daq-rec-{}-{name}", std::process::id()))
+}
+
+/// Runs the daemon in lockstep for `seconds` with the logger and a test
+/// subscriber on the bus; returns what the subscriber saw.
+fn record_run(name: &str, seconds: f64, real_time: bool) -> (PathBuf, Vec<TickState>) {
+    let mut config = daemon_config(name);
+    config.mock.disturbance = DisturbanceConfig::E3;
+    if real_time {
+        config.loop_.pacing = daq::config::PacingConfig::Timer;
+        config.loop_.priority = 0;
+        config.supervisor.timing_fault_ticks = u32::MAX;
+    }
+    let path = temp(&format!("{name}.mcap"));
+    let ipc_config = config.ipc.clone();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let logger = {
+        let (ipc_config, stop, path) = (ipc_config.clone(), Arc::clone(&stop), path.clone());
+        std::thread::spawn(move || {
+            let options = LogOptions {
+                path,
+                split: Split::default(),
+                buffer: ipc_config.state_buffer,
+                duration: None,
+            };
+            record(&ipc_config, &options, &stop, || ready_tx.send(()).unwrap())
+        })
+    };
+    ready_rx.recv().unwrap();
+    let node = ipc::node(&ipc_config, "rec_test").unwrap();
+    let subscriber =
+        ipc::open_state_subscriber(&node, &ipc_config, ipc_config.state_buffer).unwrap();
+    // In lockstep the daemon waits for one subscriber; both are there by now.
+    let daemon = Daemon::start(config, seconds);
+    let mut seen = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !daemon.is_finished() && Instant::now() < deadline {
+        while let Ok(Some(s)) = subscriber.receive() {
+            seen.push(*s.payload());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let summary = daemon.join();
+    while let Ok(Some(s)) = subscriber.receive() {
+        seen.push(*s.payload());
+    }
+    stop.store(true, Ordering::Relaxed);
+    let report = logger.join().unwrap().unwrap();
+    assert_eq!(
+        report.states, summary.published,
+        "the logger got every tick"
+    );
+    assert_eq!(report.gaps, 0);
+    (path, seen)
+}
+
+#[test]
+fn a_lockstep_run_is_recorded_completely_and_exactly() {
+    let (path, published) = record_run("roundtrip", 4.0, false);
+    let rec = read_recording(&path, false).unwrap();
+    assert!(rec.truncated.is_none());
+    assert_eq!(rec.states.len(), 4001);
+    for (i, s) in rec.states.iter().enumerate() {
+        assert_eq!(
+            s.seq,
+            i as u64 + 1,
+            "every sequence number exactly once, in order"
+        );
+    }
+    assert_eq!(published.len(), rec.states.len());
+    for (r, p) in rec.states.iter().zip(&published) {
+        // Equal field by field (NaN equal to NaN): compare their JSON.
+        assert_eq!(
+            serde_json::to_string(r).unwrap(),
+            serde_json::to_string(p).unwrap(),
+            "seq {}",
+            p.seq
+        );
+    }
+    assert!(rec.events.iter().any(|e| e.kind == ipc::event_kind::STOP));
+    assert!(!rec.health.is_empty());
+    for key in [
+        "config",
+        "calibration",
+        "daemon_version",
+        "wall_clock_start",
+    ] {
+        assert!(rec.metadata.contains_key(key), "metadata {key}");
+    }
+    assert!(
+        rec.metadata["config"].contains("[control"),
+        "the effective config"
+    );
+    let _ = std::fs::remove_file(path);
+}
+
+#[test]
+fn every_message_validates_against_its_embedded_schema() {
+    let (path, _) = record_run("schema", 1.0, false);
+    let bytes = std::fs::read(&path).unwrap();
+    let mut checked = 0;
+    let mut seqs = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(message.channel.message_encoding, "json");
+        let schema_json: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let validator = jsonschema::validator_for(&schema_json).unwrap();
+        let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        assert!(
+            validator.is_valid(&value),
+            "{} message {value} against {}",
+            message.channel.topic,
+            schema.name
+        );
+        if message.channel.topic == STATE_TOPIC {
+            // Decoded from the schema's field names alone.
+            seqs.push(value["seq"].as_u64().unwrap());
+        }
+        checked += 1;
+    }
+    assert_eq!(seqs, (1..=1001).collect::<Vec<u64>>());
+    assert!(checked > 1001);
+    let _ = std::fs::remove_file(path);
+}
+
+#[test]
+fn a_file_cut_mid_chunk_still_yields_every_complete_chunk() {
+    let (path, _) = record_run("truncated", 4.5, true);
+    let bytes = std::fs::read(&path).unwrap();
+    // Where the chunks are and how many messages each holds, from the
+    // whole file's chunk index.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let chunks: Vec<(u64, u64, usize)> = summary
+        .chunk_indexes
+        .iter()
+        .map(|index| {
+            let messages = summary.stream_chunk(&bytes, index).unwrap().count();
+            (index.chunk_start_offset, index.chunk_length, messages)
+        })
+        .collect();
+    assert!(
+        chunks.len() >= 3,
+        "chunks closed every second: {}",
+        chunks.len()
+    );
+    // Cut in the middle of the third chunk.
+    let (start, len, _) = chunks[2];
+    let cut = (start + len / 2) as usize;
+    let cut_path = temp("cut.mcap");
+    std::fs::write(&cut_path, &bytes[..cut]).unwrap();
+    let expected: usize = chunks[..2].iter().map(|c| c.2).sum();
+    // This project's reader refuses it by default, with the file named ...
+    let err = read_recording(&cut_path, false).unwrap_err().to_string();
+    assert!(
+        err.starts_with(&format!("{}: truncated", cut_path.display())),
+        "{err}"
+    );
+    // ... reads its complete chunks when asked ...
+    // (the reader may also decode the whole messages at the start of the
+    // cut chunk: each is a complete record, and they must be the very
+    // messages of the full file) ...
+    let lenient = read_recording(&cut_path, true).unwrap();
+    let got =
+        lenient.states.len() + lenient.health.len() + lenient.events.len() + lenient.gap_reports;
+    assert!(
+        got >= expected,
+        "{got} messages read, {expected} in the complete chunks"
+    );
+    assert!(lenient.truncated.is_some());
+    let full = read_recording(&path, false).unwrap();
+    assert!(lenient.states.len() < full.states.len());
+    for (a, b) in lenient.states.iter().zip(&full.states) {
+        assert_eq!(
+            serde_json::to_string(a).unwrap(),
+            serde_json::to_string(b).unwrap()
+        );
+    }
+    // ... and recovery writes them to a whole file.
+    let saved = temp("saved.mcap");
+    let r = recover(&cut_path, &saved).unwrap();
+    assert!(r.was_truncated);
+    assert_eq!(r.messages as usize, got);
+    let whole = read_recording(&saved, false).unwrap();
+    assert_eq!(whole.states.len(), lenient.states.len());
+    assert_eq!(whole.metadata, lenient.metadata);
+    for p in [path, cut_path, saved] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn the_official_python_reader_decodes_the_file() {
+    let have = Command::new("python3")
+        .args(["-c", "import mcap"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
+            "DAQ_REQUIRE_PYTHON is set but python3 cannot import mcap"
+        );
+        eprintln!("skipped: python3 has no mcap package (pip install mcap)");
+        return;
+    }
+    let (path, _) = record_run("python", 1.0, false);
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+r = make_reader(open(sys.argv[1], "rb"))
+seqs = [json.loads(m.data)["seq"] for _, c, m in r.iter_messages(topics=["rig/state"])]
+meta = {m.name: m.metadata for m in r.iter_metadata()}
+print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
+"#;
+    let out = Command::new("python3")
+        .args(["-c", script])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        "1001 1 1001 True"
+    );
+    let _ = std::fs::remove_file(path);
+}

@@ -1,0 +1,92 @@
+//! `daq-export`: a recording's ticks as CSV, one row per tick, a header
+//! with units.
+//!
+//!     daq-export run.mcap -o run.csv [--from 2.5] [--to 10]
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use daq::record::read_recording;
+use tools::csv;
+
+/// Export a recording's ticks as CSV.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// The recording (MCAP).
+    file: PathBuf,
+    /// Output file (default: standard output).
+    #[arg(long, short)]
+    output: Option<PathBuf>,
+    /// First second to export, from the recording's first tick.
+    #[arg(long, value_name = "SECONDS")]
+    from: Option<f64>,
+    /// Last second to export, from the recording's first tick.
+    #[arg(long, value_name = "SECONDS")]
+    to: Option<f64>,
+}
+
+fn run(args: Args) -> Result<usize, String> {
+    for (name, v) in [("--from", args.from), ("--to", args.to)] {
+        if let Some(v) = v
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(format!("{name}: expected seconds >= 0, got {v}"));
+        }
+    }
+    if let (Some(a), Some(b)) = (args.from, args.to)
+        && b < a
+    {
+        return Err(format!("--to {b} is before --from {a}"));
+    }
+    let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
+    let Some(first) = rec.states.first() else {
+        return Err(format!(
+            "{}: no tick state in the recording",
+            args.file.display()
+        ));
+    };
+    let t0 = first.time_ns;
+    let from = args.from.unwrap_or(0.0);
+    let to = args.to.unwrap_or(f64::INFINITY);
+    let (mut out, name): (Box<dyn Write>, String) = match &args.output {
+        Some(p) => (
+            Box::new(BufWriter::new(
+                File::create(p).map_err(|e| format!("{}: cannot create: {e}", p.display()))?,
+            )),
+            p.display().to_string(),
+        ),
+        None => (
+            Box::new(BufWriter::new(std::io::stdout().lock())),
+            "standard output".into(),
+        ),
+    };
+    let fail = |e: std::io::Error| format!("{name}: cannot write: {e}");
+    csv::write_header(&mut out).map_err(fail)?;
+    let mut rows = 0;
+    for s in &rec.states {
+        let t = s.time_ns.saturating_sub(t0) as f64 * 1e-9;
+        if t >= from && t <= to {
+            csv::write_row(&mut out, s, t0).map_err(fail)?;
+            rows += 1;
+        }
+    }
+    out.flush().map_err(fail)?;
+    Ok(rows)
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(rows) => {
+            eprintln!("daq-export: {rows} rows");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("daq-export: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

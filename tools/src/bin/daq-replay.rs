@@ -1,0 +1,126 @@
+//! `daq-replay`: republishes a recording on the daemon's IPC services, at
+//! the recorded pace or faster, so that the calibration tool, the monitor
+//! and the logger run against it as against a live daemon.
+//!
+//!     daq-replay run.mcap [--speed 2] [--ipc-prefix rig/]
+//!
+//! It takes the daemon's place: with a daemon running on the same prefix it
+//! is refused (each service admits one publisher).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use daq::ipc::{self, ConfigText};
+use daq::record::read_recording;
+use tools::cli::{ipc_config, stop_flag};
+
+/// Replay a recording on the IPC services.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// The recording (MCAP).
+    file: PathBuf,
+    /// Pace: 1 as recorded, 2 twice as fast, 0 as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Wait for this many subscribers on the state service before starting.
+    #[arg(long, default_value_t = 0)]
+    wait_for_subscribers: usize,
+    /// The daemon's configuration file (for its [ipc] settings).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// IPC service prefix.
+    #[arg(long)]
+    ipc_prefix: Option<String>,
+}
+
+fn run(args: Args) -> Result<(usize, f64), String> {
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        return Err(format!(
+            "--speed: expected a factor >= 0, got {}",
+            args.speed
+        ));
+    }
+    let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
+    if rec.states.is_empty() {
+        return Err(format!(
+            "{}: no tick state in the recording",
+            args.file.display()
+        ));
+    }
+    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
+    let stop = stop_flag()?;
+    let node = ipc::node(&ipc_config, "daq_replay").map_err(|e| e.to_string())?;
+    let services = ipc::Services::create(&node, &ipc_config).map_err(|e| e.to_string())?;
+    if let Some(text) = rec.metadata.get("config") {
+        let announce = Box::new(ConfigText::new(text, 0));
+        if let Ok(sample) = services.config.loan_uninit() {
+            let _ = sample.write_payload(*announce).send();
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while services.state_subscribers() < args.wait_for_subscribers {
+        if Instant::now() > deadline {
+            return Err(format!(
+                "no {} subscriber(s) within 30 s",
+                args.wait_for_subscribers
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // Health and events interleaved with the ticks by their time stamps.
+    let (mut h, mut e) = (0, 0);
+    let t0 = rec.states[0].time_ns;
+    let start = Instant::now();
+    let mut sent = 0;
+    for s in &rec.states {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if args.speed > 0.0 {
+            let due =
+                Duration::from_secs_f64(s.time_ns.saturating_sub(t0) as f64 * 1e-9 / args.speed);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        while h < rec.health.len() && rec.health[h].time_ns <= s.time_ns {
+            if let Ok(sample) = services.health.loan_uninit() {
+                let _ = sample.write_payload(rec.health[h]).send();
+            }
+            h += 1;
+        }
+        while e < rec.events.len() && rec.events[e].time_ns <= s.time_ns {
+            if let Ok(sample) = services.events.loan_uninit() {
+                let _ = sample.write_payload(rec.events[e]).send();
+            }
+            e += 1;
+        }
+        let sample = services
+            .state
+            .loan_uninit()
+            .map_err(|err| format!("cannot publish: {err:?}"))?;
+        sample
+            .write_payload(*s)
+            .send()
+            .map_err(|err| format!("cannot publish: {err:?}"))?;
+        sent += 1;
+    }
+    Ok((sent, start.elapsed().as_secs_f64()))
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok((sent, secs)) => {
+            eprintln!("daq-replay: {sent} ticks in {secs:.2} s");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("daq-replay: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,85 @@
+//! Bad recordings given to `daq-export`, `daq-plot` and `daq-replay`: one
+//! line naming the file and the problem, a non-zero exit, no panic.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use daq::ipc::TickState;
+use daq::record::{Recorder, Split};
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("daq-bad-{}-{name}", std::process::id()))
+}
+
+fn tools() -> [(&'static str, &'static str); 3] {
+    [
+        ("daq-export", env!("CARGO_BIN_EXE_daq-export")),
+        ("daq-plot", env!("CARGO_BIN_EXE_daq-plot")),
+        ("daq-replay", env!("CARGO_BIN_EXE_daq-replay")),
+    ]
+}
+
+fn assert_refused(file: &Path, problem: &str) {
+    for (name, exe) in tools() {
+        let mut cmd = Command::new(exe);
+        cmd.arg(file);
+        if name == "daq-replay" {
+            cmd.args(["--ipc-prefix", &format!("bad-{}/", std::process::id())]);
+        }
+        if name == "daq-plot" {
+            cmd.arg("-o").arg(temp("never.png"));
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{name} on {}: {err}",
+            file.display()
+        );
+        assert_eq!(err.lines().count(), 1, "{name}: one line: {err}");
+        assert!(
+            err.starts_with(&format!("{name}: {}: ", file.display())),
+            "{name}: {err}"
+        );
+        assert!(err.contains(problem), "{name}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+}
+
+#[test]
+fn a_file_that_is_not_mcap_is_refused_by_name() {
+    let path = temp("notes.txt");
+    std::fs::write(&path, "these are not the samples you are looking for\n").unwrap();
+    assert_refused(&path, "not an MCAP file");
+    let _ = std::fs::remove_file(path);
+}
+
+#[test]
+fn a_truncated_recording_is_refused_by_name() {
+    let path = temp("whole.mcap");
+    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    for seq in 1..=3000 {
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                q: 0.001 * seq as f64,
+                ..TickState::default()
+            })
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = temp("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert_refused(&cut, "truncated");
+    for p in [path, cut] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn a_missing_file_is_refused_by_name() {
+    assert_refused(Path::new("/nonexistent/run.mcap"), "cannot read");
+}

@@ -1,0 +1,139 @@
+//! `daq-export`, `daq-plot` and `daq-replay` on a good recording: the rows,
+//! the figure and the republished samples are all there.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use daq::ipc::{self, IpcConfig, TickState, flags};
+use daq::record::{Recorder, Split};
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("daq-tools-{}-{name}", std::process::id()))
+}
+
+/// A recording of 3 s (3000 ticks) of a made-up swing.
+fn recording(name: &str) -> PathBuf {
+    let path = temp(name);
+    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    for seq in 1..=3000u64 {
+        let t = seq as f64 * 1e-3;
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: 5_000_000_000 + seq * 1_000_000,
+                q: 0.1 * (6.0 * t).sin() * (-t).exp(),
+                v_applied: -2.0 * (6.0 * t).sin(),
+                pxc: 0.003 * (6.0 * t).cos(),
+                pxm: if seq % 100 == 0 {
+                    f64::NAN
+                } else {
+                    0.004 * (6.0 * t).cos()
+                },
+                flags: flags::OUTPUT_ENABLED,
+                ..TickState::default()
+            })
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    path
+}
+
+#[test]
+fn export_writes_the_rows_of_the_time_range_with_a_header() {
+    let rec = recording("export.mcap");
+    let csv = temp("export.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-export"))
+        .arg(&rec)
+        .args(["--from", "1", "--to", "2", "-o"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("seq,t_s,state,faults,counts,q_rad")
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 1001, "t from 1 s to 2 s inclusive");
+    assert!(rows[0].starts_with("1001,1.000000,"), "{}", rows[0]);
+    for p in [rec, csv] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn plot_draws_png_and_svg() {
+    let rec = recording("plot.mcap");
+    for ext in ["png", "svg"] {
+        let fig = temp(&format!("plot.{ext}"));
+        let out = Command::new(env!("CARGO_BIN_EXE_daq-plot"))
+            .arg(&rec)
+            .arg("-o")
+            .arg(&fig)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let bytes = std::fs::read(&fig).unwrap();
+        if ext == "png" {
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+            assert!(
+                bytes.len() > 20_000,
+                "a real picture: {} bytes",
+                bytes.len()
+            );
+        } else {
+            let text = String::from_utf8(bytes).unwrap();
+            assert!(text.contains("<svg") && text.contains("p_xm measured"));
+        }
+        let _ = std::fs::remove_file(fig);
+    }
+    let _ = std::fs::remove_file(rec);
+}
+
+#[test]
+fn replay_republishes_every_tick_on_the_bus() {
+    let rec = recording("replay.mcap");
+    let ipc_config = IpcConfig {
+        prefix: format!("replay-{}/", std::process::id()),
+        state_buffer: 4096,
+        ..IpcConfig::default()
+    };
+    let node = ipc::node(&ipc_config, "replay_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &ipc_config, 4096).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+        .arg(&rec)
+        .args([
+            "--speed",
+            "0",
+            "--wait-for-subscribers",
+            "1",
+            "--ipc-prefix",
+            &ipc_config.prefix,
+        ])
+        .spawn()
+        .unwrap();
+    let mut seqs = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while seqs.len() < 3000 && Instant::now() < deadline {
+        while let Ok(Some(s)) = subscriber.receive() {
+            seqs.push(s.payload().seq);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(child.wait().unwrap().success());
+    assert_eq!(seqs, (1..=3000).collect::<Vec<u64>>());
+    let _ = std::fs::remove_file(rec);
+}

@@ -20,7 +20,8 @@ fn realistic_ticks() -> Vec<TickState> {
     let config = find("e3").unwrap().configure(&Config::default());
     let mut sim = Lockstep::new(&config).unwrap();
     let mut ticks = Vec::with_capacity(15_000);
-    sim.run(15.0, |t| ticks.push(tools::tick::from_lockstep(t))).unwrap();
+    sim.run(15.0, |t| ticks.push(tools::tick::from_lockstep(t)))
+        .unwrap();
     ticks
 }
 
@@ -38,7 +39,8 @@ fn run_at(rate_hz: f64, seconds: f64, ticks: &[TickState], round: usize) -> Outc
         state_buffer: 65_536,
         ..IpcConfig::default()
     };
-    let path = std::env::temp_dir().join(format!("daq-log-bench-{}-{round}.mcap", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("daq-log-bench-{}-{round}.mcap", std::process::id()));
     let stop = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let logger = {
@@ -93,10 +95,16 @@ fn main() {
     }
     let ticks = realistic_ticks();
     println!("logger: tick states through iceoryx2 into zstd MCAP, 2 s per rate");
-    println!("{:>12} {:>12} {:>10} {:>8} {:>10} {:>12}", "target/s", "achieved/s", "recorded", "gaps", "bytes", "bytes/tick");
+    println!(
+        "{:>12} {:>12} {:>10} {:>8} {:>10} {:>12}",
+        "target/s", "achieved/s", "recorded", "gaps", "bytes", "bytes/tick"
+    );
     let mut best = 0.0;
     let mut bytes_per_tick = 0.0;
-    for (round, rate) in [50_000.0, 100_000.0, 200_000.0, 400_000.0].into_iter().enumerate() {
+    for (round, rate) in [50_000.0, 100_000.0, 200_000.0, 400_000.0]
+        .into_iter()
+        .enumerate()
+    {
         let o = run_at(rate, 2.0, &ticks, round);
         let per_tick = o.bytes as f64 / o.recorded.max(1) as f64;
         println!(

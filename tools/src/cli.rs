@@ -71,7 +71,7 @@ pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
         "h" => 3600.0,
         other => return Err(format!("`{text}`: unknown unit `{other}` (s, m, h)")),
     };
-    if !(value * scale >= 1.0) {
+    if value * scale < 1.0 || value.is_nan() {
         return Err(format!("`{text}`: at least 1 s"));
     }
     Ok(std::time::Duration::from_secs_f64(value * scale))

@@ -67,12 +67,15 @@ fn range(all: &[&[(f64, f64)]], floor: f64) -> (f64, f64) {
 
 type Area<'a, DB> = DrawingArea<DB, Shift>;
 
+/// One line of a panel: its legend, colour and points.
+type Trace<'a> = (&'a str, RGBColor, &'a [(f64, f64)]);
+
 fn panel<DB: DrawingBackend>(
     area: &Area<'_, DB>,
     caption: &str,
     y_label: &str,
     t_end: f64,
-    lines: &[(&str, RGBColor, &[(f64, f64)])],
+    lines: &[Trace<'_>],
     extra_y: &[f64],
 ) -> Result<(), String> {
     let mut all: Vec<&[(f64, f64)]> = lines.iter().map(|l| l.2).collect();
@@ -139,7 +142,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     let n = 3000;
     let q = series(fig.states, t0, n, |s| s.q.to_degrees());
     let q_true = series(fig.states, t0, n, |s| s.truth_q.to_degrees());
-    let mut q_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![("q (encoder)", BLUE, &q)];
+    let mut q_lines: Vec<Trace<'_>> = vec![("q (encoder)", BLUE, &q)];
     if truth {
         q_lines.push(("q true", RGBColor(120, 120, 120), &q_true));
     }
@@ -157,7 +160,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     let pxm = series(fig.states, t0, n, |s| s.pxm * 1e3);
     let zt = series(fig.states, t0, n, |s| s.truth_zmp * 1e3);
     let edge = fig.half_base * 1e3;
-    let mut z_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![
+    let mut z_lines: Vec<Trace<'_>> = vec![
         ("p_xm measured", RGBColor(0, 150, 0), &pxm),
         ("p_xc computed", MAGENTA, &pxc),
     ];
@@ -174,7 +177,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     )?;
     let hat = series(fig.states, t0, n, |s| s.tau_hat * 1e3);
     let tau = series(fig.states, t0, n, |s| s.truth_tau_p * 1e3);
-    let mut t_lines: Vec<(&str, RGBColor, &[(f64, f64)])> = vec![("tau_fp estimate", BLUE, &hat)];
+    let mut t_lines: Vec<Trace<'_>> = vec![("tau_fp estimate", BLUE, &hat)];
     if truth {
         t_lines.push(("tau_p true (no friction)", RGBColor(120, 120, 120), &tau));
     }

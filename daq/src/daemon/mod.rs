@@ -254,10 +254,9 @@ fn start_logger(config: &Config, log: &crate::record::LogOptions) -> Result<Logg
     let handle = std::thread::Builder::new()
         .name("daqd-record".into())
         .spawn(move || {
-            let result = crate::record::record(&ipc_config, &log, &thread_stop, || {
+            crate::record::record(&ipc_config, &log, &thread_stop, || {
                 let _ = ready_tx.send(());
-            });
-            result
+            })
         })
         .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
     if ready_rx.recv().is_err() {

@@ -42,6 +42,9 @@ enum What {
         /// IPC service prefix.
         #[arg(long)]
         ipc_prefix: Option<String>,
+        /// Write what was recorded as JSON to this file at exit.
+        #[arg(long, value_name = "FILE")]
+        report_json: Option<PathBuf>,
     },
     /// Save every complete chunk of a cut-short recording into a whole file.
     Recover {
@@ -66,6 +69,7 @@ fn run(args: Args) -> Result<(), String> {
             duration,
             config,
             ipc_prefix,
+            report_json,
         } => {
             let ipc = ipc_config(config.as_deref(), ipc_prefix.as_deref())?;
             let stop = stop_flag()?;
@@ -105,6 +109,10 @@ fn run(args: Args) -> Result<(), String> {
                 eprintln!(
                     "daq-log: WARNING: samples were lost: the gaps are in the file on daq-log/gaps"
                 );
+            }
+            if let Some(path) = report_json {
+                let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+                std::fs::write(&path, json).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
             }
             Ok(())
         }

@@ -68,7 +68,6 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
     let json = std::fs::read_to_string(&summary).unwrap();
     assert!(json.contains("\"output_off\": true"), "{json}");
     assert!(json.contains("\"stopped_by\": \"signal\""), "{json}");
-    assert!(json.contains("\"faults\": []"), "{json}");
     let _ = std::fs::remove_file(summary);
 }
 

@@ -250,3 +250,49 @@ print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
     );
     let _ = std::fs::remove_file(path);
 }
+
+#[test]
+fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
+    let dir = temp("folder");
+    std::fs::create_dir_all(&dir).unwrap();
+    let split = Split {
+        size: Some(1),
+        time: None,
+        keep_total: Some(1),
+    };
+    let mut recorder = daq::record::Recorder::create(&dir, split).unwrap();
+    let mut seq = 0;
+    let start = Instant::now();
+    // A new file every second (the size limit is always reached).
+    while start.elapsed() < Duration::from_millis(3500) {
+        for _ in 0..200 {
+            seq += 1;
+            recorder
+                .state(&TickState {
+                    seq,
+                    time_ns: seq * 1_000_000,
+                    ..TickState::default()
+                })
+                .unwrap();
+        }
+        recorder.maintain().unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let report = recorder.finish().unwrap();
+    assert!(report.files.len() >= 3, "{:?}", report.files);
+    for f in &report.files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(
+            name.starts_with("rig-") && name.ends_with(".mcap") && name.contains('T'),
+            "{name}"
+        );
+    }
+    // Everything but the last file went over the total and was deleted.
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(left, vec![report.files.last().unwrap().clone()]);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -4,6 +4,7 @@
 //! SIGTERM or at the end of `--duration`.
 
 pub mod commands;
+pub mod notify;
 pub mod relay;
 mod report;
 pub mod task;
@@ -165,7 +166,9 @@ pub fn run(
     let mut pending: Vec<(u64, PendingCommand)> = Vec::new();
     let mut token = 0u64;
     let started = Instant::now();
+    let mut notifier = notify::Notifier::from_env();
     while !running.is_finished() {
+        notifier.poll(&shared);
         if signals.load(Ordering::Relaxed)
             || options
                 .stop
@@ -213,12 +216,15 @@ pub fn run(
             }
         }
         while let Some(status) = shared.status.pop() {
+            let line = status_line(&status);
+            notifier.status(&line);
             if options.status_lines {
-                on_event(&status_line(&status));
+                on_event(&line);
             }
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    notifier.stopping();
     let finished = running.join();
     let published = publisher.finish();
     let recorded = logger.map(|(stop, handle)| {

@@ -34,7 +34,8 @@ pub struct Shared {
     pub outcomes: CommandOut,
     /// The latest status, once a second.
     pub status: ArrayQueue<Status>,
-    /// CLOCK_MONOTONIC of the last tick, ns (the watchdog's heartbeat).
+    /// CLOCK_MONOTONIC at the end of the last tick, ns (the watchdog's
+    /// heartbeat; wall time even in lockstep).
     pub heartbeat_ns: AtomicU64,
     /// Whether the loop has passed its first tick.
     pub running: AtomicBool,
@@ -522,7 +523,9 @@ impl Periodic for RigTask {
                 health: self.health,
             });
         }
-        self.shared.heartbeat_ns.store(now, Ordering::Relaxed);
+        self.shared
+            .heartbeat_ns
+            .store(rt_loop::monotonic_ns(), Ordering::Relaxed);
         self.shared.state_word.store(
             u64::from(state as u32) << 32 | u64::from(faults),
             Ordering::Relaxed,

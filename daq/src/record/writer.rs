@@ -48,13 +48,16 @@ pub enum RecordError {
     },
 }
 
-/// When to start a new file.
+/// When to start a new file, and how much to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Split {
     /// After the file reaches this many bytes.
     pub size: Option<u64>,
     /// After the file has covered this long (wall time).
     pub time: Option<Duration>,
+    /// Delete the oldest files of this recording's folder once they
+    /// together exceed this many bytes (the file being written is kept).
+    pub keep_total: Option<u64>,
 }
 
 /// A message on the gaps channel.
@@ -219,10 +222,26 @@ pub struct Recorder {
 
 impl Recorder {
     /// Starts a recording at `path` (with splitting: `stem-0000.mcap`,
-    /// `stem-0001.mcap`, ...).
+    /// `stem-0001.mcap`, ...). When `path` is a folder, the files are named
+    /// after the wall-clock start, `rig-20261213T045200Z-0000.mcap`, ..., so
+    /// that a restarted logger never overwrites a recording.
     pub fn create(path: &Path, split: Split) -> Result<Self, RecordError> {
+        let (base, split) = if path.is_dir() {
+            let stamp: String = humantime::format_rfc3339_seconds(std::time::SystemTime::now())
+                .to_string()
+                .chars()
+                .filter(|c| !matches!(c, '-' | ':'))
+                .collect();
+            let numbered = Split {
+                size: split.size.or(Some(u64::MAX)),
+                ..split
+            };
+            (path.join(format!("rig-{stamp}.mcap")), numbered)
+        } else {
+            (path.to_path_buf(), split)
+        };
         let mut recorder = Self {
-            base: path.to_path_buf(),
+            base,
             split,
             index: 0,
             file: None,
@@ -355,6 +374,50 @@ impl Recorder {
                 self.report.bytes += file.finish()?;
             }
             self.open_next()?;
+            self.prune()?;
+        }
+        Ok(())
+    }
+
+    /// Deletes the oldest `*.mcap` files of the recording's folder while
+    /// they exceed `keep_total` (never the file being written).
+    fn prune(&mut self) -> Result<(), RecordError> {
+        let Some(limit) = self.split.keep_total else {
+            return Ok(());
+        };
+        let folder = self
+            .base
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let io = |source| RecordError::Io {
+            path: folder.to_path_buf(),
+            source,
+        };
+        let current = self.report.files.last().cloned();
+        let mut files: Vec<(std::time::SystemTime, u64, PathBuf)> = std::fs::read_dir(folder)
+            .map_err(io)?
+            .filter_map(Result::ok)
+            .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+            .filter_map(|e| {
+                let m = e.metadata().ok()?;
+                Some((m.modified().ok()?, m.len(), e.path()))
+            })
+            .collect();
+        files.sort();
+        let mut total: u64 = files.iter().map(|f| f.1).sum();
+        for (_, len, path) in files {
+            if total <= limit {
+                break;
+            }
+            if Some(&path) == current.as_ref() {
+                continue;
+            }
+            std::fs::remove_file(&path).map_err(|source| RecordError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            total -= len;
         }
         Ok(())
     }

@@ -25,7 +25,8 @@ struct Args {
 enum What {
     /// Subscribe to daqd and record until Ctrl-C / SIGTERM (or --duration).
     Record {
-        /// Output file (with splitting: stem-0000.mcap, stem-0001.mcap, ...).
+        /// Output file (with splitting: stem-0000.mcap, stem-0001.mcap, ...), or a folder: files named
+        /// after the start time, rig-20261213T045200Z-0000.mcap, ...
         file: PathBuf,
         /// Start a new file at this size (e.g. 500M, 2G).
         #[arg(long, value_parser = parse_size)]
@@ -33,6 +34,9 @@ enum What {
         /// Start a new file after this long (e.g. 10m, 1h).
         #[arg(long, value_parser = parse_duration)]
         split_time: Option<std::time::Duration>,
+        /// Delete the oldest .mcap files of the folder once they exceed this total (e.g. 20G).
+        #[arg(long, value_parser = parse_size)]
+        keep_total: Option<u64>,
         /// Stop by itself after this long (e.g. 30s).
         #[arg(long, value_parser = parse_duration)]
         duration: Option<std::time::Duration>,
@@ -66,6 +70,7 @@ fn run(args: Args) -> Result<(), String> {
             file,
             split_size,
             split_time,
+            keep_total,
             duration,
             config,
             ipc_prefix,
@@ -78,6 +83,7 @@ fn run(args: Args) -> Result<(), String> {
                 split: Split {
                     size: split_size,
                     time: split_time,
+                    keep_total,
                 },
                 buffer: ipc.state_buffer,
                 duration,
@@ -112,7 +118,8 @@ fn run(args: Args) -> Result<(), String> {
             }
             if let Some(path) = report_json {
                 let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-                std::fs::write(&path, json).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+                std::fs::write(&path, json)
+                    .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
             }
             Ok(())
         }

@@ -35,45 +35,24 @@ for round in 1 2; do
         --summary-json "$out/daqd$round.json" 2>"$out/daqd$round.log" || { cat "$out/daqd$round.log" >&2; exit 1; }
 done
 
+for r in 1 2; do python3 bench/cyclictest_hist.py "$out/cyclictest$r.txt" >"$out/cyclictest$r.json"; done
 python3 - "$out" "$(uname -r)" "$(nproc)" <<'PY'
-import json, sys, re
+import json, sys
 out, kernel, cpus = sys.argv[1], sys.argv[2], sys.argv[3]
 
-def cyclictest(path):
-    bins, overflow, mx = [], 0, 0.0
-    for line in open(path):
-        m = re.match(r"^(\d{6}) (\d+)", line)
-        if m:
-            bins.append(int(m.group(2)))
-        elif line.startswith("# Max Latencies:"):
-            mx = float(line.split()[-1])
-        elif line.startswith("# Histogram Overflows:"):
-            overflow = int(line.split()[-1])
-    total = sum(bins) + overflow
-    def q(p):
-        rank, seen = max(1, int(-(-p * total // 1))), 0
-        for us, n in enumerate(bins):
-            seen += n
-            if seen >= rank:
-                return min(us + 1, mx)
-        return mx
-    return [q(0.5), q(0.99), q(0.999), mx]
-
-def daqd(path):
-    s = json.load(open(path))
-    w, k = s["wake_latency_us"], s["work_us"]
-    return [w["p50"], w["p99"], w["p999"], w["max"]], [k["p50"], k["p99"], k["p999"], k["max"]], s
+def quad(p):
+    return [p["p50"], p["p99"], p["p999"], p["max"]]
 
 print(f"\nwake-up latency, us (kernel {kernel}, {cpus} CPUs)")
 print(f"{'run':<16}{'p50':>8}{'p99':>8}{'p99.9':>8}{'max':>9}")
-ratios = []
 for r in (1, 2):
-    c = cyclictest(f"{out}/cyclictest{r}.txt")
-    d, work, s = daqd(f"{out}/daqd{r}.json")
+    c = quad(json.load(open(f"{out}/cyclictest{r}.json")))
+    s = json.load(open(f"{out}/daqd{r}.json"))
+    d, work = quad(s["wake_latency_us"]), quad(s["work_us"])
     print(f"{'cyclictest ' + str(r):<16}" + "".join(f"{v:>8.0f}" for v in c[:3]) + f"{c[3]:>9.0f}")
     print(f"{'daqd ' + str(r):<16}" + "".join(f"{v:>8.0f}" for v in d[:3]) + f"{d[3]:>9.0f}")
-    ratios.append([dv / cv if cv else float("nan") for dv, cv in zip(d, c)])
-    print(f"{'  ratio':<16}" + "".join(f"{v:>8.2f}" for v in ratios[-1][:3]) + f"{ratios[-1][3]:>9.2f}")
+    ratio = [dv / cv if cv else float("nan") for dv, cv in zip(d, c)]
+    print(f"{'  ratio':<16}" + "".join(f"{v:>8.2f}" for v in ratio[:3]) + f"{ratio[3]:>9.2f}")
     print(f"  daqd tick work us: p50 {work[0]:.1f}, p99 {work[1]:.1f}, p99.9 {work[2]:.1f}, max {work[3]:.1f} "
           f"({100 * work[1] / 1000:.2f} % of the 1 ms budget at p99); overruns {s['overruns']}, faults {s['faults'] or 'none'}, "
           f"SCHED_FIFO {s['rt']['fifo']}, mlockall {s['rt']['memory_locked']}, pinned {s['rt']['pinned']}")

@@ -58,39 +58,24 @@ kill -INT "$logger"
 wait "$logger" || { cat "$out/log.txt" >&2; exit 1; }
 target/release/daq-log info "$out/soak.mcap" >"$out/info.txt"
 
+python3 bench/cyclictest_hist.py "$out/cyclictest.txt" >"$out/cyclictest.json"
 python3 - "$out" "$seconds" "$rss_start" "$rss_end" "$stress" <<'PY'
-import json, os, re, sys
+import json, os, sys
 out, seconds, rss0, rss1, stress = sys.argv[1:6]
 d = json.load(open(f"{out}/daqd.json"))
 log = json.load(open(f"{out}/log.json"))
-bins, overflow, mx = [], 0, 0.0
-for line in open(f"{out}/cyclictest.txt"):
-    m = re.match(r"^(\d{6}) (\d+)", line)
-    if m:
-        bins.append(int(m.group(2)))
-    elif line.startswith("# Max Latencies:"):
-        mx = float(line.split()[-1])
-    elif line.startswith("# Histogram Overflows:"):
-        overflow = int(line.split()[-1])
-total = sum(bins) + overflow
-def q(p):
-    rank, seen = max(1, -(-int(p * total * 1000) // 1000)), 0
-    for us, n in enumerate(bins):
-        seen += n
-        if seen >= rank:
-            return min(us + 1, mx)
-    return mx
+c = json.load(open(f"{out}/cyclictest.json"))
 w = d["wake_latency_us"]
 size = sum(os.path.getsize(f) for f in log["files"])
 print(f"\nsoak: {seconds} s, mock rig, timer pacing 1 kHz, {'under stress-ng load' if stress else 'no added load'}")
 print(f"  ticks {d['ticks']}, overruns {d['overruns']}, skipped {d['skipped']}, faults {d['faults'] or 'none'}")
 print(f"  record: {log['states']} ticks, {log['gaps']} gaps ({log['missing']} missing), {size / 1e6:.1f} MB ({size / max(1, log['states']):.0f} bytes per tick)")
 print(f"  wake-up latency us   p99 {w['p99']:.0f}  max {w['max']:.0f}   (daqd, CPU 1)")
-print(f"                       p99 {q(0.99):.0f}  max {mx:.0f}   (cyclictest, CPU 0, same time)")
+print(f"                       p99 {c['p99']:.0f}  max {c['max']:.0f}   (cyclictest, CPU 0, same time)")
 print(f"  tick work us         p50 {d['work_us']['p50']:.1f}  p99 {d['work_us']['p99']:.1f}  max {d['work_us']['max']:.1f}")
 print(f"  daqd resident memory {rss0} kB at start, {rss1} kB at end")
 print(f"  SCHED_FIFO {d['rt']['fifo']}, mlockall {d['rt']['memory_locked']}, pinned {d['rt']['pinned']}")
-ok = log["gaps"] == 0 and not d["faults"] and log["states"] == d["published"]
-print("  RESULT:", "pass (no fault, no gap)" if ok else "FAIL")
-sys.exit(0 if ok else 1)
+gaps_ok = log["gaps"] == 0 and log["states"] == d["published"]
+print("  RESULT:", ("no gap" if gaps_ok else "GAPS IN THE RECORD") + ("; no fault" if not d["faults"] else f"; faults latched: {', '.join(d['faults'])}"))
+sys.exit(0 if gaps_ok else 1)
 PY

@@ -4,12 +4,10 @@
 
 use std::path::PathBuf;
 use std::process::Command;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use daq::ipc::{self, TickState};
-use daq::record::{LogOptions, STATE_TOPIC, Split, read_recording, record, recover};
+use daq::record::{LogOptions, RecorderThread, STATE_TOPIC, Split, read_recording, recover};
 use drivers::mock::DisturbanceConfig;
 use tests::{Daemon, daemon_config};
 
@@ -29,21 +27,13 @@ fn record_run(name: &str, seconds: f64, real_time: bool) -> (PathBuf, Vec<TickSt
     }
     let path = temp(&format!("{name}.mcap"));
     let ipc_config = config.ipc.clone();
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let logger = {
-        let (ipc_config, stop, path) = (ipc_config.clone(), Arc::clone(&stop), path.clone());
-        std::thread::spawn(move || {
-            let options = LogOptions {
-                path,
-                split: Split::default(),
-                buffer: ipc_config.state_buffer,
-                duration: None,
-            };
-            record(&ipc_config, &options, &stop, || ready_tx.send(()).unwrap())
-        })
+    let options = LogOptions {
+        path: path.clone(),
+        split: Split::default(),
+        buffer: ipc_config.state_buffer,
+        duration: None,
     };
-    ready_rx.recv().unwrap();
+    let logger = RecorderThread::spawn(&ipc_config, &options).unwrap();
     let node = ipc::node(&ipc_config, "rec_test").unwrap();
     let subscriber =
         ipc::open_state_subscriber(&node, &ipc_config, ipc_config.state_buffer).unwrap();
@@ -61,8 +51,7 @@ fn record_run(name: &str, seconds: f64, real_time: bool) -> (PathBuf, Vec<TickSt
     while let Ok(Some(s)) = subscriber.receive() {
         seen.push(*s.payload());
     }
-    stop.store(true, Ordering::Relaxed);
-    let report = logger.join().unwrap().unwrap();
+    let report = logger.finish().unwrap();
     assert_eq!(
         report.states, summary.published,
         "the logger got every tick"

@@ -6,13 +6,11 @@
 //!
 //! `cargo bench -p tools --bench logger`
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use daq::experiment::find;
 use daq::ipc::{self, IpcConfig, TickState};
-use daq::record::{LogOptions, Split, record};
+use daq::record::{LogOptions, RecorderThread, Split};
 use daq::{Config, Lockstep};
 
 /// Realistic ticks (E3 on the mock): what compresses as a real run does.
@@ -41,21 +39,13 @@ fn run_at(rate_hz: f64, seconds: f64, ticks: &[TickState], round: usize) -> Outc
     };
     let path =
         std::env::temp_dir().join(format!("daq-log-bench-{}-{round}.mcap", std::process::id()));
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let logger = {
-        let (ipc_config, stop, path) = (ipc_config.clone(), Arc::clone(&stop), path.clone());
-        std::thread::spawn(move || {
-            let options = LogOptions {
-                path,
-                split: Split::default(),
-                buffer: 65_536,
-                duration: None,
-            };
-            record(&ipc_config, &options, &stop, || ready_tx.send(()).unwrap()).unwrap()
-        })
+    let options = LogOptions {
+        path: path.clone(),
+        split: Split::default(),
+        buffer: 65_536,
+        duration: None,
     };
-    ready_rx.recv().unwrap();
+    let logger = RecorderThread::spawn(&ipc_config, &options).unwrap();
     let node = ipc::node(&ipc_config, "bench_publisher").unwrap();
     let services = ipc::Services::create(&node, &ipc_config).unwrap();
     while services.state_subscribers() < 1 {
@@ -77,8 +67,7 @@ fn run_at(rate_hz: f64, seconds: f64, ticks: &[TickState], round: usize) -> Outc
     }
     let elapsed = start.elapsed().as_secs_f64();
     std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
-    let report = logger.join().unwrap();
+    let report = logger.finish().unwrap();
     let _ = std::fs::remove_file(&path);
     Outcome {
         published: total,

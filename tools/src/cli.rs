@@ -31,16 +31,22 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>, String> {
     Ok(flag)
 }
 
-/// Parses a size like `500M`, `2G`, `64k` or a plain number of bytes.
-pub fn parse_size(text: &str) -> Result<u64, String> {
+/// Splits `12.5M` into (12.5, "M"); `what` says what was expected.
+fn number_and_unit<'a>(text: &'a str, what: &str) -> Result<(f64, &'a str), String> {
     let t = text.trim();
     let (digits, unit) = t.split_at(
         t.find(|c: char| !c.is_ascii_digit() && c != '.')
             .unwrap_or(t.len()),
     );
-    let value: f64 = digits
+    let value = digits
         .parse()
-        .map_err(|_| format!("`{text}`: expected a size like 500M, 2G or 1048576"))?;
+        .map_err(|_| format!("`{text}`: expected {what}"))?;
+    Ok((value, unit))
+}
+
+/// Parses a size like `500M`, `2G`, `64k` or a plain number of bytes.
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let (value, unit) = number_and_unit(text, "a size like 500M, 2G or 1048576")?;
     let scale = match unit.to_ascii_lowercase().as_str() {
         "" | "b" => 1.0,
         "k" | "kb" | "kib" => 1024.0,
@@ -57,14 +63,7 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
 
 /// Parses a duration like `10m`, `1h`, `90s` or a plain number of seconds.
 pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
-    let t = text.trim();
-    let (digits, unit) = t.split_at(
-        t.find(|c: char| !c.is_ascii_digit() && c != '.')
-            .unwrap_or(t.len()),
-    );
-    let value: f64 = digits
-        .parse()
-        .map_err(|_| format!("`{text}`: expected a duration like 90s, 10m or 1h"))?;
+    let (value, unit) = number_and_unit(text, "a duration like 90s, 10m or 1h")?;
     let scale = match unit {
         "" | "s" => 1.0,
         "m" | "min" => 60.0,

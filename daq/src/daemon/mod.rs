@@ -121,7 +121,10 @@ pub fn run(
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
     let logger = match &options.record {
-        Some(log) => Some(start_logger(&config, log)?),
+        Some(log) => Some(
+            crate::record::RecorderThread::spawn(&config.ipc, log)
+                .map_err(|e| format!("recording: {e}"))?,
+        ),
         None => None,
     };
     let wait = options.wait_for_subscribers
@@ -227,12 +230,7 @@ pub fn run(
     notifier.stopping();
     let finished = running.join();
     let published = publisher.finish();
-    let recorded = logger.map(|(stop, handle)| {
-        stop.store(true, Ordering::Relaxed);
-        handle
-            .join()
-            .unwrap_or_else(|_| Err("the recorder thread panicked".into()))
-    });
+    let recorded = logger.map(crate::record::RecorderThread::finish);
     let finished = finished
         .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
     for (_, request) in pending.drain(..) {
@@ -245,33 +243,6 @@ pub fn run(
         None => {}
     }
     Ok(summary)
-}
-
-type Logger = (
-    Arc<AtomicBool>,
-    std::thread::JoinHandle<Result<crate::record::RecordReport, String>>,
-);
-
-/// Starts the recorder thread and returns once it has subscribed.
-fn start_logger(config: &Config, log: &crate::record::LogOptions) -> Result<Logger, String> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
-    let (ipc_config, log, thread_stop) = (config.ipc.clone(), log.clone(), Arc::clone(&stop));
-    let handle = std::thread::Builder::new()
-        .name("daqd-record".into())
-        .spawn(move || {
-            crate::record::record(&ipc_config, &log, &thread_stop, || {
-                let _ = ready_tx.send(());
-            })
-        })
-        .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
-    if ready_rx.recv().is_err() {
-        return Err(match handle.join() {
-            Ok(Err(e)) => format!("recording: {e}"),
-            _ => "recording: the recorder thread ended during set-up".into(),
-        });
-    }
-    Ok((stop, handle))
 }
 
 fn refusal(reason: &str, state: u32, faults: u32) -> Reply {

@@ -119,3 +119,48 @@ pub fn record(
     }
     recorder.finish().map_err(|e| e.to_string())
 }
+
+/// A recorder running on its own thread.
+#[derive(Debug)]
+pub struct RecorderThread {
+    stop: std::sync::Arc<AtomicBool>,
+    handle: std::thread::JoinHandle<Result<RecordReport, String>>,
+}
+
+impl RecorderThread {
+    /// Starts [`record`] on a thread of its own and returns once it has
+    /// subscribed (so that a lockstep daemon started after it misses
+    /// nothing).
+    pub fn spawn(ipc_config: &IpcConfig, options: &LogOptions) -> Result<Self, String> {
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
+        let (ipc_config, options, thread_stop) = (
+            ipc_config.clone(),
+            options.clone(),
+            std::sync::Arc::clone(&stop),
+        );
+        let handle = std::thread::Builder::new()
+            .name("daq-record".into())
+            .spawn(move || {
+                record(&ipc_config, &options, &thread_stop, || {
+                    let _ = ready_tx.send(());
+                })
+            })
+            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+        if ready_rx.recv().is_err() {
+            return Err(match handle.join() {
+                Ok(Err(e)) => e,
+                _ => "the recorder thread ended during set-up".into(),
+            });
+        }
+        Ok(Self { stop, handle })
+    }
+
+    /// Records what is still buffered, finishes the file and reports.
+    pub fn finish(self) -> Result<RecordReport, String> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle
+            .join()
+            .unwrap_or_else(|_| Err("the recorder thread panicked".into()))
+    }
+}

@@ -10,7 +10,7 @@ mod read;
 pub mod schema;
 mod writer;
 
-pub use logger::{LogOptions, record};
+pub use logger::{LogOptions, RecorderThread, record};
 pub use read::{ReadError, Recording, Recovered, read_recording, recover};
 pub use writer::{
     EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, RecordError, RecordReport, Recorder,

@@ -139,8 +139,12 @@ impl CellArray {
     /// How a vertical load `force` (N, downwards) at the rig-frame point
     /// `zmp_x` (the rig's y being 0) spreads over the four cells, N each.
     pub fn spread(&self, force: f64, zmp_x: f64) -> [f64; CELL_COUNT] {
-        let x = self.config.mount_x + zmp_x;
-        let y = self.config.mount_y;
+        self.spread_at(force, self.config.mount_x + zmp_x, self.config.mount_y)
+    }
+
+    /// How a vertical load `force` (N) at plate point `(x, y)` spreads over
+    /// the four cells, N each.
+    pub fn spread_at(&self, force: f64, x: f64, y: f64) -> [f64; CELL_COUNT] {
         let f = self.spread * Vector3::new(force, force * x, force * y);
         [f[0], f[1], f[2], f[3]]
     }

@@ -1,9 +1,16 @@
 //! Load-cell calibration of the balance rig.
 //!
-//! [`solver`] turns a tare (the plate empty) and known masses at known
-//! plate positions into per-cell gains with their uncertainty, by least
-//! squares over the force balance and the two moment balances of every
-//! placement. The `daq-calib` tool that collects the readings from the
-//! daemon is the calibration issue's next step.
+//! - [`solver`]: a tare (the plate empty) and known masses at known plate
+//!   positions in, per-cell gains with their uncertainty out, by least
+//!   squares over the force and the two moment balances of every placement.
+//! - [`plan`]: the steps `daq-calib --plan FILE` runs without prompts.
+//! - [`session`]: the link to the running daemon (raw readings, its
+//!   configuration, commands).
+//!
+//! The `daq-calib` binary runs the steps (tare, placements, solve, verify
+//! with the rig on the plate) and writes the calibration file
+//! ([`daq::calibration::CalibrationFile`]) that the daemon loads.
 
+pub mod plan;
+pub mod session;
 pub mod solver;

@@ -246,7 +246,11 @@ pub struct Config {
     pub observer: ObserverConfig,
     /// Angle and rate estimation.
     pub estimator: EstimatorConfig,
-    /// Load-cell calibration in force.
+    /// A calibration file written by `daq-calib` (absent: `[calibration]`
+    /// is in force). Loaded at start; a malformed or implausible one stops
+    /// the daemon with the reason.
+    pub calibration_file: Option<PathBuf>,
+    /// Load-cell calibration in force (when no file is named).
     pub calibration: CellCalibration,
     /// Safety supervisor limits.
     pub supervisor: SupervisorConfig,
@@ -328,7 +332,7 @@ impl Config {
 }
 
 /// One line from a TOML error: `line L, column C: message (in [table])`.
-fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
+pub(crate) fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
     let message = error.message().trim();
     let Some(span) = error.span() else {
         return message.to_owned();

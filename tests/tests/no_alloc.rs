@@ -123,6 +123,7 @@ fn the_daemon_tick_does_not_allocate_after_warm_up() {
         shared: Arc::clone(&shared),
         duration_s: Some(30.0),
         rt_granted: 0,
+        calibration_hash: 0,
     });
     let measured = Measured {
         task,

@@ -66,6 +66,28 @@ enum What {
         /// The scenario.
         name: String,
     },
+    /// Load a calibration file (written by daq-calib); a bad one is refused and the old one kept.
+    LoadCalibration {
+        /// The file (its absolute path is sent).
+        file: std::path::PathBuf,
+    },
+    /// Mock only: put a test mass on the plate.
+    PlaceMass {
+        /// Mass, kg.
+        kg: f64,
+        /// Position on the plate, m.
+        x: f64,
+        /// Position on the plate, m.
+        y: f64,
+    },
+    /// Mock only: take every test mass off the plate.
+    ClearMasses,
+    /// Mock only: the rig off the plate (for a tare) or back on.
+    RigOnPlate {
+        /// on or off.
+        #[arg(value_parser = ["on", "off"])]
+        on: String,
+    },
     /// Print the daemon's latest tick state and health.
     Status,
 }
@@ -88,6 +110,21 @@ fn command(what: &What) -> Option<Command> {
         ),
         What::Gains { mode: m, kp, kv } => Command::new(command_kind::SET_GAINS, mode(m), *kp, *kv),
         What::Scenario { name } => Command::with_text(command_kind::START_SCENARIO, name),
+        What::LoadCalibration { file } => Command::with_text(
+            command_kind::LOAD_CALIBRATION,
+            &std::fs::canonicalize(file)
+                .unwrap_or_else(|_| file.clone())
+                .display()
+                .to_string(),
+        ),
+        What::PlaceMass { kg, x, y } => Command::new(command_kind::PLACE_MASS, *kg, *x, *y),
+        What::ClearMasses => Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0),
+        What::RigOnPlate { on } => Command::new(
+            command_kind::RIG_ON_PLATE,
+            if on == "on" { 1.0 } else { 0.0 },
+            0.0,
+            0.0,
+        ),
         What::Status => return None,
     })
 }

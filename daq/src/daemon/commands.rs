@@ -6,6 +6,7 @@
 //! the state (arming needs the body upright) is decided in the tick. Reasons
 //! are static strings, so the loop never formats or allocates.
 
+use crate::calibration::{CalibrationFile, CellCalibration};
 use crate::config::Config;
 use crate::control::ControllerMode;
 use crate::experiment::{Experiment, find};
@@ -37,6 +38,14 @@ pub enum Request {
     },
     /// Start a mock scenario (`None`: no disturbance).
     StartScenario(Option<Experiment>),
+    /// A checked calibration and its hash, to put in force.
+    SetCalibration(CellCalibration, u64),
+    /// Mock: a test mass on the plate.
+    PlaceMass(drivers::mock::PlateMass),
+    /// Mock: every test mass off.
+    ClearMasses,
+    /// Mock: the rig on (true) or off the plate.
+    RigOnPlate(bool),
 }
 
 /// The loop's answer.
@@ -121,10 +130,35 @@ pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
                 },
             }
         }
+        command_kind::LOAD_CALIBRATION => {
+            let path = from_fixed(&command.text);
+            if path.is_empty() {
+                return Err("load calibration: no file named".into());
+            }
+            let (file, hash) =
+                CalibrationFile::load(std::path::Path::new(&path)).map_err(|e| e.to_string())?;
+            Request::SetCalibration(file.to_cells(), hash)
+        }
+        command_kind::PLACE_MASS => Request::PlaceMass(drivers::mock::PlateMass {
+            kg: command.a,
+            x: command.b,
+            y: command.c,
+        }),
+        command_kind::CLEAR_MASSES => Request::ClearMasses,
+        command_kind::RIG_ON_PLATE => match command.a {
+            0.0 => Request::RigOnPlate(false),
+            1.0 => Request::RigOnPlate(true),
+            other => {
+                return Err(format!(
+                    "rig on plate must be 0 (off) or 1 (on), got {other}"
+                ));
+            }
+        },
         other => {
             return Err(format!(
                 "unknown command kind {other}: expected 1 arm, 2 disarm, 3 clear-fault, 4 zero-encoder, \
-                 5 controller, 6 compensation, 7 gains, 8 scenario"
+                 5 controller, 6 compensation, 7 gains, 8 scenario, 9 calibration, 10 place mass, \
+                 11 clear masses, 12 rig on plate"
             ));
         }
     })

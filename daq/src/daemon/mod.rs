@@ -25,6 +25,9 @@ use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed};
 use commands::{Outcome, check};
 use task::{RigTask, Shared, TaskParts};
 
+/// A calibration on its way into the loop, and its hash.
+type NewCalibration = (crate::calibration::CellCalibration, u64);
+
 /// A command the loop has not answered yet.
 type PendingCommand = ActiveRequest<iceoryx2::service::ipc::Service, Command, (), Reply, ()>;
 
@@ -107,10 +110,19 @@ impl Drop for StopOnDrop {
 /// Runs the daemon until a signal or the end of the duration. Returns the
 /// run's summary; the output is off when it returns.
 pub fn run(
-    config: Config,
+    mut config: Config,
     options: &RunOptions,
     mut on_event: impl FnMut(&str),
 ) -> Result<RunSummary, String> {
+    let calibration_hash = match &config.calibration_file {
+        Some(path) => {
+            let (file, hash) = crate::calibration::CalibrationFile::load(path)
+                .map_err(|e| format!("calibration: {e}"))?;
+            config.calibration = file.to_cells();
+            hash
+        }
+        None => 0,
+    };
     let signals = signal_flag()?;
     let shared = Arc::new(Shared::new());
     let _guard = StopOnDrop(Arc::clone(&shared));
@@ -131,7 +143,7 @@ pub fn run(
         + usize::from(
             logger.is_some() && config.loop_.pacing == crate::config::PacingConfig::Lockstep,
         );
-    let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), 0));
+    let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
     let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce))?;
     let running = spawn(executor, move |rt| {
         Ok(RigTask::new(TaskParts {
@@ -141,6 +153,7 @@ pub fn run(
             shared: loop_shared,
             duration_s,
             rt_granted: rt_bits(rt),
+            calibration_hash,
         }))
     });
     let running = match running {
@@ -166,7 +179,8 @@ pub fn run(
 
     let node = ipc::node(&config.ipc, "daqd").map_err(|e| e.to_string())?;
     let server = ipc::command_server(&node, &config.ipc).map_err(|e| e.to_string())?;
-    let mut pending: Vec<(u64, PendingCommand)> = Vec::new();
+    let mut pending: Vec<(u64, PendingCommand, Option<NewCalibration>)> = Vec::new();
+    let mut announced = config.clone();
     let mut token = 0u64;
     let started = Instant::now();
     let mut notifier = notify::Notifier::from_env();
@@ -187,8 +201,12 @@ pub fn run(
             match check(&command, &config) {
                 Ok(req) => {
                     token += 1;
+                    let calibration = match &req {
+                        commands::Request::SetCalibration(c, h) => Some((*c, *h)),
+                        _ => None,
+                    };
                     if shared.commands.push((token, req)).is_ok() {
-                        pending.push((token, request));
+                        pending.push((token, request, calibration));
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
@@ -203,8 +221,12 @@ pub fn run(
             }
         }
         while let Some((done, outcome, state, faults)) = shared.outcomes.pop() {
-            if let Some(i) = pending.iter().position(|(t, _)| *t == done) {
-                let (_, request) = pending.swap_remove(i);
+            if let Some(i) = pending.iter().position(|(t, _, _)| *t == done) {
+                let (_, request, calibration) = pending.swap_remove(i);
+                if let (Outcome::Accepted(_), Some((cells, hash))) = (outcome, calibration) {
+                    announced.calibration = cells;
+                    publisher.announce(Box::new(ipc::ConfigText::new(&announced.to_toml(), hash)));
+                }
                 let reply = match outcome {
                     Outcome::Accepted(what) => Reply {
                         version: IPC_VERSION,
@@ -233,7 +255,7 @@ pub fn run(
     let recorded = logger.map(crate::record::RecorderThread::finish);
     let finished = finished
         .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
-    for (_, request) in pending.drain(..) {
+    for (_, request, _) in pending.drain(..) {
         let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
     }
     let mut summary = RunSummary::new(&config, &rt, &finished, published, started.elapsed());

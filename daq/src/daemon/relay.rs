@@ -15,6 +15,7 @@ use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
+use iceoryx2::port::update_connections::UpdateConnections;
 
 use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState};
 
@@ -65,6 +66,7 @@ pub struct Publisher {
     handle: JoinHandle<PublisherReport>,
     done: Arc<AtomicBool>,
     subscribers: Arc<AtomicU64>,
+    announcements: std::sync::mpsc::Sender<Box<ConfigText>>,
 }
 
 impl Publisher {
@@ -72,6 +74,13 @@ impl Publisher {
     /// look.
     pub fn state_subscribers(&self) -> u64 {
         self.subscribers.load(Ordering::Relaxed)
+    }
+
+    /// Publishes a new configuration on `<prefix>config` (a calibration
+    /// was loaded). Not for the loop's thread: it allocates.
+    pub fn announce(&self, text: Box<ConfigText>) {
+        let _ = self.announcements.send(text);
+        self.handle.thread().unpark();
     }
 
     /// Publishes what is still queued, then ends the thread.
@@ -112,6 +121,7 @@ pub fn start(
     let done = Arc::new(AtomicBool::new(false));
     let subscribers = Arc::new(AtomicU64::new(0));
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
+    let (announce_tx, announce_rx) = std::sync::mpsc::channel::<Box<ConfigText>>();
     let config = config.clone();
     let (q, d, subs) = (
         Arc::clone(&queue),
@@ -157,6 +167,16 @@ pub fn start(
                         report.failed += 1;
                     }
                 }
+                while let Ok(text) = announce_rx.try_recv() {
+                    if let Ok(sample) = services.config.loan_uninit() {
+                        let _ = sample.write_payload(*text).send();
+                    }
+                }
+                // A subscriber that joined since delivers its history
+                // (the configuration is sent once; health once a second).
+                let _ = services.config.update_connections();
+                let _ = services.health.update_connections();
+                let _ = services.events.update_connections();
                 subs.store(services.state_subscribers() as u64, Ordering::Relaxed);
                 if finishing {
                     return report;
@@ -175,6 +195,7 @@ pub fn start(
                 handle,
                 done,
                 subscribers,
+                announcements: announce_tx,
             },
         )),
         Ok(Err(e)) => {

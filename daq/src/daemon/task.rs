@@ -142,6 +142,8 @@ pub struct TaskParts {
     pub duration_s: Option<f64>,
     /// The real-time grants (bits as in `Health::rt_granted`).
     pub rt_granted: u32,
+    /// Hash of the calibration in force at start (0: the configuration's).
+    pub calibration_hash: u64,
 }
 
 impl RigTask {
@@ -172,7 +174,7 @@ impl RigTask {
             publish_failures: 0,
             missing_streak: 0,
             rt_granted: parts.rt_granted,
-            calibration_hash: 0,
+            calibration_hash: parts.calibration_hash,
             last: TickState::default(),
             health: Health::default(),
             shared: parts.shared,
@@ -271,6 +273,45 @@ impl RigTask {
                     self.stack.set_compensation(e.compensation);
                 }
                 Outcome::Accepted("scenario started")
+            }
+            Request::SetCalibration(calibration, hash) => {
+                self.stack.set_calibration(calibration);
+                self.calibration_hash = hash;
+                Outcome::Accepted("calibration in force")
+            }
+            Request::PlaceMass(mass) => match self.rig.simulation() {
+                None => Outcome::Refused("test masses exist only on the simulated rig"),
+                Some(sim) => match sim.place_mass(mass) {
+                    Ok(()) => Outcome::Accepted("mass placed"),
+                    Err(drivers::mock::PlateError::Invalid) => Outcome::Refused(
+                        "the mass must be > 0 and at most 10 kg, within 0.2 m of the centre",
+                    ),
+                    Err(drivers::mock::PlateError::Full) => {
+                        Outcome::Refused("the plate holds the most masses it takes")
+                    }
+                },
+            },
+            Request::ClearMasses => match self.rig.simulation() {
+                None => Outcome::Refused("test masses exist only on the simulated rig"),
+                Some(sim) => {
+                    sim.clear_masses();
+                    Outcome::Accepted("masses removed")
+                }
+            },
+            Request::RigOnPlate(on) => {
+                // The mock's "lift" only takes the rig's weight off the
+                // cells: it may keep balancing in the air.
+                match self.rig.simulation() {
+                    None => Outcome::Refused("only the simulated rig can be lifted by command"),
+                    Some(sim) => {
+                        sim.set_rig_on_plate(on);
+                        Outcome::Accepted(if on {
+                            "rig on the plate"
+                        } else {
+                            "rig off the plate"
+                        })
+                    }
+                }
             }
         }
     }

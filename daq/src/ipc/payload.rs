@@ -11,7 +11,7 @@ fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 }
 
 /// Version of every payload layout below; bumped on any change.
-pub const IPC_VERSION: u32 = 1;
+pub const IPC_VERSION: u32 = 2;
 
 /// `TickState::flags` bits.
 pub mod flags {
@@ -242,10 +242,18 @@ pub mod command_kind {
     pub const SET_GAINS: u32 = 7;
     /// Mock only: start the scenario named in `text` (none, e1, e2, e3).
     pub const START_SCENARIO: u32 = 8;
+    /// Load the calibration file whose path is `text`.
+    pub const LOAD_CALIBRATION: u32 = 9;
+    /// Mock only: put `a` kg at plate position (`b`, `c`) m.
+    pub const PLACE_MASS: u32 = 10;
+    /// Mock only: take every test mass off the plate.
+    pub const CLEAR_MASSES: u32 = 11;
+    /// Mock only: `a` = 0 lifts the rig off the plate, 1 puts it back.
+    pub const RIG_ON_PLATE: u32 = 12;
 }
 
 /// A request on the command service (`<prefix>command`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("rig::Command")]
 #[repr(C)]
 pub struct Command {
@@ -260,7 +268,7 @@ pub struct Command {
     /// Third argument.
     pub c: f64,
     /// Text argument, UTF-8, zero-padded.
-    pub text: [u8; 32],
+    pub text: [u8; 128],
 }
 
 /// The answer to a [`Command`].
@@ -319,7 +327,7 @@ impl Command {
             a,
             b,
             c,
-            text: [0; 32],
+            text: [0; 128],
         }
     }
 
@@ -348,7 +356,7 @@ mod tests {
         assert_eq!(size_of::<TickState>(), 224);
         assert_eq!(size_of::<Health>(), 272);
         assert_eq!(size_of::<Event>(), 48);
-        assert_eq!(size_of::<Command>(), 64);
+        assert_eq!(size_of::<Command>(), 160);
         assert_eq!(size_of::<Reply>(), 112);
     }
 

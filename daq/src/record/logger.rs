@@ -76,12 +76,13 @@ pub fn record(
     let mut recorder = Recorder::create(&options.path, options.split).map_err(|e| e.to_string())?;
     on_start();
     let started = Instant::now();
-    let mut have_metadata = false;
     loop {
         let stopping = stop.load(Ordering::Relaxed)
             || options.duration.is_some_and(|d| started.elapsed() >= d);
         let mut busy = false;
-        if !have_metadata && let Ok(Some(c)) = config.receive() {
+        // The configuration at start, and again whenever it changes (a
+        // calibration loaded): each is a metadata record; the last wins.
+        while let Ok(Some(c)) = config.receive() {
             let c = c.payload();
             let m = metadata(
                 &c.toml(),
@@ -89,7 +90,6 @@ pub fn record(
                 c.calibration_hash,
             );
             recorder.set_metadata(m).map_err(|e| e.to_string())?;
-            have_metadata = true;
         }
         while let Ok(Some(sample)) = state.receive() {
             recorder

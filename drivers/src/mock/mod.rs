@@ -160,6 +160,35 @@ pub struct MockRig {
     disturbance_offset: f64,
     next_sample: Option<std::time::Instant>,
     period_ns: u64,
+    rig_on_plate: bool,
+    masses: [Option<PlateMass>; MAX_MASSES],
+}
+
+/// Most test masses the mock's plate takes at once.
+pub const MAX_MASSES: usize = 8;
+
+/// A known mass lying on the mock's plate (calibration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlateMass {
+    /// Mass, kg.
+    pub kg: f64,
+    /// Position on the plate, m.
+    pub x: f64,
+    /// Position on the plate, m.
+    pub y: f64,
+}
+
+/// Why a calibration action on the mock plate was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PlateError {
+    /// The mass is not a finite positive number or the position is off the plate.
+    #[error(
+        "the mass must be > 0 kg and at most 10 kg, the position finite and within 0.2 m of the centre"
+    )]
+    Invalid,
+    /// Already as many masses as the plate takes.
+    #[error("the plate already holds the most masses the mock takes")]
+    Full,
 }
 
 impl MockRig {
@@ -185,7 +214,61 @@ impl MockRig {
             disturbance_offset: 0.0,
             next_sample: None,
             period_ns: 1_000_000,
+            rig_on_plate: true,
+            masses: [None; MAX_MASSES],
         })
+    }
+
+    /// Lifts the rig off the plate (`false`, for a tare or a calibration
+    /// with masses alone) or puts it back (`true`).
+    pub fn set_rig_on_plate(&mut self, on: bool) {
+        self.rig_on_plate = on;
+    }
+
+    /// Whether the rig stands on the plate.
+    pub fn rig_on_plate(&self) -> bool {
+        self.rig_on_plate
+    }
+
+    /// Puts a known mass on the plate.
+    pub fn place_mass(&mut self, mass: PlateMass) -> Result<(), PlateError> {
+        let ok = mass.kg.is_finite()
+            && mass.kg > 0.0
+            && mass.kg <= 10.0
+            && mass.x.is_finite()
+            && mass.y.is_finite()
+            && mass.x.hypot(mass.y) <= 0.2;
+        if !ok {
+            return Err(PlateError::Invalid);
+        }
+        let slot = self
+            .masses
+            .iter_mut()
+            .find(|m| m.is_none())
+            .ok_or(PlateError::Full)?;
+        *slot = Some(mass);
+        Ok(())
+    }
+
+    /// Takes every test mass off the plate.
+    pub fn clear_masses(&mut self) {
+        self.masses = [None; MAX_MASSES];
+    }
+
+    /// The cell forces now: the rig (when on the plate) and the masses.
+    fn plate_forces(&self) -> [f64; CELL_COUNT] {
+        let mut on_cells = [0.0; CELL_COUNT];
+        if self.rig_on_plate {
+            let forces = self.plant.forces(self.drive, self.disturbance_now());
+            on_cells = self.cells.spread(forces.r_v, forces.zmp_x);
+        }
+        for m in self.masses.iter().flatten() {
+            let f = self.cells.spread_at(m.kg * self.plant.params().g, m.x, m.y);
+            for (total, add) in on_cells.iter_mut().zip(f) {
+                *total += add;
+            }
+        }
+        on_cells
     }
 
     /// Sets the period of the mock's own sample clock (device pacing), ns.
@@ -316,8 +399,7 @@ impl LoadCells for MockRig {
             };
             return Err(DriverError::new(Device::LoadCells, kind));
         }
-        let forces = self.plant.forces(self.drive, self.disturbance_now());
-        let on_cells = self.cells.spread(forces.r_v, forces.zmp_x);
+        let on_cells = self.plate_forces();
         *raw = self.cells.read(&on_cells, &mut self.rng);
         if let Some((cell, counts)) = self.fault.stuck_cell(self.time) {
             raw[cell] = counts;

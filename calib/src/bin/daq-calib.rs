@@ -1,0 +1,339 @@
+//! `daq-calib`: calibrates the four load cells against the running daemon
+//! (or a replayed record) and writes a calibration file the daemon loads.
+//!
+//!     daq-calib -o calibration.toml                 # interactive: prompts at every step
+//!     daq-calib --plan plan.toml -o calibration.toml [--load]
+//!
+//! Steps: (1) tare with the plate empty; (2) known masses at known places;
+//! (3) per-cell gains by least squares, with residuals; (4) optionally the
+//! rig back on the plate: its weight against (m1+m2) g and its mount point.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use calib::plan::{Plan, PlannedPlacement};
+use calib::session::{Average, Session};
+use calib::solver::{Geometry, Placement, Tare, solve};
+use clap::Parser;
+use daq::Config;
+use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord};
+use daq::ipc::{Command, IpcConfig, command_kind};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Calibrate the load cells.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Args {
+    /// Where to write the calibration (TOML).
+    #[arg(long, short, default_value = "calibration.toml")]
+    output: PathBuf,
+    /// Run the steps of this plan without prompts.
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Afterwards, tell the daemon to load the new calibration.
+    #[arg(long)]
+    load: bool,
+    /// The daemon's configuration file (for its [ipc] settings).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// IPC service prefix.
+    #[arg(long)]
+    ipc_prefix: Option<String>,
+}
+
+struct Run {
+    session: Session,
+    plan: Plan,
+    interactive: bool,
+}
+
+impl Run {
+    fn prompt(&self, text: &str) -> Result<(), String> {
+        if !self.interactive {
+            eprintln!("daq-calib: {text}");
+            return Ok(());
+        }
+        eprint!("daq-calib: {text}, then press Enter ");
+        let _ = std::io::stderr().flush();
+        let mut line = String::new();
+        std::io::stdin()
+            .lock()
+            .read_line(&mut line)
+            .map_err(|e| format!("standard input: {e}"))?;
+        Ok(())
+    }
+
+    fn mock(&self, command: Command) -> Result<(), String> {
+        if self.plan.mock {
+            self.session
+                .command(command)
+                .map(|_| ())
+                .map_err(|e| format!("the daemon refused: {e}"))?;
+        }
+        Ok(())
+    }
+
+    fn average(&mut self, what: &str) -> Result<Average, String> {
+        let n = self.plan.samples;
+        let bar = ProgressBar::new(n as u64);
+        bar.set_style(
+            ProgressStyle::with_template("  {msg:24} [{bar:40}] {pos}/{len} samples")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_message(what.to_owned());
+        let avg = self.session.average(n, |k| bar.set_position(k as u64));
+        bar.finish_and_clear();
+        avg
+    }
+}
+
+fn check_tare(avg: &Average, plan: &Plan) -> Result<(), String> {
+    let rail_hi = (1i64 << (plan.adc_bits - 1)) - 1;
+    let rail_lo = -(1i64 << (plan.adc_bits - 1));
+    for i in 0..4 {
+        if i64::from(avg.max[i]) >= rail_hi || i64::from(avg.min[i]) <= rail_lo {
+            return Err(format!(
+                "tare refused: cell {i} is saturated (reads {} to {}, the ADC's rails are {rail_lo} and {rail_hi})",
+                avg.min[i], avg.max[i]
+            ));
+        }
+        if avg.std[i] == 0.0 && avg.samples > 10 {
+            return Err(format!(
+                "tare refused: cell {i} reads {} every time: stuck or disconnected?",
+                avg.min[i]
+            ));
+        }
+        if avg.std[i] > plan.max_noise_counts {
+            return Err(format!(
+                "tare refused: cell {i} is too noisy: spread {:.1} counts, above max_noise_counts = {}",
+                avg.std[i], plan.max_noise_counts
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
+    let (plan, interactive) = match &args.plan {
+        Some(path) => (Plan::load(path).map_err(|e| e.to_string())?, false),
+        None => (
+            Plan {
+                samples: 500,
+                mock: false,
+                verify: true,
+                max_noise_counts: 400.0,
+                adc_bits: 16,
+                placements: Plan::default_placements(),
+            },
+            true,
+        ),
+    };
+    let mut session = Session::connect(ipc)?;
+    let daemon = session
+        .daemon_config(Duration::from_secs(3))
+        .cloned()
+        .unwrap_or_else(|| {
+            eprintln!(
+                "daq-calib: no configuration from the daemon: using the default geometry and model"
+            );
+            Config::default()
+        });
+    let geometry = Geometry {
+        x: daemon.calibration.x,
+        y: daemon.calibration.y,
+        g: daemon.model.g,
+    };
+    let mut run = Run {
+        session,
+        plan,
+        interactive,
+    };
+
+    // (1) Tare.
+    run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
+    run.mock(Command::new(command_kind::RIG_ON_PLATE, 0.0, 0.0, 0.0))?;
+    run.prompt("step 1, tare: disarm (daqctl disarm), take the rig and every mass off the plate")?;
+    let tare_avg = run.average("tare (plate empty)")?;
+    check_tare(&tare_avg, &run.plan)?;
+    eprintln!(
+        "daq-calib: tare: mean {:?} counts, spread {:.1?} counts",
+        tare_avg.mean.map(|m| m.round()),
+        tare_avg.std
+    );
+    let tare = Tare {
+        mean: tare_avg.mean,
+        std: tare_avg.std,
+        samples: tare_avg.samples,
+    };
+
+    // (2) Placements.
+    let planned: Vec<PlannedPlacement> = run.plan.placements.clone();
+    let mut placements = Vec::new();
+    for (k, p) in planned.iter().enumerate() {
+        run.mock(Command::new(
+            command_kind::PLACE_MASS,
+            p.mass_g * 1e-3,
+            p.x_mm * 1e-3,
+            p.y_mm * 1e-3,
+        ))?;
+        run.prompt(&format!(
+            "step 2, placement {} of {}: place {} g at x = {:+} mm, y = {:+} mm",
+            k + 1,
+            planned.len(),
+            p.mass_g,
+            p.x_mm,
+            p.y_mm
+        ))?;
+        let avg = run.average(&format!(
+            "{} g at ({:+}, {:+}) mm",
+            p.mass_g, p.x_mm, p.y_mm
+        ))?;
+        placements.push(Placement {
+            mass_kg: p.mass_g * 1e-3,
+            x: p.x_mm * 1e-3,
+            y: p.y_mm * 1e-3,
+            mean_raw: avg.mean,
+        });
+        run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
+        if run.interactive {
+            run.prompt("take the mass off")?;
+        }
+    }
+
+    // (3) Solve.
+    let solution = solve(&geometry, &tare, &placements).map_err(|e| e.to_string())?;
+    eprintln!("daq-calib: gains (N per count):");
+    for i in 0..4 {
+        eprintln!(
+            "  cell {i}: {:.6e} +- {:.1e} ({:.3} % of nominal {:.1e}), offset {:.1} counts",
+            solution.gain[i],
+            solution.gain_std[i],
+            100.0 * solution.gain[i] / drivers_nominal(),
+            drivers_nominal(),
+            solution.offset[i]
+        );
+    }
+    eprintln!("daq-calib: residuals per placement:");
+    for (p, r) in placements.iter().zip(&solution.residuals) {
+        eprintln!(
+            "  {:6.1} g at ({:+6.1}, {:+6.1}) mm: force {:+.4} N, centre of pressure off by {:.2} mm",
+            p.mass_kg * 1e3,
+            p.x * 1e3,
+            p.y * 1e3,
+            r.force_n,
+            r.cop_error_mm
+        );
+    }
+
+    // (4) Verify with the rig on the plate.
+    let mut mount = MountRecord::default();
+    if run.plan.verify {
+        run.mock(Command::new(command_kind::RIG_ON_PLATE, 1.0, 0.0, 0.0))?;
+        run.prompt("step 4, verify: put the rig on the plate, upright and still (arm it if it must balance)")?;
+        let avg = run.average("rig on the plate")?;
+        let forces: Vec<f64> = (0..4)
+            .map(|i| solution.gain[i] * (avg.mean[i] - solution.offset[i]))
+            .collect();
+        let total: f64 = forces.iter().sum();
+        let expected = (daemon.model.m1 + daemon.model.m2) * daemon.model.g;
+        mount.x = forces
+            .iter()
+            .zip(&geometry.x)
+            .map(|(f, x)| f * x)
+            .sum::<f64>()
+            / total;
+        mount.y = forces
+            .iter()
+            .zip(&geometry.y)
+            .map(|(f, y)| f * y)
+            .sum::<f64>()
+            / total;
+        eprintln!(
+            "daq-calib: rig weight {total:.4} N, expected (m1+m2) g = {expected:.4} N ({:+.2} %); mount point ({:+.2}, {:+.2}) mm",
+            100.0 * (total - expected) / expected,
+            mount.x * 1e3,
+            mount.y * 1e3
+        );
+    }
+    Ok(CalibrationFile {
+        version: 1,
+        date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+        cells: CellsRecord {
+            x: geometry.x,
+            y: geometry.y,
+            gain: solution.gain,
+            gain_std: solution.gain_std,
+            offset: solution.offset,
+            offset_std: tare.std.map(|s| s / (tare.samples as f64).sqrt()),
+        },
+        mount,
+        tare: Some(TareRecord {
+            samples: tare.samples,
+            std: tare.std,
+        }),
+        placements: placements
+            .iter()
+            .zip(&solution.residuals)
+            .map(|(p, r)| PlacementRecord {
+                mass_kg: p.mass_kg,
+                x: p.x,
+                y: p.y,
+                force_residual_n: r.force_n,
+                cop_error_mm: r.cop_error_mm,
+            })
+            .collect(),
+    })
+}
+
+fn drivers_nominal() -> f64 {
+    daq::calibration::CellCalibration::default().gain[0]
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let mut ipc = match &args.config {
+        Some(path) => Config::load(path).map_err(|e| e.to_string())?.ipc,
+        None => IpcConfig::default(),
+    };
+    if let Some(p) = &args.ipc_prefix {
+        ipc.prefix = p.clone();
+    }
+    let file = calibrate(&args, &ipc)?;
+    std::fs::write(&args.output, file.to_toml())
+        .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
+    eprintln!("daq-calib: wrote {}", args.output.display());
+    if args.load {
+        let path = std::fs::canonicalize(&args.output).unwrap_or_else(|_| args.output.clone());
+        let session = Session::connect(&ipc)?;
+        let reply = session
+            .command(Command::with_text(
+                command_kind::LOAD_CALIBRATION,
+                &path_text(&path)?,
+            ))
+            .map_err(|e| format!("the daemon refused the calibration: {e}"))?;
+        eprintln!("daq-calib: daemon: {reply}");
+    }
+    Ok(())
+}
+
+fn path_text(path: &Path) -> Result<String, String> {
+    let text = path.display().to_string();
+    if text.len() > 127 {
+        return Err(format!(
+            "{text}: the path is too long to send (127 bytes at most)"
+        ));
+    }
+    Ok(text)
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("daq-calib: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! A calibration plan: the steps `daq-calib --plan FILE` runs without
+//! prompts.
+//!
+//! ```toml
+//! samples = 500          # readings averaged per step
+//! mock = true            # drive the simulated rig (lift it, place masses by command)
+//! verify = true          # step 4: the rig back on the plate, weight and mount point
+//! max_noise_counts = 400 # a tare cell noisier than this is refused
+//! adc_bits = 16          # a reading at the ADC's rails is saturated
+//!
+//! [[placement]]
+//! mass_g = 200
+//! x_mm = 30
+//! y_mm = 30
+//! ```
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+/// One placement of the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedPlacement {
+    /// Mass, g.
+    pub mass_g: f64,
+    /// Position on the plate, mm.
+    pub x_mm: f64,
+    /// Position on the plate, mm.
+    pub y_mm: f64,
+}
+
+/// The plan.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// Readings averaged per step.
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    /// Drive the simulated rig by command.
+    #[serde(default)]
+    pub mock: bool,
+    /// Check with the rig on the plate and store its mount point.
+    #[serde(default = "yes")]
+    pub verify: bool,
+    /// A tare cell noisier than this (standard deviation, counts) is refused.
+    #[serde(default = "default_noise")]
+    pub max_noise_counts: f64,
+    /// The ADC's resolution: a reading at its rails is saturated.
+    #[serde(default = "default_bits")]
+    pub adc_bits: u32,
+    /// The placements, in order.
+    #[serde(rename = "placement")]
+    pub placements: Vec<PlannedPlacement>,
+}
+
+fn default_samples() -> usize {
+    500
+}
+fn yes() -> bool {
+    true
+}
+fn default_noise() -> f64 {
+    400.0
+}
+fn default_bits() -> u32 {
+    16
+}
+
+/// Why a plan was refused: names the file and the key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}: {problem}")]
+pub struct PlanError {
+    /// The plan file.
+    pub path: String,
+    /// What is wrong.
+    pub problem: String,
+}
+
+impl Plan {
+    /// The default placements of the interactive mode: near each cell, the
+    /// centre and off-centre, 200 g and 500 g.
+    pub fn default_placements() -> Vec<PlannedPlacement> {
+        let p = |mass_g, x_mm, y_mm| PlannedPlacement { mass_g, x_mm, y_mm };
+        vec![
+            p(200.0, 30.0, 30.0),
+            p(200.0, -30.0, 30.0),
+            p(200.0, -30.0, -30.0),
+            p(200.0, 30.0, -30.0),
+            p(500.0, 0.0, 0.0),
+            p(200.0, 15.0, 0.0),
+        ]
+    }
+
+    /// Parses and checks a plan; `path` names it in errors.
+    pub fn parse(path: &str, text: &str) -> Result<Self, PlanError> {
+        let fail = |problem: String| PlanError {
+            path: path.to_owned(),
+            problem,
+        };
+        let plan: Plan = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| {
+                    format!(
+                        "line {}: ",
+                        text[..s.start.min(text.len())].matches('\n').count() + 1
+                    )
+                })
+                .unwrap_or_default();
+            fail(format!("{line}{}", e.message().trim()))
+        })?;
+        if !(1..=1_000_000).contains(&plan.samples) {
+            return Err(fail(format!(
+                "samples = {}: expected 1 to 1000000",
+                plan.samples
+            )));
+        }
+        if !(plan.max_noise_counts.is_finite() && plan.max_noise_counts > 0.0) {
+            return Err(fail("max_noise_counts: expected a number > 0".into()));
+        }
+        if !(8..=31).contains(&plan.adc_bits) {
+            return Err(fail(format!(
+                "adc_bits = {}: expected 8 to 31",
+                plan.adc_bits
+            )));
+        }
+        for (i, p) in plan.placements.iter().enumerate() {
+            if !(p.mass_g.is_finite() && p.mass_g > 0.0) {
+                return Err(fail(format!(
+                    "placement {}: mass_g = {}: expected a mass > 0 g",
+                    i + 1,
+                    p.mass_g
+                )));
+            }
+            if !(p.x_mm.is_finite() && p.y_mm.is_finite()) {
+                return Err(fail(format!(
+                    "placement {}: x_mm and y_mm must be finite",
+                    i + 1
+                )));
+            }
+        }
+        Ok(plan)
+    }
+
+    /// Reads and checks a plan file.
+    pub fn load(path: &Path) -> Result<Self, PlanError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| PlanError {
+            path: shown.clone(),
+            problem: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&shown, &text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_plans_name_the_file_and_the_key() {
+        let good = "samples = 100\n[[placement]]\nmass_g = 200\nx_mm = 30\ny_mm = 0\n";
+        assert_eq!(Plan::parse("p.toml", good).unwrap().placements.len(), 1);
+        let e = Plan::parse("p.toml", &good.replace("mass_g = 200", "mass_g = 0"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "p.toml: placement 1: mass_g = 0: expected a mass > 0 g");
+        let e = Plan::parse(
+            "p.toml",
+            &good.replace("samples = 100", "samples = 100\nspeed = 2"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("p.toml: line 2: unknown field `speed`"),
+            "{e}"
+        );
+        let e = Plan::parse("p.toml", &good.replace("x_mm", "z_mm"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("p.toml: line 4: unknown field `z_mm`"), "{e}");
+    }
+}

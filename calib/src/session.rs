@@ -1,0 +1,149 @@
+//! The calibration tool's link to the daemon: the raw cell readings it
+//! averages, the configuration it reads the geometry from, and the
+//! commands it sends (the simulated rig's plate actions, loading the
+//! result).
+
+use std::time::{Duration, Instant};
+
+use daq::Config;
+use daq::ipc::{self, Command, CommandClient, IpcConfig, TickState};
+use iceoryx2_types::{Node, StateSubscriber};
+
+mod iceoryx2_types {
+    pub type Node = iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>;
+    pub type StateSubscriber = iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        daq::ipc::TickState,
+        (),
+    >;
+}
+
+/// Ticks skipped after a change on the plate, before averaging starts (the
+/// command takes effect within a tick; the rest lets the plate settle).
+pub const SETTLE_TICKS: u64 = 50;
+
+/// The mean and spread of each cell over a run of readings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Average {
+    /// Mean raw reading, counts.
+    pub mean: [f64; 4],
+    /// Standard deviation, counts.
+    pub std: [f64; 4],
+    /// Smallest reading, counts.
+    pub min: [i32; 4],
+    /// Largest reading, counts.
+    pub max: [i32; 4],
+    /// Readings averaged.
+    pub samples: usize,
+    /// The last tick averaged.
+    pub last: TickState,
+}
+
+/// A connection to the running daemon.
+pub struct Session {
+    _node: Node,
+    state: StateSubscriber,
+    client: CommandClient,
+    config: Option<Config>,
+    config_sub: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        daq::ipc::ConfigText,
+        (),
+    >,
+}
+
+impl Session {
+    /// Connects to the daemon's services.
+    pub fn connect(ipc_config: &IpcConfig) -> Result<Self, String> {
+        let node = ipc::node(ipc_config, "daq_calib").map_err(|e| e.to_string())?;
+        let state = ipc::open_state_subscriber(&node, ipc_config, ipc_config.state_buffer)
+            .map_err(|e| e.to_string())?;
+        let client = ipc::command_client(&node, ipc_config).map_err(|e| e.to_string())?;
+        let config_sub =
+            ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
+        Ok(Self {
+            _node: node,
+            state,
+            client,
+            config: None,
+            config_sub,
+        })
+    }
+
+    /// The daemon's effective configuration (waits up to `wait` for it).
+    pub fn daemon_config(&mut self, wait: Duration) -> Option<&Config> {
+        let deadline = Instant::now() + wait;
+        while self.config.is_none() && Instant::now() < deadline {
+            if let Ok(Some(c)) = self.config_sub.receive() {
+                self.config = Config::from_toml_str(&c.payload().toml()).ok();
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.config.as_ref()
+    }
+
+    /// Sends a command; `Err` carries the daemon's reason for a refusal.
+    pub fn command(&self, command: Command) -> Result<String, String> {
+        let reply = ipc::request(&self.client, command, Duration::from_secs(3))?;
+        if reply.accepted == 1 {
+            Ok(reply.reason())
+        } else {
+            Err(reply.reason())
+        }
+    }
+
+    /// Averages `n` readings of every cell, after dropping what was
+    /// buffered and [`SETTLE_TICKS`] more; `progress` hears the count.
+    pub fn average(
+        &mut self,
+        n: usize,
+        mut progress: impl FnMut(usize),
+    ) -> Result<Average, String> {
+        while let Ok(Some(_)) = self.state.receive() {}
+        let mut skip = SETTLE_TICKS;
+        let mut sum = [0.0; 4];
+        let mut sq = [0.0; 4];
+        let mut min = [i32::MAX; 4];
+        let mut max = [i32::MIN; 4];
+        let mut got = 0;
+        let mut last = TickState::default();
+        let mut idle = Instant::now();
+        while got < n {
+            let Ok(Some(sample)) = self.state.receive() else {
+                if idle.elapsed() > Duration::from_secs(3) {
+                    return Err("no tick state from the daemon for 3 s: is daqd running?".into());
+                }
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            idle = Instant::now();
+            if skip > 0 {
+                skip -= 1;
+                continue;
+            }
+            let s = *sample.payload();
+            for i in 0..4 {
+                let r = s.cell_raw[i];
+                sum[i] += f64::from(r);
+                sq[i] += f64::from(r) * f64::from(r);
+                min[i] = min[i].min(r);
+                max[i] = max[i].max(r);
+            }
+            last = s;
+            got += 1;
+            if got % 25 == 0 || got == n {
+                progress(got);
+            }
+        }
+        let mean = sum.map(|v| v / n as f64);
+        let std = std::array::from_fn(|i| (sq[i] / n as f64 - mean[i] * mean[i]).max(0.0).sqrt());
+        Ok(Average {
+            mean,
+            std,
+            min,
+            max,
+            samples: n,
+            last,
+        })
+    }
+}

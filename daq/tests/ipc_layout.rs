@@ -4,7 +4,7 @@
 
 use std::mem::{offset_of, size_of};
 
-use daq::ipc::{Command, Event, Health, Reply, TickState};
+use daq::ipc::{Command, ConfigText, Event, Health, Reply, TickState};
 
 macro_rules! layout {
     ($t:ty: $($f:ident),+ $(,)?) => {
@@ -23,6 +23,7 @@ fn layouts() -> Vec<Layout<&'static str>> {
         layout!(Health: version, state, seq, time_ns, ticks, overruns, skipped, missing_samples, sensor_errors,
             publish_failures, wake_us, work_us, wake_log2_us, faults, rt_granted),
         layout!(Event: version, kind, seq, time_ns, tick_seq, state, faults, code, reserved),
+        layout!(ConfigText: version, len, calibration_hash, daemon_version, text),
         layout!(Command: version, kind, a, b, c, text),
         layout!(Reply: version, accepted, state, faults, reason),
     ]

@@ -93,4 +93,4 @@ impl fmt::Display for DriverError {
     }
 }
 
-impl std::error::Error for DriverError {}
+impl core::error::Error for DriverError {}

@@ -5,10 +5,20 @@
 //! [`VoltageOutput`]; which device stands behind each is chosen at start from
 //! the configuration. Every call returns a small `Copy` [`DriverError`] on
 //! failure, so the loop never allocates to report one.
+//!
+//! Without its default `std` feature the crate is `no_std`: the traits, the
+//! error and the DAQ board's wire protocol ([`protocol`]), for the board's
+//! firmware to share.
+
+#![cfg_attr(not(feature = "std"), no_std)]
 
 mod error;
+#[cfg(feature = "std")]
 pub mod mock;
+pub mod protocol;
 mod traits;
 
 pub use error::{Device, DriverError, ErrorKind};
-pub use traits::{CELL_COUNT, Encoder, LoadCells, Rig, VoltageOutput};
+#[cfg(feature = "std")]
+pub use traits::Rig;
+pub use traits::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};

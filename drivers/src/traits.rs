@@ -5,6 +5,7 @@
 //! (the mock rig, the serial DAQ board), so the loop never knows which.
 
 use crate::DriverError;
+#[cfg(feature = "std")]
 use crate::mock::{GroundTruth, MockRig};
 
 /// Number of load cells under the plate.
@@ -48,6 +49,7 @@ pub trait VoltageOutput {
 ///
 /// Assembled at start from configuration and used as `Box<dyn Rig>`: the
 /// real-time loop never knows which rig it drives.
+#[cfg(feature = "std")]
 pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
     /// A simulated rig moves its plant on to `t_ns` since the loop started;
     /// real hardware ignores it.
@@ -71,5 +73,5 @@ pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
     }
 
     /// One line saying what this rig is.
-    fn describe(&self) -> String;
+    fn describe(&self) -> std::string::String;
 }

@@ -253,7 +253,13 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
                     sample_missing = true;
                     stats.missing_samples += 1;
                 }
-                monotonic_ns()
+                let now = monotonic_ns();
+                if index == 0 {
+                    // The device's clock sets the grid: its first sample is
+                    // the first deadline, and latency is jitter against it.
+                    deadline = now;
+                }
+                now
             }
         };
         let latency = wake.saturating_sub(deadline);

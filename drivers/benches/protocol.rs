@@ -71,7 +71,9 @@ fn main() {
         decode_s / f64::from(n) * 1e9,
         stream.len() as f64 / decode_s / 1e6
     );
-    println!("  wire bytes per 1 kHz tick: board -> host {sample_bytes:.0} (SAMPLE), host -> board {command_bytes:.0} (COMMAND)");
+    println!(
+        "  wire bytes per 1 kHz tick: board -> host {sample_bytes:.0} (SAMPLE), host -> board {command_bytes:.0} (COMMAND)"
+    );
     let up = sample_bytes * 1000.0 * 10.0;
     for baud in [115_200.0, 460_800.0, 921_600.0] {
         println!(

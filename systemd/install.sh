@@ -11,11 +11,11 @@ bindir=$dest/usr/local/bin
 
 if [ -z "${SKIP_BUILD:-}" ]; then
     echo "== building (release)"
-    cargo build --release -q -p daq -p tools --bins
+    cargo build --release -q -p daq -p tools -p calib --bins
 fi
 echo "== binaries -> $bindir"
 install -d "$bindir"
-for b in daqd daqctl daq-log daq-export daq-plot daq-replay daq-monitor daq-experiment; do
+for b in daqd daqctl daq-calib daq-log daq-export daq-plot daq-replay daq-monitor daq-experiment; do
     install -m 0755 "target/release/$b" "$bindir/$b"
 done
 echo "== units, udev rule, configuration"

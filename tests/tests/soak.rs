@@ -33,22 +33,11 @@ fn soak(name: &str, seconds: f64) -> RunSummary {
     assert!(states.iter().all(|s| s.faults == 0));
     assert!(summary.output_off);
     assert_eq!(summary.publish_failures, 0);
-    let w = &summary.wake_latency_us;
-    let k = &summary.work_us;
     println!(
-        "soak {seconds} s: {} ticks, {} overruns, {} skipped, 0 faults, 0 gaps; wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}; \
-         work us p50 {:.1} p99 {:.1} max {:.1}; SCHED_FIFO {}",
-        summary.ticks,
-        summary.overruns,
-        summary.skipped,
-        w.p50,
-        w.p99,
-        w.p999,
-        w.max,
-        k.p50,
-        k.p99,
-        k.max,
-        summary.rt.fifo
+        "soak {seconds} s: {} samples, 0 gaps; SCHED_FIFO {}\n{}",
+        states.len(),
+        summary.rt.fifo,
+        summary.to_text()
     );
     summary
 }

@@ -291,10 +291,19 @@ impl Recorder {
         Ok(())
     }
 
-    fn encode<T: Serialize>(&mut self, value: &T) {
+    /// Writes `value` as JSON on the channel `channel` picks, at `time_ns`.
+    fn emit<T: Serialize>(
+        &mut self,
+        channel: impl Fn(&Channels) -> u16,
+        time_ns: u64,
+        value: &T,
+    ) -> Result<(), RecordError> {
         self.buffer.clear();
         // Writing JSON into a Vec cannot fail for these plain structures.
         let _ = serde_json::to_writer(&mut self.buffer, value);
+        let file = self.file.as_mut().expect("a file is open while recording");
+        let ch = channel(&file.channels);
+        file.write(ch, time_ns, &self.buffer)
     }
 
     /// Records a tick, noting any gap in the sequence numbers.
@@ -309,50 +318,23 @@ impl Recorder {
             };
             self.report.gaps += 1;
             self.report.missing += gap.missing;
-            self.encode(&gap);
-            let (ch, data) = (
-                self.current().channels.gaps,
-                std::mem::take(&mut self.buffer),
-            );
-            self.current().write(ch, s.time_ns, &data)?;
-            self.buffer = data;
+            self.emit(|c| c.gaps, s.time_ns, &gap)?;
         }
         self.last_seq = Some(s.seq);
         self.report.states += 1;
-        self.encode(s);
-        let (ch, data) = (
-            self.current().channels.state,
-            std::mem::take(&mut self.buffer),
-        );
-        let result = self.current().write(ch, s.time_ns, &data);
-        self.buffer = data;
-        result
+        self.emit(|c| c.state, s.time_ns, s)
     }
 
     /// Records health figures.
     pub fn health(&mut self, h: &Health) -> Result<(), RecordError> {
         self.report.health += 1;
-        self.encode(h);
-        let (ch, data) = (
-            self.current().channels.health,
-            std::mem::take(&mut self.buffer),
-        );
-        let result = self.current().write(ch, h.time_ns, &data);
-        self.buffer = data;
-        result
+        self.emit(|c| c.health, h.time_ns, h)
     }
 
     /// Records an event.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
         self.report.events += 1;
-        self.encode(e);
-        let (ch, data) = (
-            self.current().channels.events,
-            std::mem::take(&mut self.buffer),
-        );
-        let result = self.current().write(ch, e.time_ns, &data);
-        self.buffer = data;
-        result
+        self.emit(|c| c.events, e.time_ns, e)
     }
 
     /// Once a second: closes the chunk and syncs; starts the next file when

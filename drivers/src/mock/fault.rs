@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::CELL_COUNT;
+use crate::{CELL_COUNT, Device, ErrorKind};
 
 /// A fault scenario (`[mock.fault]`). Times are simulated seconds since
 /// start.
@@ -140,34 +140,30 @@ impl FaultConfig {
         t >= start && t < start + duration
     }
 
-    /// Whether the encoder read fails at simulated time `t`.
-    pub fn encoder_fails(&self, t: f64) -> bool {
-        match *self {
-            FaultConfig::EncoderDropout {
-                start_s,
-                duration_s,
-            }
-            | FaultConfig::Disconnect {
-                start_s,
-                duration_s,
-            } => Self::window(start_s, duration_s, t),
-            _ => false,
+    /// How a read of `device` fails at simulated time `t`, if it does: the
+    /// devices unplugged, or that device's own dropout.
+    pub fn read_failure(&self, device: Device, t: f64) -> Option<ErrorKind> {
+        if self.disconnected(t) {
+            return Some(ErrorKind::Disconnected);
         }
-    }
-
-    /// Whether the cells read fails at `t`.
-    pub fn cells_fail(&self, t: f64) -> bool {
-        match *self {
-            FaultConfig::CellsDropout {
-                start_s,
-                duration_s,
-            }
-            | FaultConfig::Disconnect {
-                start_s,
-                duration_s,
-            } => Self::window(start_s, duration_s, t),
+        let dropout = match (self, device) {
+            (
+                &FaultConfig::EncoderDropout {
+                    start_s,
+                    duration_s,
+                },
+                Device::Encoder,
+            )
+            | (
+                &FaultConfig::CellsDropout {
+                    start_s,
+                    duration_s,
+                },
+                Device::LoadCells,
+            ) => Self::window(start_s, duration_s, t),
             _ => false,
-        }
+        };
+        dropout.then_some(ErrorKind::Timeout)
     }
 
     /// Whether the devices are unplugged at `t`.

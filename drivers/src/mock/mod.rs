@@ -375,12 +375,7 @@ impl MockRig {
 impl Encoder for MockRig {
     fn read_counts(&mut self) -> Result<i32, DriverError> {
         self.stall_now();
-        if self.fault.encoder_fails(self.time) {
-            let kind = if self.fault.disconnected(self.time) {
-                ErrorKind::Disconnected
-            } else {
-                ErrorKind::Timeout
-            };
+        if let Some(kind) = self.fault.read_failure(Device::Encoder, self.time) {
             return Err(DriverError::new(Device::Encoder, kind));
         }
         // A quadrature counter changes at edges: the count is the floor.
@@ -391,12 +386,7 @@ impl Encoder for MockRig {
 
 impl LoadCells for MockRig {
     fn read_raw(&mut self, raw: &mut [i32; CELL_COUNT]) -> Result<(), DriverError> {
-        if self.fault.cells_fail(self.time) {
-            let kind = if self.fault.disconnected(self.time) {
-                ErrorKind::Disconnected
-            } else {
-                ErrorKind::Timeout
-            };
+        if let Some(kind) = self.fault.read_failure(Device::LoadCells, self.time) {
             return Err(DriverError::new(Device::LoadCells, kind));
         }
         let on_cells = self.plate_forces();

@@ -98,18 +98,8 @@ impl Plan {
             path: path.to_owned(),
             problem,
         };
-        let plan: Plan = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| {
-                    format!(
-                        "line {}: ",
-                        text[..s.start.min(text.len())].matches('\n').count() + 1
-                    )
-                })
-                .unwrap_or_default();
-            fail(format!("{line}{}", e.message().trim()))
-        })?;
+        let plan: Plan =
+            toml::from_str(text).map_err(|e| fail(daq::config::describe_toml_error(text, &e)))?;
         if !(1..=1_000_000).contains(&plan.samples) {
             return Err(fail(format!(
                 "samples = {}: expected 1 to 1000000",
@@ -173,12 +163,16 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(
-            e.starts_with("p.toml: line 2: unknown field `speed`"),
+            e.starts_with("p.toml: line 2, column 1: unknown field `speed`"),
             "{e}"
         );
         let e = Plan::parse("p.toml", &good.replace("x_mm", "z_mm"))
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("p.toml: line 4: unknown field `z_mm`"), "{e}");
+        assert!(
+            e.starts_with("p.toml: line 4, column 1: unknown field `z_mm`"),
+            "{e}"
+        );
+        assert!(e.ends_with("(in [[placement]])"), "{e}");
     }
 }

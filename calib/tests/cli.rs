@@ -34,7 +34,7 @@ fn plans_with_an_unknown_key_or_a_zero_mass_are_refused_by_name() {
     let err = refused(&unknown);
     assert!(
         err.contains(&format!(
-            "{}: line 3: unknown field `hurry`",
+            "{}: line 3, column 1: unknown field `hurry`",
             unknown.display()
         )),
         "{err}"

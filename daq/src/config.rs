@@ -332,7 +332,9 @@ impl Config {
 }
 
 /// One line from a TOML error: `line L, column C: message (in [table])`.
-pub(crate) fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
+/// Every TOML file of the project (configuration, calibration, plan)
+/// reports its errors this way.
+pub fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
     let message = error.message().trim();
     let Some(span) = error.span() else {
         return message.to_owned();

@@ -10,7 +10,7 @@
 //! dropped and counted, and the sequence number shows the gap.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
@@ -65,17 +65,10 @@ pub struct PublisherReport {
 pub struct Publisher {
     handle: JoinHandle<PublisherReport>,
     done: Arc<AtomicBool>,
-    subscribers: Arc<AtomicU64>,
     announcements: std::sync::mpsc::Sender<Box<ConfigText>>,
 }
 
 impl Publisher {
-    /// How many subscribers the state service had at the publisher's last
-    /// look.
-    pub fn state_subscribers(&self) -> u64 {
-        self.subscribers.load(Ordering::Relaxed)
-    }
-
     /// Publishes a new configuration on `<prefix>config` (a calibration
     /// was loaded). Not for the loop's thread: it allocates.
     pub fn announce(&self, text: Box<ConfigText>) {
@@ -119,15 +112,10 @@ pub fn start(
 ) -> Result<(Relay, Publisher), String> {
     let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
     let done = Arc::new(AtomicBool::new(false));
-    let subscribers = Arc::new(AtomicU64::new(0));
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
     let (announce_tx, announce_rx) = std::sync::mpsc::channel::<Box<ConfigText>>();
     let config = config.clone();
-    let (q, d, subs) = (
-        Arc::clone(&queue),
-        Arc::clone(&done),
-        Arc::clone(&subscribers),
-    );
+    let (q, d) = (Arc::clone(&queue), Arc::clone(&done));
     let handle = thread::Builder::new()
         .name("daqd-publish".into())
         .spawn(move || {
@@ -158,6 +146,7 @@ pub fn start(
             }
             let _ = ready_tx.send(Ok(()));
             let mut report = PublisherReport::default();
+            let mut last_connect = Instant::now();
             loop {
                 let finishing = d.load(Ordering::Relaxed);
                 while let Some(message) = q.pop() {
@@ -172,12 +161,15 @@ pub fn start(
                         let _ = sample.write_payload(*text).send();
                     }
                 }
-                // A subscriber that joined since delivers its history
-                // (the configuration is sent once; health once a second).
-                let _ = services.config.update_connections();
-                let _ = services.health.update_connections();
-                let _ = services.events.update_connections();
-                subs.store(services.state_subscribers() as u64, Ordering::Relaxed);
+                // A subscriber that joined since gets its history (the
+                // configuration is sent once; health once a second): ten
+                // times a second is soon enough, not at every tick's wake.
+                if last_connect.elapsed() >= Duration::from_millis(100) || finishing {
+                    last_connect = Instant::now();
+                    let _ = services.config.update_connections();
+                    let _ = services.health.update_connections();
+                    let _ = services.events.update_connections();
+                }
                 if finishing {
                     return report;
                 }
@@ -194,7 +186,6 @@ pub fn start(
             Publisher {
                 handle,
                 done,
-                subscribers,
                 announcements: announce_tx,
             },
         )),

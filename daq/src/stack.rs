@@ -151,7 +151,13 @@ impl ControlStack {
             tau_hat,
             u,
             voltage,
-            zmp_computed: computed_zmp(&self.model, q, qd, voltage.volts, tau_hat),
+            zmp_computed: computed_zmp(
+                &self.model,
+                q,
+                qd,
+                self.model.motor_torque(voltage.volts, qd),
+                tau_hat,
+            ),
             zmp_measured: measured_zmp(&self.calibration, &reading.cells, self.min_weight),
             control_error,
         }
@@ -178,7 +184,9 @@ impl ControlStack {
         self.observer.applied(u);
         out.voltage.volts = volts.unwrap_or(0.0);
         out.voltage.u_applied = u;
-        out.zmp_computed = computed_zmp(&self.model, out.q, out.qd, out.voltage.volts, out.tau_hat);
+        // The torque the motor gave: u less gravity (zero with the bridge open).
+        let tau_m = u - self.model.gravity_torque(out.q);
+        out.zmp_computed = computed_zmp(&self.model, out.q, out.qd, tau_m, out.tau_hat);
     }
 
     /// Makes the current encoder position the zero and settles the observer

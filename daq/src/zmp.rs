@@ -36,16 +36,18 @@ pub struct ComputedZmp {
     pub r_v: f64,
 }
 
-/// Eq. 6 and 9 from the estimated state.
+/// Eq. 6 and 9 from the estimated state and the motor torque that was
+/// applied (`model.motor_torque(v, qd)` with the bridge driven, 0 with it
+/// open: no current flows).
 pub fn computed_zmp(
     model: &NominalModel,
     q: f64,
     qd: f64,
-    volts: f64,
+    tau_m: f64,
     tau_fp_hat: f64,
 ) -> ComputedZmp {
     let m = model;
-    let tau2 = m.motor_torque(volts, qd) + tau_fp_hat;
+    let tau2 = tau_m + tau_fp_hat;
     let qdd = (tau2 + m.gravity_torque(q)) / m.inertia();
     let (sin, cos) = q.sin_cos();
     let r_h = m.m2 * m.l * sin * qd * qd - m.m2 * m.l * cos * qdd;
@@ -110,7 +112,7 @@ mod tests {
         let q = 0.1_f64;
         // The voltage that holds the body still, and no disturbance.
         let v = -m.gravity_torque(q) * m.ra / m.ka;
-        let z = computed_zmp(&m, q, 0.0, v, 0.0);
+        let z = computed_zmp(&m, q, 0.0, m.motor_torque(v, 0.0), 0.0);
         assert!(z.qdd.abs() < 1e-12);
         let expected = -m.m2 * m.l * q.sin() / (m.m1 + m.m2);
         assert!((z.x - expected).abs() < 1e-12, "{} vs {expected}", z.x);

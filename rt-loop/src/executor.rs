@@ -240,6 +240,8 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
     let mut index = 0u64;
     loop {
         let mut sample_missing = false;
+        // Device pacing: where the next deadline is counted from.
+        let mut grid = None;
         let wake = match config.pacing {
             Pacing::Lockstep => deadline,
             Pacing::Timer => {
@@ -249,15 +251,22 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
             Pacing::Device => {
                 // The sample is due at the deadline; allow one period late.
                 let timeout = (deadline + period).saturating_sub(monotonic_ns());
-                if task.wait_for_sample(timeout) == DeviceWait::Timeout {
+                let arrived = task.wait_for_sample(timeout) == DeviceWait::Sample;
+                if !arrived {
                     sample_missing = true;
                     stats.missing_samples += 1;
                 }
                 let now = monotonic_ns();
                 if index == 0 {
-                    // The device's clock sets the grid: its first sample is
-                    // the first deadline, and latency is jitter against it.
                     deadline = now;
+                }
+                // The device's clock sets the grid: the next sample is due a
+                // period after this one came, so a board crystal that runs
+                // fast or slow against CLOCK_MONOTONIC never piles up
+                // samples nor times out, and latency is the jitter of the
+                // device's period as the loop sees it.
+                if arrived {
+                    grid = Some(now);
                 }
                 now
             }
@@ -277,7 +286,7 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
         if flow == Flow::Stop {
             break;
         }
-        let next = deadline + period;
+        let next = grid.unwrap_or(deadline) + period;
         if !lockstep && end > next {
             // Overran: skip every deadline already gone.
             let behind = (end - next) / period + 1;
@@ -386,6 +395,58 @@ mod tests {
             done.output[5].deadline_ns + (1 + after.skipped) * 1_000_000
         );
         assert!(after.consecutive_overruns >= 1);
+    }
+
+    /// A device whose sample clock runs 5 % slow against the host's.
+    struct SlowDevice {
+        next: Option<u64>,
+        ticks: u64,
+    }
+
+    impl Periodic for SlowDevice {
+        type Output = ();
+        fn tick(&mut self, _: &TickInfo, _: &LoopStats) -> Flow {
+            self.ticks += 1;
+            if self.ticks == 200 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        }
+        fn wait_for_sample(&mut self, timeout_ns: u64) -> DeviceWait {
+            let now = monotonic_ns();
+            let due = *self.next.get_or_insert(now);
+            if due > now + timeout_ns {
+                wait_until(now + timeout_ns, 0);
+                return DeviceWait::Timeout;
+            }
+            wait_until(due, 0);
+            self.next = Some(due + 1_050_000);
+            DeviceWait::Sample
+        }
+        fn finish(self, _: &LoopStats) {}
+    }
+
+    #[test]
+    fn device_pacing_follows_a_drifting_device_clock() {
+        // Against a grid fixed at the first sample, a clock 5 % slow is a
+        // whole period late after 20 samples, and every sample after that
+        // would time out. Counted from each sample, none does (but for a
+        // machine stall longer than a period).
+        let task = SlowDevice {
+            next: None,
+            ticks: 0,
+        };
+        let done = spawn(config(Pacing::Device), move |_| Ok(task))
+            .unwrap()
+            .join()
+            .unwrap();
+        assert_eq!(done.stats.ticks, 200);
+        assert!(
+            done.stats.missing_samples <= 3,
+            "{} of 200 samples counted missing",
+            done.stats.missing_samples
+        );
     }
 
     #[test]

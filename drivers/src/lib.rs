@@ -12,13 +12,19 @@
 
 #![cfg_attr(not(feature = "std"), no_std)]
 
+#[cfg(feature = "std")]
+pub mod board_sim;
 mod error;
+#[cfg(feature = "std")]
+mod fdio;
 #[cfg(feature = "std")]
 pub mod mock;
 pub mod protocol;
+#[cfg(feature = "std")]
+pub mod serial;
 mod traits;
 
 pub use error::{Device, DriverError, ErrorKind};
 #[cfg(feature = "std")]
 pub use traits::Rig;
-pub use traits::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
+pub use traits::{CELL_COUNT, Encoder, LinkStats, LoadCells, VoltageOutput};

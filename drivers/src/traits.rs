@@ -40,6 +40,14 @@ pub trait VoltageOutput {
     /// current. Must be safe to call at any time, any number of times.
     fn disable(&mut self) -> Result<(), DriverError>;
 
+    /// Clears a fault the device latched on its own (a board's watchdog or
+    /// current trip). Called only when an operator clears the daemon's
+    /// fault; the output stays off until the next `set_voltage`. Devices
+    /// that latch nothing have nothing to do.
+    fn clear_fault(&mut self) -> Result<(), DriverError> {
+        Ok(())
+    }
+
     /// Whether the output is currently driving the motor.
     fn is_enabled(&self) -> bool;
 }
@@ -72,6 +80,39 @@ pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
         None
     }
 
+    /// The serial link's counters, when the rig is behind one.
+    fn link(&self) -> Option<LinkStats> {
+        None
+    }
+
     /// One line saying what this rig is.
     fn describe(&self) -> std::string::String;
+}
+
+/// What a rig behind a serial link has seen of it since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinkStats {
+    /// A board is connected and in session now.
+    pub connected: bool,
+    /// Valid frames received.
+    pub frames: u64,
+    /// Frames whose CRC did not match.
+    pub crc_errors: u64,
+    /// Runs of bytes that were no frame (bad COBS, oversize, too short,
+    /// unknown type, bad payload).
+    pub framing_errors: u64,
+    /// Samples the board numbered but that never arrived (gaps in its
+    /// sequence).
+    pub lost_samples: u64,
+    /// Samples that arrived while an earlier one was still unread: the
+    /// loop took only the newest.
+    pub late_samples: u64,
+    /// Sessions begun again after a disconnect.
+    pub reconnects: u64,
+    /// Fault reports from the board.
+    pub board_faults: u64,
+    /// The last fault code the board reported (0: none).
+    pub last_board_fault: u16,
+    /// The status bits of the board's latest sample.
+    pub board_status: u16,
 }

@@ -71,6 +71,16 @@ pub struct DecodeStats {
     pub malformed: u64,
 }
 
+impl core::ops::AddAssign for DecodeStats {
+    fn add_assign(&mut self, other: Self) {
+        self.frames += other.frames;
+        self.crc_errors += other.crc_errors;
+        self.cobs_errors += other.cobs_errors;
+        self.oversize += other.oversize;
+        self.malformed += other.malformed;
+    }
+}
+
 /// A streaming decoder: bytes in, messages out, one byte at a time, with a
 /// fixed buffer. After any error it resynchronises at the next `0x00`.
 #[derive(Debug, Clone)]

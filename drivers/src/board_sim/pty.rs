@@ -1,0 +1,75 @@
+//! The emulator's end of the wire: a pseudo-terminal whose slave side the
+//! daemon opens as it would the board's USB serial port, and an optional
+//! stable link to it (as udev makes `/dev/serial/by-id/...`).
+
+use std::os::fd::{AsRawFd, RawFd};
+use std::path::{Path, PathBuf};
+
+use serialport::{SerialPort, TTYPort};
+
+use super::BoardSimError;
+use crate::fdio;
+
+/// A pty pair. The emulator keeps the slave open as well: a master whose
+/// slave nobody holds reads as hung up, and the emulator must outlive any
+/// one daemon.
+pub(crate) struct Pty {
+    master: TTYPort,
+    _slave: TTYPort,
+    path: PathBuf,
+    link: Option<PathBuf>,
+}
+
+impl Pty {
+    /// Opens a pty; points `link` at its slave (replacing an older link
+    /// atomically, as a re-plugged board's by-id link is).
+    pub(crate) fn open(link: Option<&Path>) -> Result<Self, BoardSimError> {
+        let (master, slave) =
+            TTYPort::pair().map_err(|e| BoardSimError::Pty(format!("cannot open a pty: {e}")))?;
+        let path = PathBuf::from(
+            slave
+                .name()
+                .ok_or_else(|| BoardSimError::Pty("the pty has no slave path".into()))?,
+        );
+        fdio::set_nonblocking(master.as_raw_fd())
+            .map_err(|e| BoardSimError::Pty(format!("cannot set the pty non-blocking: {e}")))?;
+        if let Some(link) = link {
+            let tmp = link.with_extension("daq-board-sim.tmp");
+            let _ = std::fs::remove_file(&tmp);
+            std::os::unix::fs::symlink(&path, &tmp)
+                .and_then(|()| std::fs::rename(&tmp, link))
+                .map_err(|e| BoardSimError::Link {
+                    link: link.to_path_buf(),
+                    reason: e.to_string(),
+                })?;
+        }
+        Ok(Self {
+            master,
+            _slave: slave,
+            path,
+            link: link.map(Path::to_path_buf),
+        })
+    }
+
+    /// The master's descriptor (non-blocking).
+    pub(crate) fn fd(&self) -> RawFd {
+        self.master.as_raw_fd()
+    }
+
+    /// The slave's path.
+    pub(crate) fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for Pty {
+    /// An unplugged board's link disappears: remove ours if it still points
+    /// at this pty.
+    fn drop(&mut self) {
+        if let Some(link) = &self.link
+            && std::fs::read_link(link).is_ok_and(|target| target == self.path)
+        {
+            let _ = std::fs::remove_file(link);
+        }
+    }
+}

@@ -197,6 +197,85 @@ pub enum DriverConfig {
     /// The simulated rig of `[mock]`.
     #[default]
     Mock,
+    /// The USB DAQ board (or `daq-board-sim`) on a serial port.
+    Serial(SerialDriverConfig),
+}
+
+/// The serial DAQ board's port and settings (`[driver] kind = "serial"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SerialDriverConfig {
+    /// The port: `/dev/serial/by-id/usb-...` (stable across re-plugging),
+    /// `/dev/daq-board` from the udev rule, or `daq-board-sim`'s link.
+    pub port: PathBuf,
+    /// Baud rate (USB CDC-ACM ignores it; a UART needs >= 460800).
+    pub baud: u32,
+    /// The H-bridge's supply, V: full-scale duty applies this.
+    pub supply_v: f64,
+    /// Board-side watchdog to ask for, ms: the board opens the bridge when
+    /// no command came for this long.
+    pub watchdog_ms: u16,
+    /// How long to wait for the board's hello, ms.
+    pub handshake_timeout_ms: u32,
+    /// How often to try to reconnect after a disconnect, ms.
+    pub reconnect_interval_ms: u32,
+}
+
+impl Default for SerialDriverConfig {
+    fn default() -> Self {
+        Self {
+            port: PathBuf::from("/dev/daq-board"),
+            baud: 921_600,
+            supply_v: 24.0,
+            watchdog_ms: 5,
+            handshake_timeout_ms: 1000,
+            reconnect_interval_ms: 200,
+        }
+    }
+}
+
+impl SerialDriverConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        ConfigError::require(
+            "driver.port",
+            !self.port.as_os_str().is_empty(),
+            "the board's serial port, e.g. /dev/serial/by-id/usb-...",
+        )?;
+        ConfigError::require("driver.baud", self.baud > 0, "a baud rate > 0")?;
+        ConfigError::require(
+            "driver.supply_v",
+            self.supply_v.is_finite() && self.supply_v > 0.0 && self.supply_v <= 48.0,
+            "a voltage above 0 and at most 48 V",
+        )?;
+        ConfigError::require(
+            "driver.watchdog_ms",
+            (1..=1000).contains(&self.watchdog_ms),
+            "1 to 1000 ms",
+        )?;
+        ConfigError::require(
+            "driver.handshake_timeout_ms",
+            (10..=60_000).contains(&self.handshake_timeout_ms),
+            "10 to 60000 ms",
+        )?;
+        ConfigError::require(
+            "driver.reconnect_interval_ms",
+            (10..=60_000).contains(&self.reconnect_interval_ms),
+            "10 to 60000 ms",
+        )
+    }
+
+    /// The driver's settings, for a loop at `rate_hz`.
+    pub fn to_driver(&self, rate_hz: f64) -> drivers::serial::SerialConfig {
+        drivers::serial::SerialConfig {
+            port: self.port.clone(),
+            baud: self.baud,
+            supply_v: self.supply_v,
+            watchdog_ms: self.watchdog_ms,
+            rate_hz: rate_hz.round() as u32,
+            handshake_timeout: std::time::Duration::from_millis(self.handshake_timeout_ms.into()),
+            reconnect_interval: std::time::Duration::from_millis(self.reconnect_interval_ms.into()),
+        }
+    }
 }
 
 /// Controller choice and limits (`[control]`).
@@ -262,7 +341,16 @@ pub struct Config {
     pub mock: MockConfig,
 }
 
+/// The configuration `daqd` runs without `--config` (mock rig, timer
+/// pacing, joint controller with the observer, the E2 load, armed at start).
+pub const DEFAULT_TOML: &str = include_str!("../config/daqd.toml");
+
 impl Config {
+    /// [`DEFAULT_TOML`], parsed.
+    pub fn embedded_default() -> Result<Self, String> {
+        Self::from_toml_str(DEFAULT_TOML).map_err(|e| format!("embedded default: {e}"))
+    }
+
     /// Parses and validates a configuration from TOML text.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let config: Config =
@@ -321,6 +409,19 @@ impl Config {
         self.observer.validate()?;
         self.estimator.validate(self.loop_.period())?;
         self.calibration.validate()?;
+        if let DriverConfig::Serial(serial) = &self.driver {
+            serial.validate()?;
+            ConfigError::require(
+                "loop.pacing",
+                self.loop_.pacing == PacingConfig::Device,
+                "\"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop)",
+            )?;
+            ConfigError::require(
+                "control.v_max",
+                self.control.v_max <= serial.supply_v,
+                "at most driver.supply_v (the bridge cannot apply more)",
+            )?;
+        }
         self.mock.validate().map_err(|e| match e {
             drivers::mock::MockConfigError::Invalid { key, expected } => ConfigError::Invalid {
                 key: format!("mock.{key}"),
@@ -417,6 +518,33 @@ mod tests {
         assert!(e.to_string().contains("joint"), "{e}");
         let e = Config::from_toml_str("[observer]\nk1z = \"fifty\"\n").unwrap_err();
         assert!(e.to_string().contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn a_serial_driver_needs_device_pacing_and_a_port() {
+        let serial = "[driver]\nkind = \"serial\"\nport = \"/dev/ttyACM0\"\n";
+        let e = Config::from_toml_str(serial).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "loop.pacing: expected \"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop)"
+        );
+        let c = Config::from_toml_str(&format!("[loop]\npacing = \"device\"\n{serial}")).unwrap();
+        let DriverConfig::Serial(s) = &c.driver else {
+            panic!("{:?}", c.driver);
+        };
+        assert_eq!((s.port.to_str(), s.watchdog_ms), (Some("/dev/ttyACM0"), 5));
+        let e = Config::from_toml_str(&format!(
+            "[loop]\npacing = \"device\"\n{serial}watchdog_ms = 0\n"
+        ))
+        .unwrap_err();
+        assert_eq!(e.to_string(), "driver.watchdog_ms: expected 1 to 1000 ms");
+        let e = Config::from_toml_str("[driver]\nkind = \"usb\"\n").unwrap_err();
+        assert!(
+            e.to_string().contains("mock") && e.to_string().contains("serial"),
+            "{e}"
+        );
+        let back = Config::from_toml_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
     }
 
     #[test]

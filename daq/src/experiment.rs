@@ -83,6 +83,19 @@ pub fn find(name: &str) -> Option<Experiment> {
     experiments().into_iter().find(|e| e.name == name)
 }
 
+/// `base` set up for a named scenario: `none` (no disturbance), or one of
+/// the paper's experiments (its disturbance, controller and compensation).
+pub fn scenario(base: &Config, name: &str) -> Result<Config, String> {
+    if name == "none" {
+        let mut config = base.clone();
+        config.mock.disturbance = drivers::mock::DisturbanceConfig::None;
+        return Ok(config);
+    }
+    find(name)
+        .map(|e| e.configure(base))
+        .ok_or_else(|| format!("unknown scenario `{name}`: expected none, e1, e2 or e3"))
+}
+
 /// The figures of one run, in degrees, metres and volts.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {

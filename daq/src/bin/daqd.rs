@@ -8,13 +8,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use daq::config::PacingConfig;
+use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
 use daq::control::ControllerMode;
 use daq::daemon::{RunOptions, run};
 use daq::{Config, experiment};
-
-/// The configuration `daqd` runs without `--config`.
-const EMBEDDED_DEFAULT: &str = include_str!("../../config/daqd.toml");
 
 /// The balance rig's data-acquisition and control daemon.
 #[derive(Debug, Parser)]
@@ -27,6 +24,14 @@ struct Args {
     /// Loop pacing.
     #[arg(long, value_enum)]
     pacing: Option<PacingConfig>,
+    /// Which rig: the simulated one (`mock`) or the DAQ board on a serial port (`serial`, which
+    /// sets device pacing: the board's clock paces the loop).
+    #[arg(long, value_parser = ["mock", "serial"])]
+    driver: Option<String>,
+    /// The DAQ board's serial port (`[driver] port`), e.g. /dev/serial/by-id/usb-... or the path
+    /// daq-board-sim prints.
+    #[arg(long, value_name = "PATH")]
+    port: Option<PathBuf>,
     /// Stop by itself after this many seconds (loop time).
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
@@ -72,22 +77,29 @@ struct Args {
 fn effective_config(args: &Args) -> Result<Config, String> {
     let mut config = match &args.config {
         Some(path) => Config::load(path).map_err(|e| e.to_string())?,
-        None => {
-            Config::from_toml_str(EMBEDDED_DEFAULT).map_err(|e| format!("embedded default: {e}"))?
-        }
+        None => Config::embedded_default()?,
     };
     if let Some(name) = &args.scenario {
-        match name.as_str() {
-            "none" => config.mock.disturbance = drivers::mock::DisturbanceConfig::None,
-            other => match experiment::find(other) {
-                Some(e) => config = e.configure(&config),
-                None => {
-                    return Err(format!(
-                        "--scenario: unknown scenario `{other}`: expected none, e1, e2 or e3"
-                    ));
-                }
-            },
+        config = experiment::scenario(&config, name).map_err(|e| format!("--scenario: {e}"))?;
+    }
+    match args.driver.as_deref() {
+        Some("serial") => {
+            if !matches!(config.driver, DriverConfig::Serial(_)) {
+                config.driver = DriverConfig::Serial(SerialDriverConfig::default());
+            }
+            config.loop_.pacing = PacingConfig::Device;
         }
+        Some(_) => config.driver = DriverConfig::Mock,
+        None => {}
+    }
+    if let Some(port) = &args.port {
+        let DriverConfig::Serial(serial) = &mut config.driver else {
+            return Err(
+                "--port: the rig is the mock; add --driver serial (or [driver] kind = \"serial\")"
+                    .to_owned(),
+            );
+        };
+        serial.port = port.clone();
     }
     if let Some(pacing) = args.pacing {
         config.loop_.pacing = pacing;

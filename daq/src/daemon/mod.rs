@@ -50,10 +50,15 @@ pub struct RunOptions {
 
 /// Builds the rig the configuration names.
 pub fn build_rig(config: &Config) -> Result<Box<dyn Rig>, String> {
-    match config.driver {
+    match &config.driver {
         DriverConfig::Mock => {
             let mut rig = MockRig::new(&config.mock).map_err(|e| e.to_string())?;
             rig.set_sample_period_ns(config.loop_.period_ns());
+            Ok(Box::new(rig))
+        }
+        DriverConfig::Serial(serial) => {
+            let rig = drivers::serial::SerialRig::open(serial.to_driver(config.loop_.rate_hz))
+                .map_err(|e| e.to_string())?;
             Ok(Box::new(rig))
         }
     }

@@ -21,8 +21,17 @@ pub fn status_line(s: &Status) -> String {
     } else {
         format!(" ({})", fault::describe(t.faults))
     };
+    let h = &s.health;
+    let link = match h.link_state {
+        0 => String::new(),
+        1 => format!(
+            " link: crc={} framing={} lost={}",
+            h.link_crc_errors, h.link_framing_errors, h.link_lost_samples
+        ),
+        _ => " link: DISCONNECTED, reconnecting".to_owned(),
+    };
     format!(
-        "t={:7.1}s q={:+6.2}deg v={:+6.2}V pxc={:+6.2}mm pxm={:+6.2}mm wake p99={:.0}us max={:.0}us overruns={} {state}{faults}",
+        "t={:7.1}s q={:+6.2}deg v={:+6.2}V pxc={:+6.2}mm pxm={:+6.2}mm wake p99={:.0}us max={:.0}us overruns={} {state}{faults}{link}",
         s.time_s,
         t.q.to_degrees(),
         t.v_applied,
@@ -71,6 +80,42 @@ pub struct RtSummary {
     pub detail: Vec<String>,
 }
 
+/// What the serial link saw (`Health`'s link figures at the end).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LinkSummary {
+    /// In session at the end.
+    pub connected: bool,
+    /// Valid frames received.
+    pub frames: u64,
+    /// Frames with a bad CRC.
+    pub crc_errors: u64,
+    /// Runs of bytes that were no frame.
+    pub framing_errors: u64,
+    /// Board samples that never arrived.
+    pub lost_samples: u64,
+    /// Samples that queued behind a newer one.
+    pub late_samples: u64,
+    /// Sessions begun again after a disconnect.
+    pub reconnects: u64,
+    /// Fault reports from the board.
+    pub board_faults: u64,
+}
+
+impl LinkSummary {
+    fn of(h: &crate::ipc::Health) -> Option<Self> {
+        (h.link_state != 0).then_some(Self {
+            connected: h.link_state == 1,
+            frames: h.link_frames,
+            crc_errors: h.link_crc_errors,
+            framing_errors: h.link_framing_errors,
+            lost_samples: h.link_lost_samples,
+            late_samples: h.link_late_samples,
+            reconnects: h.link_reconnects,
+            board_faults: h.board_faults,
+        })
+    }
+}
+
 /// The run's summary (`--summary-json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunSummary {
@@ -111,6 +156,8 @@ pub struct RunSummary {
     pub rt: RtSummary,
     /// What `--record` wrote.
     pub record: Option<crate::record::RecordReport>,
+    /// The serial link's figures (absent on the mock rig).
+    pub link: Option<LinkSummary>,
 }
 
 impl RunSummary {
@@ -158,6 +205,7 @@ impl RunSummary {
                 detail: rt.to_string().lines().map(str::to_owned).collect(),
             },
             record: None,
+            link: LinkSummary::of(h),
         }
     }
 
@@ -182,11 +230,24 @@ impl RunSummary {
                 r.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
             )
         });
+        let link = self.link.map_or(String::new(), |l| {
+            format!(
+                "\ndaqd: link: {} frames, {} CRC errors, {} framing errors, {} samples lost, {} late, {} reconnects, {} board faults; {}",
+                l.frames,
+                l.crc_errors,
+                l.framing_errors,
+                l.lost_samples,
+                l.late_samples,
+                l.reconnects,
+                l.board_faults,
+                if l.connected { "in session" } else { "disconnected" }
+            )
+        });
         format!(
             "daqd: {} ticks ({} pacing) in {:.1} s, {} overruns, {} skipped, {} published, {} publish failures, {} sensor errors\n\
              daqd: wake-up latency us: p50 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}\n\
              daqd: tick work us:       p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}\n\
-             daqd: faults: {}; final state {}; output {}; stopped by {}{record}",
+             daqd: faults: {}; final state {}; output {}; stopped by {}{link}{record}",
             self.ticks,
             self.pacing,
             self.wall_s,

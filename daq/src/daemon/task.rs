@@ -210,6 +210,13 @@ impl RigTask {
             }
             Request::ClearFault => {
                 if self.supervisor.clear_fault() {
+                    // The board's own latch goes with the operator's clear,
+                    // never without it.
+                    if self.rig.clear_fault().is_err() {
+                        return Outcome::Accepted(
+                            "fault cleared here, but the board could not be told (no link): a board trip stays until cleared again",
+                        );
+                    }
                     Outcome::Accepted("fault cleared: disabled, arm to drive again")
                 } else {
                     Outcome::Refused("no fault is latched")
@@ -353,7 +360,20 @@ impl RigTask {
             wake_log2_us: stats.wake.log2_bins(),
             faults: self.supervisor.faults(),
             rt_granted: self.rt_granted,
+            ..Health::default()
         };
+        if let Some(link) = self.rig.link() {
+            let h = &mut self.health;
+            h.link_state = if link.connected { 1 } else { 2 };
+            h.board_status = link.board_status.into();
+            h.link_frames = link.frames;
+            h.link_crc_errors = link.crc_errors;
+            h.link_framing_errors = link.framing_errors;
+            h.link_lost_samples = link.lost_samples;
+            h.link_late_samples = link.late_samples;
+            h.link_reconnects = link.reconnects;
+            h.board_faults = link.board_faults;
+        }
     }
 
     /// Republishes the last tick with the output shown off, as the last

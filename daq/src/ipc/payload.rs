@@ -11,7 +11,7 @@ fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 }
 
 /// Version of every payload layout below; bumped on any change.
-pub const IPC_VERSION: u32 = 2;
+pub const IPC_VERSION: u32 = 3;
 
 /// `TickState::flags` bits.
 pub mod flags {
@@ -144,6 +144,25 @@ pub struct Health {
     pub faults: u32,
     /// Real-time grants: bit 0 SCHED_FIFO, bit 1 mlockall, bit 2 CPU pinned.
     pub rt_granted: u32,
+    /// Serial DAQ board: 0 no link (mock rig), 1 in session, 2
+    /// disconnected (reconnecting).
+    pub link_state: u32,
+    /// The board's latest sample status bits.
+    pub board_status: u32,
+    /// Valid frames received since start.
+    pub link_frames: u64,
+    /// Frames whose CRC did not match.
+    pub link_crc_errors: u64,
+    /// Runs of bytes that were no frame.
+    pub link_framing_errors: u64,
+    /// Samples the board numbered that never arrived.
+    pub link_lost_samples: u64,
+    /// Samples that queued behind a newer one.
+    pub link_late_samples: u64,
+    /// Sessions begun again after a disconnect.
+    pub link_reconnects: u64,
+    /// Fault reports from the board.
+    pub board_faults: u64,
 }
 
 /// `Event::kind` values.

@@ -151,6 +151,35 @@ pub fn health() -> Vec<u8> {
             ),
             ("faults", Uint, "latched fault bits"),
             ("rt_granted", Uint, "1 SCHED_FIFO, 2 mlockall, 4 pinned"),
+            (
+                "link_state",
+                Uint,
+                "serial board: 0 no link, 1 in session, 2 disconnected",
+            ),
+            ("board_status", Uint, "the board's latest status bits"),
+            ("link_frames", Uint, "valid frames received"),
+            ("link_crc_errors", Uint, "frames with a bad CRC"),
+            (
+                "link_framing_errors",
+                Uint,
+                "runs of bytes that were no frame",
+            ),
+            (
+                "link_lost_samples",
+                Uint,
+                "board samples that never arrived",
+            ),
+            (
+                "link_late_samples",
+                Uint,
+                "samples queued behind a newer one",
+            ),
+            (
+                "link_reconnects",
+                Uint,
+                "sessions begun again after a disconnect",
+            ),
+            ("board_faults", Uint, "fault reports from the board"),
         ],
     )
 }

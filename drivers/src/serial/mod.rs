@@ -128,6 +128,9 @@ pub struct SerialRig {
     /// The newest sample, and whether this tick got it.
     latest: Option<Sample>,
     fresh: bool,
+    /// The first read of a session takes what queued up since the
+    /// handshake without counting it late.
+    catching_up: bool,
     /// The board's duty scale.
     pwm_max: u16,
     board_id: u32,
@@ -154,6 +157,7 @@ impl SerialRig {
             reconnector,
             latest: None,
             fresh: false,
+            catching_up: true,
             pwm_max: 1,
             board_id: 0,
             enabled: false,
@@ -174,6 +178,7 @@ impl SerialRig {
         // A new session's numbering starts afresh: no gap to count.
         self.latest = None;
         self.fresh = false;
+        self.catching_up = true;
         self.enabled = false;
         self.clear_grace_until = None;
         self.stats.connected = true;
@@ -201,7 +206,12 @@ impl SerialRig {
         loop {
             let n = match fdio::read(fd, &mut self.rx) {
                 Io::Ready(n) => n,
-                Io::WouldBlock => return Ok(got),
+                Io::WouldBlock => {
+                    if got {
+                        self.catching_up = false;
+                    }
+                    return Ok(got);
+                }
                 Io::HangUp => return Err(()),
             };
             for &byte in &self.rx[..n] {
@@ -217,7 +227,7 @@ impl SerialRig {
                                 self.stats.lost_samples += u64::from(gap - 1);
                             }
                         }
-                        if self.fresh || got {
+                        if (self.fresh || got) && !self.catching_up {
                             self.stats.late_samples += 1;
                         }
                         self.latest = Some(s);

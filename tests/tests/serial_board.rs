@@ -1,0 +1,376 @@
+//! End to end over a pseudo-terminal: the daemon with the serial driver
+//! against the board emulator (`drivers::board_sim`, what `daq-board-sim`
+//! runs), the board's clock pacing the loop.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
+use daq::ipc::{self, TickState, command_kind, flags};
+use daq::supervisor::{State, fault};
+use daq::{Config, experiment};
+use drivers::board_sim::{BoardSim, BoardSimConfig, SimEvent, WireFaults};
+use tests::{Daemon, daemon_config, run_and_collect};
+
+/// The emulator's clock and the daemon's loop want the CPUs: one test at
+/// a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn link(test: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("daq-board-{}-{test}", std::process::id()))
+}
+
+/// The test daemon on the serial driver, E2 on the plant. Timing and
+/// sensor limits are 50 ticks: a shared test machine can hold a thread
+/// off the CPU for several ms, and the stall test uses 10 times more.
+fn serial_config(test: &str, port: &Path) -> Config {
+    let mut c = experiment::find("e2")
+        .unwrap()
+        .configure(&daemon_config(test));
+    c.loop_.pacing = PacingConfig::Device;
+    c.driver = DriverConfig::Serial(SerialDriverConfig {
+        port: port.to_path_buf(),
+        watchdog_ms: 20,
+        ..SerialDriverConfig::default()
+    });
+    c.supervisor.timing_fault_ticks = 50;
+    c.supervisor.sensor_fail_ticks = 50;
+    c
+}
+
+fn board(config: &Config, link: &Path, wire: WireFaults) -> BoardSim {
+    board_with_events(config, link, wire, |_| {})
+}
+
+fn board_with_events(
+    config: &Config,
+    link: &Path,
+    wire: WireFaults,
+    on_event: impl FnMut(SimEvent) + Send + 'static,
+) -> BoardSim {
+    BoardSim::start(
+        BoardSimConfig {
+            mock: config.mock.clone(),
+            wire,
+            link: Some(link.to_path_buf()),
+            ..BoardSimConfig::default()
+        },
+        on_event,
+    )
+    .unwrap()
+}
+
+fn peak_deg(states: &[TickState]) -> f64 {
+    states
+        .iter()
+        .map(|s| s.q.to_degrees().abs())
+        .fold(0.0, f64::max)
+}
+
+fn final_deg(states: &[TickState]) -> f64 {
+    let tail = &states[states.len() - 500..];
+    tail.iter().map(|s| s.q.to_degrees()).sum::<f64>() / tail.len() as f64
+}
+
+fn daqd() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().and_then(|d| d.parent()).unwrap().join("daqd");
+    assert!(
+        bin.exists(),
+        "{} is not built (cargo test --workspace builds it)",
+        bin.display()
+    );
+    bin
+}
+
+fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let end = Instant::now() + limit;
+    while !ok() {
+        assert!(Instant::now() < end, "{what}: not within {limit:?}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn e2_balances_over_the_serial_link_as_on_the_mock_driver() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("e2");
+    let config = serial_config("serial-e2", &path);
+    let sim = board(&config, &path, WireFaults::default());
+    let (serial, summary) = run_and_collect(config.clone(), 6.0);
+    let counters = sim.counters();
+    drop(sim);
+
+    let mut mock_config = config.clone();
+    mock_config.driver = DriverConfig::Mock;
+    mock_config.loop_.pacing = PacingConfig::Lockstep;
+    mock_config.ipc.prefix = tests::unique_prefix("serial-e2-mock");
+    let (mock, _) = run_and_collect(mock_config, 6.0);
+
+    let (peak_s, peak_m) = (peak_deg(&serial), peak_deg(&mock));
+    let (end_s, end_m) = (final_deg(&serial), final_deg(&mock));
+    println!(
+        "E2 over the serial link: peak {peak_s:.2} deg, last 0.5 s {end_s:+.3} deg; mock driver: peak {peak_m:.2} deg, last 0.5 s {end_m:+.3} deg"
+    );
+    println!("{}", summary.to_text());
+    assert_eq!(summary.fault_bits, 0, "{:?}", summary.faults);
+    assert_eq!(summary.pacing, "device");
+    assert!((peak_s - peak_m).abs() < 0.2, "peaks {peak_s} vs {peak_m}");
+    assert!((end_s - end_m).abs() < 0.2, "ends {end_s} vs {end_m}");
+    assert!(
+        serial.iter().rev().nth(1).unwrap().flags & flags::OUTPUT_ENABLED != 0,
+        "driving to the end"
+    );
+    // Every sample answered, none lost on a clean wire.
+    let link = summary.link.expect("link figures");
+    assert_eq!((link.crc_errors, link.lost_samples), (0, 0), "{link:?}");
+    assert!(counters.commands + 20 >= summary.ticks, "{counters:?}");
+    assert_eq!(counters.watchdog_trips, 0);
+}
+
+#[test]
+fn bit_flips_at_1e_4_are_counted_and_balancing_goes_on() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("flips");
+    let config = serial_config("serial-flips", &path);
+    let sim = board(
+        &config,
+        &path,
+        WireFaults {
+            bit_flip_rate: 1e-4,
+            seed: 3,
+            ..WireFaults::default()
+        },
+    );
+    let (states, summary) = run_and_collect(config, 8.0);
+    let counters = sim.counters();
+    let link = summary.link.expect("link figures");
+    println!("{link:?}\n{counters:?}");
+    assert_eq!(summary.fault_bits, 0, "{:?}", summary.faults);
+    assert_eq!(
+        State::from_code(summary_state(&states)),
+        Some(State::Balancing)
+    );
+    assert!(counters.bytes_flipped_up > 5, "{counters:?}");
+    assert!(
+        link.crc_errors + link.framing_errors > 0,
+        "flips went uncounted: {link:?}"
+    );
+    // Each spoiled sample is one gap, no more, no less.
+    assert_eq!(
+        link.lost_samples, counters.samples_lost,
+        "{link:?} {counters:?}"
+    );
+    assert!(final_deg(&states).abs() < 0.3, "{}", final_deg(&states));
+}
+
+fn summary_state(states: &[TickState]) -> u32 {
+    states.iter().rev().nth(1).unwrap().state
+}
+
+#[test]
+fn a_stall_longer_than_the_limit_latches_a_fault_with_the_output_off() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("stall");
+    let config = serial_config("serial-stall", &path);
+    let sim = board(&config, &path, WireFaults::default());
+    let daemon_config = config.clone();
+    let collector = std::thread::spawn(move || run_and_collect(daemon_config, 4.0));
+    wait_for("balancing", Duration::from_secs(10), || {
+        sim.counters().output_enabled
+    });
+    std::thread::sleep(Duration::from_secs(1));
+    // 500 samples without a word: ten times the supervisor's limit.
+    sim.stall(500);
+    let (states, summary) = collector.join().unwrap();
+    let counters = sim.counters();
+    assert!(
+        summary.fault_bits & fault::TIMING != 0,
+        "{:?}",
+        summary.faults
+    );
+    let last = states.iter().rev().nth(1).unwrap();
+    assert_eq!(State::from_code(last.state), Some(State::Fault));
+    assert_eq!(last.flags & flags::OUTPUT_ENABLED, 0);
+    assert!(!counters.output_enabled, "{counters:?}");
+    // The stream came back after the stall and the loop saw the gap, but
+    // nothing re-armed.
+    let link = summary.link.unwrap();
+    assert!(link.lost_samples >= 500, "{link:?}");
+    let after: Vec<_> = states
+        .iter()
+        .filter(|s| s.flags & flags::SENSOR_STALE == 0)
+        .skip_while(|s| s.faults == 0)
+        .collect();
+    assert!(
+        after.len() > 100,
+        "samples after the stall: {}",
+        after.len()
+    );
+    assert!(after.iter().all(|s| s.flags & flags::OUTPUT_ENABLED == 0));
+}
+
+#[test]
+fn the_boards_watchdog_opens_the_bridge_when_the_daemon_is_killed() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("kill");
+    let config = serial_config("serial-kill", &path);
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let seen = Arc::clone(&events);
+    let sim = board_with_events(&config, &path, WireFaults::default(), move |e| {
+        seen.lock().unwrap().push((Instant::now(), e));
+    });
+    let file = std::env::temp_dir().join(format!("daq-kill-{}.toml", std::process::id()));
+    std::fs::File::create(&file)
+        .unwrap()
+        .write_all(config.to_toml().as_bytes())
+        .unwrap();
+    let mut child = Command::new(daqd())
+        .arg("--config")
+        .arg(&file)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for("the daemon driving", Duration::from_secs(15), || {
+        sim.counters().output_enabled
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(sim.counters().output_enabled);
+    // SIGKILL: no handler runs, the daemon sends nothing more.
+    child.kill().unwrap();
+    let killed = Instant::now();
+    child.wait().unwrap();
+    wait_for("the watchdog trip", Duration::from_secs(2), || {
+        sim.counters().watchdog_trips == 1
+    });
+    let c = sim.counters();
+    assert!(!c.output_enabled && c.latched, "{c:?}");
+    let events = events.lock().unwrap();
+    let (at, trip) = events
+        .iter()
+        .find(|(_, e)| matches!(e, SimEvent::WatchdogTripped { .. }))
+        .unwrap();
+    let SimEvent::WatchdogTripped { since_ms } = trip else {
+        unreachable!()
+    };
+    println!(
+        "watchdog: {since_ms} ms without a command (limit 20 ms), output off {:?} after the kill",
+        at.saturating_duration_since(killed)
+    );
+    assert!(*since_ms > 20, "{since_ms}");
+    let _ = std::fs::remove_file(file);
+}
+
+#[test]
+fn after_a_hang_up_a_new_board_is_reconnected_with_the_fault_still_latched() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("hangup");
+    let config = serial_config("serial-hangup", &path);
+    let first = board(&config, &path, WireFaults::default());
+    let daemon = Daemon::start(config.clone(), 60.0);
+    wait_for("balancing", Duration::from_secs(10), || {
+        first.counters().output_enabled
+    });
+    let node = ipc::node(&config.ipc, "test_hangup").unwrap();
+    let health = ipc::open_health_subscriber(&node, &config.ipc).unwrap();
+    let latest = |want: &dyn Fn(&ipc::Health) -> bool| {
+        let end = Instant::now() + Duration::from_secs(15);
+        loop {
+            while let Ok(Some(h)) = health.receive() {
+                if want(h.payload()) {
+                    return *h.payload();
+                }
+            }
+            assert!(Instant::now() < end, "health never showed it");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    first.hang_up();
+    let gone = latest(&|h| h.link_state == 2);
+    assert_eq!(State::from_code(gone.state), Some(State::Fault));
+    assert!(
+        gone.faults & (fault::TIMING | fault::SENSOR) != 0,
+        "{:#x}",
+        gone.faults
+    );
+    // A new board on the same link (its plant without the E2 load: with
+    // the output off until the operator arms, the load would topple it):
+    // the daemon finds it by itself...
+    let quiet = experiment::scenario(&config, "none").unwrap();
+    let second = board(&quiet, &path, WireFaults::default());
+    let back = latest(&|h| h.link_state == 1 && h.link_reconnects == 1);
+    // ...and keeps the fault: nothing drives until an operator says so.
+    assert_eq!(State::from_code(back.state), Some(State::Fault));
+    std::thread::sleep(Duration::from_millis(300));
+    let c = second.counters();
+    assert!(
+        c.sessions == 1 && !c.output_enabled && c.commands > 100,
+        "{c:?}"
+    );
+    let client = ipc::command_client(&node, &config.ipc).unwrap();
+    let ask = |kind| {
+        let reply = ipc::request(
+            &client,
+            ipc::Command::new(kind, 0.0, 0.0, 0.0),
+            Duration::from_secs(2),
+        )
+        .unwrap();
+        let reason = ipc::from_fixed(&reply.reason).to_owned();
+        (reply.accepted, reason)
+    };
+    let (accepted, reason) = ask(command_kind::CLEAR_FAULT);
+    assert_eq!(accepted, 1, "{reason}");
+    let (accepted, reason) = ask(command_kind::ARM);
+    assert_eq!(accepted, 1, "{reason}");
+    wait_for(
+        "driving again after clear and arm",
+        Duration::from_secs(5),
+        || second.counters().output_enabled,
+    );
+    daemon.stop();
+    let summary = daemon.join();
+    assert_eq!(summary.link.unwrap().reconnects, 1);
+    assert!(summary.output_off);
+    assert!(!second.counters().output_enabled);
+}
+
+#[test]
+fn daqd_refuses_a_board_of_another_protocol_version() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("version");
+    let _sim = BoardSim::start(
+        BoardSimConfig {
+            protocol_version: 2,
+            link: Some(path.clone()),
+            ..BoardSimConfig::default()
+        },
+        |_| {},
+    )
+    .unwrap();
+    let out = Command::new(daqd())
+        .args(["--driver", "serial", "--port"])
+        .arg(&path)
+        .args([
+            "--duration",
+            "1",
+            "--ipc-prefix",
+            &tests::unique_prefix("version"),
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{}: the board speaks protocol version 2; this daemon speaks version 1",
+            path.display()
+        )),
+        "{stderr}"
+    );
+}

@@ -1,0 +1,226 @@
+//! `daq-board-sim`: the USB DAQ board, emulated on a pseudo-terminal.
+//!
+//! Serves the protocol of `docs/protocol.md` with the simulated rig as the
+//! plant, its own sample clock and the board-side watchdog, and injects
+//! faults on the wire. Point the daemon at the path it prints:
+//!
+//! ```text
+//! daq-board-sim --link /tmp/daq-board &
+//! daqd --driver serial --port /tmp/daq-board
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use daq::{Config, experiment};
+use drivers::board_sim::{BoardSim, BoardSimConfig, SimCounters, WireFaults};
+use drivers::protocol::PROTOCOL_VERSION;
+
+/// The USB DAQ board, emulated on a pseudo-terminal, with the simulated rig as its plant.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// A daqd configuration: its [mock] section is the plant, its loop.rate_hz the sample clock.
+    /// Without it: daqd's embedded default (the E2 load).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// The plant's scenario: none, e1, e2 or e3 (the paper's disturbances).
+    #[arg(long, value_name = "NAME")]
+    scenario: Option<String>,
+    /// Make PATH a link to the pty (replaced atomically, removed at exit), as udev makes
+    /// /dev/serial/by-id links: a restarted emulator is found at the same path.
+    #[arg(long, value_name = "PATH")]
+    link: Option<PathBuf>,
+    /// Flip one bit in each byte with this probability, both directions (e.g. 1e-4).
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    flip_rate: f64,
+    /// Send this many bursts of random bytes per second between frames.
+    #[arg(long, value_name = "PER_S", default_value_t = 0.0)]
+    garbage_per_s: f64,
+    /// Drop each sample frame with this probability.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    drop_rate: f64,
+    /// Seed of the wire's faults.
+    #[arg(long, value_name = "N", default_value_t = 7)]
+    seed: u64,
+    /// Stall the stream (send nothing, the sample counter running on) at this many seconds after
+    /// the first session began.
+    #[arg(long, value_name = "SECONDS", requires = "stall_ms")]
+    stall_at: Option<f64>,
+    /// Length of the stall.
+    #[arg(long, value_name = "MS", requires = "stall_at")]
+    stall_ms: Option<u64>,
+    /// Hang up (close the pty, remove the link, exit) at this many seconds after the first session
+    /// began, as a pulled cable.
+    #[arg(long, value_name = "SECONDS")]
+    hangup_at: Option<f64>,
+    /// Announce this protocol version (another than the daemon's emulates an incompatible board).
+    #[arg(long, value_name = "N", default_value_t = PROTOCOL_VERSION)]
+    protocol_version: u16,
+    /// Full-scale PWM duty announced.
+    #[arg(long, value_name = "N", default_value_t = 4095)]
+    pwm_max: u16,
+    /// Stop after this many seconds (from start).
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Only the serving line, events and the summary: no once-a-second status.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
+    let mut config = match &args.config {
+        Some(path) => Config::load(path).map_err(|e| e.to_string())?,
+        None => Config::embedded_default()?,
+    };
+    if let Some(name) = &args.scenario {
+        config = experiment::scenario(&config, name).map_err(|e| format!("--scenario: {e}"))?;
+    }
+    for (name, value) in [
+        ("--stall-at", args.stall_at),
+        ("--hangup-at", args.hangup_at),
+        ("--duration", args.duration),
+    ] {
+        if let Some(v) = value
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(format!(
+                "{name}: expected a number of seconds >= 0, got {v}"
+            ));
+        }
+    }
+    let rate = config.loop_.rate_hz.round();
+    if !(10.0..=10_000.0).contains(&rate) {
+        return Err(format!(
+            "loop.rate_hz: the board's clock runs at 10 to 10000 Hz, got {rate}"
+        ));
+    }
+    let wire = WireFaults {
+        bit_flip_rate: args.flip_rate,
+        garbage_per_s: args.garbage_per_s,
+        drop_rate: args.drop_rate,
+        seed: args.seed,
+    };
+    wire.validate()
+        .map_err(|e| format!("--{}", e.replace('_', "-")))?;
+    Ok(BoardSimConfig {
+        rate_hz: rate as u16,
+        pwm_max: args.pwm_max,
+        protocol_version: args.protocol_version,
+        mock: config.mock,
+        wire,
+        link: args.link.clone(),
+        ..BoardSimConfig::default()
+    })
+}
+
+fn status(t: f64, c: &SimCounters) -> String {
+    format!(
+        "daq-board-sim: t={t:6.1}s q={:+6.2}deg output {} sessions={} sent={} lost={} commands={} flipped up/down={}/{} watchdog trips={}",
+        c.q_rad.to_degrees(),
+        if c.latched {
+            "OFF (watchdog latched)"
+        } else if c.output_enabled {
+            "on"
+        } else {
+            "off"
+        },
+        c.sessions,
+        c.samples_sent,
+        c.samples_lost,
+        c.commands,
+        c.bytes_flipped_up,
+        c.bytes_flipped_down,
+        c.watchdog_trips,
+    )
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let config = match board_config(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("daq-board-sim: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let stop = match tools::cli::stop_flag() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("daq-board-sim: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let rate = u64::from(config.rate_hz);
+    let (tx, events) = mpsc::channel();
+    let board = match BoardSim::start(config, move |e| {
+        let _ = tx.send(e);
+    }) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("daq-board-sim: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let link = args
+        .link
+        .as_ref()
+        .map_or(String::new(), |l| format!(" (link {})", l.display()));
+    println!(
+        "daq-board-sim: serving the DAQ board on {}{link}: run daqd --driver serial --port {}",
+        board.pty_path().display(),
+        board.path().display()
+    );
+    let start = Instant::now();
+    let mut session_start: Option<Instant> = None;
+    let mut stalled = false;
+    let mut last_status = Instant::now();
+    let why = loop {
+        std::thread::sleep(Duration::from_millis(20));
+        let t = start.elapsed().as_secs_f64();
+        while let Ok(event) = events.try_recv() {
+            println!("daq-board-sim: t={t:6.1}s {event}");
+        }
+        let c = board.counters();
+        if c.sessions > 0 && session_start.is_none() {
+            session_start = Some(Instant::now());
+        }
+        let since_session = session_start.map(|s| s.elapsed().as_secs_f64());
+        if let (Some(at), Some(ms), Some(s)) = (args.stall_at, args.stall_ms, since_session)
+            && !stalled
+            && s >= at
+        {
+            board.stall(ms * rate / 1000);
+            stalled = true;
+        }
+        if args
+            .hangup_at
+            .zip(since_session)
+            .is_some_and(|(at, s)| s >= at)
+        {
+            break "hung up (--hangup-at)";
+        }
+        if args.duration.is_some_and(|d| t >= d) {
+            break "duration reached";
+        }
+        if stop.load(Ordering::Relaxed) {
+            break "signal";
+        }
+        if !args.quiet && last_status.elapsed() >= Duration::from_secs(1) {
+            println!("{}", status(t, &c));
+            last_status = Instant::now();
+        }
+    };
+    let t = start.elapsed().as_secs_f64();
+    let last = board.hang_up();
+    while let Ok(event) = events.try_recv() {
+        println!("daq-board-sim: t={t:6.1}s {event}");
+    }
+    println!("{}", status(t, &last));
+    println!("daq-board-sim: {why}; the pty is closed and the output off");
+    ExitCode::SUCCESS
+}

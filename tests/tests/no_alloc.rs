@@ -6,7 +6,6 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use daq::control::ControllerMode;
 use daq::daemon::commands::Request;
@@ -18,16 +17,17 @@ use rt_loop::{Flow, LoopStats, Periodic, TickInfo};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
 thread_local! {
+    // Per thread, flag and count alike: the tests run side by side, each
+    // loop on its own test thread.
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn count() {
-    // `try_with`: the thread-local may be gone while a thread exits.
+    // `try_with`: the thread-locals may be gone while a thread exits.
     if COUNTING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
     }
 }
 
@@ -84,6 +84,8 @@ impl Periodic for Measured {
             }),
             2000 => Some(Request::Disarm),
             2100 => Some(Request::Arm),
+            2500 => Some(Request::ClearFault),
+            2600 => Some(Request::Arm),
             3000 => Some(Request::SetController(ControllerMode::Operational)),
             3500 => Some(Request::SetCompensation(false)),
             4000 => Some(Request::SetController(ControllerMode::Joint)),
@@ -99,16 +101,32 @@ impl Periodic for Measured {
         self.task.tick(info, stats)
     }
 
+    fn wait_for_sample(&mut self, timeout_ns: u64) -> rt_loop::DeviceWait {
+        self.task.wait_for_sample(timeout_ns)
+    }
+
     fn finish(self, _: &LoopStats) -> u64 {
         COUNTING.set(false);
         self.ticks
     }
 }
 
-#[test]
-fn the_daemon_tick_does_not_allocate_after_warm_up() {
-    let mut config = tests::daemon_config("noalloc");
-    config.mock.disturbance = DisturbanceConfig::E2;
+/// What one measured run saw.
+struct Run {
+    ticks: u64,
+    allocations: u64,
+    published: u64,
+    failed: u64,
+    received: usize,
+    /// The latest health report.
+    health: Option<ipc::Health>,
+    events: bool,
+}
+
+/// Runs the daemon's task on `config`'s rig for `seconds` with live
+/// subscribers on every service, counting allocations on the loop's thread
+/// after `warmup` ticks.
+fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
     let shared = Arc::new(Shared::new());
     let (relay, publisher) = daq::daemon::relay::start(&config.ipc, 0, None).unwrap();
     // A live subscriber on each service, connected before the count starts.
@@ -117,31 +135,52 @@ fn the_daemon_tick_does_not_allocate_after_warm_up() {
     let health_sub = ipc::open_health_subscriber(&sub_node, &config.ipc).unwrap();
     let events_sub = ipc::open_events_subscriber(&sub_node, &config.ipc).unwrap();
     let task = RigTask::new(TaskParts {
-        rig: build_rig(&config).unwrap(),
+        rig: build_rig(config).unwrap(),
         config: config.clone(),
         relay,
         shared: Arc::clone(&shared),
-        duration_s: Some(30.0),
+        duration_s: Some(seconds),
         rt_granted: 0,
         calibration_hash: 0,
     });
     let measured = Measured {
         task,
         shared,
-        warmup: 2000,
+        warmup,
         ticks: 0,
     };
-    ALLOCATIONS.store(0, Ordering::Relaxed);
-    let done = rt_loop::run(&executor_config(&config), measured);
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    ALLOCATIONS.set(0);
+    let done = rt_loop::run(&executor_config(config), measured);
+    let allocations = ALLOCATIONS.get();
     let report = publisher.finish();
-    assert_eq!(done.output, 30_000);
-    assert_eq!(report.failed, 0);
-    assert!(report.published >= 30_000, "{report:?}");
-    assert_eq!(
+    let mut received = 0;
+    while let Ok(Some(_)) = state_sub.receive() {
+        received += 1;
+    }
+    Run {
+        ticks: done.output,
         allocations,
+        published: report.published,
+        failed: report.failed,
+        received,
+        health: std::iter::from_fn(|| health_sub.receive().unwrap().map(|h| *h.payload())).last(),
+        events: events_sub.receive().unwrap().is_some(),
+    }
+}
+
+#[test]
+fn the_daemon_tick_does_not_allocate_after_warm_up() {
+    let mut config = tests::daemon_config("noalloc");
+    config.mock.disturbance = DisturbanceConfig::E2;
+    let run = measure(&config, 30.0, 2000);
+    assert_eq!(run.ticks, 30_000);
+    assert_eq!(run.failed, 0);
+    assert!(run.published >= 30_000, "{}", run.published);
+    assert_eq!(
+        run.allocations,
         0,
-        "{allocations} allocations in {} measured ticks",
+        "{} allocations in {} measured ticks",
+        run.allocations,
         30_000 - 2000
     );
     // The instrument works: an allocation on this thread while counting is
@@ -150,13 +189,77 @@ fn the_daemon_tick_does_not_allocate_after_warm_up() {
     let boxed = std::hint::black_box(Box::new(7u64));
     COUNTING.set(false);
     drop(boxed);
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) >= 1);
+    assert!(ALLOCATIONS.get() >= 1);
     // The subscribers did receive: the publishing was real.
-    let mut received = 0;
-    while let Ok(Some(_)) = state_sub.receive() {
-        received += 1;
-    }
-    assert!(received > 0);
-    assert!(health_sub.receive().unwrap().is_some());
-    assert!(events_sub.receive().unwrap().is_some());
+    assert!(run.received > 0 && run.health.is_some() && run.events);
+}
+
+#[test]
+fn the_serial_drivers_tick_does_not_allocate_on_a_bad_wire_nor_across_a_reconnect() {
+    use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
+    use drivers::board_sim::{BoardSim, BoardSimConfig, WireFaults};
+    let port = std::env::temp_dir().join(format!("daq-noalloc-{}", std::process::id()));
+    let mut config = tests::daemon_config("noalloc-serial");
+    config.loop_.pacing = PacingConfig::Device;
+    config.driver = DriverConfig::Serial(SerialDriverConfig {
+        port: port.clone(),
+        watchdog_ms: 20,
+        reconnect_interval_ms: 50,
+        ..SerialDriverConfig::default()
+    });
+    config.supervisor.timing_fault_ticks = 50;
+    config.supervisor.sensor_fail_ticks = 50;
+    let board = |port: &std::path::Path| {
+        BoardSim::start(
+            BoardSimConfig {
+                link: Some(port.to_path_buf()),
+                // Every error path of the decoder, every tick.
+                wire: WireFaults {
+                    bit_flip_rate: 1e-3,
+                    garbage_per_s: 50.0,
+                    drop_rate: 1e-3,
+                    seed: 5,
+                },
+                ..BoardSimConfig::default()
+            },
+            |_| {},
+        )
+        .unwrap()
+    };
+    let first = board(&port);
+    // While the loop counts: a stall (timeouts), a hang-up (the session
+    // handed back), a new board (a session taken over), and the commands
+    // of `Measured` (clear-fault reaches the board).
+    let script = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_secs(2));
+        first.stall(300);
+        std::thread::sleep(std::time::Duration::from_secs(2));
+        first.hang_up();
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        let second = board(&port);
+        std::thread::sleep(std::time::Duration::from_secs(6));
+        second
+    });
+    let run = measure(&config, 9.0, 1000);
+    let second = script.join().unwrap();
+    assert!(
+        second.counters().sessions >= 1,
+        "no reconnection: {:?}",
+        second.counters()
+    );
+    assert!(run.ticks >= 8000, "{}", run.ticks);
+    assert_eq!(
+        run.allocations,
+        0,
+        "{} allocations in {} measured ticks",
+        run.allocations,
+        run.ticks - 1000
+    );
+    assert!(run.received > 0 && run.events);
+    // The paths were taken: errors decoded, samples missed, a session
+    // handed back and another taken over.
+    let h = run.health.expect("health");
+    assert!(h.link_crc_errors + h.link_framing_errors > 0, "{h:?}");
+    assert!(h.link_lost_samples >= 300, "{h:?}");
+    assert!(h.link_reconnects == 1 && h.link_state == 1, "{h:?}");
 }

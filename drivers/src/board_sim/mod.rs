@@ -65,6 +65,10 @@ pub struct BoardSimConfig {
     pub wire: WireFaults,
     /// A stable link to the pty, replaced atomically (as a by-id link).
     pub link: Option<PathBuf>,
+    /// Run the board's clock at this SCHED_FIFO priority if the system
+    /// allows (a board's clock is hardware: it should not jitter with the
+    /// PC's load); `None` or a refusal leaves it a normal thread.
+    pub fifo_priority: Option<u8>,
 }
 
 impl Default for BoardSimConfig {
@@ -79,6 +83,7 @@ impl Default for BoardSimConfig {
             mock: MockConfig::default(),
             wire: WireFaults::default(),
             link: None,
+            fifo_priority: Some(70),
         }
     }
 }
@@ -198,9 +203,17 @@ pub struct SimCounters {
     pub time_s: f64,
     /// The plant's true angle, rad.
     pub q_rad: f64,
+    /// Samples answered by a command naming them.
+    pub answered: u64,
+    /// From writing a sample to reading the command that answers it, us:
+    /// median (5 us bins).
+    pub answer_p50_us: f64,
+    /// The same, 99th percentile.
+    pub answer_p99_us: f64,
+    /// The same, largest.
+    pub answer_max_us: f64,
 }
 
-#[derive(Default)]
 struct Shared {
     hang_up: AtomicBool,
     stall_samples: AtomicU64,
@@ -217,11 +230,80 @@ struct Shared {
     latched: AtomicBool,
     time_s: AtomicU64,
     q_rad: AtomicU64,
+    /// Answer times in [`ANSWER_BIN_US`] bins, the last one the overflow.
+    answer_bins: [AtomicU64; ANSWER_BINS + 1],
+    answer_max_ns: AtomicU64,
+}
+
+/// Width of an answer-time bin, us.
+const ANSWER_BIN_US: u64 = 5;
+/// Bins up to 2 ms.
+const ANSWER_BINS: usize = 400;
+
+impl Shared {
+    fn record_answer(&self, took: Duration) {
+        let ns = took.as_nanos().min(u128::from(u64::MAX)) as u64;
+        let bin = ((ns / 1000 / ANSWER_BIN_US) as usize).min(ANSWER_BINS);
+        self.answer_bins[bin].fetch_add(1, Ordering::Relaxed);
+        self.answer_max_ns.fetch_max(ns, Ordering::Relaxed);
+    }
+
+    /// (answered, p50 us, p99 us, max us).
+    fn answers(&self) -> (u64, f64, f64, f64) {
+        let bins: Vec<u64> = self
+            .answer_bins
+            .iter()
+            .map(|b| b.load(Ordering::Relaxed))
+            .collect();
+        let total: u64 = bins.iter().sum();
+        let max = self.answer_max_ns.load(Ordering::Relaxed) as f64 * 1e-3;
+        let quantile = |q: f64| {
+            let want = (q * total as f64).ceil().max(1.0) as u64;
+            let mut seen = 0;
+            for (i, n) in bins.iter().enumerate() {
+                seen += n;
+                if seen >= want {
+                    // The bin's upper edge, but never above the maximum.
+                    return (((i as u64 + 1) * ANSWER_BIN_US) as f64).min(max);
+                }
+            }
+            max
+        };
+        if total == 0 {
+            return (0, 0.0, 0.0, 0.0);
+        }
+        (total, quantile(0.5), quantile(0.99), max)
+    }
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Self {
+            hang_up: AtomicBool::new(false),
+            stall_samples: AtomicU64::new(0),
+            sessions: AtomicU64::new(0),
+            samples_sent: AtomicU64::new(0),
+            samples_lost: AtomicU64::new(0),
+            commands: AtomicU64::new(0),
+            rejected_frames: AtomicU64::new(0),
+            bytes_flipped_up: AtomicU64::new(0),
+            bytes_flipped_down: AtomicU64::new(0),
+            garbage_bursts: AtomicU64::new(0),
+            watchdog_trips: AtomicU64::new(0),
+            output_enabled: AtomicBool::new(false),
+            latched: AtomicBool::new(false),
+            time_s: AtomicU64::new(0),
+            q_rad: AtomicU64::new(0),
+            answer_bins: std::array::from_fn(|_| AtomicU64::new(0)),
+            answer_max_ns: AtomicU64::new(0),
+        }
+    }
 }
 
 /// A running emulator. Dropping it hangs up.
 pub struct BoardSim {
     shared: Arc<Shared>,
+    realtime: bool,
     thread: Option<JoinHandle<()>>,
     pty_path: PathBuf,
     link: Option<PathBuf>,
@@ -252,11 +334,17 @@ impl BoardSim {
         let pty_path = pty.path().to_path_buf();
         let shared = Arc::new(Shared::default());
         let board = Board::new(config.clone(), rig, pty, Arc::clone(&shared), on_event);
+        let (granted_tx, granted) = std::sync::mpsc::sync_channel(1);
+        let priority = config.fifo_priority;
         let thread = std::thread::Builder::new()
             .name("daq-board-sim".into())
-            .spawn(move || board.run())
+            .spawn(move || {
+                let _ = granted_tx.send(priority.is_some_and(set_fifo));
+                board.run()
+            })
             .map_err(|e| BoardSimError::Pty(format!("cannot start the board's thread: {e}")))?;
         Ok(Self {
+            realtime: granted.recv().unwrap_or(false),
             shared,
             thread: Some(thread),
             pty_path,
@@ -274,6 +362,11 @@ impl BoardSim {
         &self.pty_path
     }
 
+    /// Whether the board's clock runs at SCHED_FIFO.
+    pub fn realtime(&self) -> bool {
+        self.realtime
+    }
+
     /// Sends nothing for `samples` sample periods (a hung link); the
     /// board's counter runs on, so the host sees the gap.
     pub fn stall(&self, samples: u64) {
@@ -284,6 +377,7 @@ impl BoardSim {
     pub fn counters(&self) -> SimCounters {
         let s = &self.shared;
         let get = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        let (answered, answer_p50_us, answer_p99_us, answer_max_us) = s.answers();
         SimCounters {
             sessions: get(&s.sessions),
             samples_sent: get(&s.samples_sent),
@@ -298,6 +392,10 @@ impl BoardSim {
             latched: s.latched.load(Ordering::Relaxed),
             time_s: f64::from_bits(get(&s.time_s)),
             q_rad: f64::from_bits(get(&s.q_rad)),
+            answered,
+            answer_p50_us,
+            answer_p99_us,
+            answer_max_us,
         }
     }
 
@@ -320,6 +418,15 @@ impl Drop for BoardSim {
     fn drop(&mut self) {
         self.stop();
     }
+}
+
+/// Puts the calling thread at SCHED_FIFO `priority`; false if refused.
+fn set_fifo(priority: u8) -> bool {
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
+    // SAFETY: sched_setscheduler on the calling thread with a valid param.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }
 
 /// The firmware's state, on the emulator's thread.
@@ -350,6 +457,8 @@ struct Board<F> {
     latched: bool,
     stall_left: u64,
     sensor_failed: bool,
+    /// The last intact sample, and when it was written, until answered.
+    awaiting: Option<(u32, Instant)>,
 }
 
 impl<F: FnMut(SimEvent)> Board<F> {
@@ -385,15 +494,23 @@ impl<F: FnMut(SimEvent)> Board<F> {
             latched: false,
             stall_left: 0,
             sensor_failed: false,
+            awaiting: None,
         }
     }
 
     fn run(mut self) {
         let mut next = Instant::now() + self.period;
         while !self.shared.hang_up.load(Ordering::Relaxed) {
-            let now = Instant::now();
-            if next > now {
-                std::thread::sleep(next - now);
+            // Commands are read as they come (as a UART interrupt would),
+            // so that each answer's time is known to the microsecond.
+            loop {
+                let now = Instant::now();
+                if now >= next {
+                    break;
+                }
+                if fdio::wait_readable(self.pty.fd(), next - now) == Io::Ready(1) {
+                    self.receive();
+                }
             }
             // Skip, do not burst, the periods a stall of this machine ate.
             let now = Instant::now();
@@ -509,6 +626,12 @@ impl<F: FnMut(SimEvent)> Board<F> {
             }
             Message::Command(c) => {
                 self.shared.commands.fetch_add(1, Ordering::Relaxed);
+                if let Some((seq, sent)) = self.awaiting
+                    && seq == c.answers_seq
+                {
+                    self.awaiting = None;
+                    self.shared.record_answer(sent.elapsed());
+                }
                 self.last_command_tick = self.tick;
                 let duty = c
                     .duty
@@ -604,6 +727,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         match self.send(&Message::Sample(sample)) {
             Delivery::Intact => {
+                self.awaiting = Some((sample.seq, Instant::now()));
                 self.delivered_one = true;
                 self.unsent_since_last = false;
                 self.shared.samples_sent.fetch_add(1, Ordering::Relaxed);

@@ -175,6 +175,14 @@ fn main() -> ExitCode {
         board.pty_path().display(),
         board.path().display()
     );
+    println!(
+        "daq-board-sim: sample clock {rate} Hz on {}",
+        if board.realtime() {
+            "a SCHED_FIFO 70 thread"
+        } else {
+            "a normal thread (SCHED_FIFO refused: expect the host's jitter in it)"
+        }
+    );
     let start = Instant::now();
     let mut session_start: Option<Instant> = None;
     let mut stalled = false;
@@ -221,6 +229,12 @@ fn main() -> ExitCode {
         println!("daq-board-sim: t={t:6.1}s {event}");
     }
     println!("{}", status(t, &last));
+    if last.answered > 0 {
+        println!(
+            "daq-board-sim: {} samples answered; sample out to its command in: p50 {:.0} us, p99 {:.0} us, max {:.0} us",
+            last.answered, last.answer_p50_us, last.answer_p99_us, last.answer_max_us
+        );
+    }
     println!("daq-board-sim: {why}; the pty is closed and the output off");
     ExitCode::SUCCESS
 }

@@ -261,18 +261,21 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
                     deadline = now;
                 }
                 // The device's clock sets the grid: the next sample is due a
-                // period after this one came, so a board crystal that runs
-                // fast or slow against CLOCK_MONOTONIC never piles up
-                // samples nor times out, and latency is the jitter of the
-                // device's period as the loop sees it.
-                if arrived {
-                    grid = Some(now);
-                }
+                // period after this one came (or after the wait for a
+                // missing one gave up), so a board crystal that runs fast or
+                // slow against CLOCK_MONOTONIC never piles up samples nor
+                // times out, latency is the jitter of the device's period as
+                // the loop sees it, and only work longer than a period is an
+                // overrun (a missing sample is counted as missing, once).
+                grid = Some(now);
                 now
             }
         };
         let latency = wake.saturating_sub(deadline);
-        stats.wake.record(latency);
+        // A wait that timed out has no wake-up to measure.
+        if !sample_missing {
+            stats.wake.record(latency);
+        }
         info.index = index;
         info.deadline_ns = deadline;
         info.latency_ns = latency;

@@ -178,6 +178,14 @@ fn check(config: &Config) -> ExitCode {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // What the helper threads report (the serial link's reconnections, and
+    // why one failed) goes to stderr, the journal under systemd. The loop's
+    // thread never logs.
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
     let config = match effective_config(&args) {
         Ok(c) => c,
         Err(e) => {

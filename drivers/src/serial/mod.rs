@@ -341,8 +341,14 @@ impl VoltageOutput for SerialRig {
         result.map(|()| duty / full * self.config.supply_v)
     }
 
+    /// With no link the board cannot be told, and needs not be: a board
+    /// that hears no command opens its bridge within its watchdog time
+    /// (docs/protocol.md), which is what the link's loss guarantees.
     fn disable(&mut self) -> Result<(), DriverError> {
         self.enabled = false;
+        if self.session.is_none() {
+            return Ok(());
+        }
         self.send(&Message::Command(Command {
             answers_seq: self.answered_seq(),
             duty: 0,

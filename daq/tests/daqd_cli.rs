@@ -127,6 +127,14 @@ fn bad_arguments_are_refused_with_one_line() {
             vec!["--scenario", "e9"],
             "--scenario: unknown scenario `e9`",
         ),
+        (
+            vec!["--port", "/dev/ttyACM0"],
+            "--port: the rig is the mock; add --driver serial",
+        ),
+        (
+            vec!["--driver", "serial", "--pacing", "timer"],
+            "loop.pacing: expected \"device\" with [driver] kind = \"serial\"",
+        ),
     ] {
         let out = daqd().args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -135,6 +143,17 @@ fn bad_arguments_are_refused_with_one_line() {
     }
     let out = daqd().args(["--pacing", "sometimes"]).output().unwrap();
     assert_ne!(out.status.code(), Some(0));
+    // A board that is not there: one line naming the port, exit 1.
+    let out = daqd()
+        .args(["--driver", "serial", "--port", "/dev/no-such-board"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(
+        err.trim(),
+        "daqd: /dev/no-such-board: cannot open the DAQ board's port: No such file or directory"
+    );
 }
 
 #[test]

@@ -157,6 +157,10 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
                 State::Fault => Color::Red,
             };
             let overruns = m.health.map_or(0, |h| h.overruns);
+            let link = m
+                .health
+                .and_then(|h| h.link_text())
+                .map_or(String::new(), |l| format!("  {l}"));
             let out = if s.flags & flags::OUTPUT_ENABLED != 0 {
                 "on"
             } else {
@@ -168,7 +172,7 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
                     Style::default().fg(Color::Black).bg(color),
                 ),
                 Span::raw(format!(
-                    "  faults: {}  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V  (q quits)",
+                    "  faults: {}  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V{link}  (q quits)",
                     fault::describe(s.faults),
                     s.seq,
                     m.gaps,

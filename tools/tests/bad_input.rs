@@ -83,3 +83,39 @@ fn a_truncated_recording_is_refused_by_name() {
 fn a_missing_file_is_refused_by_name() {
     assert_refused(Path::new("/nonexistent/run.mcap"), "cannot read");
 }
+
+#[test]
+fn daq_board_sim_refuses_bad_options_by_name() {
+    let missing = temp("missing.toml");
+    let cases: [(&[&str], String); 4] = [
+        (
+            &["--flip-rate", "2"],
+            "--flip-rate: expected a probability from 0 to 1, got 2".into(),
+        ),
+        (
+            &["--garbage-per-s", "-1"],
+            "--garbage-per-s: expected a rate >= 0 per second, got -1".into(),
+        ),
+        (
+            &["--scenario", "e9"],
+            "--scenario: unknown scenario `e9`: expected none, e1, e2 or e3".into(),
+        ),
+        (
+            &["--config", missing.to_str().unwrap()],
+            format!("{}: cannot read", missing.display()),
+        ),
+    ];
+    for (args, message) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_daq-board-sim"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: one line: {err}");
+        assert!(
+            err.starts_with(&format!("daq-board-sim: {message}")),
+            "{args:?}: {err}"
+        );
+    }
+}

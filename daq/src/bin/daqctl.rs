@@ -166,6 +166,9 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
             "ticks {} overruns {} wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}",
             h.ticks, h.overruns, h.wake_us[0], h.wake_us[1], h.wake_us[2], h.wake_us[3]
         );
+        if let Some(link) = h.link_text() {
+            println!("{link}");
+        }
     }
     Ok(())
 }

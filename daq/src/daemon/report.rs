@@ -21,15 +21,10 @@ pub fn status_line(s: &Status) -> String {
     } else {
         format!(" ({})", fault::describe(t.faults))
     };
-    let h = &s.health;
-    let link = match h.link_state {
-        0 => String::new(),
-        1 => format!(
-            " link: crc={} framing={} lost={}",
-            h.link_crc_errors, h.link_framing_errors, h.link_lost_samples
-        ),
-        _ => " link: DISCONNECTED, reconnecting".to_owned(),
-    };
+    let link = s
+        .health
+        .link_text()
+        .map_or(String::new(), |l| format!(" {l}"));
     format!(
         "t={:7.1}s q={:+6.2}deg v={:+6.2}V pxc={:+6.2}mm pxm={:+6.2}mm wake p99={:.0}us max={:.0}us overruns={} {state}{faults}{link}",
         s.time_s,

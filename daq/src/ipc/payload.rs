@@ -165,6 +165,25 @@ pub struct Health {
     pub board_faults: u64,
 }
 
+impl Health {
+    /// The serial link in a few words (`None` on the mock rig).
+    pub fn link_text(&self) -> Option<String> {
+        match self.link_state {
+            0 => None,
+            1 => Some(format!(
+                "link: crc={} framing={} lost={} late={} reconnects={} board-faults={}",
+                self.link_crc_errors,
+                self.link_framing_errors,
+                self.link_lost_samples,
+                self.link_late_samples,
+                self.link_reconnects,
+                self.board_faults
+            )),
+            _ => Some("link: DISCONNECTED, reconnecting".to_owned()),
+        }
+    }
+}
+
 /// `Event::kind` values.
 pub mod event_kind {
     /// The supervisor changed state (`code` = new state).
@@ -373,7 +392,7 @@ mod tests {
     #[test]
     fn sizes_are_fixed_and_padding_free() {
         assert_eq!(size_of::<TickState>(), 224);
-        assert_eq!(size_of::<Health>(), 272);
+        assert_eq!(size_of::<Health>(), 336);
         assert_eq!(size_of::<Event>(), 48);
         assert_eq!(size_of::<Command>(), 160);
         assert_eq!(size_of::<Reply>(), 112);

@@ -22,7 +22,7 @@ use drivers::protocol::PROTOCOL_VERSION;
 
 /// The USB DAQ board, emulated on a pseudo-terminal, with the simulated rig as its plant.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None)]
+#[command(version, about, long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// A daqd configuration: its [mock] section is the plant, its loop.rate_hz the sample clock.
     /// Without it: daqd's embedded default (the E2 load).
@@ -105,8 +105,12 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
         drop_rate: args.drop_rate,
         seed: args.seed,
     };
-    wire.validate()
-        .map_err(|e| format!("--{}", e.replace('_', "-")))?;
+    // The checks name the fields; say the options instead.
+    wire.validate().map_err(|e| {
+        e.replace("bit_flip_rate", "--flip-rate")
+            .replace("drop_rate", "--drop-rate")
+            .replace("garbage_per_s", "--garbage-per-s")
+    })?;
     Ok(BoardSimConfig {
         rate_hz: rate as u16,
         pwm_max: args.pwm_max,

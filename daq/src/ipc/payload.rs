@@ -145,23 +145,33 @@ pub struct Health {
     /// Real-time grants: bit 0 SCHED_FIFO, bit 1 mlockall, bit 2 CPU pinned.
     pub rt_granted: u32,
     /// Serial DAQ board: 0 no link (mock rig), 1 in session, 2
-    /// disconnected (reconnecting).
+    /// disconnected (reconnecting). This and the link figures below read
+    /// as 0 from recordings made before they existed (IPC version 2).
+    #[serde(default)]
     pub link_state: u32,
     /// The board's latest sample status bits.
+    #[serde(default)]
     pub board_status: u32,
     /// Valid frames received since start.
+    #[serde(default)]
     pub link_frames: u64,
     /// Frames whose CRC did not match.
+    #[serde(default)]
     pub link_crc_errors: u64,
     /// Runs of bytes that were no frame.
+    #[serde(default)]
     pub link_framing_errors: u64,
     /// Samples the board numbered that never arrived.
+    #[serde(default)]
     pub link_lost_samples: u64,
     /// Samples that queued behind a newer one.
+    #[serde(default)]
     pub link_late_samples: u64,
     /// Sessions begun again after a disconnect.
+    #[serde(default)]
     pub link_reconnects: u64,
     /// Fault reports from the board.
+    #[serde(default)]
     pub board_faults: u64,
 }
 
@@ -388,6 +398,15 @@ impl Reply {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_health_report_recorded_before_the_link_figures_still_reads() {
+        let mut value = serde_json::to_value(Health::default()).unwrap();
+        let map = value.as_object_mut().unwrap();
+        map.retain(|k, _| !k.starts_with("link_") && k != "board_status" && k != "board_faults");
+        let back: Health = serde_json::from_value(value).unwrap();
+        assert_eq!(back, Health::default());
+    }
 
     #[test]
     fn sizes_are_fixed_and_padding_free() {

@@ -1,5 +1,7 @@
-//! Device traits of the balance rig, and the simulated rig that implements
-//! them.
+//! Device traits of the balance rig, and what implements them: the
+//! simulated rig ([`mock`]) and the USB DAQ board's driver ([`serial`]),
+//! with the board's wire protocol ([`protocol`]) and an emulator of the
+//! board ([`board_sim`]) that serves it on a pseudo-terminal.
 //!
 //! The real-time loop reads an [`Encoder`] and four [`LoadCells`] and writes a
 //! [`VoltageOutput`]; which device stands behind each is chosen at start from

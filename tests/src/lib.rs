@@ -109,6 +109,23 @@ pub fn run_and_collect(config: Config, duration_s: f64) -> (Vec<TickState>, RunS
     (states, daemon.join())
 }
 
+/// A binary of the workspace, built beside the running test by `cargo
+/// test --workspace` (tests run from `target/<profile>/deps/`).
+pub fn workspace_binary(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("the test's own path");
+    let bin = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target/<profile>/deps")
+        .join(name);
+    assert!(
+        bin.exists(),
+        "{} is not built (cargo test --workspace builds it)",
+        bin.display()
+    );
+    bin
+}
+
 /// Asserts that the sequence numbers run 1, 2, 3, ... without a gap.
 pub fn assert_no_gap(states: &[TickState]) {
     assert!(!states.is_empty(), "no samples received");

@@ -14,18 +14,7 @@ use drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
 use tests::{Daemon, daemon_config};
 
 fn daq_calib() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .unwrap()
-        .join("daq-calib");
-    assert!(
-        bin.exists(),
-        "{} is not built (cargo test --workspace builds it)",
-        bin.display()
-    );
-    bin
+    tests::workspace_binary("daq-calib")
 }
 
 #[test]

@@ -76,14 +76,7 @@ fn final_deg(states: &[TickState]) -> f64 {
 }
 
 fn daqd() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(|d| d.parent()).unwrap().join("daqd");
-    assert!(
-        bin.exists(),
-        "{} is not built (cargo test --workspace builds it)",
-        bin.display()
-    );
-    bin
+    tests::workspace_binary("daqd")
 }
 
 fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
@@ -373,4 +366,58 @@ fn daqd_refuses_a_board_of_another_protocol_version() {
         )),
         "{stderr}"
     );
+}
+
+#[test]
+fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("binary");
+    let sim = Command::new(tests::workspace_binary("daq-board-sim"))
+        .arg("--link")
+        .arg(&path)
+        .args(["--quiet", "--duration", "30"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for("the link", Duration::from_secs(10), || path.exists());
+    let summary = std::env::temp_dir().join(format!("daq-binary-{}.json", std::process::id()));
+    let out = Command::new(daqd())
+        .args(["--driver", "serial", "--port"])
+        .arg(&path)
+        .args([
+            "--duration",
+            "3",
+            "--quiet",
+            "--ipc-prefix",
+            &tests::unique_prefix("binary"),
+        ])
+        .arg("--summary-json")
+        .arg(&summary)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(json["pacing"], "device");
+    assert_eq!(json["faults"], serde_json::json!([]), "{json}");
+    assert_eq!(json["output_off"], true);
+    assert!(json["link"]["frames"].as_u64().unwrap() >= 2900, "{json}");
+    // SIGINT: the emulator hangs up, says what it did, exits 0.
+    // SAFETY: kill(2) on the child's pid with a valid signal number.
+    assert_eq!(unsafe { libc::kill(sim.id() as i32, libc::SIGINT) }, 0);
+    let done = sim.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&done.stdout);
+    assert!(done.status.success(), "{text}");
+    assert!(
+        text.contains("daq-board-sim: serving the DAQ board on /dev/pts/"),
+        "{text}"
+    );
+    assert!(text.contains("session: host speaks protocol 1"), "{text}");
+    assert!(text.contains("samples answered"), "{text}");
+    assert!(!path.exists(), "the link outlived the emulator");
+    let _ = std::fs::remove_file(summary);
 }

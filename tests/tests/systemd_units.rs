@@ -5,21 +5,13 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-fn target_dir() -> PathBuf {
-    // This test runs from target/<profile>/deps/; the binaries are one up.
-    let exe = std::env::current_exe().unwrap();
-    exe.parent().and_then(|d| d.parent()).unwrap().to_path_buf()
-}
-
 fn staged_units() -> PathBuf {
-    let bin = target_dir();
-    for b in ["daqd", "daq-log"] {
-        assert!(
-            bin.join(b).exists(),
-            "{} is not built (cargo test --workspace builds it)",
-            bin.join(b).display()
-        );
-    }
+    // The units name /usr/local/bin; stage them with this build's binaries.
+    tests::workspace_binary("daq-log");
+    let bin = tests::workspace_binary("daqd")
+        .parent()
+        .expect("the target directory")
+        .to_path_buf();
     let dir = std::env::temp_dir().join(format!("daq-units-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd");

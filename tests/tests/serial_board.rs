@@ -421,3 +421,66 @@ fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
     assert!(!path.exists(), "the link outlived the emulator");
     let _ = std::fs::remove_file(summary);
 }
+
+#[test]
+fn an_overcurrent_trip_on_the_board_latches_a_fault_that_only_clear_fault_lifts() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("overcurrent");
+    let config = serial_config("serial-overcurrent", &path);
+    // E2's load needs about 0.2 A once the observer has taken it up: a
+    // 0.15 A bridge trips a second or two after the load arrives.
+    let sim = BoardSim::start(
+        BoardSimConfig {
+            mock: config.mock.clone(),
+            link: Some(path.clone()),
+            current_limit_a: Some(0.15),
+            ..BoardSimConfig::default()
+        },
+        |_| {},
+    )
+    .unwrap();
+    let daemon = Daemon::start(config.clone(), 60.0);
+    wait_for("the overcurrent trip", Duration::from_secs(15), || {
+        sim.counters().overcurrent_trips == 1
+    });
+    let node = ipc::node(&config.ipc, "test_overcurrent").unwrap();
+    let health = ipc::open_health_subscriber(&node, &config.ipc).unwrap();
+    let end = Instant::now() + Duration::from_secs(5);
+    let h = loop {
+        if let Ok(Some(h)) = health.receive()
+            && h.payload().board_faults >= 1
+        {
+            break *h.payload();
+        }
+        assert!(
+            Instant::now() < end,
+            "no health report with the board's fault"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(State::from_code(h.state), Some(State::Fault));
+    assert!(h.faults & fault::OUTPUT != 0, "{:#x}", h.faults);
+    assert!(
+        h.board_status & u32::from(drivers::protocol::status::OVERCURRENT) != 0,
+        "{:#x}",
+        h.board_status
+    );
+    let c = sim.counters();
+    assert!(c.latched && !c.output_enabled, "{c:?}");
+    // The operator's clear reaches the board; nothing drives until arm.
+    let client = ipc::command_client(&node, &config.ipc).unwrap();
+    let reply = ipc::request(
+        &client,
+        ipc::Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0),
+        Duration::from_secs(2),
+    )
+    .unwrap();
+    assert_eq!(reply.accepted, 1, "{}", ipc::from_fixed(&reply.reason));
+    wait_for("the board's latch cleared", Duration::from_secs(2), || {
+        !sim.counters().latched
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(!sim.counters().output_enabled);
+    daemon.stop();
+    assert!(daemon.join().output_off);
+}

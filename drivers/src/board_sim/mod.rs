@@ -35,6 +35,7 @@ use crate::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
 
 /// FAULT codes (`docs/protocol.md`).
 mod fault_code {
+    pub const OVERCURRENT: u16 = 1;
     pub const WATCHDOG: u16 = 2;
     pub const ADC: u16 = 3;
     pub const ENCODER: u16 = 4;
@@ -69,6 +70,9 @@ pub struct BoardSimConfig {
     /// allows (a board's clock is hardware: it should not jitter with the
     /// PC's load); `None` or a refusal leaves it a normal thread.
     pub fifo_priority: Option<u8>,
+    /// The bridge's current limit, A: above it the board opens the bridge,
+    /// latches OVERCURRENT and reports FAULT 1 (`None`: no limit).
+    pub current_limit_a: Option<f64>,
 }
 
 impl Default for BoardSimConfig {
@@ -84,6 +88,7 @@ impl Default for BoardSimConfig {
             wire: WireFaults::default(),
             link: None,
             fifo_priority: Some(70),
+            current_limit_a: None,
         }
     }
 }
@@ -131,6 +136,11 @@ pub enum SimEvent {
         /// Time since the last valid command, ms.
         since_ms: u32,
     },
+    /// The current limit opened the bridge.
+    Overcurrent {
+        /// The armature current, A.
+        amps: f64,
+    },
     /// A CLEAR_FAULT cleared a latched trip.
     FaultCleared,
     /// A stall began.
@@ -161,6 +171,10 @@ impl fmt::Display for SimEvent {
             SimEvent::WatchdogTripped { since_ms } => write!(
                 f,
                 "watchdog tripped: no command for {since_ms} ms, output off (latched)"
+            ),
+            SimEvent::Overcurrent { amps } => write!(
+                f,
+                "overcurrent: {amps:.2} A over the limit, output off (latched)"
             ),
             SimEvent::FaultCleared => write!(f, "fault cleared by the host"),
             SimEvent::StallBegins { samples } => {
@@ -195,9 +209,13 @@ pub struct SimCounters {
     pub garbage_bursts: u64,
     /// Watchdog trips.
     pub watchdog_trips: u64,
+    /// Overcurrent trips.
+    pub overcurrent_trips: u64,
+    /// The largest armature current so far, A.
+    pub peak_current_a: f64,
     /// The bridge drives now.
     pub output_enabled: bool,
-    /// A trip is latched now.
+    /// A trip (watchdog or overcurrent) is latched now.
     pub latched: bool,
     /// The plant's simulated time, s.
     pub time_s: f64,
@@ -226,6 +244,8 @@ struct Shared {
     bytes_flipped_down: AtomicU64,
     garbage_bursts: AtomicU64,
     watchdog_trips: AtomicU64,
+    overcurrent_trips: AtomicU64,
+    peak_current_a: AtomicU64,
     output_enabled: AtomicBool,
     latched: AtomicBool,
     time_s: AtomicU64,
@@ -290,6 +310,8 @@ impl Default for Shared {
             bytes_flipped_down: AtomicU64::new(0),
             garbage_bursts: AtomicU64::new(0),
             watchdog_trips: AtomicU64::new(0),
+            overcurrent_trips: AtomicU64::new(0),
+            peak_current_a: AtomicU64::new(0),
             output_enabled: AtomicBool::new(false),
             latched: AtomicBool::new(false),
             time_s: AtomicU64::new(0),
@@ -388,6 +410,8 @@ impl BoardSim {
             bytes_flipped_down: get(&s.bytes_flipped_down),
             garbage_bursts: get(&s.garbage_bursts),
             watchdog_trips: get(&s.watchdog_trips),
+            overcurrent_trips: get(&s.overcurrent_trips),
+            peak_current_a: f64::from_bits(get(&s.peak_current_a)),
             output_enabled: s.output_enabled.load(Ordering::Relaxed),
             latched: s.latched.load(Ordering::Relaxed),
             time_s: f64::from_bits(get(&s.time_s)),
@@ -454,7 +478,11 @@ struct Board<F> {
     last_command_tick: u64,
     enabled: bool,
     duty: i16,
+    /// The watchdog's latch.
     latched: bool,
+    /// The current limit's latch.
+    overcurrent: bool,
+    peak_current: f64,
     stall_left: u64,
     sensor_failed: bool,
     /// The last intact sample, and when it was written, until answered.
@@ -492,6 +520,8 @@ impl<F: FnMut(SimEvent)> Board<F> {
             enabled: false,
             duty: 0,
             latched: false,
+            overcurrent: false,
+            peak_current: 0.0,
             stall_left: 0,
             sensor_failed: false,
             awaiting: None,
@@ -549,6 +579,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 let _ = self.rig.disable();
             }
             self.rig.advance_ns(self.period.as_nanos() as u64);
+            self.check_current();
         }
         self.tick += 1;
         if self.session {
@@ -556,10 +587,37 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         let s = &self.shared;
         s.output_enabled.store(self.enabled, Ordering::Relaxed);
-        s.latched.store(self.latched, Ordering::Relaxed);
+        s.latched
+            .store(self.latched || self.overcurrent, Ordering::Relaxed);
         s.time_s.store(self.rig.time().to_bits(), Ordering::Relaxed);
         s.q_rad
             .store(self.rig.plant().state().q.to_bits(), Ordering::Relaxed);
+    }
+
+    /// The bridge's current limit, checked once a period.
+    fn check_current(&mut self) {
+        let amps = self.rig.truth().forces.current.abs();
+        if amps > self.peak_current {
+            self.peak_current = amps;
+            self.shared
+                .peak_current_a
+                .store(amps.to_bits(), Ordering::Relaxed);
+        }
+        if let Some(limit) = self.config.current_limit_a
+            && self.enabled
+            && amps > limit
+        {
+            self.enabled = false;
+            self.overcurrent = true;
+            self.shared
+                .overcurrent_trips
+                .fetch_add(1, Ordering::Relaxed);
+            self.send(&Message::Fault(FaultReport {
+                code: fault_code::OVERCURRENT,
+                detail: (amps * 1000.0) as u32,
+            }));
+            (self.on_event)(SimEvent::Overcurrent { amps });
+        }
     }
 
     fn receive(&mut self) {
@@ -636,7 +694,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 let duty = c
                     .duty
                     .clamp(-(self.config.pwm_max as i16), self.config.pwm_max as i16);
-                if c.enable && !self.latched {
+                if c.enable && !self.latched && !self.overcurrent {
                     if !self.enabled {
                         (self.on_event)(SimEvent::OutputEnabled);
                     }
@@ -651,8 +709,9 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 }
             }
             Message::ClearFault => {
-                if self.latched {
+                if self.latched || self.overcurrent {
                     self.latched = false;
+                    self.overcurrent = false;
                     (self.on_event)(SimEvent::FaultCleared);
                 }
             }
@@ -682,6 +741,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
         for (bit, on) in [
             (status::OUTPUT_ENABLED, self.enabled),
             (status::WATCHDOG_TRIPPED, self.latched),
+            (status::OVERCURRENT, self.overcurrent),
             (
                 status::ADC_OVERRANGE,
                 adc.iter()

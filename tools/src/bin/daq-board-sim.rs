@@ -61,6 +61,10 @@ struct Args {
     /// Announce this protocol version (another than the daemon's emulates an incompatible board).
     #[arg(long, value_name = "N", default_value_t = PROTOCOL_VERSION)]
     protocol_version: u16,
+    /// The H-bridge's current limit: above it the board opens the bridge, latches OVERCURRENT and
+    /// reports it.
+    #[arg(long, value_name = "AMPS")]
+    current_limit: Option<f64>,
     /// Full-scale PWM duty announced.
     #[arg(long, value_name = "N", default_value_t = 4095)]
     pwm_max: u16,
@@ -93,6 +97,13 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
             ));
         }
     }
+    if let Some(a) = args.current_limit
+        && !(a.is_finite() && a > 0.0)
+    {
+        return Err(format!(
+            "--current-limit: expected a current > 0 A, got {a}"
+        ));
+    }
     let rate = config.loop_.rate_hz.round();
     if !(10.0..=10_000.0).contains(&rate) {
         return Err(format!(
@@ -118,21 +129,23 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
         mock: config.mock,
         wire,
         link: args.link.clone(),
+        current_limit_a: args.current_limit,
         ..BoardSimConfig::default()
     })
 }
 
 fn status(t: f64, c: &SimCounters) -> String {
     format!(
-        "daq-board-sim: t={t:6.1}s q={:+6.2}deg output {} sessions={} sent={} lost={} commands={} flipped up/down={}/{} watchdog trips={}",
+        "daq-board-sim: t={t:6.1}s q={:+6.2}deg output {} peak current={:.2}A sessions={} sent={} lost={} commands={} flipped up/down={}/{} trips watchdog/overcurrent={}/{}",
         c.q_rad.to_degrees(),
         if c.latched {
-            "OFF (watchdog latched)"
+            "OFF (trip latched)"
         } else if c.output_enabled {
             "on"
         } else {
             "off"
         },
+        c.peak_current_a,
         c.sessions,
         c.samples_sent,
         c.samples_lost,
@@ -140,6 +153,7 @@ fn status(t: f64, c: &SimCounters) -> String {
         c.bytes_flipped_up,
         c.bytes_flipped_down,
         c.watchdog_trips,
+        c.overcurrent_trips,
     )
 }
 

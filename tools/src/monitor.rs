@@ -115,7 +115,7 @@ pub fn draw(frame: &mut Frame<'_>, m: &MonitorState) {
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
-            Constraint::Length(3),
+            Constraint::Length(4),
             Constraint::Min(8),
             Constraint::Length(9),
         ])
@@ -157,10 +157,6 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
                 State::Fault => Color::Red,
             };
             let overruns = m.health.map_or(0, |h| h.overruns);
-            let link = m
-                .health
-                .and_then(|h| h.link_text())
-                .map_or(String::new(), |l| format!("  {l}"));
             let out = if s.flags & flags::OUTPUT_ENABLED != 0 {
                 "on"
             } else {
@@ -172,7 +168,7 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
                     Style::default().fg(Color::Black).bg(color),
                 ),
                 Span::raw(format!(
-                    "  faults: {}  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V{link}  (q quits)",
+                    "  faults: {}  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V  (q quits)",
                     fault::describe(s.faults),
                     s.seq,
                     m.gaps,
@@ -182,8 +178,16 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
             ])
         }
     };
+    // The second line: the serial link, when the rig is behind one.
+    let link = match m.health {
+        None => String::new(),
+        Some(h) => h
+            .link_text()
+            .unwrap_or_else(|| "no serial link (simulated rig)".to_owned()),
+    };
     frame.render_widget(
-        Paragraph::new(line).block(Block::default().borders(Borders::ALL).title("daqd")),
+        Paragraph::new(vec![line, Line::from(format!(" {link}"))])
+            .block(Block::default().borders(Borders::ALL).title("daqd")),
         area,
     );
 }
@@ -279,6 +283,9 @@ mod tests {
         }
         m.health(&Health {
             overruns: 2,
+            link_state: 1,
+            link_crc_errors: 4,
+            link_lost_samples: 5,
             wake_us: [12.0, 40.0, 80.0, 120.0],
             wake_log2_us: [0, 0, 0, 0, 10, 200, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0],
             ..Health::default()
@@ -297,5 +304,6 @@ mod tests {
         assert!(screen.contains("gaps 3"));
         assert!(screen.contains("overruns 2"));
         assert!(screen.contains("p99 40"));
+        assert!(screen.contains("link: crc=4 framing=0 lost=5"), "{screen}");
     }
 }

@@ -90,7 +90,7 @@ pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
 }
 
 /// What a rig behind a serial link has seen of it since start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LinkStats {
     /// A board is connected and in session now.
     pub connected: bool,
@@ -115,4 +115,8 @@ pub struct LinkStats {
     pub last_board_fault: u16,
     /// The status bits of the board's latest sample.
     pub board_status: u16,
+    /// How fast the board's clock runs against the host's, ppm (positive:
+    /// its periods are longer), from its sample timestamps over the
+    /// session; 0 until a second of samples.
+    pub board_clock_ppm: f64,
 }

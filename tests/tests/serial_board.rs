@@ -484,3 +484,38 @@ fn an_overcurrent_trip_on_the_board_latches_a_fault_that_only_clear_fault_lifts(
     daemon.stop();
     assert!(daemon.join().output_off);
 }
+
+#[test]
+fn the_loop_follows_a_board_clock_2_percent_off_and_measures_it() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    for ppm in [20_000.0, -20_000.0] {
+        let path = link(&format!("clock{ppm}"));
+        let config = serial_config(&format!("serial-clock{}", ppm as i64), &path);
+        let _sim = BoardSim::start(
+            BoardSimConfig {
+                mock: config.mock.clone(),
+                link: Some(path.clone()),
+                clock_ppm: ppm,
+                ..BoardSimConfig::default()
+            },
+            |_| {},
+        )
+        .unwrap();
+        let (_, summary) = run_and_collect(config, 4.0);
+        let link = summary.link.unwrap();
+        println!(
+            "board clock {ppm:+} ppm: estimated {:+.0} ppm, {} missing, {} late, {} lost",
+            link.board_clock_ppm, summary.missing_samples, link.late_samples, link.lost_samples
+        );
+        assert_eq!(summary.fault_bits, 0, "{:?}", summary.faults);
+        // A grid fixed at the first sample would be a period off after 50
+        // samples and miss or pile up one in fifty from then on.
+        assert!(summary.missing_samples < 20, "{}", summary.missing_samples);
+        assert!(link.late_samples < 40, "{}", link.late_samples);
+        assert!(
+            (link.board_clock_ppm - ppm).abs() < 1000.0,
+            "estimated {} for {ppm}",
+            link.board_clock_ppm
+        );
+    }
+}

@@ -94,6 +94,8 @@ pub struct LinkSummary {
     pub reconnects: u64,
     /// Fault reports from the board.
     pub board_faults: u64,
+    /// The board's clock against the host's, ppm (positive: slower).
+    pub board_clock_ppm: f64,
 }
 
 impl LinkSummary {
@@ -107,6 +109,7 @@ impl LinkSummary {
             late_samples: h.link_late_samples,
             reconnects: h.link_reconnects,
             board_faults: h.board_faults,
+            board_clock_ppm: h.board_clock_ppm,
         })
     }
 }
@@ -227,7 +230,7 @@ impl RunSummary {
         });
         let link = self.link.map_or(String::new(), |l| {
             format!(
-                "\ndaqd: link: {} frames, {} CRC errors, {} framing errors, {} samples lost, {} late, {} reconnects, {} board faults; {}",
+                "\ndaqd: link: {} frames, {} CRC errors, {} framing errors, {} samples lost, {} late, {} reconnects, {} board faults, board clock {:+.0} ppm; {}",
                 l.frames,
                 l.crc_errors,
                 l.framing_errors,
@@ -235,6 +238,7 @@ impl RunSummary {
                 l.late_samples,
                 l.reconnects,
                 l.board_faults,
+                l.board_clock_ppm,
                 if l.connected { "in session" } else { "disconnected" }
             )
         });

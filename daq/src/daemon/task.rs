@@ -373,6 +373,7 @@ impl RigTask {
             h.link_late_samples = link.late_samples;
             h.link_reconnects = link.reconnects;
             h.board_faults = link.board_faults;
+            h.board_clock_ppm = link.board_clock_ppm;
         }
     }
 

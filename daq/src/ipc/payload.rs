@@ -173,6 +173,10 @@ pub struct Health {
     /// Fault reports from the board.
     #[serde(default)]
     pub board_faults: u64,
+    /// How fast the board's clock runs against the host's, ppm (positive:
+    /// slower); 0 until a second of samples.
+    #[serde(default)]
+    pub board_clock_ppm: f64,
 }
 
 impl Health {
@@ -181,13 +185,14 @@ impl Health {
         match self.link_state {
             0 => None,
             1 => Some(format!(
-                "link: crc={} framing={} lost={} late={} reconnects={} board-faults={}",
+                "link: crc={} framing={} lost={} late={} reconnects={} board-faults={} clock={:+.0}ppm",
                 self.link_crc_errors,
                 self.link_framing_errors,
                 self.link_lost_samples,
                 self.link_late_samples,
                 self.link_reconnects,
-                self.board_faults
+                self.board_faults,
+                self.board_clock_ppm
             )),
             _ => Some("link: DISCONNECTED, reconnecting".to_owned()),
         }
@@ -403,7 +408,7 @@ mod tests {
     fn a_health_report_recorded_before_the_link_figures_still_reads() {
         let mut value = serde_json::to_value(Health::default()).unwrap();
         let map = value.as_object_mut().unwrap();
-        map.retain(|k, _| !k.starts_with("link_") && k != "board_status" && k != "board_faults");
+        map.retain(|k, _| !k.starts_with("link_") && !k.starts_with("board_"));
         let back: Health = serde_json::from_value(value).unwrap();
         assert_eq!(back, Health::default());
     }
@@ -411,7 +416,7 @@ mod tests {
     #[test]
     fn sizes_are_fixed_and_padding_free() {
         assert_eq!(size_of::<TickState>(), 224);
-        assert_eq!(size_of::<Health>(), 336);
+        assert_eq!(size_of::<Health>(), 344);
         assert_eq!(size_of::<Event>(), 48);
         assert_eq!(size_of::<Command>(), 160);
         assert_eq!(size_of::<Reply>(), 112);

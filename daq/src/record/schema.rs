@@ -180,6 +180,11 @@ pub fn health() -> Vec<u8> {
                 "sessions begun again after a disconnect",
             ),
             ("board_faults", Uint, "fault reports from the board"),
+            (
+                "board_clock_ppm",
+                Number,
+                "the board's clock against the host's, ppm (+ slower)",
+            ),
         ],
     )
 }

@@ -73,6 +73,9 @@ pub struct BoardSimConfig {
     /// The bridge's current limit, A: above it the board opens the bridge,
     /// latches OVERCURRENT and reports FAULT 1 (`None`: no limit).
     pub current_limit_a: Option<f64>,
+    /// The board's crystal error, ppm: positive makes its periods longer
+    /// than it believes (its timestamps count nominal periods).
+    pub clock_ppm: f64,
 }
 
 impl Default for BoardSimConfig {
@@ -89,6 +92,7 @@ impl Default for BoardSimConfig {
             link: None,
             fifo_priority: Some(70),
             current_limit_a: None,
+            clock_ppm: 0.0,
         }
     }
 }
@@ -351,6 +355,12 @@ impl BoardSim {
             )));
         }
         config.wire.validate().map_err(BoardSimError::Invalid)?;
+        if !(config.clock_ppm.is_finite() && config.clock_ppm.abs() <= 100_000.0) {
+            return Err(BoardSimError::Invalid(format!(
+                "clock_ppm: expected -100000 to 100000 ppm, got {}",
+                config.clock_ppm
+            )));
+        }
         let rig = MockRig::new(&config.mock).map_err(|e| BoardSimError::Invalid(e.to_string()))?;
         let pty = pty::Pty::open(config.link.as_deref())?;
         let pty_path = pty.path().to_path_buf();
@@ -497,7 +507,9 @@ impl<F: FnMut(SimEvent)> Board<F> {
         shared: Arc<Shared>,
         on_event: F,
     ) -> Self {
-        let period = Duration::from_nanos(1_000_000_000 / u64::from(config.rate_hz));
+        let nominal_ns = 1_000_000_000 / u64::from(config.rate_hz);
+        let period =
+            Duration::from_nanos((nominal_ns as f64 * (1.0 + config.clock_ppm * 1e-6)) as u64);
         Self {
             wire: wire::Wire::new(config.wire),
             plant_running: !config.hold_until_hello,
@@ -755,7 +767,8 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         let sample = Sample {
             seq: self.seq,
-            timestamp_us: (self.tick * self.period.as_micros() as u64) as u32,
+            // The board counts its own periods as nominal ones.
+            timestamp_us: (self.tick * 1_000_000 / u64::from(self.config.rate_hz)) as u32,
             encoder: encoder.unwrap_or(0),
             adc,
             status: bits,

@@ -65,6 +65,9 @@ struct Args {
     /// reports it.
     #[arg(long, value_name = "AMPS")]
     current_limit: Option<f64>,
+    /// The board's crystal error in ppm (positive: a slow clock), to watch the daemon follow it.
+    #[arg(long, value_name = "PPM", default_value_t = 0.0)]
+    clock_ppm: f64,
     /// Full-scale PWM duty announced.
     #[arg(long, value_name = "N", default_value_t = 4095)]
     pwm_max: u16,
@@ -130,6 +133,7 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
         wire,
         link: args.link.clone(),
         current_limit_a: args.current_limit,
+        clock_ppm: args.clock_ppm,
         ..BoardSimConfig::default()
     })
 }

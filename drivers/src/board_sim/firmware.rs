@@ -1,0 +1,415 @@
+//! The board's firmware, emulated: session, watchdog, current limit,
+//! plant, and the sample stream through the wire's faults.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use super::counters::Shared;
+use super::{BoardSimConfig, SimEvent, pty, wire};
+use crate::fdio::{self, FrameWriter, Io};
+use crate::mock::MockRig;
+use crate::protocol::{
+    BoardHello, FaultReport, FrameDecoder, MAX_ENCODED, Message, Sample, encode, status,
+};
+use crate::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
+
+/// FAULT codes (`docs/protocol.md`).
+mod fault_code {
+    pub const OVERCURRENT: u16 = 1;
+    pub const WATCHDOG: u16 = 2;
+    pub const ADC: u16 = 3;
+    pub const ENCODER: u16 = 4;
+    pub const VERSION: u16 = 5;
+}
+
+/// The firmware's state, on the emulator's thread.
+pub(super) struct Board<F> {
+    config: BoardSimConfig,
+    rig: MockRig,
+    pty: pty::Pty,
+    shared: Arc<Shared>,
+    on_event: F,
+    wire: wire::Wire,
+    decoder: FrameDecoder,
+    writer: FrameWriter,
+    period: Duration,
+    /// Samples taken (the board's counter since start).
+    tick: u64,
+    session: bool,
+    plant_running: bool,
+    seq: u32,
+    /// Losses count from the first intact sample of a session.
+    delivered_one: bool,
+    /// The last frame's delimiter was flipped: the next frame merges with it.
+    merge_next: bool,
+    unsent_since_last: bool,
+    watchdog_ticks: u64,
+    last_command_tick: u64,
+    enabled: bool,
+    duty: i16,
+    /// The watchdog's latch.
+    latched: bool,
+    /// The current limit's latch.
+    overcurrent: bool,
+    peak_current: f64,
+    stall_left: u64,
+    sensor_failed: bool,
+    /// The last intact sample, and when it was written, until answered.
+    awaiting: Option<(u32, Instant)>,
+}
+
+impl<F: FnMut(SimEvent)> Board<F> {
+    pub(super) fn new(
+        config: BoardSimConfig,
+        rig: MockRig,
+        pty: pty::Pty,
+        shared: Arc<Shared>,
+        on_event: F,
+    ) -> Self {
+        let nominal_ns = 1_000_000_000 / u64::from(config.rate_hz);
+        let period =
+            Duration::from_nanos((nominal_ns as f64 * (1.0 + config.clock_ppm * 1e-6)) as u64);
+        Self {
+            wire: wire::Wire::new(config.wire),
+            plant_running: !config.hold_until_hello,
+            config,
+            rig,
+            pty,
+            shared,
+            on_event,
+            decoder: FrameDecoder::new(),
+            writer: FrameWriter::default(),
+            period,
+            tick: 0,
+            session: false,
+            seq: 0,
+            delivered_one: false,
+            merge_next: false,
+            unsent_since_last: false,
+            watchdog_ticks: 5,
+            last_command_tick: 0,
+            enabled: false,
+            duty: 0,
+            latched: false,
+            overcurrent: false,
+            peak_current: 0.0,
+            stall_left: 0,
+            sensor_failed: false,
+            awaiting: None,
+        }
+    }
+
+    pub(super) fn run(mut self) {
+        let mut next = Instant::now() + self.period;
+        while !self.shared.hang_up.load(Ordering::Relaxed) {
+            // Commands are read as they come (as a UART interrupt would),
+            // so that each answer's time is known to the microsecond.
+            loop {
+                let now = Instant::now();
+                if now >= next {
+                    break;
+                }
+                if fdio::wait_readable(self.pty.fd(), next - now) == Io::Ready(1) {
+                    self.receive();
+                }
+            }
+            // Skip, do not burst, the periods a stall of this machine ate.
+            let now = Instant::now();
+            next += self.period;
+            if now > next {
+                next = now + self.period;
+            }
+            self.step();
+        }
+        // Hanging up: the bridge opens with the board's link gone.
+        let _ = self.rig.disable();
+        self.shared.output_enabled.store(false, Ordering::Relaxed);
+    }
+
+    /// One sample period: commands in, watchdog, plant, sample out.
+    fn step(&mut self) {
+        self.receive();
+        if self.enabled && self.tick - self.last_command_tick > self.watchdog_ticks {
+            self.enabled = false;
+            self.latched = true;
+            self.shared.watchdog_trips.fetch_add(1, Ordering::Relaxed);
+            let since_ms = ((self.tick - self.last_command_tick) * 1000
+                / u64::from(self.config.rate_hz)) as u32;
+            self.send(&Message::Fault(FaultReport {
+                code: fault_code::WATCHDOG,
+                detail: since_ms,
+            }));
+            (self.on_event)(SimEvent::WatchdogTripped { since_ms });
+        }
+        if self.plant_running {
+            if self.enabled {
+                let volts = f64::from(self.duty) / f64::from(self.config.pwm_max)
+                    * self.config.mock.supply_v;
+                let _ = self.rig.set_voltage(volts);
+            } else {
+                let _ = self.rig.disable();
+            }
+            self.rig.advance_ns(self.period.as_nanos() as u64);
+            self.check_current();
+        }
+        self.tick += 1;
+        if self.session {
+            self.sample();
+        }
+        let s = &self.shared;
+        s.output_enabled.store(self.enabled, Ordering::Relaxed);
+        s.latched
+            .store(self.latched || self.overcurrent, Ordering::Relaxed);
+        s.time_s.store(self.rig.time().to_bits(), Ordering::Relaxed);
+        s.q_rad
+            .store(self.rig.plant().state().q.to_bits(), Ordering::Relaxed);
+    }
+
+    /// The bridge's current limit, checked once a period.
+    fn check_current(&mut self) {
+        let amps = self.rig.truth().forces.current.abs();
+        if amps > self.peak_current {
+            self.peak_current = amps;
+            self.shared
+                .peak_current_a
+                .store(amps.to_bits(), Ordering::Relaxed);
+        }
+        if let Some(limit) = self.config.current_limit_a
+            && self.enabled
+            && amps > limit
+        {
+            self.enabled = false;
+            self.overcurrent = true;
+            self.shared
+                .overcurrent_trips
+                .fetch_add(1, Ordering::Relaxed);
+            self.send(&Message::Fault(FaultReport {
+                code: fault_code::OVERCURRENT,
+                detail: (amps * 1000.0) as u32,
+            }));
+            (self.on_event)(SimEvent::Overcurrent { amps });
+        }
+    }
+
+    fn receive(&mut self) {
+        let mut buf = [0u8; 512];
+        loop {
+            let n = match fdio::read(self.pty.fd(), &mut buf) {
+                Io::Ready(n) => n,
+                Io::WouldBlock | Io::HangUp => return,
+            };
+            let (flipped, _) = self.wire.flip(&mut buf[..n]);
+            self.shared
+                .bytes_flipped_down
+                .fetch_add(flipped as u64, Ordering::Relaxed);
+            for &byte in &buf[..n] {
+                match self.decoder.push(byte) {
+                    Some(Ok(message)) => self.handle(message),
+                    Some(Err(_)) => {
+                        self.shared.rejected_frames.fetch_add(1, Ordering::Relaxed);
+                    }
+                    None => {}
+                }
+            }
+        }
+    }
+
+    fn handle(&mut self, message: Message) {
+        match message {
+            Message::HostHello(h) => {
+                let watchdog_ms = h.watchdog_ms.clamp(1, self.config.watchdog_max_ms.max(1));
+                self.send(&Message::BoardHello(BoardHello {
+                    protocol_version: self.config.protocol_version,
+                    board_id: self.config.board_id,
+                    sample_rate_hz: self.config.rate_hz,
+                    channels: CELL_COUNT as u8,
+                    pwm_max: self.config.pwm_max,
+                    watchdog_ms,
+                }));
+                if h.protocol_version != self.config.protocol_version {
+                    self.send(&Message::Fault(FaultReport {
+                        code: fault_code::VERSION,
+                        detail: u32::from(h.protocol_version),
+                    }));
+                    self.session = false;
+                    (self.on_event)(SimEvent::VersionRefused {
+                        host_version: h.protocol_version,
+                    });
+                    return;
+                }
+                // A new host: the output stays as it is (off, or latched),
+                // and the counter starts afresh.
+                self.session = true;
+                self.plant_running = true;
+                self.seq = 0;
+                self.delivered_one = false;
+                self.shared.samples_lost.store(0, Ordering::Relaxed);
+                self.watchdog_ticks =
+                    (u64::from(watchdog_ms) * u64::from(self.config.rate_hz)).div_ceil(1000);
+                self.last_command_tick = self.tick;
+                self.shared.sessions.fetch_add(1, Ordering::Relaxed);
+                (self.on_event)(SimEvent::Session {
+                    host_version: h.protocol_version,
+                    watchdog_ms,
+                });
+            }
+            Message::Command(c) => {
+                self.shared.commands.fetch_add(1, Ordering::Relaxed);
+                if let Some((seq, sent)) = self.awaiting
+                    && seq == c.answers_seq
+                {
+                    self.awaiting = None;
+                    self.shared.record_answer(sent.elapsed());
+                }
+                self.last_command_tick = self.tick;
+                let duty = c
+                    .duty
+                    .clamp(-(self.config.pwm_max as i16), self.config.pwm_max as i16);
+                if c.enable && !self.latched && !self.overcurrent {
+                    if !self.enabled {
+                        (self.on_event)(SimEvent::OutputEnabled);
+                    }
+                    self.enabled = true;
+                    self.duty = duty;
+                } else if !c.enable {
+                    if self.enabled {
+                        (self.on_event)(SimEvent::OutputDisabled);
+                    }
+                    self.enabled = false;
+                    self.duty = 0;
+                }
+            }
+            Message::ClearFault => {
+                if self.latched || self.overcurrent {
+                    self.latched = false;
+                    self.overcurrent = false;
+                    (self.on_event)(SimEvent::FaultCleared);
+                }
+            }
+            // Board-to-host kinds from a host: ignored.
+            Message::BoardHello(_) | Message::Sample(_) | Message::Fault(_) => {}
+        }
+    }
+
+    /// Takes a sample and sends it (or not: stall, drop, full port).
+    fn sample(&mut self) {
+        let encoder = self.rig.read_counts();
+        let mut adc = [0i32; CELL_COUNT];
+        let cells = self.rig.read_raw(&mut adc);
+        let failed = match (&encoder, &cells) {
+            (Err(_), _) => Some(fault_code::ENCODER),
+            (_, Err(_)) => Some(fault_code::ADC),
+            _ => None,
+        };
+        if let Some(code) = failed
+            && !self.sensor_failed
+        {
+            self.send(&Message::Fault(FaultReport { code, detail: 0 }));
+        }
+        self.sensor_failed = failed.is_some();
+        let rail = 1i64 << (self.config.mock.cells.adc_bits - 1);
+        let mut bits = 0;
+        for (bit, on) in [
+            (status::OUTPUT_ENABLED, self.enabled),
+            (status::WATCHDOG_TRIPPED, self.latched),
+            (status::OVERCURRENT, self.overcurrent),
+            (
+                status::ADC_OVERRANGE,
+                adc.iter()
+                    .any(|&a| i64::from(a) >= rail - 1 || i64::from(a) <= -rail),
+            ),
+            (status::SAMPLES_DROPPED, self.unsent_since_last),
+        ] {
+            if on {
+                bits |= bit;
+            }
+        }
+        let sample = Sample {
+            seq: self.seq,
+            // The board counts its own periods as nominal ones.
+            timestamp_us: (self.tick * 1_000_000 / u64::from(self.config.rate_hz)) as u32,
+            encoder: encoder.unwrap_or(0),
+            adc,
+            status: bits,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        let stall = self.shared.stall_samples.swap(0, Ordering::Relaxed);
+        if stall > 0 {
+            self.stall_left = stall;
+            (self.on_event)(SimEvent::StallBegins { samples: stall });
+        }
+        if self.stall_left > 0 {
+            self.stall_left -= 1;
+            self.lost();
+            if self.stall_left == 0 {
+                (self.on_event)(SimEvent::StallEnds);
+            }
+            return;
+        }
+        let mut garbage = [0u8; 48];
+        let n = self.wire.garbage(self.period.as_secs_f64(), &mut garbage);
+        if n > 0 && fdio::write(self.pty.fd(), &garbage[..n]) == Io::Ready(n) {
+            self.shared.garbage_bursts.fetch_add(1, Ordering::Relaxed);
+            // The burst ends in a delimiter: no merge across it.
+            self.merge_next = false;
+        }
+        if self.wire.drop_frame() {
+            self.lost();
+            return;
+        }
+        match self.send(&Message::Sample(sample)) {
+            Delivery::Intact => {
+                self.awaiting = Some((sample.seq, Instant::now()));
+                self.delivered_one = true;
+                self.unsent_since_last = false;
+                self.shared.samples_sent.fetch_add(1, Ordering::Relaxed);
+            }
+            Delivery::Corrupted => {
+                self.shared.samples_sent.fetch_add(1, Ordering::Relaxed);
+                self.lost();
+            }
+            Delivery::Unsent => {
+                self.unsent_since_last = true;
+                self.lost();
+            }
+        }
+    }
+
+    fn lost(&mut self) {
+        if self.delivered_one {
+            self.shared.samples_lost.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Encodes, passes the frame through the wire's flips, writes it.
+    fn send(&mut self, message: &Message) -> Delivery {
+        let mut frame = [0u8; MAX_ENCODED];
+        let Ok(n) = encode(message, &mut frame) else {
+            return Delivery::Unsent;
+        };
+        let (flipped, delimiter) = self.wire.flip(&mut frame[..n]);
+        self.shared
+            .bytes_flipped_up
+            .fetch_add(flipped as u64, Ordering::Relaxed);
+        let merged = std::mem::replace(&mut self.merge_next, false);
+        match self.writer.send(self.pty.fd(), &frame[..n]) {
+            Io::Ready(k) if k == n => {
+                self.merge_next = delimiter;
+                if flipped > 0 || merged {
+                    Delivery::Corrupted
+                } else {
+                    Delivery::Intact
+                }
+            }
+            _ => Delivery::Unsent,
+        }
+    }
+}
+
+/// What became of a frame.
+enum Delivery {
+    Intact,
+    Corrupted,
+    Unsent,
+}

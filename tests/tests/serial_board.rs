@@ -380,6 +380,21 @@ fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
         .spawn()
         .unwrap();
     wait_for("the link", Duration::from_secs(10), || path.exists());
+    // --check says hello and names the board.
+    let check = Command::new(daqd())
+        .args(["--check", "--driver", "serial", "--port"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "{text}");
+    assert!(
+        text.contains(&format!(
+            "rig: DAQ board 0x5eed0001 on {} (protocol 1, 1000 Hz",
+            path.display()
+        )),
+        "{text}"
+    );
     let summary = std::env::temp_dir().join(format!("daq-binary-{}.json", std::process::id()));
     let out = Command::new(daqd())
         .args(["--driver", "serial", "--port"])

@@ -117,6 +117,6 @@ pub struct LinkStats {
     pub board_status: u16,
     /// How fast the board's clock runs against the host's, ppm (positive:
     /// its periods are longer), from its sample timestamps over the
-    /// session; 0 until a second of samples.
+    /// session; 0 until two seconds of samples.
     pub board_clock_ppm: f64,
 }

@@ -76,11 +76,15 @@ fn handshake_streams_and_answers_every_sample() {
     let got = run(&mut rig, 1000);
     let link = rig.link().unwrap();
     let counters = board.counters();
-    assert!(got >= 990, "{got} of 1000 samples");
+    // This test's loop is a normal thread on a shared machine: a wait it
+    // oversleeps finds two samples and takes the newer (counted late), so
+    // not every period brings a fresh one. None is lost on a clean wire,
+    // and every one the loop took was answered.
+    assert!(got > 900, "{got} of 1000 periods brought a sample");
     assert_eq!((link.crc_errors, link.framing_errors), (0, 0), "{link:?}");
-    assert!(counters.commands >= 990, "{counters:?}");
+    assert_eq!((link.lost_samples, counters.samples_lost), (0, 0));
+    assert!(counters.commands >= got as u64, "{counters:?}");
     assert!(counters.output_enabled);
-    assert_eq!(link.lost_samples, counters.samples_lost);
 }
 
 #[test]

@@ -174,7 +174,7 @@ pub struct Health {
     #[serde(default)]
     pub board_faults: u64,
     /// How fast the board's clock runs against the host's, ppm (positive:
-    /// slower); 0 until a second of samples.
+    /// slower); 0 until two seconds of samples.
     #[serde(default)]
     pub board_clock_ppm: f64,
 }

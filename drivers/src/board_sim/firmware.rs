@@ -34,6 +34,9 @@ pub(super) struct Board<F> {
     decoder: FrameDecoder,
     writer: FrameWriter,
     period: Duration,
+    /// When the board's timer started: its timestamps are real time as its
+    /// crystal counts it, whenever the firmware gets to take the sample.
+    started: Instant,
     /// Samples taken (the board's counter since start).
     tick: u64,
     session: bool,
@@ -81,6 +84,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             decoder: FrameDecoder::new(),
             writer: FrameWriter::default(),
             period,
+            started: Instant::now(),
             tick: 0,
             session: false,
             seq: 0,
@@ -327,8 +331,9 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         let sample = Sample {
             seq: self.seq,
-            // The board counts its own periods as nominal ones.
-            timestamp_us: (self.tick * 1_000_000 / u64::from(self.config.rate_hz)) as u32,
+            // The board's timer, in its crystal's microseconds.
+            timestamp_us: (self.started.elapsed().as_secs_f64() * 1e6
+                / (1.0 + self.config.clock_ppm * 1e-6)) as u64 as u32,
             encoder: encoder.unwrap_or(0),
             adc,
             status: bits,

@@ -64,8 +64,8 @@ pub struct BoardSimConfig {
     /// The bridge's current limit, A: above it the board opens the bridge,
     /// latches OVERCURRENT and reports FAULT 1 (`None`: no limit).
     pub current_limit_a: Option<f64>,
-    /// The board's crystal error, ppm: positive makes its periods longer
-    /// than it believes (its timestamps count nominal periods).
+    /// The board's crystal error, ppm: positive makes its periods and its
+    /// microseconds longer than it believes (its timestamps count them).
     pub clock_ppm: f64,
 }
 

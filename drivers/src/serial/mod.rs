@@ -14,6 +14,7 @@
 //! A board's own latched trip (watchdog, overcurrent) makes `set_voltage`
 //! fail until `clear_fault`.
 
+mod clock;
 mod connect;
 mod error;
 
@@ -81,10 +82,8 @@ pub struct SerialRig {
     /// Trip bits are ignored up to this sample after a CLEAR_FAULT.
     clear_grace_until: Option<u32>,
     stats: LinkStats,
-    /// The session's first sample: the board's clock (us, unwrapped from
-    /// here on) and the host's, for the clock-rate estimate.
-    clock_origin: Option<Instant>,
-    board_us: u64,
+    /// The board's clock against the host's, this session.
+    clock: clock::ClockEstimate,
     /// Decoder counts of the sessions that ended.
     past: DecodeStats,
     rx: [u8; 1024],
@@ -110,8 +109,7 @@ impl SerialRig {
             enabled: false,
             clear_grace_until: None,
             stats: LinkStats::default(),
-            clock_origin: None,
-            board_us: 0,
+            clock: clock::ClockEstimate::new(),
             past: DecodeStats::default(),
             rx: [0; 1024],
             tx: [0; MAX_ENCODED],
@@ -128,8 +126,7 @@ impl SerialRig {
         self.latest = None;
         self.fresh = false;
         self.catching_up = true;
-        self.clock_origin = None;
-        self.board_us = 0;
+        self.clock = clock::ClockEstimate::new();
         self.enabled = false;
         self.clear_grace_until = None;
         self.stats.connected = true;
@@ -177,26 +174,9 @@ impl SerialRig {
                             if gap < u32::MAX / 2 {
                                 self.stats.lost_samples += u64::from(gap - 1);
                             }
-                            self.board_us +=
-                                u64::from(s.timestamp_us.wrapping_sub(prev.timestamp_us));
                         }
-                        // Samples queued behind others arrived earlier than
-                        // read: only a fresh one times the board's clock.
-                        if !self.catching_up {
-                            match self.clock_origin {
-                                None => {
-                                    self.clock_origin = Some(Instant::now());
-                                    self.board_us = 0;
-                                }
-                                Some(origin) if self.board_us >= 1_000_000 => {
-                                    let host_us = origin.elapsed().as_secs_f64() * 1e6;
-                                    let board_us = self.board_us as f64;
-                                    self.stats.board_clock_ppm =
-                                        (host_us - board_us) / board_us * 1e6;
-                                }
-                                Some(_) => {}
-                            }
-                        }
+                        self.clock.sample(s.timestamp_us, Instant::now());
+                        self.stats.board_clock_ppm = self.clock.ppm();
                         if (self.fresh || got) && !self.catching_up {
                             self.stats.late_samples += 1;
                         }

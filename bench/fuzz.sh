@@ -17,7 +17,7 @@ esac
 cd "$(dirname "$0")/../drivers"
 if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "bench/fuzz.sh: installing cargo-fuzz" >&2
-  cargo install --locked cargo-fuzz
+  cargo install --locked cargo-fuzz --version 0.13.2
 fi
 log="$(mktemp)"
 status=0

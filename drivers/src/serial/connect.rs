@@ -198,11 +198,12 @@ impl Reconnector {
             stop: AtomicBool::new(false),
         });
         let shared = Arc::clone(&handover);
+        let path = config.port.display().to_string();
         let thread = std::thread::Builder::new()
             .name("daq-serial".into())
             .spawn(move || reconnect_loop(&config, &shared))
             .map_err(|e| SerialError::Io {
-                path: String::new(),
+                path,
                 reason: format!("cannot start the reconnecting thread: {e}"),
             })?;
         Ok(Self {

@@ -75,6 +75,11 @@ fn handshake_streams_and_answers_every_sample() {
     assert!(!rig.is_enabled(), "a new session never drives by itself");
     let got = run(&mut rig, 1000);
     let link = rig.link().unwrap();
+    // The last command may still be on its way to the board.
+    let start = std::time::Instant::now();
+    while board.counters().commands < got as u64 && start.elapsed() < Duration::from_secs(1) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
     let counters = board.counters();
     // This test's loop is a normal thread on a shared machine: a wait it
     // oversleeps finds two samples and takes the newer (counted late), so
@@ -150,6 +155,12 @@ fn bit_flips_and_garbage_are_counted_and_cost_exactly_the_samples_they_hit() {
     );
     let mut rig = SerialRig::open(serial_config(path)).unwrap();
     run(&mut rig, 3000);
+    // Answer the last sample a few more times (the wire flips commands
+    // too), and let the board read them.
+    for _ in 0..3 {
+        let _ = rig.disable();
+    }
+    std::thread::sleep(Duration::from_millis(50));
     let link = rig.link().unwrap();
     let counters = board.counters();
     assert!(counters.bytes_flipped_up > 50, "{counters:?}");
@@ -158,10 +169,10 @@ fn bit_flips_and_garbage_are_counted_and_cost_exactly_the_samples_they_hit() {
     // Every sample the wire spoiled, dropped or cut shows as a gap, and no
     // other: the decoder resynchronised after each.
     assert_eq!(
-        link.lost_samples, counters.samples_lost,
+        link.lost_samples, counters.samples_lost_seen,
         "{link:?} {counters:?}"
     );
-    assert!(counters.samples_lost > 10, "{counters:?}");
+    assert!(counters.samples_lost_seen > 10, "{counters:?}");
     assert!(
         counters.rejected_frames > 0,
         "the host's commands were flipped too"

@@ -154,9 +154,10 @@ fn bit_flips_at_1e_4_are_counted_and_balancing_goes_on() {
         link.crc_errors + link.framing_errors > 0,
         "flips went uncounted: {link:?}"
     );
-    // Each spoiled sample is one gap, no more, no less.
+    // Each spoiled sample is one gap, no more, no less (of those before the
+    // last sample the daemon answered: the board sends on after it stops).
     assert_eq!(
-        link.lost_samples, counters.samples_lost,
+        link.lost_samples, counters.samples_lost_seen,
         "{link:?} {counters:?}"
     );
     assert!(final_deg(&states).abs() < 0.3, "{}", final_deg(&states));

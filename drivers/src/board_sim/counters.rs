@@ -14,8 +14,12 @@ pub struct SimCounters {
     /// Samples of the current session a host cannot have received, after
     /// the first intact one: dropped, cut by a full port, withheld by a
     /// stall, or corrupted by a flip (a flipped delimiter also costs the
-    /// frame after it). A host that numbers gaps counts exactly these.
+    /// frame after it).
     pub samples_lost: u64,
+    /// Of those, the ones older than the newest sample the host has
+    /// answered: a host that numbers gaps has counted exactly these (the
+    /// rest it cannot know of yet).
+    pub samples_lost_seen: u64,
     /// Valid commands received.
     pub commands: u64,
     /// Runs of bytes from the host that were no valid frame.
@@ -58,6 +62,7 @@ pub(super) struct Shared {
     pub(super) sessions: AtomicU64,
     pub(super) samples_sent: AtomicU64,
     pub(super) samples_lost: AtomicU64,
+    pub(super) samples_lost_seen: AtomicU64,
     pub(super) commands: AtomicU64,
     pub(super) rejected_frames: AtomicU64,
     pub(super) bytes_flipped_up: AtomicU64,
@@ -90,6 +95,7 @@ impl Shared {
             sessions: get(&s.sessions),
             samples_sent: get(&s.samples_sent),
             samples_lost: get(&s.samples_lost),
+            samples_lost_seen: get(&s.samples_lost_seen),
             commands: get(&s.commands),
             rejected_frames: get(&s.rejected_frames),
             bytes_flipped_up: get(&s.bytes_flipped_up),
@@ -152,6 +158,7 @@ impl Default for Shared {
             sessions: AtomicU64::new(0),
             samples_sent: AtomicU64::new(0),
             samples_lost: AtomicU64::new(0),
+            samples_lost_seen: AtomicU64::new(0),
             commands: AtomicU64::new(0),
             rejected_frames: AtomicU64::new(0),
             bytes_flipped_up: AtomicU64::new(0),

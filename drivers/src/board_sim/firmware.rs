@@ -1,6 +1,7 @@
 //! The board's firmware, emulated: session, watchdog, current limit,
 //! plant, and the sample stream through the wire's faults.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -60,7 +61,12 @@ pub(super) struct Board<F> {
     sensor_failed: bool,
     /// The last intact sample, and when it was written, until answered.
     awaiting: Option<(u32, Instant)>,
+    /// Lost samples no answer has yet passed.
+    pending_lost: VecDeque<u32>,
 }
+
+/// Lost samples remembered until an answer passes them.
+const PENDING_LOST_MAX: usize = 65_536;
 
 impl<F: FnMut(SimEvent)> Board<F> {
     pub(super) fn new(
@@ -101,6 +107,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             stall_left: 0,
             sensor_failed: false,
             awaiting: None,
+            pending_lost: VecDeque::with_capacity(1024),
         }
     }
 
@@ -249,6 +256,8 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 self.seq = 0;
                 self.delivered_one = false;
                 self.shared.samples_lost.store(0, Ordering::Relaxed);
+                self.shared.samples_lost_seen.store(0, Ordering::Relaxed);
+                self.pending_lost.clear();
                 self.watchdog_ticks =
                     (u64::from(watchdog_ms) * u64::from(self.config.rate_hz)).div_ceil(1000);
                 self.last_command_tick = self.tick;
@@ -260,6 +269,16 @@ impl<F: FnMut(SimEvent)> Board<F> {
             }
             Message::Command(c) => {
                 self.shared.commands.fetch_add(1, Ordering::Relaxed);
+                // The host answers a sample it received: it has seen the
+                // gap of every lost one before it.
+                while let Some(&seq) = self.pending_lost.front()
+                    && (c.answers_seq.wrapping_sub(seq) as i32) > 0
+                {
+                    self.pending_lost.pop_front();
+                    self.shared
+                        .samples_lost_seen
+                        .fetch_add(1, Ordering::Relaxed);
+                }
                 if let Some((seq, sent)) = self.awaiting
                     && seq == c.answers_seq
                 {
@@ -346,7 +365,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         if self.stall_left > 0 {
             self.stall_left -= 1;
-            self.lost();
+            self.lost(sample.seq);
             if self.stall_left == 0 {
                 (self.on_event)(SimEvent::StallEnds);
             }
@@ -360,7 +379,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             self.merge_next = false;
         }
         if self.wire.drop_frame() {
-            self.lost();
+            self.lost(sample.seq);
             return;
         }
         match self.send(&Message::Sample(sample)) {
@@ -372,18 +391,22 @@ impl<F: FnMut(SimEvent)> Board<F> {
             }
             Delivery::Corrupted => {
                 self.shared.samples_sent.fetch_add(1, Ordering::Relaxed);
-                self.lost();
+                self.lost(sample.seq);
             }
             Delivery::Unsent => {
                 self.unsent_since_last = true;
-                self.lost();
+                self.lost(sample.seq);
             }
         }
     }
 
-    fn lost(&mut self) {
+    fn lost(&mut self, seq: u32) {
         if self.delivered_one {
             self.shared.samples_lost.fetch_add(1, Ordering::Relaxed);
+            if self.pending_lost.len() == PENDING_LOST_MAX {
+                self.pending_lost.pop_front();
+            }
+            self.pending_lost.push_back(seq);
         }
     }
 

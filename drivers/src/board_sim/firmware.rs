@@ -11,18 +11,9 @@ use super::{BoardSimConfig, SimEvent, pty, wire};
 use crate::fdio::{self, FrameWriter, Io};
 use crate::mock::MockRig;
 use crate::protocol::{
-    BoardHello, FaultReport, FrameDecoder, MAX_ENCODED, Message, Sample, encode, status,
+    BoardHello, FaultReport, FrameDecoder, MAX_ENCODED, Message, Sample, encode, fault_code, status,
 };
 use crate::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
-
-/// FAULT codes (`docs/protocol.md`).
-mod fault_code {
-    pub const OVERCURRENT: u16 = 1;
-    pub const WATCHDOG: u16 = 2;
-    pub const ADC: u16 = 3;
-    pub const ENCODER: u16 = 4;
-    pub const VERSION: u16 = 5;
-}
 
 /// The firmware's state, on the emulator's thread.
 pub(super) struct Board<F> {

@@ -35,6 +35,20 @@ pub mod status {
     pub const SAMPLES_DROPPED: u16 = 1 << 4;
 }
 
+/// `FaultReport::code` values.
+pub mod fault_code {
+    /// The bridge's current limit tripped.
+    pub const OVERCURRENT: u16 = 1;
+    /// No valid command within the watchdog time.
+    pub const WATCHDOG: u16 = 2;
+    /// The load-cell ADC failed.
+    pub const ADC: u16 = 3;
+    /// The encoder counter failed.
+    pub const ENCODER: u16 = 4;
+    /// The host's protocol version was refused.
+    pub const VERSION: u16 = 5;
+}
+
 /// Board -> host: the board's identity and capabilities (13 bytes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BoardHello {
@@ -70,7 +84,7 @@ pub struct Sample {
 /// Board -> host: a fault report (6 bytes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FaultReport {
-    /// 1 overcurrent, 2 watchdog, 3 ADC failure, 4 encoder failure.
+    /// A [`fault_code`] value.
     pub code: u16,
     /// Code-specific detail.
     pub detail: u32,

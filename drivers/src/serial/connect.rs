@@ -15,15 +15,12 @@ use serialport::TTYPort;
 use super::{SerialConfig, SerialError};
 use crate::fdio::{self, FrameWriter, Io};
 use crate::protocol::{
-    BoardHello, FrameDecoder, HostHello, MAX_ENCODED, Message, PROTOCOL_VERSION, encode,
+    BoardHello, FrameDecoder, HostHello, MAX_ENCODED, Message, PROTOCOL_VERSION, encode, fault_code,
 };
 
 /// How often the handshake repeats HOST_HELLO while no answer came (a
 /// board busy rebooting, or garbage that swallowed the first).
 const HELLO_REPEAT: Duration = Duration::from_millis(100);
-
-/// FAULT code a board sends when it refuses the host's protocol version.
-const FAULT_VERSION_REFUSED: u16 = 5;
 
 /// A board in session: its port, the decoder that read its hello (it may
 /// hold the start of the first sample), and what it announced.
@@ -66,6 +63,10 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
     })?;
     // Leading zeros end whatever the board was receiving.
     let hello = &hello[..3 + n];
+    let hung_up = || SerialError::Io {
+        path: path.clone(),
+        reason: "the port hung up during the handshake".into(),
+    };
     let mut decoder = FrameDecoder::new();
     let start = Instant::now();
     let mut last_sent: Option<Instant> = None;
@@ -82,19 +83,13 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
         }
         if last_sent.is_none_or(|t| now.duration_since(t) >= HELLO_REPEAT) {
             if fdio::write(fd, hello) == Io::HangUp {
-                return Err(SerialError::Io {
-                    path,
-                    reason: "the port hung up during the handshake".into(),
-                });
+                return Err(hung_up());
             }
             last_sent = Some(now);
         }
         match fdio::wait_readable(fd, Duration::from_millis(10)) {
             Io::HangUp => {
-                return Err(SerialError::Io {
-                    path,
-                    reason: "the port hung up during the handshake".into(),
-                });
+                return Err(hung_up());
             }
             Io::WouldBlock => continue,
             Io::Ready(_) => {}
@@ -103,10 +98,7 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
             Io::Ready(n) => n,
             Io::WouldBlock => continue,
             Io::HangUp => {
-                return Err(SerialError::Io {
-                    path,
-                    reason: "the port hung up during the handshake".into(),
-                });
+                return Err(hung_up());
             }
         };
         for &byte in &buf[..n] {
@@ -120,7 +112,7 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
                         hello: h,
                     });
                 }
-                Some(Ok(Message::Fault(f))) if f.code == FAULT_VERSION_REFUSED => {
+                Some(Ok(Message::Fault(f))) if f.code == fault_code::VERSION => {
                     return Err(SerialError::VersionRefusedByBoard { path });
                 }
                 // Samples of an earlier session, garbage: not an answer.

@@ -60,6 +60,11 @@ pub struct SerialConfig {
 /// Status bits that mean the board has opened the bridge by itself.
 const BOARD_TRIPPED: u16 = status::WATCHDOG_TRIPPED | status::OVERCURRENT;
 
+/// A wait that ended with the link gone.
+const LINK_LOST: DriverError = DriverError::new(Device::SampleClock, ErrorKind::Disconnected);
+/// A wait that ended with no sample.
+const NO_SAMPLE: DriverError = DriverError::new(Device::SampleClock, ErrorKind::Timeout);
+
 /// Samples after a CLEAR_FAULT during which a trip bit still shown is the
 /// board not having read it yet.
 const CLEAR_GRACE_SAMPLES: u32 = 10;
@@ -176,7 +181,6 @@ impl SerialRig {
                             }
                         }
                         self.clock.sample(s.timestamp_us, Instant::now());
-                        self.stats.board_clock_ppm = self.clock.ppm();
                         if (self.fresh || got) && !self.catching_up {
                             self.stats.late_samples += 1;
                         }
@@ -329,10 +333,7 @@ impl Rig for SerialRig {
                 }
                 None => {
                     std::thread::sleep(timeout);
-                    return Err(DriverError::new(
-                        Device::SampleClock,
-                        ErrorKind::Disconnected,
-                    ));
+                    return Err(LINK_LOST);
                 }
             }
         }
@@ -346,31 +347,22 @@ impl Rig for SerialRig {
                 Ok(false) => {}
                 Err(()) => {
                     self.lose();
-                    return Err(DriverError::new(
-                        Device::SampleClock,
-                        ErrorKind::Disconnected,
-                    ));
+                    return Err(LINK_LOST);
                 }
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
-                return Err(DriverError::new(Device::SampleClock, ErrorKind::Timeout));
+                return Err(NO_SAMPLE);
             }
             let fd = match &self.session {
                 Some(s) => s.port.as_raw_fd(),
                 None => {
-                    return Err(DriverError::new(
-                        Device::SampleClock,
-                        ErrorKind::Disconnected,
-                    ));
+                    return Err(LINK_LOST);
                 }
             };
             if fdio::wait_readable(fd, left) == Io::HangUp {
                 self.lose();
-                return Err(DriverError::new(
-                    Device::SampleClock,
-                    ErrorKind::Disconnected,
-                ));
+                return Err(LINK_LOST);
             }
         }
     }
@@ -384,6 +376,7 @@ impl Rig for SerialRig {
         s.frames = d.frames;
         s.crc_errors = d.crc_errors;
         s.framing_errors = d.cobs_errors + d.oversize + d.malformed;
+        s.board_clock_ppm = self.clock.ppm();
         Some(s)
     }
 

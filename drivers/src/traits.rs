@@ -91,6 +91,7 @@ pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
 
 /// What a rig behind a serial link has seen of it since start.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "std", derive(serde::Serialize))]
 pub struct LinkStats {
     /// A board is connected and in session now.
     pub connected: bool,

@@ -75,45 +75,6 @@ pub struct RtSummary {
     pub detail: Vec<String>,
 }
 
-/// What the serial link saw (`Health`'s link figures at the end).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct LinkSummary {
-    /// In session at the end.
-    pub connected: bool,
-    /// Valid frames received.
-    pub frames: u64,
-    /// Frames with a bad CRC.
-    pub crc_errors: u64,
-    /// Runs of bytes that were no frame.
-    pub framing_errors: u64,
-    /// Board samples that never arrived.
-    pub lost_samples: u64,
-    /// Samples that queued behind a newer one.
-    pub late_samples: u64,
-    /// Sessions begun again after a disconnect.
-    pub reconnects: u64,
-    /// Fault reports from the board.
-    pub board_faults: u64,
-    /// The board's clock against the host's, ppm (positive: slower).
-    pub board_clock_ppm: f64,
-}
-
-impl LinkSummary {
-    fn of(h: &crate::ipc::Health) -> Option<Self> {
-        (h.link_state != 0).then_some(Self {
-            connected: h.link_state == 1,
-            frames: h.link_frames,
-            crc_errors: h.link_crc_errors,
-            framing_errors: h.link_framing_errors,
-            lost_samples: h.link_lost_samples,
-            late_samples: h.link_late_samples,
-            reconnects: h.link_reconnects,
-            board_faults: h.board_faults,
-            board_clock_ppm: h.board_clock_ppm,
-        })
-    }
-}
-
 /// The run's summary (`--summary-json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunSummary {
@@ -155,7 +116,7 @@ pub struct RunSummary {
     /// What `--record` wrote.
     pub record: Option<crate::record::RecordReport>,
     /// The serial link's figures (absent on the mock rig).
-    pub link: Option<LinkSummary>,
+    pub link: Option<drivers::LinkStats>,
 }
 
 impl RunSummary {
@@ -203,7 +164,7 @@ impl RunSummary {
                 detail: rt.to_string().lines().map(str::to_owned).collect(),
             },
             record: None,
-            link: LinkSummary::of(h),
+            link: out.link,
         }
     }
 

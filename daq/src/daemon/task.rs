@@ -98,6 +98,8 @@ pub struct TaskOutput {
     pub faults_seen: u32,
     /// Whether the output was off when the loop ended.
     pub output_off: bool,
+    /// The serial link's figures at the end (none on the mock rig).
+    pub link: Option<drivers::LinkStats>,
 }
 
 /// The daemon's periodic task.
@@ -620,6 +622,7 @@ impl Periodic for RigTask {
             health: self.health,
             faults_seen: self.faults_seen,
             output_off,
+            link: self.rig.link(),
         }
     }
 }

@@ -126,6 +126,19 @@ pub fn workspace_binary(name: &str) -> std::path::PathBuf {
     bin
 }
 
+/// Runs `command` to its end and requires that it succeeded, showing its
+/// standard error if not.
+pub fn run_ok(command: &mut std::process::Command) -> std::process::Output {
+    let out = command.output().expect("the command starts");
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        command,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Asserts that the sequence numbers run 1, 2, 3, ... without a gap.
 pub fn assert_no_gap(states: &[TickState]) {
     assert!(!states.is_empty(), "no samples received");

@@ -53,18 +53,13 @@ fn daq_calib_recovers_the_true_gains_offsets_and_mount_and_the_zmp_follows() {
     std::fs::write(&plan, text).unwrap();
     let output = dir.join("calibration.toml");
     std::thread::sleep(Duration::from_millis(500));
-    let out = Command::new(daq_calib())
-        .arg("--plan")
-        .arg(&plan)
-        .arg("-o")
-        .arg(&output)
-        .args(["--load", "--ipc-prefix", &ipc_config.prefix])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    tests::run_ok(
+        Command::new(daq_calib())
+            .arg("--plan")
+            .arg(&plan)
+            .arg("-o")
+            .arg(&output)
+            .args(["--load", "--ipc-prefix", &ipc_config.prefix]),
     );
     let (cal, hash) = CalibrationFile::load(&output).unwrap();
     for i in 0..4 {

@@ -223,16 +223,7 @@ seqs = [json.loads(m.data)["seq"] for _, c, m in r.iter_messages(topics=["rig/st
 meta = {m.name: m.metadata for m in r.iter_metadata()}
 print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
 "#;
-    let out = Command::new("python3")
-        .args(["-c", script])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = tests::run_ok(Command::new("python3").args(["-c", script]).arg(&path));
     assert_eq!(
         String::from_utf8_lossy(&out.stdout).trim(),
         "1001 1 1001 True"

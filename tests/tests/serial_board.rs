@@ -410,26 +410,21 @@ fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
         "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nwatchdog_ms = 100\n",
     )
     .unwrap();
-    let out = Command::new(daqd())
-        .arg("--config")
-        .arg(&file)
-        .args(["--driver", "serial", "--port"])
-        .arg(&path)
-        .args([
-            "--duration",
-            "3",
-            "--quiet",
-            "--ipc-prefix",
-            &tests::unique_prefix("binary"),
-        ])
-        .arg("--summary-json")
-        .arg(&summary)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    tests::run_ok(
+        Command::new(daqd())
+            .arg("--config")
+            .arg(&file)
+            .args(["--driver", "serial", "--port"])
+            .arg(&path)
+            .args([
+                "--duration",
+                "3",
+                "--quiet",
+                "--ipc-prefix",
+                &tests::unique_prefix("binary"),
+            ])
+            .arg("--summary-json")
+            .arg(&summary),
     );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();

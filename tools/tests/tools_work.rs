@@ -39,20 +39,26 @@ fn recording(name: &str) -> PathBuf {
     path
 }
 
-#[test]
-fn export_writes_the_rows_of_the_time_range_with_a_header() {
-    let rec = recording("export.mcap");
-    let csv = temp("export.csv");
-    let out = Command::new(env!("CARGO_BIN_EXE_daq-export"))
-        .arg(&rec)
-        .args(["--from", "1", "--to", "2", "-o"])
-        .arg(&csv)
-        .output()
-        .unwrap();
+/// Runs a tool and requires that it succeeded, showing its standard
+/// error if not.
+fn run_ok(command: &mut Command) {
+    let out = command.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn export_writes_the_rows_of_the_time_range_with_a_header() {
+    let rec = recording("export.mcap");
+    let csv = temp("export.csv");
+    run_ok(
+        Command::new(env!("CARGO_BIN_EXE_daq-export"))
+            .arg(&rec)
+            .args(["--from", "1", "--to", "2", "-o"])
+            .arg(&csv),
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
@@ -75,16 +81,11 @@ fn plot_draws_png_and_svg() {
     let rec = recording("plot.mcap");
     for ext in ["png", "svg"] {
         let fig = temp(&format!("plot.{ext}"));
-        let out = Command::new(env!("CARGO_BIN_EXE_daq-plot"))
-            .arg(&rec)
-            .arg("-o")
-            .arg(&fig)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        run_ok(
+            Command::new(env!("CARGO_BIN_EXE_daq-plot"))
+                .arg(&rec)
+                .arg("-o")
+                .arg(&fig),
         );
         let bytes = std::fs::read(&fig).unwrap();
         if ext == "png" {

@@ -81,6 +81,36 @@ fn daqd() -> PathBuf {
     tests::workspace_binary("daqd")
 }
 
+/// The first health report that satisfies `want`, within `limit`.
+fn health_where(
+    health: &ipc::HealthSubscriber,
+    what: &str,
+    limit: Duration,
+    want: impl Fn(&ipc::Health) -> bool,
+) -> ipc::Health {
+    let end = Instant::now() + limit;
+    loop {
+        while let Ok(Some(h)) = health.receive() {
+            if want(h.payload()) {
+                return *h.payload();
+            }
+        }
+        assert!(Instant::now() < end, "no health report with {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Sends one command to the daemon: whether it was accepted, and why.
+fn ask(client: &ipc::CommandClient, kind: u32) -> (u32, String) {
+    let reply = ipc::request(
+        client,
+        ipc::Command::new(kind, 0.0, 0.0, 0.0),
+        Duration::from_secs(2),
+    )
+    .unwrap();
+    (reply.accepted, ipc::from_fixed(&reply.reason).to_owned())
+}
+
 fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
     let end = Instant::now() + limit;
     while !ok() {
@@ -277,21 +307,11 @@ fn after_a_hang_up_a_new_board_is_reconnected_with_the_fault_still_latched() {
     });
     let node = ipc::node(&config.ipc, "test_hangup").unwrap();
     let health = ipc::open_health_subscriber(&node, &config.ipc).unwrap();
-    let latest = |want: &dyn Fn(&ipc::Health) -> bool| {
-        let end = Instant::now() + Duration::from_secs(15);
-        loop {
-            while let Ok(Some(h)) = health.receive() {
-                if want(h.payload()) {
-                    return *h.payload();
-                }
-            }
-            assert!(Instant::now() < end, "health never showed it");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    };
     std::thread::sleep(Duration::from_millis(500));
     first.hang_up();
-    let gone = latest(&|h| h.link_state == 2);
+    let gone = health_where(&health, "the link lost", Duration::from_secs(15), |h| {
+        h.link_state == 2
+    });
     assert_eq!(State::from_code(gone.state), Some(State::Fault));
     assert!(
         gone.faults & (fault::TIMING | fault::SENSOR) != 0,
@@ -303,7 +323,9 @@ fn after_a_hang_up_a_new_board_is_reconnected_with_the_fault_still_latched() {
     // the daemon finds it by itself...
     let quiet = experiment::scenario(&config, "none").unwrap();
     let second = board(&quiet, &path, WireFaults::default());
-    let back = latest(&|h| h.link_state == 1 && h.link_reconnects == 1);
+    let back = health_where(&health, "the link back", Duration::from_secs(15), |h| {
+        h.link_state == 1 && h.link_reconnects == 1
+    });
     // ...and keeps the fault: nothing drives until an operator says so.
     assert_eq!(State::from_code(back.state), Some(State::Fault));
     std::thread::sleep(Duration::from_millis(300));
@@ -313,19 +335,9 @@ fn after_a_hang_up_a_new_board_is_reconnected_with_the_fault_still_latched() {
         "{c:?}"
     );
     let client = ipc::command_client(&node, &config.ipc).unwrap();
-    let ask = |kind| {
-        let reply = ipc::request(
-            &client,
-            ipc::Command::new(kind, 0.0, 0.0, 0.0),
-            Duration::from_secs(2),
-        )
-        .unwrap();
-        let reason = ipc::from_fixed(&reply.reason).to_owned();
-        (reply.accepted, reason)
-    };
-    let (accepted, reason) = ask(command_kind::CLEAR_FAULT);
+    let (accepted, reason) = ask(&client, command_kind::CLEAR_FAULT);
     assert_eq!(accepted, 1, "{reason}");
-    let (accepted, reason) = ask(command_kind::ARM);
+    let (accepted, reason) = ask(&client, command_kind::ARM);
     assert_eq!(accepted, 1, "{reason}");
     wait_for(
         "driving again after clear and arm",
@@ -472,19 +484,9 @@ fn an_overcurrent_trip_on_the_board_latches_a_fault_that_only_clear_fault_lifts(
     });
     let node = ipc::node(&config.ipc, "test_overcurrent").unwrap();
     let health = ipc::open_health_subscriber(&node, &config.ipc).unwrap();
-    let end = Instant::now() + Duration::from_secs(5);
-    let h = loop {
-        if let Ok(Some(h)) = health.receive()
-            && h.payload().board_faults >= 1
-        {
-            break *h.payload();
-        }
-        assert!(
-            Instant::now() < end,
-            "no health report with the board's fault"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let h = health_where(&health, "the board's fault", Duration::from_secs(5), |h| {
+        h.board_faults >= 1
+    });
     assert_eq!(State::from_code(h.state), Some(State::Fault));
     assert!(h.faults & fault::OUTPUT != 0, "{:#x}", h.faults);
     assert!(
@@ -496,13 +498,8 @@ fn an_overcurrent_trip_on_the_board_latches_a_fault_that_only_clear_fault_lifts(
     assert!(c.latched && !c.output_enabled, "{c:?}");
     // The operator's clear reaches the board; nothing drives until arm.
     let client = ipc::command_client(&node, &config.ipc).unwrap();
-    let reply = ipc::request(
-        &client,
-        ipc::Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0),
-        Duration::from_secs(2),
-    )
-    .unwrap();
-    assert_eq!(reply.accepted, 1, "{}", ipc::from_fixed(&reply.reason));
+    let (accepted, reason) = ask(&client, command_kind::CLEAR_FAULT);
+    assert_eq!(accepted, 1, "{reason}");
     wait_for("the board's latch cleared", Duration::from_secs(2), || {
         !sim.counters().latched
     });

@@ -18,7 +18,7 @@ mod services;
 
 pub use payload::*;
 pub use services::{
-    CommandClient, IpcConfig, IpcError, Services, command_client, command_server, node,
-    open_config_subscriber, open_events_subscriber, open_health_subscriber, open_state_subscriber,
-    request, service_name,
+    CommandClient, HealthSubscriber, IpcConfig, IpcError, Services, command_client, command_server,
+    node, open_config_subscriber, open_events_subscriber, open_health_subscriber,
+    open_state_subscriber, request, service_name,
 };

@@ -288,11 +288,14 @@ pub fn open_state_subscriber(
         .map_err(|e| fail(service_name(c, "state"))(format!("{e:?}")))
 }
 
+/// What subscribes to the health reports.
+pub type HealthSubscriber = Subscriber<ipc::Service, Health, ()>;
+
 /// A subscriber to the health reports.
 pub fn open_health_subscriber(
     node: &Node<ipc::Service>,
     c: &IpcConfig,
-) -> Result<Subscriber<ipc::Service, Health, ()>, IpcError> {
+) -> Result<HealthSubscriber, IpcError> {
     health_service(node, c)?
         .subscriber_builder()
         .create()

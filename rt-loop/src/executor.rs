@@ -236,12 +236,11 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
     let mut stats = LoopStats::default();
     let mut info = TickInfo::default();
     let lockstep = config.pacing == Pacing::Lockstep;
+    let device = config.pacing == Pacing::Device;
     let mut deadline = if lockstep { 0 } else { monotonic_ns() + period };
     let mut index = 0u64;
     loop {
         let mut sample_missing = false;
-        // Device pacing: where the next deadline is counted from.
-        let mut grid = None;
         let wake = match config.pacing {
             Pacing::Lockstep => deadline,
             Pacing::Timer => {
@@ -260,14 +259,6 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
                 if index == 0 {
                     deadline = now;
                 }
-                // The device's clock sets the grid: the next sample is due a
-                // period after this one came (or after the wait for a
-                // missing one gave up), so a board crystal that runs fast or
-                // slow against CLOCK_MONOTONIC never piles up samples nor
-                // times out, latency is the jitter of the device's period as
-                // the loop sees it, and only work longer than a period is an
-                // overrun (a missing sample is counted as missing, once).
-                grid = Some(now);
                 now
             }
         };
@@ -289,7 +280,14 @@ pub fn run<P: Periodic>(config: &ExecutorConfig, mut task: P) -> Finished<P::Out
         if flow == Flow::Stop {
             break;
         }
-        let next = grid.unwrap_or(deadline) + period;
+        // Device pacing: the device's clock sets the grid. The next sample
+        // is due a period after this one came (or after the wait for a
+        // missing one gave up), so a board crystal that runs fast or slow
+        // against CLOCK_MONOTONIC never piles up samples nor times out,
+        // latency is the jitter of the device's period as the loop sees it,
+        // and only work longer than a period is an overrun (a missing
+        // sample is counted as missing, once).
+        let next = if device { wake } else { deadline } + period;
         if !lockstep && end > next {
             // Overran: skip every deadline already gone.
             let behind = (end - next) / period + 1;

@@ -15,14 +15,8 @@ cpu=${2:-1}
 prio=80
 cd "$(dirname "$0")/.."
 
-if ! command -v cyclictest >/dev/null; then
-    echo "== installing rt-tests (cyclictest)"
-    if [ "$(id -u)" -ne 0 ]; then
-        echo "cyclictest is missing and this is not root: apt-get install rt-tests" >&2
-        exit 1
-    fi
-    apt-get update -qq && apt-get install -y -qq rt-tests >/dev/null
-fi
+source bench/need.sh
+need cyclictest rt-tests
 echo "== building daqd (release)"
 cargo build --release -q -p daq --bins
 out=$(mktemp -d)

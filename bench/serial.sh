@@ -17,11 +17,8 @@ cd "$(dirname "$0")/.."
 case "$seconds" in
   ''|*[!0-9]*) echo "bench/serial.sh: SECONDS must be a whole number, got '$seconds'" >&2; exit 2 ;;
 esac
-if ! command -v cyclictest >/dev/null; then
-    echo "== installing rt-tests"
-    [ "$(id -u)" -eq 0 ] || { echo "cyclictest is missing and this is not root: apt-get install rt-tests" >&2; exit 1; }
-    apt-get update -qq && apt-get install -y -qq rt-tests >/dev/null
-fi
+source bench/need.sh
+need cyclictest rt-tests
 
 echo "== building (release)"
 cargo build --release -q -p daq --bin daqd -p tools --bin daq-board-sim

@@ -15,12 +15,7 @@ seconds=${1:-600}
 stress=${2:-}
 cd "$(dirname "$0")/.."
 
-need() {
-    command -v "$1" >/dev/null && return
-    echo "== installing $2"
-    [ "$(id -u)" -eq 0 ] || { echo "$1 is missing and this is not root: apt-get install $2" >&2; exit 1; }
-    apt-get update -qq && apt-get install -y -qq "$2" >/dev/null
-}
+source bench/need.sh
 need cyclictest rt-tests
 [ "$stress" = "--stress" ] && need stress-ng stress-ng
 

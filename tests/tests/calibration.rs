@@ -155,7 +155,8 @@ fn the_daemon_refuses_a_bad_calibration_and_keeps_the_one_in_force() {
     let reply = loop {
         match ipc::request(
             &client,
-            ipc::Command::with_text(command_kind::LOAD_CALIBRATION, &bad.display().to_string()),
+            ipc::Command::with_text(command_kind::LOAD_CALIBRATION, &bad.display().to_string())
+                .expect("a short path"),
             Duration::from_millis(300),
         ) {
             Ok(r) => break r,

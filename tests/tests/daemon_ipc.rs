@@ -120,7 +120,7 @@ fn command_service_refuses_with_reasons_and_arms_and_disarms() {
     );
     let r = ask(
         &client,
-        Command::with_text(command_kind::START_SCENARIO, "e7"),
+        Command::with_text(command_kind::START_SCENARIO, "e7").expect("a short name"),
     );
     assert!(
         r.reason().contains("unknown scenario `e7`"),

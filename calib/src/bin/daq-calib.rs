@@ -9,7 +9,7 @@
 //! rig back on the plate: its weight against (m1+m2) g and its mount point.
 
 use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -308,24 +308,14 @@ fn run(args: Args) -> Result<(), String> {
         let path = std::fs::canonicalize(&args.output).unwrap_or_else(|_| args.output.clone());
         let session = Session::connect(&ipc)?;
         let reply = session
-            .command(Command::with_text(
-                command_kind::LOAD_CALIBRATION,
-                &path_text(&path)?,
-            ))
+            .command(
+                Command::with_text(command_kind::LOAD_CALIBRATION, &path.display().to_string())
+                    .map_err(|e| format!("{}: {e}", path.display()))?,
+            )
             .map_err(|e| format!("the daemon refused the calibration: {e}"))?;
         eprintln!("daq-calib: daemon: {reply}");
     }
     Ok(())
-}
-
-fn path_text(path: &Path) -> Result<String, String> {
-    let text = path.display().to_string();
-    if text.len() > 127 {
-        return Err(format!(
-            "{text}: the path is too long to send (127 bytes at most)"
-        ));
-    }
-    Ok(text)
 }
 
 fn main() -> ExitCode {

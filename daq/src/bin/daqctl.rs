@@ -33,7 +33,8 @@ struct Args {
 enum What {
     /// Arm: the output drives the motor (the body must be near upright).
     Arm,
-    /// Disarm: the output off.
+    /// Disarm: the output off. Goes through the daemon's stop socket, which no other client can
+    /// hold (the command service admits only [ipc] max_clients).
     Disarm,
     /// Clear a latched fault (the daemon goes to disabled; arm again to drive).
     ClearFault,
@@ -92,9 +93,11 @@ enum What {
     Status,
 }
 
-fn command(what: &What) -> Option<Command> {
+/// The command for `what` (`Ok(None)` for status, which sends none); a
+/// text argument too long for the command's field is refused.
+fn command(what: &What) -> Result<Option<Command>, String> {
     let mode = |m: &str| if m == "operational" { 1.0 } else { 0.0 };
-    Some(match what {
+    Ok(Some(match what {
         What::Arm => Command::new(command_kind::ARM, 0.0, 0.0, 0.0),
         What::Disarm => Command::new(command_kind::DISARM, 0.0, 0.0, 0.0),
         What::ClearFault => Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0),
@@ -109,14 +112,16 @@ fn command(what: &What) -> Option<Command> {
             0.0,
         ),
         What::Gains { mode: m, kp, kv } => Command::new(command_kind::SET_GAINS, mode(m), *kp, *kv),
-        What::Scenario { name } => Command::with_text(command_kind::START_SCENARIO, name),
-        What::LoadCalibration { file } => Command::with_text(
-            command_kind::LOAD_CALIBRATION,
-            &std::fs::canonicalize(file)
-                .unwrap_or_else(|_| file.clone())
+        What::Scenario { name } => Command::with_text(command_kind::START_SCENARIO, name)
+            .map_err(|e| format!("scenario name: {e}"))?,
+        What::LoadCalibration { file } => {
+            let path = std::fs::canonicalize(file)
+                .map_err(|e| format!("{}: {e}", file.display()))?
                 .display()
-                .to_string(),
-        ),
+                .to_string();
+            Command::with_text(command_kind::LOAD_CALIBRATION, &path)
+                .map_err(|e| format!("{path}: {e}"))?
+        }
         What::PlaceMass { kg, x, y } => Command::new(command_kind::PLACE_MASS, *kg, *x, *y),
         What::ClearMasses => Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0),
         What::RigOnPlate { on } => Command::new(
@@ -125,8 +130,29 @@ fn command(what: &What) -> Option<Command> {
             0.0,
             0.0,
         ),
-        What::Status => return None,
-    })
+        What::Status => return Ok(None),
+    }))
+}
+
+/// Disarms through the stop socket. Exit 0 when the loop applied it.
+fn disarm(config: &Config, timeout: Duration) -> ExitCode {
+    match ipc::stop::disarm(&config.ipc, timeout) {
+        Ok(ipc::stop::StopAnswer::Accepted { state, faults }) => {
+            println!(
+                "accepted: disarmed: output off (state {state}, faults: {})",
+                fault::describe(faults)
+            );
+            ExitCode::SUCCESS
+        }
+        Ok(ipc::stop::StopAnswer::Refused(reason)) => {
+            println!("refused: {reason}");
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("daqctl: {e}");
+            ExitCode::from(2)
+        }
+    }
 }
 
 fn status(config: &Config, timeout: Duration) -> Result<(), String> {
@@ -193,7 +219,17 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let timeout = Duration::from_secs_f64(args.timeout);
-    let Some(cmd) = command(&args.what) else {
+    if matches!(args.what, What::Disarm) {
+        return disarm(&config, timeout);
+    }
+    let cmd = match command(&args.what) {
+        Ok(cmd) => cmd,
+        Err(e) => {
+            eprintln!("daqctl: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let Some(cmd) = cmd else {
         return match status(&config, timeout) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

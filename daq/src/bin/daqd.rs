@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::Parser;
 use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
 use daq::control::ControllerMode;
+use daq::daemon::console::Console;
 use daq::daemon::{RunOptions, run};
 use daq::{Config, experiment};
 
@@ -212,19 +213,38 @@ fn main() -> ExitCode {
             duration: None,
         }),
     };
-    let summary = match run(config, &options, |line| eprintln!("{line}")) {
-        Ok(s) => s,
+    // From here every line goes through the console thread: a terminal
+    // that stops reading must not hold the daemon (nor its exit).
+    let console = match Console::stderr() {
+        Ok(c) => c,
         Err(e) => {
             eprintln!("daqd: {e}");
             return ExitCode::from(1);
         }
     };
-    eprintln!("{}", summary.to_text());
-    if let Some(path) = &args.summary_json
-        && let Err(e) = std::fs::write(path, summary.to_json())
-    {
-        eprintln!("daqd: {}: cannot write the summary: {e}", path.display());
+    let result = run(config, &options, |line| console.line(line));
+    let code = match &result {
+        Ok(summary) => {
+            console.line(&summary.to_text());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            console.line(&format!("daqd: {e}"));
+            ExitCode::from(1)
+        }
+    };
+    let summary_written = match (&result, &args.summary_json) {
+        (Ok(summary), Some(path)) => std::fs::write(path, summary.to_json())
+            .map_err(|e| format!("daqd: {}: cannot write the summary: {e}", path.display())),
+        _ => Ok(()),
+    };
+    if let Err(e) = &summary_written {
+        console.line(e);
+    }
+    // A terminal that takes nothing for 2 s is not waited for longer.
+    console.finish(std::time::Duration::from_secs(2));
+    if summary_written.is_err() {
         return ExitCode::from(1);
     }
-    ExitCode::SUCCESS
+    code
 }

@@ -4,13 +4,17 @@
 //! What can be checked without the loop's state (unknown kinds, gains out of
 //! bounds, bad names) is refused before it reaches the loop; what depends on
 //! the state (arming needs the body upright) is decided in the tick. Reasons
-//! are static strings, so the loop never formats or allocates.
+//! are static strings, so the loop never formats or allocates. Nothing here
+//! touches a file: a calibration file is named here and read elsewhere, off
+//! the housekeeping thread (a FIFO or a slow disk must not hold it).
 
-use crate::calibration::{CalibrationFile, CellCalibration};
+use std::path::PathBuf;
+
+use crate::calibration::CellCalibration;
 use crate::config::Config;
 use crate::control::ControllerMode;
 use crate::experiment::{Experiment, find};
-use crate::ipc::{Command, IPC_VERSION, command_kind, from_fixed};
+use crate::ipc::{Command, IPC_VERSION, command_kind, command_text};
 
 /// A checked command, ready for the loop.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +52,16 @@ pub enum Request {
     RigOnPlate(bool),
 }
 
+/// A command that passed its checks.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Checked {
+    /// Ready for the loop.
+    Ready(Request),
+    /// A calibration file to read (off the housekeeping thread) and check
+    /// before anything reaches the loop.
+    ReadCalibration(PathBuf),
+}
+
 /// The loop's answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
@@ -72,14 +86,27 @@ fn within(name: &str, value: f64, [lo, hi]: [f64; 2]) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!(
-            "{name} = {value} is outside its bounds [{lo}, {hi}] (config [control.bounds])"
+            "{name} = {} is outside its bounds [{}, {}] (config [control.bounds])",
+            readable(value),
+            readable(lo),
+            readable(hi)
         ))
+    }
+}
+
+/// A number as a person reads it: `1e300`, not three hundred digits.
+pub fn readable(value: f64) -> String {
+    let magnitude = value.abs();
+    if value != 0.0 && value.is_finite() && !(1e-4..1e6).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
     }
 }
 
 /// Decodes and checks a command against the configuration; a refusal says
 /// why.
-pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
+pub fn check(command: &Command, config: &Config) -> Result<Checked, String> {
     if command.version != IPC_VERSION {
         return Err(format!(
             "payload version {} is not this daemon's {IPC_VERSION}",
@@ -87,7 +114,7 @@ pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
         ));
     }
     let b = &config.control.bounds;
-    Ok(match command.kind {
+    Ok(Checked::Ready(match command.kind {
         command_kind::ARM => Request::Arm,
         command_kind::DISARM => Request::Disarm,
         command_kind::CLEAR_FAULT => Request::ClearFault,
@@ -117,7 +144,7 @@ pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
             }
         }
         command_kind::START_SCENARIO => {
-            let name = from_fixed(&command.text);
+            let name = command_text(command)?;
             match name.as_str() {
                 "none" => Request::StartScenario(None),
                 other => match find(other) {
@@ -131,13 +158,16 @@ pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
             }
         }
         command_kind::LOAD_CALIBRATION => {
-            let path = from_fixed(&command.text);
+            let path = command_text(command)?;
             if path.is_empty() {
                 return Err("load calibration: no file named".into());
             }
-            let (file, hash) =
-                CalibrationFile::load(std::path::Path::new(&path)).map_err(|e| e.to_string())?;
-            Request::SetCalibration(file.to_cells(), hash)
+            if !path.starts_with('/') {
+                return Err(format!(
+                    "load calibration: `{path}` is not an absolute path (the daemon's working folder is not yours)"
+                ));
+            }
+            return Ok(Checked::ReadCalibration(PathBuf::from(path)));
         }
         command_kind::PLACE_MASS => Request::PlaceMass(drivers::mock::PlateMass {
             kg: command.a,
@@ -161,7 +191,7 @@ pub fn check(command: &Command, config: &Config) -> Result<Request, String> {
                  11 clear masses, 12 rig on plate"
             ));
         }
-    })
+    }))
 }
 
 #[cfg(test)]
@@ -180,10 +210,16 @@ mod tests {
             e.starts_with("kp = 5 is outside its bounds [0.005, 0.2]"),
             "{e}"
         );
+        let e = check(
+            &Command::new(command_kind::SET_GAINS, 0.0, 1e300, 0.001),
+            &config,
+        )
+        .unwrap_err();
+        assert!(e.starts_with("kp = 1e300 is outside"), "{e}");
         let e = check(&Command::new(99, 0.0, 0.0, 0.0), &config).unwrap_err();
         assert!(e.starts_with("unknown command kind 99"), "{e}");
         let e = check(
-            &Command::with_text(command_kind::START_SCENARIO, "e9"),
+            &Command::with_text(command_kind::START_SCENARIO, "e9").unwrap(),
             &config,
         )
         .unwrap_err();
@@ -193,11 +229,17 @@ mod tests {
                 &Command::new(command_kind::SET_GAINS, 1.0, 40.0, 2.0),
                 &config
             ),
-            Ok(Request::SetGains {
+            Ok(Checked::Ready(Request::SetGains {
                 mode: ControllerMode::Operational,
                 kp: 40.0,
                 kv: 2.0
-            })
+            }))
         );
+        let e = check(
+            &Command::with_text(command_kind::LOAD_CALIBRATION, "cal.toml").unwrap(),
+            &config,
+        )
+        .unwrap_err();
+        assert!(e.contains("not an absolute path"), "{e}");
     }
 }

@@ -3,10 +3,14 @@
 //! the housekeeping thread, and stops cleanly (output off first) on SIGINT,
 //! SIGTERM or at the end of `--duration`.
 
+mod calibration_read;
 pub mod commands;
+pub mod console;
 pub mod notify;
 pub mod relay;
 mod report;
+mod signals;
+pub mod stop;
 pub mod task;
 
 pub use report::{RunSummary, status_line};
@@ -21,8 +25,10 @@ use iceoryx2::active_request::ActiveRequest;
 use rt_loop::{ExecutorConfig, RtReport, RtRequest, spawn};
 
 use crate::config::{Config, DriverConfig};
-use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed};
-use commands::{Outcome, check};
+use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed_marked};
+use calibration_read::CalibrationRead;
+use commands::{Checked, Outcome, check};
+use stop::StopServer;
 use task::{RigTask, Shared, TaskParts};
 
 /// A calibration on its way into the loop, and its hash.
@@ -41,7 +47,8 @@ pub struct RunOptions {
     /// Lockstep: wait (before the first tick) until this many subscribers
     /// have connected to the state service, for up to 30 s.
     pub wait_for_subscribers: usize,
-    /// Set to stop the daemon as a signal would (for embedding it).
+    /// Set to stop the daemon as a signal would (for embedding it): the
+    /// loop reads this very flag, and SIGINT/SIGTERM set it.
     pub stop: Option<Arc<AtomicBool>>,
     /// Record every sample to MCAP on a non-real-time thread of the daemon
     /// (`--record FILE`), through the same IPC path as `daq-log`.
@@ -91,17 +98,6 @@ fn rt_bits(rt: &RtReport) -> u32 {
         | u32::from(rt.affinity.is_granted()) << 2
 }
 
-/// Installs the SIGINT/SIGTERM flag. The housekeeping thread passes it on
-/// to the loop, which switches the output off before anything else.
-fn signal_flag() -> Result<Arc<AtomicBool>, String> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&flag))
-            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
-    }
-    Ok(flag)
-}
-
 /// Stops the loop if the housekeeping side unwinds (a bug): the loop then
 /// switches the output off.
 struct StopOnDrop(Arc<Shared>);
@@ -128,8 +124,12 @@ pub fn run(
         }
         None => 0,
     };
-    let signals = signal_flag()?;
-    let shared = Arc::new(Shared::new());
+    let stop = options.stop.clone().unwrap_or_default();
+    signals::stop_on_signals(&stop)?;
+    // Every thread started from here on blocks the stop signals but the
+    // loop's, which unblocks them: the handler runs on the loop's thread.
+    let _blocked = signals::block_in_this_thread();
+    let shared = Arc::new(Shared::with_stop(stop));
     let _guard = StopOnDrop(Arc::clone(&shared));
     let executor = executor_config(&config);
     let rig = build_rig(&config)?;
@@ -150,7 +150,15 @@ pub fn run(
         );
     let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
     let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce))?;
+    let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
+        Ok(s) => s,
+        Err(e) => {
+            publisher.finish();
+            return Err(e);
+        }
+    };
     let running = spawn(executor, move |rt| {
+        signals::unblock_in_this_thread();
         Ok(RigTask::new(TaskParts {
             rig,
             config: loop_config,
@@ -184,44 +192,81 @@ pub fn run(
 
     let node = ipc::node(&config.ipc, "daqd").map_err(|e| e.to_string())?;
     let server = ipc::command_server(&node, &config.ipc).map_err(|e| e.to_string())?;
+    on_event(&format!(
+        "daqd: disarm on {} (daqctl disarm), whatever holds the command service",
+        stop_server.path().display()
+    ));
     let mut pending: Vec<(u64, PendingCommand, Option<NewCalibration>)> = Vec::new();
+    let mut reading: Option<(CalibrationRead, PendingCommand)> = None;
     let mut announced = config.clone();
     let mut token = 0u64;
     let started = Instant::now();
     let mut notifier = notify::Notifier::from_env();
+    // Every command is answered here within READ_LIMIT (a calibration
+    // read) or a few ticks (the rest): nothing on this thread blocks.
     while !running.is_finished() {
         notifier.poll(&shared);
-        if signals.load(Ordering::Relaxed)
-            || options
-                .stop
-                .as_ref()
-                .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
-            shared.stop.store(true, Ordering::Relaxed);
-        }
         while let Ok(Some(request)) = server.receive() {
             let command = *request.payload();
             let word = shared.state_word.load(Ordering::Relaxed);
             let (state_now, faults_now) = ((word >> 32) as u32, word as u32);
             match check(&command, &config) {
-                Ok(req) => {
+                Ok(Checked::Ready(req)) => {
                     token += 1;
-                    let calibration = match &req {
-                        commands::Request::SetCalibration(c, h) => Some((*c, *h)),
-                        _ => None,
-                    };
                     if shared.commands.push((token, req)).is_ok() {
-                        pending.push((token, request, calibration));
+                        pending.push((token, request, None));
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
-                            0,
-                            0,
+                            state_now,
+                            faults_now,
                         ));
+                    }
+                }
+                Ok(Checked::ReadCalibration(path)) => {
+                    if reading.is_some() {
+                        let _ = request.send_copy(refusal(
+                            "another calibration file is being read: try again",
+                            state_now,
+                            faults_now,
+                        ));
+                    } else {
+                        match CalibrationRead::start(path) {
+                            Ok(read) => reading = Some((read, request)),
+                            Err(e) => {
+                                let _ = request.send_copy(refusal(&e, state_now, faults_now));
+                            }
+                        }
                     }
                 }
                 Err(reason) => {
                     let _ = request.send_copy(refusal(&reason, state_now, faults_now));
+                }
+            }
+        }
+        if let Some(result) = reading.as_ref().and_then(|(read, _)| read.poll())
+            && let Some((_, request)) = reading.take()
+        {
+            let word = shared.state_word.load(Ordering::Relaxed);
+            match result {
+                Ok((cells, hash)) => {
+                    token += 1;
+                    if shared
+                        .commands
+                        .push((token, commands::Request::SetCalibration(cells, hash)))
+                        .is_ok()
+                    {
+                        pending.push((token, request, Some((cells, hash))));
+                    } else {
+                        let _ = request.send_copy(refusal(
+                            "the loop is busy: too many commands queued",
+                            (word >> 32) as u32,
+                            word as u32,
+                        ));
+                    }
+                }
+                Err(e) => {
+                    let _ = request.send_copy(refusal(&e, (word >> 32) as u32, word as u32));
                 }
             }
         }
@@ -238,7 +283,7 @@ pub fn run(
                         accepted: 1,
                         state: state as u32,
                         faults,
-                        reason: to_fixed(what),
+                        reason: to_fixed_marked(what),
                     },
                     Outcome::Refused(why) => refusal(why, state as u32, faults),
                 };
@@ -263,6 +308,10 @@ pub fn run(
     for (_, request, _) in pending.drain(..) {
         let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
     }
+    if let Some((_, request)) = reading.take() {
+        let _ = request.send_copy(refusal("the daemon stopped", 0, 0));
+    }
+    drop(stop_server);
     let mut summary = RunSummary::new(&config, &rt, &finished, published, started.elapsed());
     match recorded {
         Some(Ok(report)) => summary.record = Some(report),
@@ -278,6 +327,6 @@ fn refusal(reason: &str, state: u32, faults: u32) -> Reply {
         accepted: 0,
         state,
         faults,
-        reason: to_fixed(reason),
+        reason: to_fixed_marked(reason),
     }
 }

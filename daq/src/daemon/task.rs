@@ -26,8 +26,18 @@ pub type CommandOut = ArrayQueue<(u64, Outcome, State, u32)>;
 /// What the loop shares with the housekeeping thread, all lock-free.
 #[derive(Debug)]
 pub struct Shared {
-    /// Set by the housekeeping thread (signal): output off, then stop.
-    pub stop: AtomicBool,
+    /// Set by the SIGINT/SIGTERM handler itself (and by an embedder): the
+    /// loop reads it every tick, so the output is off in the next tick
+    /// whatever the other threads are doing.
+    pub stop: Arc<AtomicBool>,
+    /// Disarms asked for on the stop socket, counted (the stop thread adds
+    /// one per request).
+    pub disarm_requests: AtomicU64,
+    /// The count of disarm requests the loop has applied (it stores this
+    /// after the tick's state, so a reader then sees the state after it).
+    pub disarms_applied: AtomicU64,
+    /// Whether the loop has ended (its output is then off).
+    pub stopped: AtomicBool,
     /// Commands for the loop.
     pub commands: CommandIn,
     /// Outcomes for the housekeeping thread.
@@ -47,8 +57,17 @@ pub struct Shared {
 impl Shared {
     /// Queues sized for the command rate a human or a script makes.
     pub fn new() -> Self {
+        Self::with_stop(Arc::new(AtomicBool::new(false)))
+    }
+
+    /// The same, with `stop` as the stop flag (the one the signal handler
+    /// sets).
+    pub fn with_stop(stop: Arc<AtomicBool>) -> Self {
         Self {
-            stop: AtomicBool::new(false),
+            stop,
+            disarm_requests: AtomicU64::new(0),
+            disarms_applied: AtomicU64::new(0),
+            stopped: AtomicBool::new(false),
             commands: ArrayQueue::new(32),
             outcomes: ArrayQueue::new(32),
             status: ArrayQueue::new(4),
@@ -124,6 +143,7 @@ pub struct RigTask {
     sensor_errors: u64,
     publish_failures: u64,
     missing_streak: u32,
+    disarms_applied: u64,
     rt_granted: u32,
     calibration_hash: u64,
     last: TickState,
@@ -175,6 +195,7 @@ impl RigTask {
             sensor_errors: 0,
             publish_failures: 0,
             missing_streak: 0,
+            disarms_applied: 0,
             rt_granted: parts.rt_granted,
             calibration_hash: parts.calibration_hash,
             last: TickState::default(),
@@ -459,6 +480,12 @@ impl Periodic for RigTask {
                 self.supervisor.faults(),
             ));
         }
+        // A disarm from the stop socket, after the commands so that it
+        // wins over an arm in the same tick.
+        let disarms = self.shared.disarm_requests.load(Ordering::Acquire);
+        if disarms != self.disarms_applied {
+            self.supervisor.disarm();
+        }
         // Supervise.
         self.missing_streak = if info.sample_missing {
             self.missing_streak + 1
@@ -595,6 +622,12 @@ impl Periodic for RigTask {
             Ordering::Relaxed,
         );
         self.shared.running.store(true, Ordering::Relaxed);
+        if disarms != self.disarms_applied {
+            self.disarms_applied = disarms;
+            self.shared
+                .disarms_applied
+                .store(disarms, Ordering::Release);
+        }
         if self.end_tick.is_some_and(|end| self.seq >= end) {
             let _ = self.output_off();
             self.publish_stopped(now);
@@ -605,6 +638,7 @@ impl Periodic for RigTask {
 
     fn finish(mut self, stats: &LoopStats) -> TaskOutput {
         let output_off = self.output_off();
+        self.shared.stopped.store(true, Ordering::Release);
         let reason = if self.shared.stop.load(Ordering::Relaxed) {
             StopReason::Signal
         } else {

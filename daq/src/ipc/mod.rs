@@ -8,6 +8,7 @@
 //! | `<prefix>events` | publish-subscribe | [`Event`] | on state changes, faults, commands |
 //! | `<prefix>config` | publish-subscribe | [`ConfigText`] | at start (history 1) |
 //! | `<prefix>command` | request-response | [`Command`] -> [`Reply`] | on request |
+//! | `<root>/<prefix>stop.sock` | Unix stream socket | `disarm` -> one line | on request ([`stop`]) |
 //!
 //! Each publish-subscribe service admits one publisher (the daemon); the
 //! publisher never blocks on a subscriber (a full subscriber buffer loses
@@ -15,6 +16,7 @@
 
 mod payload;
 mod services;
+pub mod stop;
 
 pub use payload::*;
 pub use services::{

@@ -364,11 +364,58 @@ pub fn to_fixed<const N: usize>(text: &str) -> [u8; N] {
     out
 }
 
+/// What a text cut to fit its field ends with, so that a reader sees it
+/// was cut.
+pub const CUT_MARK: &str = "...";
+
+/// Copies `text` into a zero-padded buffer; a text too long for it is cut
+/// at a character boundary and ends with [`CUT_MARK`].
+pub fn to_fixed_marked<const N: usize>(text: &str) -> [u8; N] {
+    if text.len() <= N {
+        return to_fixed(text);
+    }
+    let mut end = N - CUT_MARK.len();
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let mut out = [0u8; N];
+    out[..end].copy_from_slice(&text.as_bytes()[..end]);
+    out[end..end + CUT_MARK.len()].copy_from_slice(CUT_MARK.as_bytes());
+    out
+}
+
 /// The text in a zero-padded buffer (up to the first zero; invalid UTF-8
 /// is replaced).
 pub fn from_fixed(bytes: &[u8]) -> String {
     let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
     String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// The longest text argument of a [`Command`], bytes: the field holds 128
+/// and keeps at least one zero after the text, so that a text that fills
+/// it can be told from one that was cut.
+pub const COMMAND_TEXT_MAX: usize = 127;
+
+/// A text argument that does not fit [`Command::text`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{len} bytes long: a command's text holds at most {COMMAND_TEXT_MAX} bytes (use a shorter path, e.g. a symbolic link)"
+)]
+pub struct TextTooLong {
+    /// The text's length, bytes.
+    pub len: usize,
+}
+
+/// The text argument of a command as sent: refused when it has no
+/// terminating zero (it filled the field, so it may have been cut).
+pub fn command_text(command: &Command) -> Result<String, String> {
+    if !command.text.contains(&0) {
+        return Err(format!(
+            "the text argument fills its {}-byte field without a terminating zero: it may have been cut (at most {COMMAND_TEXT_MAX} bytes)",
+            command.text.len()
+        ));
+    }
+    Ok(from_fixed(&command.text))
 }
 
 impl Command {
@@ -384,12 +431,16 @@ impl Command {
         }
     }
 
-    /// A command of `kind` with a text argument.
-    pub fn with_text(kind: u32, text: &str) -> Self {
-        Self {
+    /// A command of `kind` with a text argument; a text longer than
+    /// [`COMMAND_TEXT_MAX`] bytes is refused, never cut.
+    pub fn with_text(kind: u32, text: &str) -> Result<Self, TextTooLong> {
+        if text.len() > COMMAND_TEXT_MAX {
+            return Err(TextTooLong { len: text.len() });
+        }
+        Ok(Self {
             text: to_fixed(text),
             ..Self::new(kind, 0.0, 0.0, 0.0)
-        }
+        })
     }
 }
 
@@ -428,5 +479,30 @@ mod tests {
         assert_eq!(from_fixed(&b), "e1");
         let b: [u8; 4] = to_fixed("aé€");
         assert_eq!(from_fixed(&b), "aé");
+    }
+
+    #[test]
+    fn a_text_that_does_not_fit_is_refused_or_marked_never_cut_silently() {
+        let long = "/".repeat(COMMAND_TEXT_MAX + 1);
+        assert_eq!(
+            Command::with_text(command_kind::LOAD_CALIBRATION, &long),
+            Err(TextTooLong { len: 128 })
+        );
+        let fits = "x".repeat(COMMAND_TEXT_MAX);
+        let c = Command::with_text(command_kind::LOAD_CALIBRATION, &fits).unwrap();
+        assert_eq!(command_text(&c), Ok(fits));
+        let mut full = c;
+        full.text = [b'x'; 128];
+        let e = command_text(&full).unwrap_err();
+        assert!(e.contains("may have been cut"), "{e}");
+        // A reason cut to fit says so, at a character boundary.
+        let b: [u8; 8] = to_fixed_marked("ab€€€€");
+        assert_eq!(from_fixed(&b), "ab€...");
+        let b: [u8; 7] = to_fixed_marked("ab€€€€");
+        assert_eq!(from_fixed(&b), "ab...");
+        let b: [u8; 8] = to_fixed_marked("abcdefgh");
+        assert_eq!(from_fixed(&b), "abcdefgh");
+        let b: [u8; 8] = to_fixed_marked("abcdefghi");
+        assert_eq!(from_fixed(&b), "abcde...");
     }
 }

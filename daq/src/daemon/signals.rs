@@ -1,0 +1,66 @@
+//! SIGINT and SIGTERM reach the real-time loop itself.
+//!
+//! The handler only stores `true` into the loop's stop flag (an atomic
+//! store, async-signal-safe), and the signals are blocked in every thread
+//! of the daemon but the loop's, so the kernel runs the handler on the
+//! loop's thread, at its priority: a housekeeping thread stuck on a file or
+//! a terminal, or starved by a loaded machine, cannot delay the stop. The
+//! loop reads the flag at the start of every tick and switches the output
+//! off first.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+const STOP_SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
+
+/// Makes SIGINT and SIGTERM set `flag`.
+pub fn stop_on_signals(flag: &Arc<AtomicBool>) -> Result<(), String> {
+    for signal in STOP_SIGNALS {
+        signal_hook::flag::register(signal, Arc::clone(flag))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
+    }
+    Ok(())
+}
+
+fn stop_set() -> libc::sigset_t {
+    // SAFETY: sigemptyset/sigaddset initialise and fill a local set.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        for signal in STOP_SIGNALS {
+            libc::sigaddset(&mut set, signal);
+        }
+        set
+    }
+}
+
+fn mask(how: libc::c_int, set: &libc::sigset_t) -> libc::sigset_t {
+    // SAFETY: pthread_sigmask on the calling thread with valid sets.
+    unsafe {
+        let mut old: libc::sigset_t = std::mem::zeroed();
+        libc::pthread_sigmask(how, set, &mut old);
+        old
+    }
+}
+
+/// The calling thread's mask before [`block_in_this_thread`].
+pub struct Blocked(libc::sigset_t);
+
+/// Blocks the stop signals in the calling thread, and so in every thread
+/// it spawns from now on (a thread inherits its creator's mask).
+pub fn block_in_this_thread() -> Blocked {
+    Blocked(mask(libc::SIG_BLOCK, &stop_set()))
+}
+
+/// Unblocks the stop signals in the calling thread (the loop's).
+pub fn unblock_in_this_thread() {
+    mask(libc::SIG_UNBLOCK, &stop_set());
+}
+
+impl Drop for Blocked {
+    /// Restores the mask (a signal that came meanwhile is delivered now;
+    /// its handler only sets the flag).
+    fn drop(&mut self) {
+        mask(libc::SIG_SETMASK, &self.0);
+    }
+}

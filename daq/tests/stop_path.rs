@@ -1,0 +1,335 @@
+//! The operator's stop, tried against the `daqd` and `daqctl` binaries as a
+//! lab meets them: SIGTERM switches the output off within two ticks and
+//! daqd exits while its housekeeping is asked to read a FIFO or /dev/zero,
+//! and while its terminal has stopped reading (Ctrl-S); a disarm goes
+//! through with every command-client slot held; a path too long for the
+//! command's field is refused, never cut.
+//!
+//! Each test counts ticks, not time: how many published ticks drove the
+//! output after the signal was sent.
+
+use std::os::fd::{FromRawFd, OwnedFd};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use daq::Config;
+use daq::ipc::{self, TickState, command_kind, flags};
+use daq::supervisor::State;
+
+type StateSubscriber =
+    iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, TickState, ()>;
+
+fn prefix(test: &str) -> String {
+    format!("stop-{}-{test}/", std::process::id())
+}
+
+fn ipc_config(prefix: &str) -> daq::ipc::IpcConfig {
+    let mut c = Config::default().ipc;
+    c.prefix = prefix.to_owned();
+    c
+}
+
+/// daqd on the embedded default (mock rig, timer pacing, armed at start).
+fn daqd(prefix: &str, quiet: bool) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_daqd"));
+    c.args(["--duration", "120", "--ipc-prefix", prefix]);
+    if quiet {
+        c.arg("--quiet");
+    }
+    c
+}
+
+fn driving(s: &TickState) -> bool {
+    s.flags & flags::OUTPUT_ENABLED != 0
+}
+
+/// Reads ticks until one drives the output in `balancing`.
+fn wait_until_driving(subscriber: &StateSubscriber, child: &mut Child) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        while let Ok(Some(s)) = subscriber.receive() {
+            if driving(&s) && State::from_code(s.state) == Some(State::Balancing) {
+                return;
+            }
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("daqd ended before it drove the output: {status}");
+        }
+        assert!(Instant::now() < deadline, "daqd never drove the output");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Sends SIGTERM, waits for daqd to exit, and counts the published ticks
+/// that drove the output after the signal was sent. Returns that count
+/// and whether daqd exited with success (it is killed if it has not
+/// exited after a minute: then it ignored the signal).
+fn terminate_and_count(child: &mut Child, subscriber: &StateSubscriber) -> (usize, bool, u64) {
+    while let Ok(Some(_)) = subscriber.receive() {}
+    let sent = rt_loop::monotonic_ns();
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut driven_after = 0;
+    let mut ticks_after = 0;
+    let status = loop {
+        while let Ok(Some(s)) = subscriber.receive() {
+            if s.time_ns > sent {
+                ticks_after += 1;
+                driven_after += usize::from(driving(&s));
+            }
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            break Some(status);
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    while let Ok(Some(s)) = subscriber.receive() {
+        if s.time_ns > sent {
+            ticks_after += 1;
+            driven_after += usize::from(driving(&s));
+        }
+    }
+    eprintln!(
+        "after SIGTERM: {driven_after} ticks drove the output, {ticks_after} ticks published; exit {status:?}"
+    );
+    (
+        driven_after,
+        status.is_some_and(|s| s.success()),
+        ticks_after,
+    )
+}
+
+fn ask(client: &ipc::CommandClient, command: ipc::Command) -> ipc::Reply {
+    ipc::request(client, command, Duration::from_secs(10)).expect("a reply")
+}
+
+#[test]
+fn sigterm_stops_the_output_while_housekeeping_is_asked_to_read_a_fifo_and_dev_zero() {
+    let prefix = prefix("fifo");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    let fifo = std::env::temp_dir().join(format!("stop-{}-calibration.fifo", std::process::id()));
+    let _ = std::fs::remove_file(&fifo);
+    let c_path = std::ffi::CString::new(fifo.display().to_string()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
+    let client = ipc::command_client(&node, &config).unwrap();
+    // Nothing writes the FIFO: a reader that opened it would wait forever.
+    for path in [fifo.display().to_string(), "/dev/zero".to_owned()] {
+        let reply = ask(
+            &client,
+            ipc::Command::with_text(command_kind::LOAD_CALIBRATION, &path).unwrap(),
+        );
+        eprintln!("load-calibration {path}: {}", reply.reason());
+        assert_eq!(reply.accepted, 0, "{path}: {}", reply.reason());
+    }
+    // The housekeeping thread still answers.
+    let reply = ask(
+        &client,
+        ipc::Command::new(command_kind::SET_COMPENSATION, 1.0, 0.0, 0.0),
+    );
+    assert_eq!(reply.accepted, 1, "{}", reply.reason());
+    let (driven_after, exited, ticks_after) = terminate_and_count(&mut child, &subscriber);
+    let _ = std::fs::remove_file(&fifo);
+    assert!(exited, "daqd did not exit on SIGTERM with success");
+    assert!(
+        ticks_after >= 1,
+        "no tick after the signal said the output was off"
+    );
+    assert!(
+        driven_after <= 2,
+        "{driven_after} ticks drove the output after SIGTERM"
+    );
+}
+
+/// A pseudo-terminal whose slave is daqd's terminal; the master is ours.
+fn pty() -> (OwnedFd, OwnedFd) {
+    // SAFETY: the posix_openpt family on a fresh master; every returned
+    // descriptor is checked and owned once.
+    unsafe {
+        let master = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
+        assert!(master >= 0, "posix_openpt");
+        assert_eq!(libc::grantpt(master), 0);
+        assert_eq!(libc::unlockpt(master), 0);
+        let name = libc::ptsname(master);
+        assert!(!name.is_null());
+        let slave = libc::open(name, libc::O_RDWR | libc::O_NOCTTY);
+        assert!(slave >= 0, "open the pty's slave");
+        let mut tio: libc::termios = std::mem::zeroed();
+        assert_eq!(libc::tcgetattr(slave, &mut tio), 0);
+        tio.c_iflag |= libc::IXON;
+        tio.c_lflag |= libc::ICANON;
+        assert_eq!(libc::tcsetattr(slave, libc::TCSANOW, &tio), 0);
+        (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave))
+    }
+}
+
+#[test]
+fn sigterm_stops_the_output_and_daqd_exits_while_its_terminal_is_stopped() {
+    let prefix = prefix("xoff");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let (master, slave) = pty();
+    // Ctrl-S before daqd writes its first line: the terminal takes nothing.
+    // SAFETY: write(2) of one byte on our open master.
+    let xoff = [0x13u8];
+    assert_eq!(
+        unsafe {
+            libc::write(
+                std::os::fd::AsRawFd::as_raw_fd(&master),
+                xoff.as_ptr().cast(),
+                1,
+            )
+        },
+        1
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    let mut child = daqd(&prefix, false)
+        .stdout(Stdio::from(slave.try_clone().unwrap()))
+        .stderr(Stdio::from(slave))
+        .spawn()
+        .unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    // Let status lines pile up against the stopped terminal.
+    let until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < until {
+        while let Ok(Some(_)) = subscriber.receive() {}
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let (driven_after, exited, _) = terminate_and_count(&mut child, &subscriber);
+    drop(master);
+    assert!(
+        exited,
+        "daqd did not exit on SIGTERM with its terminal stopped"
+    );
+    assert!(
+        driven_after <= 2,
+        "{driven_after} ticks drove the output after SIGTERM"
+    );
+}
+
+#[test]
+fn a_disarm_gets_through_with_every_command_client_slot_held() {
+    let prefix = prefix("slots");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    // Hold every slot of the command service, and show that it is full.
+    let held: Vec<_> = (0..config.max_clients)
+        .map(|_| ipc::command_client(&node, &config).expect("a free slot"))
+        .collect();
+    let refused = ipc::command_client(&node, &config).map(|_| ()).unwrap_err();
+    eprintln!("{} clients held; one more: {refused}", held.len());
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &prefix, "disarm"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!(
+        "daqctl disarm: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "daqctl disarm failed");
+    assert!(stdout.starts_with("accepted: disarmed"), "{stdout}");
+    // The loop applied it before the answer: every tick after it is off.
+    let answered = rt_loop::monotonic_ns();
+    let mut seen = 0;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while seen < 100 {
+        while let Ok(Some(s)) = subscriber.receive() {
+            if s.time_ns > answered {
+                assert!(
+                    !driving(&s),
+                    "tick {} drove the output after the disarm",
+                    s.seq
+                );
+                assert_eq!(State::from_code(s.state), Some(State::Disabled));
+                seen += 1;
+            }
+        }
+        assert!(Instant::now() < deadline, "too few ticks after the disarm");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(held);
+    let (driven_after, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+    assert_eq!(driven_after, 0, "the rig drove again after the disarm");
+}
+
+#[test]
+fn a_path_too_long_for_the_command_is_refused_not_cut() {
+    let long = format!("/tmp/{}/calibration.toml", "d".repeat(150));
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", "stop-nodaemon/", "load-calibration", &long])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    // canonicalize fails first on a path that does not exist; a long path
+    // that exists is refused for its length.
+    let dir = std::env::temp_dir().join(format!("stop-{}-{}", std::process::id(), "d".repeat(120)));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("calibration.toml");
+    std::fs::write(&file, "").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", "stop-nodaemon/", "load-calibration"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("a command's text holds at most 127 bytes"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_daemon_refuses_a_text_that_fills_its_field_and_marks_a_cut_reason() {
+    let prefix = prefix("text");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    let client = ipc::command_client(&node, &config).unwrap();
+    // A client that fills the field (no terminating zero) is refused.
+    let mut full = ipc::Command::new(command_kind::LOAD_CALIBRATION, 0.0, 0.0, 0.0);
+    full.text = [b'/'; 128];
+    let reply = ask(&client, full);
+    assert_eq!(reply.accepted, 0);
+    assert!(
+        reply.reason().contains("may have been cut"),
+        "{}",
+        reply.reason()
+    );
+    // A refusal longer than the reply's field says it was cut.
+    let missing = format!("/nonexistent/{}/c.toml", "x".repeat(100));
+    let reply = ask(
+        &client,
+        ipc::Command::with_text(command_kind::LOAD_CALIBRATION, &missing).unwrap(),
+    );
+    eprintln!("reason: {}", reply.reason());
+    assert_eq!(reply.accepted, 0);
+    assert!(
+        reply.reason().ends_with(ipc::CUT_MARK),
+        "{}",
+        reply.reason()
+    );
+    let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+}

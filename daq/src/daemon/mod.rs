@@ -149,6 +149,7 @@ pub fn run(
             logger.is_some() && config.loop_.pacing == crate::config::PacingConfig::Lockstep,
         );
     let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
+    ipc::root::trust(&config.ipc)?;
     let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce))?;
     let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
         Ok(s) => s,

@@ -15,6 +15,7 @@
 //! its oldest sample, and the sequence numbers say what was lost).
 
 mod payload;
+pub mod root;
 mod services;
 pub mod stop;
 

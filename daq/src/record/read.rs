@@ -177,7 +177,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         path: output.to_path_buf(),
         reason,
     };
-    let file = File::create(output).map_err(|e| fail(e.to_string()))?;
+    let file = super::writer::create_record_file(output).map_err(|e| fail(e.to_string()))?;
     let mut writer = WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .library(concat!("daq-log recover ", env!("CARGO_PKG_VERSION")))

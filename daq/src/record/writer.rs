@@ -48,6 +48,32 @@ pub enum RecordError {
     },
 }
 
+/// The mode of a record: the user and the group read it, no one else (a
+/// record holds the lab's configuration and its data).
+pub const RECORD_MODE: u32 = 0o640;
+
+/// Creates a new record file: never over an existing one (a record is the
+/// lab's evidence, and a crashed one is still to be recovered: deleting it
+/// must be the operator's own act), with [`RECORD_MODE`].
+pub fn create_record_file(path: &Path) -> std::io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(RECORD_MODE)
+        .open(path)
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                std::io::Error::new(
+                    e.kind(),
+                    "exists: a record is never overwritten (remove it yourself, or name another file)",
+                )
+            } else {
+                e
+            }
+        })
+}
+
 /// When to start a new file, and how much to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Split {
@@ -116,7 +142,7 @@ impl OpenFile {
             path: path.to_path_buf(),
             source,
         };
-        let file = File::create(path).map_err(io)?;
+        let file = create_record_file(path).map_err(io)?;
         let sync = file.try_clone().map_err(io)?;
         let options = WriteOptions::new()
             .compression(Some(Compression::Zstd))

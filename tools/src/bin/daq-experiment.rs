@@ -73,6 +73,13 @@ fn run(args: Args) -> anyhow::Result<bool> {
                 .with_context(|| format!("{}: cannot create", csv_path.display()))?,
         );
         csv::write_header(&mut out)?;
+        // A simulation's record is this tool's own product, made again on
+        // every run: it replaces the last one (records of the rig are
+        // never overwritten).
+        if mcap_path.exists() {
+            std::fs::remove_file(&mcap_path)
+                .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
+        }
         let mut recorder = Recorder::create(&mcap_path, Split::default())?;
         let config = e.configure(&base);
         recorder.set_metadata(BTreeMap::from([

@@ -1,0 +1,141 @@
+//! The iceoryx2 root folder: whether the daemon may trust it, and why a
+//! tool cannot use it.
+//!
+//! Whoever can write the root can create the daemon's services before it
+//! does, with settings of their own, and publish fake ticks beside it (a
+//! logger would record them). So the daemon starts only on a root that is
+//! its own: the folder and its `services` and `nodes` folders owned by the
+//! daemon's user and writable by no one else, and every service file in it
+//! the daemon's user's. A root that does not exist yet is created by
+//! iceoryx2 (mode 0750).
+//!
+//! iceoryx2 0.10 creates every shared-memory segment and service file for
+//! its owner only (0600, whatever the umask), so only the daemon's user (and
+//! root) can open the services: tools run as that user. When a tool cannot
+//! create its node, [`explain`] names the folder, its owner and mode, and
+//! the key to change, instead of iceoryx2's `InternalError`.
+
+use std::os::unix::fs::MetadataExt;
+use std::path::Path;
+
+use super::IpcConfig;
+use super::stop::root_dir;
+
+/// Service files looked at, at most (a root holds a few dozen).
+const FILES_CHECKED: usize = 10_000;
+
+fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+fn refuse(dir: &Path, why: String) -> String {
+    format!(
+        "iceoryx2 root {}: {why}; the daemon publishes only under a root of its own (remove it, or set [ipc] root to a folder of this user's)",
+        dir.display()
+    )
+}
+
+/// Refuses a root (or a folder or service file in it) that belongs to
+/// another user or that others may write.
+pub fn trust(config: &IpcConfig) -> Result<(), String> {
+    let root = root_dir(config);
+    let me = euid();
+    for dir in [root.clone(), root.join("services"), root.join("nodes")] {
+        let meta = match std::fs::symlink_metadata(&dir) {
+            Ok(m) => m,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(refuse(&dir, e.to_string())),
+        };
+        if !meta.is_dir() {
+            return Err(refuse(&dir, "is not a folder".into()));
+        }
+        if meta.uid() != me {
+            return Err(refuse(
+                &dir,
+                format!(
+                    "belongs to uid {}, not to this daemon's uid {me}: another user could create its services first",
+                    meta.uid()
+                ),
+            ));
+        }
+        if meta.mode() & 0o022 != 0 {
+            return Err(refuse(
+                &dir,
+                format!(
+                    "mode {:o} lets others write it: another user could create its services first",
+                    meta.mode() & 0o7777
+                ),
+            ));
+        }
+    }
+    let services = root.join("services");
+    if let Ok(entries) = std::fs::read_dir(&services) {
+        for entry in entries.take(FILES_CHECKED).flatten() {
+            if let Ok(meta) = entry.metadata()
+                && meta.uid() != me
+            {
+                return Err(refuse(
+                    &entry.path(),
+                    format!(
+                        "belongs to uid {}, not to this daemon's uid {me}: a service another user created",
+                        meta.uid()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What to tell a user whose iceoryx2 node could not be created, from
+/// iceoryx2's `reason`: the root's owner and mode when this process cannot
+/// use it.
+pub fn explain(config: &IpcConfig, reason: &str) -> String {
+    let root = root_dir(config);
+    let Ok(meta) = std::fs::metadata(&root) else {
+        return format!("{reason} (iceoryx2 root {}, [ipc] root)", root.display());
+    };
+    let c_root = std::ffi::CString::new(root.as_os_str().as_encoded_bytes()).unwrap_or_default();
+    // SAFETY: access(2) on a NUL-terminated path.
+    let usable =
+        unsafe { libc::access(c_root.as_ptr(), libc::R_OK | libc::W_OK | libc::X_OK) } == 0;
+    if usable {
+        return format!("{reason} (iceoryx2 root {}, [ipc] root)", root.display());
+    }
+    format!(
+        "permission denied on the iceoryx2 root {} (owner uid {}, mode {:o}): the daemon's services are open to its own user only (iceoryx2 makes them owner-only); run this as that user (e.g. sudo -u daqd), or point [ipc] root (or --config) at a root of yours",
+        root.display(),
+        meta.uid(),
+        meta.mode() & 0o7777
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn a_root_others_may_write_is_refused_and_ones_own_is_trusted() {
+        let dir = std::env::temp_dir().join(format!("daq-root-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("services")).unwrap();
+        let config = IpcConfig {
+            root: dir.display().to_string(),
+            ..IpcConfig::default()
+        };
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).unwrap();
+        std::fs::set_permissions(dir.join("services"), std::fs::Permissions::from_mode(0o750))
+            .unwrap();
+        assert_eq!(trust(&config), Ok(()));
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = trust(&config).unwrap_err();
+        assert!(e.contains("mode 777 lets others write it"), "{e}");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).unwrap();
+        std::fs::set_permissions(dir.join("services"), std::fs::Permissions::from_mode(0o770))
+            .unwrap();
+        let e = trust(&config).unwrap_err();
+        assert!(e.contains("services: mode 770"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,266 @@
+//! Who may watch and command, tried with the `daqd` and `daqctl` binaries
+//! as different users: the daemon refuses an iceoryx2 root it cannot trust
+//! and a service another process created with other settings; an outsider
+//! is refused with a message that says permission; a member of the
+//! daemon's group and root can disarm it through the stop socket.
+//!
+//! The tests that switch users need root (CI runs as root); elsewhere they
+//! say so and do nothing.
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use daq::Config;
+use daq::ipc::{self, flags};
+
+/// The unprivileged user the tests switch to.
+const NOBODY: u32 = 65534;
+
+fn is_root() -> bool {
+    // SAFETY: geteuid cannot fail.
+    let root = unsafe { libc::geteuid() } == 0;
+    if !root {
+        eprintln!("skipped: switching users needs root");
+    }
+    root
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("access-{}-{name}", std::process::id()))
+}
+
+/// Runs `command` as `uid` with primary group `gid` and exactly `groups`.
+fn as_user<'a>(
+    command: &'a mut Command,
+    uid: u32,
+    gid: u32,
+    groups: &'static [u32],
+) -> &'a mut Command {
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        command.pre_exec(move || {
+            if libc::setgroups(groups.len(), groups.as_ptr()) != 0
+                || libc::setgid(gid) != 0
+                || libc::setuid(uid) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        })
+    }
+}
+
+fn write_config(name: &str, root: &str, prefix: &str) -> PathBuf {
+    let path = temp(name);
+    std::fs::write(
+        &path,
+        format!(
+            "[supervisor]\narm_at_start = true\n[ipc]\nroot = \"{root}\"\nprefix = \"{prefix}\"\n"
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn chown(path: &std::path::Path, uid: u32) {
+    std::os::unix::fs::chown(path, Some(uid), Some(uid)).unwrap();
+}
+
+fn daqd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_daqd"))
+}
+
+fn daqctl() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_daqctl"))
+}
+
+/// Waits until the daemon of `config` publishes a tick that drives.
+fn wait_driving(config: &daq::ipc::IpcConfig, child: &mut Child) {
+    let node = ipc::node(config, "access_test").unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let subscriber = loop {
+        match ipc::open_state_subscriber(&node, config, 16) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => panic!("{e}"),
+        }
+    };
+    loop {
+        while let Ok(Some(s)) = subscriber.receive() {
+            if s.flags & flags::OUTPUT_ENABLED != 0 {
+                return;
+            }
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("daqd ended: {status}");
+        }
+        assert!(Instant::now() < deadline, "daqd never drove the output");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn stop(mut child: Child) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = child.wait().unwrap();
+    assert!(status.success(), "daqd: {status}");
+}
+
+fn output(command: &mut Command) -> (Option<i32>, String) {
+    let out = command.output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{command:?}: {:?}: {text}", out.status.code());
+    (out.status.code(), text)
+}
+
+#[test]
+fn a_root_another_user_owns_or_others_may_write_is_refused() {
+    if !is_root() {
+        return;
+    }
+    let root = temp("foreign-root");
+    std::fs::create_dir_all(&root).unwrap();
+    chown(&root, NOBODY);
+    let config = write_config("foreign.toml", &root.display().to_string(), "foreign/");
+    let (code, text) = output(
+        daqd()
+            .arg("--config")
+            .arg(&config)
+            .args(["--duration", "1"]),
+    );
+    assert_eq!(code, Some(1));
+    assert!(text.contains("belongs to uid 65534"), "{text}");
+    chown(&root, 0);
+    std::fs::set_permissions(&root, std::os::unix::fs::PermissionsExt::from_mode(0o777)).unwrap();
+    let (code, text) = output(
+        daqd()
+            .arg("--config")
+            .arg(&config)
+            .args(["--duration", "1"]),
+    );
+    assert_eq!(code, Some(1));
+    assert!(text.contains("lets others write it"), "{text}");
+    let _ = std::fs::remove_dir_all(&root);
+    let _ = std::fs::remove_file(&config);
+}
+
+#[test]
+fn a_state_service_created_with_other_settings_is_refused() {
+    use iceoryx2::prelude::ServiceName;
+    let mut c = Config::default().ipc;
+    c.prefix = format!("access-{}-fake/", std::process::id());
+    let node = ipc::node(&c, "fake_publisher").unwrap();
+    // A process that means to publish beside the daemon.
+    let name = ServiceName::new(&ipc::service_name(&c, "state")).unwrap();
+    let _fake = node
+        .service_builder(&name)
+        .publish_subscribe::<ipc::TickState>()
+        .max_publishers(2)
+        .max_subscribers(c.max_subscribers)
+        .subscriber_max_buffer_size(c.state_buffer)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .create()
+        .unwrap();
+    let (code, text) =
+        output(daqd().args(["--duration", "1", "--quiet", "--ipc-prefix", &c.prefix]));
+    assert_eq!(code, Some(1));
+    assert!(
+        text.contains("exists with settings that are not this daemon's"),
+        "{text}"
+    );
+}
+
+#[test]
+fn an_outsider_is_refused_with_permission_and_a_group_member_can_disarm() {
+    if !is_root() {
+        return;
+    }
+    let prefix = format!("access-{}-group/", std::process::id());
+    let mut c = Config::default().ipc;
+    c.prefix = prefix.clone();
+    let mut child = daqd()
+        .args(["--duration", "120", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_driving(&c, &mut child);
+    // The default root is the daemon's (root's), mode 0750.
+    let (code, text) = output(as_user(
+        daqctl().args(["--ipc-prefix", &prefix, "status"]),
+        NOBODY,
+        NOBODY,
+        &[],
+    ));
+    assert_eq!(code, Some(2));
+    assert!(text.contains("permission denied"), "{text}");
+    assert!(!text.contains("InternalError"), "{text}");
+    let (code, text) = output(as_user(
+        daqctl().args(["--ipc-prefix", &prefix, "disarm"]),
+        NOBODY,
+        NOBODY,
+        &[],
+    ));
+    assert_eq!(code, Some(2));
+    assert!(text.contains("permission denied"), "{text}");
+    // A member of the daemon's group (root's group here) disarms it.
+    let (code, text) = output(as_user(
+        daqctl().args(["--ipc-prefix", &prefix, "disarm"]),
+        NOBODY,
+        NOBODY,
+        &[0],
+    ));
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.starts_with("accepted: disarmed"), "{text}");
+    stop(child);
+}
+
+#[test]
+fn root_disarms_a_daemon_that_runs_as_another_user() {
+    if !is_root() {
+        return;
+    }
+    let root = temp("nobody-root");
+    std::fs::create_dir_all(&root).unwrap();
+    chown(&root, NOBODY);
+    let config = write_config("nobody.toml", &root.display().to_string(), "nobody/");
+    chown(&config, NOBODY);
+    let mut child = as_user(
+        daqd()
+            .arg("--config")
+            .arg(&config)
+            .args(["--duration", "120", "--quiet"])
+            .stderr(Stdio::null()),
+        NOBODY,
+        NOBODY,
+        &[],
+    )
+    .spawn()
+    .unwrap();
+    // Ask until the loop runs (before, the answer is "not started yet").
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let text = loop {
+        let (code, text) = output(daqctl().arg("--config").arg(&config).arg("disarm"));
+        if code == Some(0) {
+            break text;
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("daqd ended: {status}");
+        }
+        assert!(
+            Instant::now() < deadline,
+            "root's disarm never accepted: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(text.starts_with("accepted: disarmed"), "{text}");
+    stop(child);
+    let _ = std::fs::remove_dir_all(&root);
+    let _ = std::fs::remove_file(&config);
+}

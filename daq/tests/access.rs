@@ -68,12 +68,33 @@ fn chown(path: &std::path::Path, uid: u32) {
     std::os::unix::fs::chown(path, Some(uid), Some(uid)).unwrap();
 }
 
+/// A copy of `binary` that every user may run: the build's own folder may
+/// sit where another user cannot reach it (a clone under /root).
+fn runnable_by_all(binary: &str, name: &str) -> PathBuf {
+    let dir = temp("bin");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::set_permissions(&dir, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let copy = dir.join(name);
+    if !copy.exists() {
+        let part = dir.join(format!("{name}.part-{:?}", std::thread::current().id()));
+        // A hard link costs nothing; a copy where the folders are on two
+        // file systems.
+        if std::fs::hard_link(binary, &part).is_err() {
+            std::fs::copy(binary, &part).unwrap();
+        }
+        std::fs::set_permissions(&part, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+            .unwrap();
+        std::fs::rename(&part, &copy).unwrap();
+    }
+    copy
+}
+
 fn daqd() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_daqd"))
+    Command::new(runnable_by_all(env!("CARGO_BIN_EXE_daqd"), "daqd"))
 }
 
 fn daqctl() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_daqctl"))
+    Command::new(runnable_by_all(env!("CARGO_BIN_EXE_daqctl"), "daqctl"))
 }
 
 /// Waits until the daemon of `config` publishes a tick that drives.

@@ -78,9 +78,13 @@ pub mod fault {
     pub const ZMP: u32 = 1 << 6;
     /// The controller refused (operational law out of its domain).
     pub const CONTROL: u32 = 1 << 7;
+    /// The board reported a fault that is neither a sensor's nor the
+    /// output's: the protocol version refused in session, or a FAULT code
+    /// this daemon does not know.
+    pub const BOARD: u32 = 1 << 8;
 
     /// Every bit with its name.
-    pub const NAMES: [(u32, &str); 8] = [
+    pub const NAMES: [(u32, &str); 9] = [
         (ANGLE, "angle limit"),
         (RATE, "rate limit"),
         (NON_FINITE, "non-finite value"),
@@ -89,9 +93,35 @@ pub mod fault {
         (OUTPUT, "output failure"),
         (ZMP, "ZMP outside the support polygon"),
         (CONTROL, "controller out of its domain"),
+        (BOARD, "board fault"),
     ];
 
+    /// The bits a board's latched faults trip (README, "Safety"): a failed
+    /// encoder or ADC is a sensor failure, an overcurrent or a watchdog
+    /// trip an output failure, anything else a board fault.
+    pub const fn from_board(board: drivers::BoardFaults) -> u32 {
+        use drivers::BoardFaults as B;
+        let mut bits = 0;
+        if board.intersects(B::ENCODER.union(B::LOAD_CELLS)) {
+            bits |= SENSOR;
+        }
+        if board.intersects(B::BRIDGE.union(B::WATCHDOG)) {
+            bits |= OUTPUT;
+        }
+        if board.intersects(B::PROTOCOL) {
+            bits |= BOARD;
+        }
+        bits
+    }
+
     /// The names of the bits set in `bits`, comma separated.
+    ///
+    /// ```
+    /// use daq::supervisor::fault;
+    /// use drivers::BoardFaults;
+    /// let bits = fault::from_board(BoardFaults::ENCODER | BoardFaults::PROTOCOL);
+    /// assert_eq!(fault::describe(bits), "sensor failure, board fault");
+    /// ```
     pub fn describe(bits: u32) -> String {
         let names: Vec<&str> = NAMES
             .iter()
@@ -501,6 +531,44 @@ mod tests {
                 "clearing never re-arms"
             );
         }
+    }
+
+    #[test]
+    fn every_board_fault_class_maps_to_one_supervisor_fault() {
+        use drivers::BoardFaults as B;
+        use drivers::protocol::{fault_code, status};
+        for (code, bit) in [
+            (fault_code::OVERCURRENT, fault::OUTPUT),
+            (fault_code::WATCHDOG, fault::OUTPUT),
+            (fault_code::ADC, fault::SENSOR),
+            (fault_code::ENCODER, fault::SENSOR),
+            (fault_code::VERSION, fault::BOARD),
+            (0, fault::BOARD),
+            (77, fault::BOARD),
+            (u16::MAX, fault::BOARD),
+        ] {
+            assert_eq!(
+                fault::from_board(B::from_fault_code(code)),
+                bit,
+                "code {code}"
+            );
+        }
+        for (bits, fault) in [
+            (status::OVERCURRENT, fault::OUTPUT),
+            (status::WATCHDOG_TRIPPED, fault::OUTPUT),
+            (status::OUTPUT_ENABLED, 0),
+            (status::ADC_OVERRANGE, 0),
+            (status::SAMPLES_DROPPED, 0),
+            (0xffe0, 0),
+        ] {
+            assert_eq!(
+                fault::from_board(B::from_status(bits)),
+                fault,
+                "status {bits:#x}"
+            );
+        }
+        assert_eq!(fault::from_board(B::NONE), 0);
+        assert_eq!(fault::describe(fault::BOARD), "board fault");
     }
 
     #[test]

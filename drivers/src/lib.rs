@@ -29,4 +29,4 @@ mod traits;
 pub use error::{Device, DriverError, ErrorKind};
 #[cfg(feature = "std")]
 pub use traits::Rig;
-pub use traits::{CELL_COUNT, Encoder, LinkStats, LoadCells, VoltageOutput};
+pub use traits::{BoardFaults, CELL_COUNT, Encoder, LinkStats, LoadCells, VoltageOutput};

@@ -33,7 +33,9 @@ pub trait VoltageOutput {
     /// call). Enables the output if it was disabled.
     ///
     /// Returns the voltage actually applied, which may be clamped to what the
-    /// device can produce.
+    /// device can produce. A device paced by its own samples drives only in
+    /// answer to a new one: called when none came, it sends nothing, holds
+    /// what it drives, and returns that.
     fn set_voltage(&mut self, volts: f64) -> Result<f64, DriverError>;
 
     /// Switches the output off: the bridge opens and the armature carries no
@@ -85,6 +87,14 @@ pub trait Rig: Encoder + LoadCells + VoltageOutput + Send {
         None
     }
 
+    /// The faults the device reported of itself, latched until
+    /// [`VoltageOutput::clear_fault`] (the operator's clear): a board's
+    /// FAULT reports and the trip bits of its samples. A rig that reports
+    /// nothing of itself (the mock) has none.
+    fn board_faults(&self) -> BoardFaults {
+        BoardFaults::NONE
+    }
+
     /// One line saying what this rig is.
     fn describe(&self) -> std::string::String;
 }
@@ -120,4 +130,123 @@ pub struct LinkStats {
     /// its periods are longer), from its sample timestamps over the
     /// session; 0 until two seconds of samples.
     pub board_clock_ppm: f64,
+}
+
+/// The classes of fault a device reported of itself (a set of bits), as
+/// the driver latches them: from the board's FAULT reports (every code,
+/// unknown ones included) and from the trip bits of its samples. Cleared
+/// only by the operator's clear (`VoltageOutput::clear_fault`); the
+/// daemon's supervisor trips on any of them in the tick it arrives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct BoardFaults(u8);
+
+impl BoardFaults {
+    /// Nothing reported.
+    pub const NONE: Self = Self(0);
+    /// The encoder's counter failed (FAULT 4).
+    pub const ENCODER: Self = Self(1 << 0);
+    /// The load cells' ADC failed (FAULT 3).
+    pub const LOAD_CELLS: Self = Self(1 << 1);
+    /// The bridge's current limit opened it (FAULT 1, status OVERCURRENT).
+    pub const BRIDGE: Self = Self(1 << 2);
+    /// The board's watchdog expired (FAULT 2, status WATCHDOG_TRIPPED).
+    pub const WATCHDOG: Self = Self(1 << 3);
+    /// A report that fits no other class: the protocol version refused
+    /// (FAULT 5) in session, or a code this driver does not know.
+    pub const PROTOCOL: Self = Self(1 << 4);
+
+    /// Every class with its name.
+    pub const NAMES: [(BoardFaults, &'static str); 5] = [
+        (Self::ENCODER, "encoder"),
+        (Self::LOAD_CELLS, "load cells"),
+        (Self::BRIDGE, "bridge overcurrent"),
+        (Self::WATCHDOG, "board watchdog"),
+        (Self::PROTOCOL, "protocol or unknown"),
+    ];
+
+    /// The class of a FAULT report's code (docs/protocol.md); an unknown
+    /// code is [`Self::PROTOCOL`], never nothing.
+    pub const fn from_fault_code(code: u16) -> Self {
+        use crate::protocol::fault_code;
+        match code {
+            fault_code::OVERCURRENT => Self::BRIDGE,
+            fault_code::WATCHDOG => Self::WATCHDOG,
+            fault_code::ADC => Self::LOAD_CELLS,
+            fault_code::ENCODER => Self::ENCODER,
+            _ => Self::PROTOCOL,
+        }
+    }
+
+    /// The classes a sample's status bits latch: its trip bits
+    /// (OVERCURRENT, WATCHDOG_TRIPPED). ADC_OVERRANGE and SAMPLES_DROPPED
+    /// latch nothing, and nor do the reserved bits.
+    pub const fn from_status(status: u16) -> Self {
+        use crate::protocol::status;
+        let mut bits = 0;
+        if status & status::OVERCURRENT != 0 {
+            bits |= Self::BRIDGE.0;
+        }
+        if status & status::WATCHDOG_TRIPPED != 0 {
+            bits |= Self::WATCHDOG.0;
+        }
+        Self(bits)
+    }
+
+    /// The raw bits.
+    pub const fn bits(self) -> u8 {
+        self.0
+    }
+
+    /// Whether nothing is set.
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Whether every class of `other` is set.
+    pub const fn contains(self, other: Self) -> bool {
+        self.0 & other.0 == other.0
+    }
+
+    /// Whether any class of `other` is set.
+    pub const fn intersects(self, other: Self) -> bool {
+        self.0 & other.0 != 0
+    }
+
+    /// Both sets.
+    pub const fn union(self, other: Self) -> Self {
+        Self(self.0 | other.0)
+    }
+}
+
+impl core::ops::BitOr for BoardFaults {
+    type Output = Self;
+    fn bitor(self, other: Self) -> Self {
+        self.union(other)
+    }
+}
+
+impl core::ops::BitOrAssign for BoardFaults {
+    fn bitor_assign(&mut self, other: Self) {
+        *self = self.union(other);
+    }
+}
+
+impl core::fmt::Display for BoardFaults {
+    /// The classes' names, comma separated ("none" for none).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if self.is_empty() {
+            return f.write_str("none");
+        }
+        let mut first = true;
+        for (class, name) in Self::NAMES {
+            if self.intersects(class) {
+                if !first {
+                    f.write_str(", ")?;
+                }
+                f.write_str(name)?;
+                first = false;
+            }
+        }
+        Ok(())
+    }
 }

@@ -1,14 +1,20 @@
 //! The serial driver against the board emulator over a pseudo-terminal,
 //! without the daemon: handshake, refusal, counting on a bad wire,
-//! watchdog, and reconnection.
+//! watchdog (fed only by answers to recent samples, from the session's
+//! start), the board's own faults latched by class, and reconnection.
 
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
-use drivers::board_sim::{BoardSim, BoardSimConfig, SimEvent, WireFaults};
+use drivers::board_sim::{BoardSim, BoardSimConfig, InjectedFault, SimEvent, WireFaults};
+use drivers::protocol::{
+    Command, FrameDecoder, HostHello, MAX_ENCODED, Message, PROTOCOL_VERSION, encode, fault_code,
+    status,
+};
 use drivers::serial::{SerialConfig, SerialError, SerialRig};
-use drivers::{Encoder, ErrorKind, LoadCells, Rig, VoltageOutput};
+use drivers::{BoardFaults, Encoder, ErrorKind, LoadCells, Rig, VoltageOutput};
 use serialport::SerialPort;
 
 /// The emulators' clocks want the CPU: one test at a time.
@@ -265,4 +271,326 @@ fn after_a_hang_up_a_new_board_on_the_same_link_is_reconnected_but_not_driven() 
         let _ = rig.disable();
     }
     assert!(!board.counters().output_enabled);
+}
+
+/// One period of the loop that drives on: waits for the board's sample and
+/// asks for `volts` whether one came or not (as the daemon does on its last
+/// good reading until its supervisor trips). Returns whether a sample came.
+fn drive_one(rig: &mut SerialRig, volts: f64) -> bool {
+    let got = rig.wait_for_sample(2_000_000).is_ok();
+    let _ = rig.set_voltage(volts);
+    got
+}
+
+#[test]
+fn samples_are_answered_from_the_sessions_start_before_the_loop_takes_over() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("start");
+    let board = sim(&path, WireFaults::default());
+    let mut config = serial_config(path);
+    config.watchdog_ms = 100;
+    let mut rig = SerialRig::open(config).unwrap();
+    // A daemon setting up between the hello and its first tick (locking
+    // its memory, creating its services): the loop does not wait yet.
+    let before = board.counters();
+    std::thread::sleep(Duration::from_millis(400));
+    let c = board.counters();
+    let (sent, answered) = (
+        c.samples_sent - before.samples_sent,
+        c.commands - before.commands,
+    );
+    println!(
+        "before the loop's first wait: {sent} samples sent, {answered} commands ({} stale), watchdog expiries {}",
+        c.stale_commands, c.watchdog_idle_expiries
+    );
+    assert!(sent > 200, "{c:?}");
+    // Every sample answered (a loaded machine may delay some answers, and
+    // then one answers several samples: half is a generous floor).
+    assert!(answered > sent / 2, "{answered} answers to {sent} samples");
+    assert_eq!(
+        (c.watchdog_idle_expiries, c.watchdog_trips),
+        (0, 0),
+        "{c:?}"
+    );
+    assert!(!c.output_enabled);
+    // The loop takes the session over, with nothing latched.
+    run(&mut rig, 300);
+    let c = board.counters();
+    assert!(c.output_enabled, "{c:?}");
+    assert_eq!(rig.board_faults(), BoardFaults::NONE);
+    let link = rig.link().unwrap();
+    assert_eq!((link.reconnects, link.lost_samples), (0, 0), "{link:?}");
+    assert_eq!(link.board_faults, 0, "{link:?}");
+}
+
+#[test]
+fn a_host_answering_only_stale_samples_trips_the_boards_watchdog() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("stale");
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let seen = Arc::clone(&events);
+    let board = BoardSim::start(
+        BoardSimConfig {
+            link: Some(path.clone()),
+            ..BoardSimConfig::default()
+        },
+        move |e| seen.lock().unwrap().push((Instant::now(), e)),
+    )
+    .unwrap();
+    // A host of its own on the raw port, to answer as it likes.
+    let mut port = serialport::new(path.display().to_string(), 921_600)
+        .timeout(Duration::from_millis(10))
+        .open_native()
+        .unwrap();
+    let mut frame = [0u8; MAX_ENCODED];
+    let mut send = |port: &mut serialport::TTYPort, m: Message| {
+        let n = encode(&m, &mut frame).unwrap();
+        port.write_all(&frame[..n]).unwrap();
+    };
+    send(
+        &mut port,
+        Message::HostHello(HostHello {
+            protocol_version: PROTOCOL_VERSION,
+            watchdog_ms: 50,
+        }),
+    );
+    let mut decoder = FrameDecoder::new();
+    let mut buf = [0u8; 512];
+    // Reads what came; the newest sample's seq, and whether a watchdog
+    // FAULT or a sample showing the trip came.
+    let mut read = |port: &mut serialport::TTYPort, newest: &mut Option<u32>| {
+        let (mut fault, mut shown) = (false, false);
+        let n = port.read(&mut buf).unwrap_or(0);
+        for &b in &buf[..n] {
+            match decoder.push(b) {
+                Some(Ok(Message::Sample(s))) => {
+                    *newest = Some(s.seq);
+                    shown |= s.status & status::WATCHDOG_TRIPPED != 0;
+                }
+                Some(Ok(Message::Fault(f))) => fault |= f.code == fault_code::WATCHDOG,
+                _ => {}
+            }
+        }
+        (fault, shown)
+    };
+    // 300 ms answering every sample as it comes: the board drives.
+    let mut newest = None;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(300) {
+        let before = newest;
+        read(&mut port, &mut newest);
+        if let Some(seq) = newest
+            && newest != before
+        {
+            send(
+                &mut port,
+                Message::Command(Command {
+                    answers_seq: seq,
+                    duty: 0,
+                    enable: true,
+                }),
+            );
+        }
+    }
+    let c = board.counters();
+    assert!(c.output_enabled && c.watchdog_trips == 0, "{c:?}");
+    // Then it goes on answering every sample that comes, as briskly, but
+    // each time naming the last sample it took in: a host that drives
+    // blind. Not one of those feeds the watchdog.
+    let frozen = newest.unwrap();
+    let froze = Instant::now();
+    let (mut fault, mut shown, mut commands) = (false, false, 0u64);
+    while froze.elapsed() < Duration::from_millis(600) {
+        let before = newest;
+        let (f, s) = read(&mut port, &mut newest);
+        fault |= f;
+        shown |= s;
+        if newest != before {
+            send(
+                &mut port,
+                Message::Command(Command {
+                    answers_seq: frozen,
+                    duty: 0,
+                    enable: true,
+                }),
+            );
+            commands += 1;
+        }
+    }
+    let c = board.counters();
+    let events = events.lock().unwrap();
+    let trip = events.iter().find_map(|(at, e)| match e {
+        SimEvent::WatchdogTripped { since_ms } => Some((*at, *since_ms)),
+        _ => None,
+    });
+    println!(
+        "{commands} commands answering sample {frozen} after it: {} counted stale; trip {:?} after the freeze ({:?} ms without a fresh answer, watchdog 50 ms)",
+        c.stale_commands,
+        trip.map(|(at, _)| at.saturating_duration_since(froze)),
+        trip.map(|(_, ms)| ms)
+    );
+    assert!(commands > 200, "{commands}");
+    assert_eq!(c.watchdog_trips, 1, "{c:?}");
+    assert!(!c.output_enabled && c.latched, "{c:?}");
+    assert!(c.stale_commands + 5 >= commands, "{c:?}");
+    let (_, since_ms) = trip.expect("a watchdog trip event");
+    assert!(since_ms > 50, "{since_ms}");
+    assert!(fault, "no FAULT 2 reached the host");
+    assert!(shown, "no sample showed WATCHDOG_TRIPPED");
+}
+
+#[test]
+fn with_no_new_sample_the_driver_does_not_drive_so_a_stall_trips_the_boards_watchdog() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("blind");
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let seen = Arc::clone(&events);
+    let board = BoardSim::start(
+        BoardSimConfig {
+            link: Some(path.clone()),
+            ..BoardSimConfig::default()
+        },
+        move |e| seen.lock().unwrap().push((Instant::now(), e)),
+    )
+    .unwrap();
+    let mut rig = SerialRig::open(serial_config(path)).unwrap();
+    run(&mut rig, 300);
+    assert!(board.counters().output_enabled);
+    // The board stops sending for 2 s but reads on; the loop asks to drive
+    // every period all the same.
+    let before = board.counters();
+    board.stall(2000);
+    let stalled = Instant::now();
+    let mut periods = 0;
+    while stalled.elapsed() < Duration::from_millis(800) {
+        drive_one(&mut rig, 0.5);
+        periods += 1;
+    }
+    let c = board.counters();
+    let trip = events.lock().unwrap().iter().find_map(|(at, e)| match e {
+        SimEvent::WatchdogTripped { since_ms } => Some((*at, *since_ms)),
+        _ => None,
+    });
+    println!(
+        "stall: {periods} periods asked to drive, {} commands reached the board ({} stale); trip {:?} after the stall began, {:?} ms without a fresh answer (watchdog 50 ms)",
+        c.commands - before.commands,
+        c.stale_commands - before.stale_commands,
+        trip.map(|(at, _)| at.saturating_duration_since(stalled)),
+        trip.map(|(_, ms)| ms)
+    );
+    assert_eq!(c.watchdog_trips, 1, "{c:?}");
+    assert!(!c.output_enabled && c.latched, "{c:?}");
+    // When the samples come back they show the trip: the driver latches it
+    // and refuses to drive until clear_fault.
+    let back = Instant::now();
+    while !rig.board_faults().contains(BoardFaults::WATCHDOG) {
+        assert!(
+            back.elapsed() < Duration::from_secs(5),
+            "the trip never reached the driver"
+        );
+        drive_one(&mut rig, 0.5);
+    }
+    let _ = rig.wait_for_sample(2_000_000);
+    assert_eq!(
+        rig.set_voltage(0.5).map_err(|e| e.kind()),
+        Err(ErrorKind::Refused)
+    );
+}
+
+#[test]
+fn every_fault_report_and_trip_bit_latches_its_class_until_clear_fault() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link("classes");
+    let board = sim(&path, WireFaults::default());
+    let mut rig = SerialRig::open(serial_config(path)).unwrap();
+    let cases = [
+        (
+            "FAULT 1 with its bit",
+            InjectedFault::firmware(1),
+            BoardFaults::BRIDGE,
+        ),
+        (
+            "FAULT 1 alone",
+            InjectedFault::report_only(1),
+            BoardFaults::BRIDGE,
+        ),
+        (
+            "FAULT 2 with its bit",
+            InjectedFault::firmware(2),
+            BoardFaults::WATCHDOG,
+        ),
+        (
+            "FAULT 2 alone",
+            InjectedFault::report_only(2),
+            BoardFaults::WATCHDOG,
+        ),
+        (
+            "FAULT 3",
+            InjectedFault::report_only(3),
+            BoardFaults::LOAD_CELLS,
+        ),
+        (
+            "FAULT 4",
+            InjectedFault::report_only(4),
+            BoardFaults::ENCODER,
+        ),
+        (
+            "FAULT 5",
+            InjectedFault::report_only(5),
+            BoardFaults::PROTOCOL,
+        ),
+        (
+            "FAULT 77",
+            InjectedFault::report_only(77),
+            BoardFaults::PROTOCOL,
+        ),
+        (
+            "OVERCURRENT alone",
+            InjectedFault::status_only(status::OVERCURRENT),
+            BoardFaults::BRIDGE,
+        ),
+        (
+            "WATCHDOG_TRIPPED alone",
+            InjectedFault::status_only(status::WATCHDOG_TRIPPED),
+            BoardFaults::WATCHDOG,
+        ),
+    ];
+    for (name, fault, class) in cases {
+        run(&mut rig, 100);
+        assert!(board.counters().output_enabled, "{name}: not driving");
+        assert_eq!(rig.board_faults(), BoardFaults::NONE, "{name}");
+        board.inject(fault);
+        let mut periods = 0;
+        while rig.board_faults().is_empty() {
+            assert!(periods < 5000, "{name}: never latched");
+            run(&mut rig, 1);
+            periods += 1;
+        }
+        assert_eq!(rig.board_faults(), class, "{name}");
+        // Latched: driving is refused, the bridge opens, and it stays so.
+        let mut refused = 0;
+        for _ in 0..50 {
+            let _ = rig.wait_for_sample(2_000_000);
+            if rig.set_voltage(1.0).map_err(|e| e.kind()) == Err(ErrorKind::Refused) {
+                refused += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        let c = board.counters();
+        println!(
+            "{name}: latched {} within {periods} periods; {refused} of 50 drives refused",
+            rig.board_faults()
+        );
+        assert_eq!(refused, 50, "{name}");
+        assert!(!c.output_enabled, "{name}: {c:?}");
+        assert_eq!(rig.board_faults(), class, "{name}");
+        rig.clear_fault().unwrap();
+    }
+    // The warning and the count latch nothing.
+    board.inject(InjectedFault::status_only(
+        status::ADC_OVERRANGE | status::SAMPLES_DROPPED,
+    ));
+    run(&mut rig, 300);
+    assert_eq!(rig.board_faults(), BoardFaults::NONE);
+    assert!(board.counters().output_enabled);
 }

@@ -12,7 +12,8 @@ use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
 use daq::ipc::{self, TickState, command_kind, flags};
 use daq::supervisor::{State, fault};
 use daq::{Config, experiment};
-use drivers::board_sim::{BoardSim, BoardSimConfig, SimEvent, WireFaults};
+use drivers::board_sim::{BoardSim, BoardSimConfig, InjectedFault, SimEvent, WireFaults};
+use drivers::protocol::status;
 use tests::{Daemon, daemon_config, run_and_collect};
 
 /// The emulator's clock and the daemon's loop want the CPUs: one test at
@@ -550,4 +551,254 @@ fn the_loop_follows_a_board_clock_2_percent_off_and_measures_it() {
             link.board_clock_ppm
         );
     }
+}
+
+/// Moves the ticks received so far into a vector.
+type Drain = Box<dyn FnMut(&mut Vec<TickState>)>;
+
+/// Every tick the daemon publishes, as they come.
+struct Watch {
+    drain: Drain,
+    states: Vec<TickState>,
+}
+
+impl Watch {
+    fn new(config: &Config) -> Self {
+        let node = ipc::node(&config.ipc, "test_board_fault").unwrap();
+        let subscriber =
+            ipc::open_state_subscriber(&node, &config.ipc, config.ipc.state_buffer).unwrap();
+        Self {
+            drain: Box::new(move |out: &mut Vec<TickState>| {
+                let _node = &node;
+                while let Ok(Some(s)) = subscriber.receive() {
+                    out.push(*s.payload());
+                }
+            }),
+            states: Vec::new(),
+        }
+    }
+
+    /// The index of the first tick from now on that satisfies `want`,
+    /// within `limit`.
+    fn until(&mut self, what: &str, limit: Duration, want: impl Fn(&TickState) -> bool) -> usize {
+        let from = self.states.len();
+        let end = Instant::now() + limit;
+        loop {
+            (self.drain)(&mut self.states);
+            if let Some(i) = self.states[from..].iter().position(&want) {
+                return from + i;
+            }
+            assert!(Instant::now() < end, "{what}: not within {limit:?}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Collects for `time`.
+    fn wait(&mut self, time: Duration) {
+        let end = Instant::now() + time;
+        while Instant::now() < end {
+            (self.drain)(&mut self.states);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        (self.drain)(&mut self.states);
+    }
+}
+
+fn driving(s: &TickState) -> bool {
+    s.flags & flags::OUTPUT_ENABLED != 0
+}
+
+/// The daemon on the quiet plant over the link; the board reports a fault
+/// of its own (`fault`). The supervisor must latch `bit` (and only it) in
+/// the first faulted tick, with the output off in that tick (no voltage),
+/// keep it and the output off until the operator's clear-fault, and the
+/// clear must hold (the driver's latch goes with it). With
+/// `disabled_first`, the same first with the daemon disabled (nothing
+/// driving: a board fault latches all the same), cleared, then armed.
+fn board_fault_latches(test: &str, fault: InjectedFault, bit: u32, disabled_first: bool) {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let path = link(test);
+    let mut config =
+        experiment::scenario(&serial_config(&format!("serial-{test}"), &path), "none").unwrap();
+    config.supervisor.arm_at_start = !disabled_first;
+    let sim = board(&config, &path, WireFaults::default());
+    let mut watch = Watch::new(&config);
+    let daemon = Daemon::start(config.clone(), 120.0);
+    let node = ipc::node(&config.ipc, "test_board_fault_client").unwrap();
+    let client = ipc::command_client(&node, &config.ipc).unwrap();
+
+    // Trips at `fault`'s arrival, whatever the state: (first faulted tick,
+    // the tick before it).
+    let trip = |watch: &mut Watch, phase: &str| {
+        let at = watch.until(
+            &format!("{test} {phase}: the fault"),
+            Duration::from_secs(5),
+            |s| s.faults != 0,
+        );
+        let (before, t) = (watch.states[at - 1], watch.states[at]);
+        println!(
+            "{test} {phase}: {:?} latched '{}' at tick {} (state before: {}, output {}); in that tick output {}, v_applied {} V",
+            fault,
+            fault::describe(t.faults),
+            t.tick,
+            State::from_code(before.state).unwrap().as_str(),
+            if driving(&before) { "on" } else { "off" },
+            if driving(&t) { "on" } else { "off" },
+            t.v_applied
+        );
+        assert_eq!(
+            t.faults,
+            bit,
+            "{test} {phase}: latched {}",
+            fault::describe(t.faults)
+        );
+        assert_eq!(State::from_code(t.state), Some(State::Fault));
+        assert!(
+            !driving(&t),
+            "{test} {phase}: output on in the tick of the fault"
+        );
+        assert_eq!(t.v_applied, 0.0, "{test} {phase}");
+        (at, before)
+    };
+    // Latched until the operator clears it, then cleared for good.
+    let hold_then_clear = |watch: &mut Watch, at: usize, phase: &str| {
+        watch.wait(Duration::from_millis(300));
+        wait_for("the board's bridge open", Duration::from_secs(2), || {
+            !sim.counters().output_enabled
+        });
+        let (accepted, reason) = ask(&client, command_kind::CLEAR_FAULT);
+        assert_eq!(accepted, 1, "{reason}");
+        let cleared = watch.until(
+            &format!("{test} {phase}: disabled after the clear"),
+            Duration::from_secs(2),
+            |s| State::from_code(s.state) == Some(State::Disabled),
+        );
+        let latched = &watch.states[at..cleared];
+        println!(
+            "{test} {phase}: {} ticks latched with the output off before the clear",
+            latched.len()
+        );
+        assert!(latched.len() > 200, "{}", latched.len());
+        for s in latched {
+            assert_eq!(
+                State::from_code(s.state),
+                Some(State::Fault),
+                "seq {}",
+                s.seq
+            );
+            assert!(s.faults & bit != 0, "seq {}", s.seq);
+            assert!(!driving(s) && s.v_applied == 0.0, "output at seq {}", s.seq);
+        }
+        watch.wait(Duration::from_millis(300));
+        let after = &watch.states[cleared..];
+        assert!(after.len() > 200, "{}", after.len());
+        for s in after {
+            assert_eq!(
+                (State::from_code(s.state), s.faults),
+                (Some(State::Disabled), 0),
+                "{test} {phase}: re-tripped at seq {} after the clear",
+                s.seq
+            );
+            assert!(!driving(s));
+        }
+    };
+
+    if disabled_first {
+        watch.wait(Duration::from_millis(500));
+        sim.inject(fault);
+        let (at, before) = trip(&mut watch, "disabled");
+        assert_eq!(State::from_code(before.state), Some(State::Disabled));
+        hold_then_clear(&mut watch, at, "disabled");
+        let (accepted, reason) = ask(&client, command_kind::ARM);
+        assert_eq!(accepted, 1, "{test}: arm after the clear: {reason}");
+    }
+    watch.until(
+        &format!("{test}: balancing"),
+        Duration::from_secs(15),
+        |s| State::from_code(s.state) == Some(State::Balancing) && driving(s),
+    );
+    watch.wait(Duration::from_millis(300));
+    assert!(sim.counters().output_enabled);
+    sim.inject(fault);
+    let (at, before) = trip(&mut watch, "driving");
+    assert!(driving(&before), "{test}: was not driving before the fault");
+    hold_then_clear(&mut watch, at, "driving");
+    // Nothing latched any more: arming is refused only if the body fell
+    // while the output was off.
+    let (accepted, reason) = ask(&client, command_kind::ARM);
+    println!("{test}: arm after the clear: accepted {accepted} ({reason})");
+    assert!(
+        accepted == 1 || reason.contains("not upright"),
+        "{test}: {reason}"
+    );
+    daemon.stop();
+    let summary = daemon.join();
+    assert!(summary.output_off);
+    assert_ne!(summary.fault_bits & bit, 0, "{:?}", summary.faults);
+    assert!(!sim.counters().output_enabled);
+}
+
+#[test]
+fn fault_1_overcurrent_reported_without_its_status_bit_latches_an_output_fault() {
+    board_fault_latches(
+        "fault1",
+        InjectedFault::report_only(1),
+        fault::OUTPUT,
+        false,
+    );
+}
+
+#[test]
+fn fault_2_watchdog_reported_without_its_status_bit_latches_an_output_fault() {
+    board_fault_latches(
+        "fault2",
+        InjectedFault::report_only(2),
+        fault::OUTPUT,
+        false,
+    );
+}
+
+#[test]
+fn fault_3_adc_failure_latches_a_sensor_fault() {
+    board_fault_latches("fault3", InjectedFault::firmware(3), fault::SENSOR, false);
+}
+
+#[test]
+fn fault_4_encoder_failure_latches_a_sensor_fault() {
+    board_fault_latches("fault4", InjectedFault::firmware(4), fault::SENSOR, false);
+}
+
+#[test]
+fn fault_5_version_refused_in_session_latches_a_board_fault() {
+    board_fault_latches("fault5", InjectedFault::firmware(5), fault::BOARD, false);
+}
+
+#[test]
+fn an_unknown_fault_code_latches_a_board_fault() {
+    board_fault_latches(
+        "fault77",
+        InjectedFault::report_only(77),
+        fault::BOARD,
+        false,
+    );
+}
+
+#[test]
+fn the_overcurrent_status_bit_alone_latches_an_output_fault_driving_or_not() {
+    board_fault_latches(
+        "bit-overcurrent",
+        InjectedFault::status_only(status::OVERCURRENT),
+        fault::OUTPUT,
+        true,
+    );
+}
+
+#[test]
+fn the_watchdog_status_bit_alone_latches_an_output_fault_driving_or_not() {
+    board_fault_latches(
+        "bit-watchdog",
+        InjectedFault::status_only(status::WATCHDOG_TRIPPED),
+        fault::OUTPUT,
+        true,
+    );
 }

@@ -467,6 +467,12 @@ impl Periodic for RigTask {
         if !sensors_ok {
             self.sensor_errors += 1;
         }
+        // A fault the board reported of itself (latched by the driver until
+        // clear-fault) trips now: the output is off in this very tick.
+        let board = self.rig.board_faults();
+        if !board.is_empty() {
+            self.supervisor.trip(fault::from_board(board));
+        }
         let mut out = self.stack.step(&self.reading);
         if self.seq == 0 && self.config.supervisor.arm_at_start {
             let _ = self.apply(Request::Arm, &out);

@@ -1,8 +1,11 @@
 //! What the emulated board counts, kept in atomics by its thread and read
 //! as a snapshot by its handle.
 
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
+
+use super::InjectedFault;
 
 /// What the emulator has done, as a snapshot.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -22,6 +25,10 @@ pub struct SimCounters {
     pub samples_lost_seen: u64,
     /// Valid commands received.
     pub commands: u64,
+    /// Of those, the ones answering a sample older than the board's last
+    /// few: they feed no watchdog and never drive (an `enable = 0` among
+    /// them still opens the bridge).
+    pub stale_commands: u64,
     /// Runs of bytes from the host that were no valid frame.
     pub rejected_frames: u64,
     /// Bytes the wire flipped, board to host.
@@ -30,8 +37,14 @@ pub struct SimCounters {
     pub bytes_flipped_down: u64,
     /// Garbage bursts sent.
     pub garbage_bursts: u64,
-    /// Watchdog trips.
+    /// Watchdog trips: the watchdog expired while the output drove, opened
+    /// the bridge and latched.
     pub watchdog_trips: u64,
+    /// Watchdog expiries with the bridge already open (reported, nothing
+    /// to latch).
+    pub watchdog_idle_expiries: u64,
+    /// FAULT reports sent.
+    pub fault_reports: u64,
     /// Overcurrent trips.
     pub overcurrent_trips: u64,
     /// The largest armature current so far, A.
@@ -64,11 +77,14 @@ pub(super) struct Shared {
     pub(super) samples_lost: AtomicU64,
     pub(super) samples_lost_seen: AtomicU64,
     pub(super) commands: AtomicU64,
+    pub(super) stale_commands: AtomicU64,
     pub(super) rejected_frames: AtomicU64,
     pub(super) bytes_flipped_up: AtomicU64,
     pub(super) bytes_flipped_down: AtomicU64,
     pub(super) garbage_bursts: AtomicU64,
     pub(super) watchdog_trips: AtomicU64,
+    pub(super) watchdog_idle_expiries: AtomicU64,
+    pub(super) fault_reports: AtomicU64,
     pub(super) overcurrent_trips: AtomicU64,
     pub(super) peak_current_a: AtomicU64,
     pub(super) output_enabled: AtomicBool,
@@ -78,6 +94,8 @@ pub(super) struct Shared {
     /// Answer times in [`ANSWER_BIN_US`] bins, the last one the overflow.
     pub(super) answer_bins: [AtomicU64; ANSWER_BINS + 1],
     pub(super) answer_max_ns: AtomicU64,
+    /// Faults to report at the next period.
+    pub(super) injected: Mutex<Vec<InjectedFault>>,
 }
 
 /// Width of an answer-time bin, us.
@@ -97,11 +115,14 @@ impl Shared {
             samples_lost: get(&s.samples_lost),
             samples_lost_seen: get(&s.samples_lost_seen),
             commands: get(&s.commands),
+            stale_commands: get(&s.stale_commands),
             rejected_frames: get(&s.rejected_frames),
             bytes_flipped_up: get(&s.bytes_flipped_up),
             bytes_flipped_down: get(&s.bytes_flipped_down),
             garbage_bursts: get(&s.garbage_bursts),
             watchdog_trips: get(&s.watchdog_trips),
+            watchdog_idle_expiries: get(&s.watchdog_idle_expiries),
+            fault_reports: get(&s.fault_reports),
             overcurrent_trips: get(&s.overcurrent_trips),
             peak_current_a: f64::from_bits(get(&s.peak_current_a)),
             output_enabled: s.output_enabled.load(Ordering::Relaxed),
@@ -160,11 +181,14 @@ impl Default for Shared {
             samples_lost: AtomicU64::new(0),
             samples_lost_seen: AtomicU64::new(0),
             commands: AtomicU64::new(0),
+            stale_commands: AtomicU64::new(0),
             rejected_frames: AtomicU64::new(0),
             bytes_flipped_up: AtomicU64::new(0),
             bytes_flipped_down: AtomicU64::new(0),
             garbage_bursts: AtomicU64::new(0),
             watchdog_trips: AtomicU64::new(0),
+            watchdog_idle_expiries: AtomicU64::new(0),
+            fault_reports: AtomicU64::new(0),
             overcurrent_trips: AtomicU64::new(0),
             peak_current_a: AtomicU64::new(0),
             output_enabled: AtomicBool::new(false),
@@ -173,6 +197,7 @@ impl Default for Shared {
             q_rad: AtomicU64::new(0),
             answer_bins: std::array::from_fn(|_| AtomicU64::new(0)),
             answer_max_ns: AtomicU64::new(0),
+            injected: Mutex::new(Vec::new()),
         }
     }
 }

@@ -23,8 +23,21 @@ pub enum SimEvent {
     OutputDisabled,
     /// The watchdog opened the bridge.
     WatchdogTripped {
-        /// Time since the last valid command, ms.
+        /// Time since the last command that fed it, ms.
         since_ms: u32,
+    },
+    /// The watchdog expired with the bridge already open: reported (FAULT
+    /// 2), nothing latched.
+    WatchdogExpired {
+        /// Time since the last command that fed it, ms.
+        since_ms: u32,
+    },
+    /// A fault of the board's own was injected.
+    FaultInjected {
+        /// The FAULT code reported, if one was.
+        code: Option<u16>,
+        /// The status bits shown.
+        status: u16,
     },
     /// The current limit opened the bridge.
     Overcurrent {
@@ -60,8 +73,16 @@ impl fmt::Display for SimEvent {
             SimEvent::OutputDisabled => write!(f, "output disabled by command"),
             SimEvent::WatchdogTripped { since_ms } => write!(
                 f,
-                "watchdog tripped: no command for {since_ms} ms, output off (latched)"
+                "watchdog tripped: no command answering a recent sample for {since_ms} ms, output off (latched)"
             ),
+            SimEvent::WatchdogExpired { since_ms } => write!(
+                f,
+                "watchdog expired: no command answering a recent sample for {since_ms} ms, output already off"
+            ),
+            SimEvent::FaultInjected { code, status } => match code {
+                Some(code) => write!(f, "fault injected: FAULT {code}, status {status:#06x}"),
+                None => write!(f, "fault injected: no report, status {status:#06x}"),
+            },
             SimEvent::Overcurrent { amps } => write!(
                 f,
                 "overcurrent: {amps:.2} A over the limit, output off (latched)"

@@ -1,5 +1,6 @@
 //! The board's firmware, emulated: session, watchdog, current limit,
-//! plant, and the sample stream through the wire's faults.
+//! sensor and injected fault reports, plant, and the sample stream through
+//! the wire's faults.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -7,11 +8,12 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use super::counters::Shared;
-use super::{BoardSimConfig, SimEvent, pty, wire};
+use super::{BoardSimConfig, InjectedFault, SimEvent, pty, wire};
 use crate::fdio::{self, FrameWriter, Io};
 use crate::mock::MockRig;
 use crate::protocol::{
-    BoardHello, FaultReport, FrameDecoder, MAX_ENCODED, Message, Sample, encode, fault_code, status,
+    BoardHello, FaultReport, FrameDecoder, MAX_ENCODED, Message, Sample, encode, fault_code,
+    feeds_watchdog, status,
 };
 use crate::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
 
@@ -34,13 +36,20 @@ pub(super) struct Board<F> {
     session: bool,
     plant_running: bool,
     seq: u32,
+    /// The newest sample taken this session (sent or not): what a COMMAND
+    /// must answer, or one of the few before it, to feed the watchdog.
+    newest: Option<u32>,
     /// Losses count from the first intact sample of a session.
     delivered_one: bool,
     /// The last frame's delimiter was flipped: the next frame merges with it.
     merge_next: bool,
     unsent_since_last: bool,
     watchdog_ticks: u64,
-    last_command_tick: u64,
+    /// The last COMMAND that fed the watchdog (or the session's start).
+    last_fed_tick: u64,
+    /// The watchdog expired and no COMMAND has fed it since: reported
+    /// once per silence.
+    watchdog_expired: bool,
     enabled: bool,
     duty: i16,
     /// The watchdog's latch.
@@ -50,6 +59,10 @@ pub(super) struct Board<F> {
     peak_current: f64,
     stall_left: u64,
     sensor_failed: bool,
+    /// When a sensor failure was last reported.
+    sensor_reported_tick: u64,
+    /// Status bits to show in the next sample only (injected).
+    pulse_status: u16,
     /// The last intact sample, and when it was written, until answered.
     awaiting: Option<(u32, Instant)>,
     /// Lost samples no answer has yet passed.
@@ -85,11 +98,13 @@ impl<F: FnMut(SimEvent)> Board<F> {
             tick: 0,
             session: false,
             seq: 0,
+            newest: None,
             delivered_one: false,
             merge_next: false,
             unsent_since_last: false,
             watchdog_ticks: 5,
-            last_command_tick: 0,
+            last_fed_tick: 0,
+            watchdog_expired: false,
             enabled: false,
             duty: 0,
             latched: false,
@@ -97,6 +112,8 @@ impl<F: FnMut(SimEvent)> Board<F> {
             peak_current: 0.0,
             stall_left: 0,
             sensor_failed: false,
+            sensor_reported_tick: 0,
+            pulse_status: 0,
             awaiting: None,
             pending_lost: VecDeque::with_capacity(1024),
         }
@@ -129,20 +146,33 @@ impl<F: FnMut(SimEvent)> Board<F> {
         self.shared.output_enabled.store(false, Ordering::Relaxed);
     }
 
-    /// One sample period: commands in, watchdog, plant, sample out.
+    /// One sample period: commands in, injected faults, watchdog, plant,
+    /// sample out.
     fn step(&mut self) {
         self.receive();
-        if self.enabled && self.tick - self.last_command_tick > self.watchdog_ticks {
-            self.enabled = false;
-            self.latched = true;
-            self.shared.watchdog_trips.fetch_add(1, Ordering::Relaxed);
-            let since_ms = ((self.tick - self.last_command_tick) * 1000
-                / u64::from(self.config.rate_hz)) as u32;
-            self.send(&Message::Fault(FaultReport {
-                code: fault_code::WATCHDOG,
-                detail: since_ms,
-            }));
-            (self.on_event)(SimEvent::WatchdogTripped { since_ms });
+        self.apply_injected();
+        // The watchdog counts from the session's start: every sample wants
+        // its answer, whether or not the output drives.
+        if self.session
+            && !self.watchdog_expired
+            && self.tick - self.last_fed_tick > self.watchdog_ticks
+        {
+            self.watchdog_expired = true;
+            let since_ms =
+                ((self.tick - self.last_fed_tick) * 1000 / u64::from(self.config.rate_hz)) as u32;
+            if self.enabled {
+                self.enabled = false;
+                self.latched = true;
+                self.shared.watchdog_trips.fetch_add(1, Ordering::Relaxed);
+                (self.on_event)(SimEvent::WatchdogTripped { since_ms });
+            } else {
+                // Nothing drives: nothing to keep off, only to report.
+                self.shared
+                    .watchdog_idle_expiries
+                    .fetch_add(1, Ordering::Relaxed);
+                (self.on_event)(SimEvent::WatchdogExpired { since_ms });
+            }
+            self.report(fault_code::WATCHDOG, since_ms);
         }
         if self.plant_running {
             if self.enabled {
@@ -168,6 +198,39 @@ impl<F: FnMut(SimEvent)> Board<F> {
             .store(self.rig.plant().state().q.to_bits(), Ordering::Relaxed);
     }
 
+    /// Sends a FAULT report.
+    fn report(&mut self, code: u16, detail: u32) {
+        self.shared.fault_reports.fetch_add(1, Ordering::Relaxed);
+        self.send(&Message::Fault(FaultReport { code, detail }));
+    }
+
+    /// Faults injected since the last period, as the firmware would act on
+    /// them (`InjectedFault`).
+    fn apply_injected(&mut self) {
+        let injected: Vec<InjectedFault> = match self.shared.injected.try_lock() {
+            Ok(mut queue) => std::mem::take(&mut *queue),
+            Err(_) => return,
+        };
+        for fault in injected {
+            if fault.status & status::OVERCURRENT != 0 {
+                self.enabled = false;
+                self.overcurrent = true;
+            }
+            if fault.status & status::WATCHDOG_TRIPPED != 0 {
+                self.enabled = false;
+                self.latched = true;
+            }
+            self.pulse_status |= fault.status & !status::TRIPS;
+            if let Some((code, detail)) = fault.report {
+                self.report(code, detail);
+            }
+            (self.on_event)(SimEvent::FaultInjected {
+                code: fault.report.map(|(code, _)| code),
+                status: fault.status,
+            });
+        }
+    }
+
     /// The bridge's current limit, checked once a period.
     fn check_current(&mut self) {
         let amps = self.rig.truth().forces.current.abs();
@@ -186,10 +249,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             self.shared
                 .overcurrent_trips
                 .fetch_add(1, Ordering::Relaxed);
-            self.send(&Message::Fault(FaultReport {
-                code: fault_code::OVERCURRENT,
-                detail: (amps * 1000.0) as u32,
-            }));
+            self.report(fault_code::OVERCURRENT, (amps * 1000.0) as u32);
             (self.on_event)(SimEvent::Overcurrent { amps });
         }
     }
@@ -230,10 +290,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     watchdog_ms,
                 }));
                 if h.protocol_version != self.config.protocol_version {
-                    self.send(&Message::Fault(FaultReport {
-                        code: fault_code::VERSION,
-                        detail: u32::from(h.protocol_version),
-                    }));
+                    self.report(fault_code::VERSION, u32::from(h.protocol_version));
                     self.session = false;
                     (self.on_event)(SimEvent::VersionRefused {
                         host_version: h.protocol_version,
@@ -241,17 +298,19 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     return;
                 }
                 // A new host: the output stays as it is (off, or latched),
-                // and the counter starts afresh.
+                // and the counter and the watchdog start afresh.
                 self.session = true;
                 self.plant_running = true;
                 self.seq = 0;
+                self.newest = None;
                 self.delivered_one = false;
                 self.shared.samples_lost.store(0, Ordering::Relaxed);
                 self.shared.samples_lost_seen.store(0, Ordering::Relaxed);
                 self.pending_lost.clear();
                 self.watchdog_ticks =
                     (u64::from(watchdog_ms) * u64::from(self.config.rate_hz)).div_ceil(1000);
-                self.last_command_tick = self.tick;
+                self.last_fed_tick = self.tick;
+                self.watchdog_expired = false;
                 self.shared.sessions.fetch_add(1, Ordering::Relaxed);
                 (self.on_event)(SimEvent::Session {
                     host_version: h.protocol_version,
@@ -276,11 +335,19 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     self.awaiting = None;
                     self.shared.record_answer(sent.elapsed());
                 }
-                self.last_command_tick = self.tick;
+                // Only an answer to one of the last few samples feeds the
+                // watchdog or drives; any COMMAND may open the bridge.
+                let fresh = feeds_watchdog(self.newest, c.answers_seq);
+                if fresh {
+                    self.last_fed_tick = self.tick;
+                    self.watchdog_expired = false;
+                } else {
+                    self.shared.stale_commands.fetch_add(1, Ordering::Relaxed);
+                }
                 let duty = c
                     .duty
                     .clamp(-(self.config.pwm_max as i16), self.config.pwm_max as i16);
-                if c.enable && !self.latched && !self.overcurrent {
+                if c.enable && fresh && !self.latched && !self.overcurrent {
                     if !self.enabled {
                         (self.on_event)(SimEvent::OutputEnabled);
                     }
@@ -300,6 +367,8 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     self.overcurrent = false;
                     (self.on_event)(SimEvent::FaultCleared);
                 }
+                // A sensor that is still failing is reported again at once.
+                self.sensor_failed = false;
             }
             // Board-to-host kinds from a host: ignored.
             Message::BoardHello(_) | Message::Sample(_) | Message::Fault(_) => {}
@@ -316,10 +385,14 @@ impl<F: FnMut(SimEvent)> Board<F> {
             (_, Err(_)) => Some(fault_code::ADC),
             _ => None,
         };
+        // Reported when it begins, and again every 100 ms while it lasts (a
+        // report the wire lost is not the last word).
         if let Some(code) = failed
-            && !self.sensor_failed
+            && (!self.sensor_failed
+                || self.tick - self.sensor_reported_tick >= u64::from(self.config.rate_hz) / 10)
         {
-            self.send(&Message::Fault(FaultReport { code, detail: 0 }));
+            self.report(code, 0);
+            self.sensor_reported_tick = self.tick;
         }
         self.sensor_failed = failed.is_some();
         let rail = 1i64 << (self.config.mock.cells.adc_bits - 1);
@@ -339,6 +412,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 bits |= bit;
             }
         }
+        bits |= std::mem::take(&mut self.pulse_status);
         let sample = Sample {
             seq: self.seq,
             // The board's timer, in its crystal's microseconds.
@@ -348,6 +422,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             adc,
             status: bits,
         };
+        self.newest = Some(self.seq);
         self.seq = self.seq.wrapping_add(1);
         let stall = self.shared.stall_samples.swap(0, Ordering::Relaxed);
         if stall > 0 {

@@ -3,11 +3,16 @@
 //!
 //! It runs its own sample clock (1 kHz by default) on its own thread,
 //! answers HOST_HELLO, streams samples, applies each COMMAND's duty to the
-//! plant, and keeps the board-side watchdog: when no valid command came for
-//! the watchdog time while the output drives, it opens the bridge, latches
-//! the trip and reports it, until CLEAR_FAULT and a command with enable.
-//! Faults on the wire (bit flips, garbage, dropped frames), a stall and a
-//! hang-up can be injected. `daq-board-sim` is its command line.
+//! plant, and keeps the board-side watchdog from the session's start: only
+//! a COMMAND answering one of the board's last
+//! [`WATCHDOG_FRESH_SAMPLES`](crate::protocol::WATCHDOG_FRESH_SAMPLES)
+//! samples feeds it (an older one may open the bridge, never drive it).
+//! When none came for the watchdog time it reports FAULT 2, and if the
+//! output drives it opens the bridge and latches the trip until
+//! CLEAR_FAULT and a command with enable. Faults on the wire (bit flips,
+//! garbage, dropped frames), a stall, a hang-up and the board's own fault
+//! reports ([`BoardSim::inject`]) can be injected. `daq-board-sim` is its
+//! command line.
 //!
 //! When the host machine stalls (a VM's hypervisor), the emulator stalls
 //! with it: its clock skips the periods it slept through instead of
@@ -29,7 +34,7 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 
 use crate::mock::{MockConfig, MockRig};
-use crate::protocol::PROTOCOL_VERSION;
+use crate::protocol::{PROTOCOL_VERSION, fault_code, status};
 use counters::Shared;
 use firmware::Board;
 
@@ -84,6 +89,53 @@ impl Default for BoardSimConfig {
             fifo_priority: Some(70),
             current_limit_a: None,
             clock_ppm: 0.0,
+        }
+    }
+}
+
+/// A fault the emulated board reports of itself, on demand
+/// ([`BoardSim::inject`]), at its next sample period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InjectedFault {
+    /// The FAULT report to send: code (any value, unknown ones too) and
+    /// detail; `None`: none (as if the wire had lost it).
+    pub report: Option<(u16, u32)>,
+    /// Status bits to show. The trip bits (OVERCURRENT, WATCHDOG_TRIPPED)
+    /// do what the firmware does: the bridge opens and the bit shows in
+    /// every sample until CLEAR_FAULT. Any other bit shows in the next
+    /// sample only.
+    pub status: u16,
+}
+
+impl InjectedFault {
+    /// What the firmware does for `code`: the report, and for an
+    /// overcurrent or a watchdog trip the bridge opened and the status bit
+    /// latched (other codes have no status bit).
+    pub fn firmware(code: u16) -> Self {
+        let status = match code {
+            fault_code::OVERCURRENT => status::OVERCURRENT,
+            fault_code::WATCHDOG => status::WATCHDOG_TRIPPED,
+            _ => 0,
+        };
+        Self {
+            report: Some((code, 0)),
+            status,
+        }
+    }
+
+    /// The FAULT report alone: no status bit, the bridge as it was.
+    pub fn report_only(code: u16) -> Self {
+        Self {
+            report: Some((code, 0)),
+            status: 0,
+        }
+    }
+
+    /// Status bits alone, without a report (one the wire lost).
+    pub fn status_only(bits: u16) -> Self {
+        Self {
+            report: None,
+            status: bits,
         }
     }
 }
@@ -180,10 +232,23 @@ impl BoardSim {
         self.realtime
     }
 
-    /// Sends nothing for `samples` sample periods (a hung link); the
-    /// board's counter runs on, so the host sees the gap.
+    /// Sends no sample for `samples` sample periods (a hung link); the
+    /// board's counter runs on, so the host sees the gap, and it goes on
+    /// reading commands (and its watchdog on counting: none can answer a
+    /// sample it sent since). FAULT reports still go out.
     pub fn stall(&self, samples: u64) {
         self.shared.stall_samples.store(samples, Ordering::Relaxed);
+    }
+
+    /// Makes the board report a fault of its own at its next sample
+    /// period (as its firmware would, or only part of it: see
+    /// [`InjectedFault`]). It goes on reading commands and sampling.
+    pub fn inject(&self, fault: InjectedFault) {
+        self.shared
+            .injected
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(fault);
     }
 
     /// What the board has done so far.

@@ -29,10 +29,30 @@ pub mod status {
     /// No valid command came within the watchdog time (output off,
     /// latched until a command with `enable` after a ClearFault).
     pub const WATCHDOG_TRIPPED: u16 = 1 << 2;
-    /// A load-cell channel is at its ADC's rail.
+    /// A load-cell channel is at its ADC's rail (a warning: the reading is
+    /// clipped; the board does nothing about it).
     pub const ADC_OVERRANGE: u16 = 1 << 3;
     /// The board dropped samples it could not send (host too slow).
     pub const SAMPLES_DROPPED: u16 = 1 << 4;
+    /// The bits that say the board opened the bridge by itself (latched
+    /// until CLEAR_FAULT).
+    pub const TRIPS: u16 = OVERCURRENT | WATCHDOG_TRIPPED;
+}
+
+/// A COMMAND feeds the board's watchdog only when it answers one of the
+/// last this many samples the board sent: `answers_seq` is the newest
+/// sample's `seq`, or one of the `WATCHDOG_FRESH_SAMPLES - 1` before it
+/// (docs/protocol.md, "Watchdog").
+pub const WATCHDOG_FRESH_SAMPLES: u32 = 3;
+
+/// Whether a COMMAND answering `answers_seq` feeds the watchdog of a board
+/// whose newest sample this session is `newest` (`None`: none sent yet, so
+/// no COMMAND can answer one). Sequence numbers wrap.
+pub const fn feeds_watchdog(newest: Option<u32>, answers_seq: u32) -> bool {
+    match newest {
+        Some(newest) => newest.wrapping_sub(answers_seq) < WATCHDOG_FRESH_SAMPLES,
+        None => false,
+    }
 }
 
 /// `FaultReport::code` values.
@@ -47,6 +67,8 @@ pub mod fault_code {
     pub const ENCODER: u16 = 4;
     /// The host's protocol version was refused.
     pub const VERSION: u16 = 5;
+    // Any other code is one this side does not know: the host treats it
+    // as a board fault all the same (docs/protocol.md).
 }
 
 /// Board -> host: the board's identity and capabilities (13 bytes).

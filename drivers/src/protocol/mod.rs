@@ -23,6 +23,6 @@ pub use codec::{
     DecodeStats, EncodeError, FrameDecoder, FrameError, MAX_ENCODED, MAX_FRAME, encode,
 };
 pub use message::{
-    BoardHello, Command, FaultReport, HostHello, Message, PROTOCOL_VERSION, Sample, fault_code,
-    message_type, status,
+    BoardHello, Command, FaultReport, HostHello, Message, PROTOCOL_VERSION, Sample,
+    WATCHDOG_FRESH_SAMPLES, fault_code, feeds_watchdog, message_type, status,
 };

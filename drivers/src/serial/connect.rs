@@ -2,6 +2,12 @@
 //! again after a disconnect. All of it allocates and blocks, so none of it
 //! runs on the real-time thread: a new session reaches the loop through a
 //! lock-free queue, and a dead one goes back the same way to be dropped.
+//!
+//! The host answers every sample from the session's start (the board's
+//! watchdog counts from its HOST_HELLO, docs/protocol.md): until the loop
+//! takes a new session, the thread holds it and answers each sample with a
+//! COMMAND that keeps the bridge open, counting gaps and latching fault
+//! reports as the loop would.
 
 use std::os::fd::AsRawFd;
 use std::sync::Arc;
@@ -13,22 +19,126 @@ use crossbeam::queue::ArrayQueue;
 use serialport::TTYPort;
 
 use super::{SerialConfig, SerialError};
+use crate::BoardFaults;
 use crate::fdio::{self, FrameWriter, Io};
 use crate::protocol::{
-    BoardHello, FrameDecoder, HostHello, MAX_ENCODED, Message, PROTOCOL_VERSION, encode, fault_code,
+    BoardHello, Command, FrameDecoder, HostHello, MAX_ENCODED, Message, PROTOCOL_VERSION, Sample,
+    encode, fault_code,
 };
 
 /// How often the handshake repeats HOST_HELLO while no answer came (a
 /// board busy rebooting, or garbage that swallowed the first).
 const HELLO_REPEAT: Duration = Duration::from_millis(100);
 
+/// How often the thread answers a session the loop has not taken yet.
+const HOLD_POLL: Duration = Duration::from_micros(200);
+
 /// A board in session: its port, the decoder that read its hello (it may
-/// hold the start of the first sample), and what it announced.
+/// hold the start of the first sample), what it announced, and what its
+/// frames have told so far.
 pub(crate) struct Session {
     pub(crate) port: TTYPort,
     pub(crate) decoder: FrameDecoder,
     pub(crate) writer: FrameWriter,
     pub(crate) hello: BoardHello,
+    /// The newest sample of this session.
+    pub(crate) latest: Option<Sample>,
+    /// What the frames told since the driver last drained it.
+    pub(crate) tally: Tally,
+    /// The session the driver opened at start (not a reconnection).
+    pub(crate) initial: bool,
+}
+
+/// What a session's frames told since the driver last drained it.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Tally {
+    /// Samples numbered but never received (gaps in `seq`).
+    pub(crate) lost_samples: u64,
+    /// FAULT reports.
+    pub(crate) fault_reports: u64,
+    /// The last FAULT code (0: none).
+    pub(crate) last_fault_code: u16,
+    /// The classes reported: every FAULT, and the trip bits of samples.
+    pub(crate) faults: BoardFaults,
+}
+
+impl Session {
+    /// Reads what the port holds and decodes it. Each new sample becomes
+    /// `latest` (a gap before it counted lost) and goes to `on_sample`;
+    /// each FAULT report, and each trip bit of a sample, latches its class
+    /// in the tally, except the trip bits of samples up to
+    /// `trips_ignored_until` (a board that has not read the CLEAR_FAULT
+    /// yet). Returns how many new samples came; `Err` on a hang-up.
+    pub(crate) fn pump(
+        &mut self,
+        rx: &mut [u8],
+        trips_ignored_until: Option<u32>,
+        mut on_sample: impl FnMut(&Sample),
+    ) -> Result<u32, ()> {
+        let fd = self.port.as_raw_fd();
+        let mut got = 0;
+        loop {
+            let n = match fdio::read(fd, rx) {
+                Io::Ready(n) => n,
+                Io::WouldBlock => return Ok(got),
+                Io::HangUp => return Err(()),
+            };
+            for &byte in &rx[..n] {
+                match self.decoder.push(byte) {
+                    Some(Ok(Message::Sample(s))) => {
+                        if let Some(prev) = self.latest {
+                            let gap = s.seq.wrapping_sub(prev.seq);
+                            if gap == 0 {
+                                // The same sample again: not news.
+                                continue;
+                            }
+                            if gap < u32::MAX / 2 {
+                                self.tally.lost_samples += u64::from(gap - 1);
+                            }
+                        }
+                        let ignored = trips_ignored_until
+                            .is_some_and(|until| until.wrapping_sub(s.seq) < u32::MAX / 2);
+                        if !ignored {
+                            self.tally.faults |= BoardFaults::from_status(s.status);
+                        }
+                        self.latest = Some(s);
+                        on_sample(&s);
+                        got += 1;
+                    }
+                    Some(Ok(Message::Fault(f))) => {
+                        self.tally.fault_reports += 1;
+                        self.tally.last_fault_code = f.code;
+                        self.tally.faults |= BoardFaults::from_fault_code(f.code);
+                    }
+                    // A repeated hello, or the host's own kinds: nothing to do.
+                    Some(Ok(_)) | Some(Err(_)) | None => {}
+                }
+            }
+        }
+    }
+
+    /// Held by the thread: answers the newest sample, if a new one came,
+    /// with a COMMAND that keeps the bridge open. `Err` on a hang-up.
+    fn answer_idle(&mut self, rx: &mut [u8]) -> Result<(), ()> {
+        if self.pump(rx, None, |_| {})? == 0 {
+            return Ok(());
+        }
+        let Some(s) = self.latest else {
+            return Ok(());
+        };
+        let mut tx = [0u8; MAX_ENCODED];
+        let command = Message::Command(Command {
+            answers_seq: s.seq,
+            duty: 0,
+            enable: false,
+        });
+        if let Ok(n) = encode(&command, &mut tx)
+            && self.writer.send(self.port.as_raw_fd(), &tx[..n]) == Io::HangUp
+        {
+            return Err(());
+        }
+        Ok(())
+    }
 }
 
 /// Opens the port, says hello, and checks the board's answer.
@@ -110,6 +220,9 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
                         decoder,
                         writer: FrameWriter::default(),
                         hello: h,
+                        latest: None,
+                        tally: Tally::default(),
+                        initial: false,
                     });
                 }
                 Some(Ok(Message::Fault(f))) if f.code == fault_code::VERSION => {
@@ -164,8 +277,13 @@ fn check_hello(config: &SerialConfig, path: &str, h: &BoardHello) -> Result<(), 
 
 /// What the loop and the reconnecting thread share, lock-free.
 pub(crate) struct Handover {
-    /// New sessions, for the loop to take.
+    /// A new session, for the loop to take. The thread takes it out for a
+    /// moment to answer its samples, and puts it back.
     pub(crate) ready: ArrayQueue<Session>,
+    /// A session is on offer: in `ready`, or in the thread's hands for a
+    /// moment. Set before the session goes in; cleared by whoever takes
+    /// it for good (the loop, or the thread when it hung up).
+    pub(crate) offered: AtomicBool,
     /// Dead sessions, for the thread to drop (closing a port frees memory).
     pub(crate) dead: ArrayQueue<Session>,
     /// The loop has no session and wants one.
@@ -181,14 +299,19 @@ pub(crate) struct Reconnector {
 }
 
 impl Reconnector {
-    /// Starts the thread; it idles until the loop asks for a session.
-    pub(crate) fn start(config: SerialConfig) -> Result<Self, SerialError> {
+    /// Starts the thread with the session opened at start on offer: it
+    /// answers that session's samples until the loop takes it, then idles
+    /// until the loop asks for another.
+    pub(crate) fn start(config: SerialConfig, mut initial: Session) -> Result<Self, SerialError> {
+        initial.initial = true;
         let handover = Arc::new(Handover {
             ready: ArrayQueue::new(1),
+            offered: AtomicBool::new(true),
             dead: ArrayQueue::new(4),
             wanted: AtomicBool::new(false),
             stop: AtomicBool::new(false),
         });
+        let _ = handover.ready.push(initial);
         let shared = Arc::clone(&handover);
         let path = config.port.display().to_string();
         let thread = std::thread::Builder::new()
@@ -217,7 +340,15 @@ impl Reconnector {
 
     /// From the loop: a new session, if one is ready.
     pub(crate) fn take(&self) -> Option<Session> {
-        self.handover.ready.pop()
+        let session = self.handover.ready.pop()?;
+        self.handover.offered.store(false, Ordering::Release);
+        Some(session)
+    }
+
+    /// From the loop: whether a session is on offer (`take` may miss it
+    /// while the thread answers its samples; try again).
+    pub(crate) fn offered(&self) -> bool {
+        self.handover.offered.load(Ordering::Acquire)
     }
 }
 
@@ -233,21 +364,46 @@ impl Drop for Reconnector {
 
 fn reconnect_loop(config: &SerialConfig, h: &Handover) {
     let mut last_error = String::new();
+    let mut rx = [0u8; 1024];
     while !h.stop.load(Ordering::Acquire) {
         while let Some(dead) = h.dead.pop() {
             drop(dead);
         }
-        if h.wanted.load(Ordering::Acquire) && h.ready.is_empty() {
+        if h.offered.load(Ordering::Acquire) {
+            // A session the loop has not taken yet: answer its samples.
+            // (`None`: the loop has just taken it.)
+            if let Some(mut session) = h.ready.pop() {
+                if session.answer_idle(&mut rx).is_ok() {
+                    let _ = h.ready.push(session);
+                } else {
+                    tracing::warn!(
+                        port = %config.port.display(),
+                        "the board hung up before the loop took its session; reconnecting"
+                    );
+                    drop(session);
+                    h.offered.store(false, Ordering::Release);
+                    h.wanted.store(true, Ordering::Release);
+                }
+            }
+            std::thread::sleep(HOLD_POLL);
+            continue;
+        }
+        if h.wanted.load(Ordering::Acquire) {
             match open_session(config) {
                 Ok(session) => {
+                    let board_id = session.hello.board_id;
+                    h.wanted.store(false, Ordering::Release);
+                    // On offer before it is in the queue: the loop clears
+                    // the flag only after taking it.
+                    h.offered.store(true, Ordering::Release);
+                    let _ = h.ready.push(session);
                     tracing::info!(
                         port = %config.port.display(),
-                        board_id = format_args!("{:#010x}", session.hello.board_id),
+                        board_id = format_args!("{board_id:#010x}"),
                         "board reconnected; any fault stays latched until cleared"
                     );
-                    h.wanted.store(false, Ordering::Release);
-                    let _ = h.ready.push(session);
                     last_error.clear();
+                    continue;
                 }
                 Err(e) => {
                     let text = e.to_string();

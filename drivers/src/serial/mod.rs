@@ -11,8 +11,17 @@
 //! After a disconnect the driver reconnects by itself, but it never drives
 //! by itself: the loop sees failed reads meanwhile, its supervisor latches
 //! a fault, and the output stays off until an operator clears it and arms.
-//! A board's own latched trip (watchdog, overcurrent) makes `set_voltage`
-//! fail until `clear_fault`.
+//!
+//! Every sample is answered from the session's start: until the loop takes
+//! a session, the helper thread answers for it with the bridge open. A
+//! COMMAND that drives answers a sample that came this period; with none,
+//! nothing is sent and the board holds its duty (its watchdog, fed only by
+//! answers to its newest samples, opens the bridge if that goes on).
+//!
+//! Every fault the board reports of itself (each FAULT code, unknown ones
+//! too, and the trip bits of its samples) is latched by class
+//! ([`BoardFaults`], `Rig::board_faults`) until `clear_fault`, and makes
+//! `set_voltage` fail meanwhile.
 
 mod clock;
 mod connect;
@@ -28,11 +37,10 @@ use std::os::fd::AsRawFd;
 use connect::{Reconnector, Session};
 
 use crate::fdio::{self, Io};
-use crate::protocol::{
-    Command, DecodeStats, MAX_ENCODED, Message, PROTOCOL_VERSION, Sample, encode, status,
-};
+use crate::protocol::{Command, DecodeStats, MAX_ENCODED, Message, PROTOCOL_VERSION, encode};
 use crate::{
-    CELL_COUNT, Device, DriverError, Encoder, ErrorKind, LinkStats, LoadCells, Rig, VoltageOutput,
+    BoardFaults, CELL_COUNT, Device, DriverError, Encoder, ErrorKind, LinkStats, LoadCells, Rig,
+    VoltageOutput,
 };
 
 /// How the driver reaches the board.
@@ -57,9 +65,6 @@ pub struct SerialConfig {
     pub reconnect_interval: Duration,
 }
 
-/// Status bits that mean the board has opened the bridge by itself.
-const BOARD_TRIPPED: u16 = status::WATCHDOG_TRIPPED | status::OVERCURRENT;
-
 /// A wait that ended with the link gone.
 const LINK_LOST: DriverError = DriverError::new(Device::SampleClock, ErrorKind::Disconnected);
 /// A wait that ended with no sample.
@@ -69,13 +74,17 @@ const NO_SAMPLE: DriverError = DriverError::new(Device::SampleClock, ErrorKind::
 /// board not having read it yet.
 const CLEAR_GRACE_SAMPLES: u32 = 10;
 
+/// How long a wait retries taking a session the helper thread is
+/// answering for at that moment.
+const TAKE_RETRY: Duration = Duration::from_micros(50);
+
 /// The rig behind the serial DAQ board.
 pub struct SerialRig {
     config: SerialConfig,
+    /// The session in the loop's hands (its newest sample in `latest`).
     session: Option<Session>,
     reconnector: Reconnector,
-    /// The newest sample, and whether this tick got it.
-    latest: Option<Sample>,
+    /// Whether this period's wait brought a new sample.
     fresh: bool,
     /// The first read of a session takes what queued up since the
     /// handshake without counting it late.
@@ -84,8 +93,13 @@ pub struct SerialRig {
     pwm_max: u16,
     board_id: u32,
     enabled: bool,
+    /// What the bridge drives while `enabled`, V (held when no sample
+    /// came).
+    applied_v: f64,
     /// Trip bits are ignored up to this sample after a CLEAR_FAULT.
     clear_grace_until: Option<u32>,
+    /// The board's faults, latched until `clear_fault`.
+    board_faults: BoardFaults,
     stats: LinkStats,
     /// The board's clock against the host's, this session.
     clock: clock::ClockEstimate,
@@ -99,42 +113,84 @@ impl SerialRig {
     /// Opens the port and brings the board into session; fails with the
     /// reason (port missing, no answer, another protocol version, a
     /// sample rate or channel count that does not fit).
+    ///
+    /// From the hello on, the helper thread answers every sample (the
+    /// bridge open) until the loop's first wait takes the session over.
     pub fn open(config: SerialConfig) -> Result<Self, SerialError> {
         let session = connect::open_session(&config)?;
-        let reconnector = Reconnector::start(config.clone())?;
-        let mut rig = Self {
+        let (pwm_max, board_id) = (session.hello.pwm_max, session.hello.board_id);
+        let reconnector = Reconnector::start(config.clone(), session)?;
+        Ok(Self {
             config,
             session: None,
             reconnector,
-            latest: None,
             fresh: false,
             catching_up: true,
-            pwm_max: 1,
-            board_id: 0,
+            pwm_max,
+            board_id,
             enabled: false,
+            applied_v: 0.0,
             clear_grace_until: None,
-            stats: LinkStats::default(),
+            board_faults: BoardFaults::NONE,
+            stats: LinkStats {
+                connected: true,
+                ..LinkStats::default()
+            },
             clock: clock::ClockEstimate::new(),
             past: DecodeStats::default(),
             rx: [0; 1024],
             tx: [0; MAX_ENCODED],
-        };
-        rig.install(session);
-        Ok(rig)
+        })
     }
 
-    fn install(&mut self, session: Session) {
+    /// Takes a session over from the helper thread, with what its frames
+    /// told while the thread held it.
+    fn install(&mut self, mut session: Session) {
         self.pwm_max = session.hello.pwm_max;
         self.board_id = session.hello.board_id;
+        self.drain(&mut session);
         self.session = Some(session);
-        // A new session's numbering starts afresh: no gap to count.
-        self.latest = None;
         self.fresh = false;
         self.catching_up = true;
         self.clock = clock::ClockEstimate::new();
         self.enabled = false;
         self.clear_grace_until = None;
         self.stats.connected = true;
+    }
+
+    /// Moves what a session's frames told into the driver's counts and its
+    /// latched faults.
+    fn drain(&mut self, session: &mut Session) {
+        let t = std::mem::take(&mut session.tally);
+        self.stats.lost_samples += t.lost_samples;
+        if t.fault_reports > 0 {
+            self.stats.board_faults += t.fault_reports;
+            self.stats.last_board_fault = t.last_fault_code;
+        }
+        self.board_faults |= t.faults;
+        if let Some(s) = session.latest {
+            self.stats.board_status = s.status;
+        }
+    }
+
+    /// A session on offer, taken within `timeout` (the helper thread may be
+    /// answering for it at this moment); `None` with none on offer.
+    fn take_session(&mut self, timeout: Duration) -> Option<Session> {
+        let start = Instant::now();
+        loop {
+            if let Some(session) = self.reconnector.take() {
+                return Some(session);
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if !self.reconnector.offered() {
+                std::thread::sleep(left);
+                return None;
+            }
+            if left.is_zero() {
+                return None;
+            }
+            std::thread::sleep(TAKE_RETRY.min(left));
+        }
     }
 
     /// The session is gone: hand it to the reconnecting thread.
@@ -148,55 +204,28 @@ impl SerialRig {
         }
     }
 
-    /// Reads what the port holds and decodes it. `Ok(true)` when a new
-    /// sample came.
+    /// Reads what the port holds and decodes it (gaps, faults, the clock).
+    /// `Ok(true)` when a new sample came.
     fn pump(&mut self) -> Result<bool, ()> {
-        let Some(session) = self.session.as_mut() else {
+        let Some(mut session) = self.session.take() else {
             return Err(());
         };
-        let fd = session.port.as_raw_fd();
-        let mut got = false;
-        loop {
-            let n = match fdio::read(fd, &mut self.rx) {
-                Io::Ready(n) => n,
-                Io::WouldBlock => {
-                    if got {
-                        self.catching_up = false;
-                    }
-                    return Ok(got);
-                }
-                Io::HangUp => return Err(()),
-            };
-            for &byte in &self.rx[..n] {
-                match session.decoder.push(byte) {
-                    Some(Ok(Message::Sample(s))) => {
-                        if let Some(prev) = self.latest {
-                            let gap = s.seq.wrapping_sub(prev.seq);
-                            if gap == 0 {
-                                // The same sample again: not news.
-                                continue;
-                            }
-                            if gap < u32::MAX / 2 {
-                                self.stats.lost_samples += u64::from(gap - 1);
-                            }
-                        }
-                        self.clock.sample(s.timestamp_us, Instant::now());
-                        if (self.fresh || got) && !self.catching_up {
-                            self.stats.late_samples += 1;
-                        }
-                        self.latest = Some(s);
-                        self.stats.board_status = s.status;
-                        got = true;
-                    }
-                    Some(Ok(Message::Fault(f))) => {
-                        self.stats.board_faults += 1;
-                        self.stats.last_board_fault = f.code;
-                    }
-                    // A repeated hello, or the host's own kinds: nothing to do.
-                    Some(Ok(_)) | Some(Err(_)) | None => {}
-                }
+        let clock = &mut self.clock;
+        let got = session.pump(&mut self.rx, self.clear_grace_until, |s| {
+            clock.sample(s.timestamp_us, Instant::now());
+        });
+        self.drain(&mut session);
+        self.session = Some(session);
+        let got = got?;
+        if got > 0 {
+            // Samples that queued behind the first one: the loop takes only
+            // the newest (after a new session's catch-up, counted late).
+            if !self.catching_up {
+                self.stats.late_samples += u64::from(got - 1);
             }
+            self.catching_up = false;
         }
+        Ok(got > 0)
     }
 
     /// Sends one command answering the newest sample.
@@ -219,20 +248,12 @@ impl SerialRig {
     }
 
     fn answered_seq(&self) -> u32 {
-        self.latest.map_or(0, |s| s.seq)
+        self.latest().map_or(0, |s| s.seq)
     }
 
-    /// Whether the board has opened the bridge by itself (and it is not
-    /// just the CLEAR_FAULT still in flight).
-    fn board_tripped(&self) -> bool {
-        let Some(s) = self.latest else {
-            return false;
-        };
-        if s.status & BOARD_TRIPPED == 0 {
-            return false;
-        }
-        self.clear_grace_until
-            .is_none_or(|until| until.wrapping_sub(s.seq) >= u32::MAX / 2)
+    /// The session's newest sample.
+    fn latest(&self) -> Option<crate::protocol::Sample> {
+        self.session.as_ref().and_then(|s| s.latest)
     }
 
     fn sensor_error(&self, device: Device) -> DriverError {
@@ -249,7 +270,7 @@ impl SerialRig {
 
 impl Encoder for SerialRig {
     fn read_counts(&mut self) -> Result<i32, DriverError> {
-        match self.latest {
+        match self.latest() {
             Some(s) if self.fresh => Ok(s.encoder),
             _ => Err(self.sensor_error(Device::Encoder)),
         }
@@ -258,7 +279,7 @@ impl Encoder for SerialRig {
 
 impl LoadCells for SerialRig {
     fn read_raw(&mut self, raw: &mut [i32; CELL_COUNT]) -> Result<(), DriverError> {
-        match self.latest {
+        match self.latest() {
             Some(s) if self.fresh => {
                 *raw = s.adc;
                 Ok(())
@@ -278,9 +299,14 @@ impl VoltageOutput for SerialRig {
             let _ = self.disable();
             return Err(DriverError::new(Device::Output, ErrorKind::OutOfRange));
         }
-        if self.board_tripped() {
+        if !self.board_faults.is_empty() {
             let _ = self.disable();
             return Err(DriverError::new(Device::Output, ErrorKind::Refused));
+        }
+        if !self.fresh {
+            // No new sample this period: a COMMAND that drives answers
+            // only a new one (docs/protocol.md). The board holds its duty.
+            return Ok(if self.enabled { self.applied_v } else { 0.0 });
         }
         let full = f64::from(self.pwm_max);
         let duty = (volts / self.config.supply_v * full)
@@ -292,14 +318,22 @@ impl VoltageOutput for SerialRig {
             enable: true,
         }));
         self.enabled = result.is_ok();
-        result.map(|()| duty / full * self.config.supply_v)
+        self.applied_v = if self.enabled {
+            duty / full * self.config.supply_v
+        } else {
+            0.0
+        };
+        result.map(|()| self.applied_v)
     }
 
-    /// With no link the board cannot be told, and needs not be: a board
-    /// that hears no command opens its bridge within its watchdog time
-    /// (docs/protocol.md), which is what the link's loss guarantees.
+    /// Sent whether or not a new sample came (the board obeys `enable = 0`
+    /// from any COMMAND). With no link the board cannot be told, and needs
+    /// not be: a board that hears no command opens its bridge within its
+    /// watchdog time (docs/protocol.md), which is what the link's loss
+    /// guarantees.
     fn disable(&mut self) -> Result<(), DriverError> {
         self.enabled = false;
+        self.applied_v = 0.0;
         if self.session.is_none() {
             return Ok(());
         }
@@ -314,9 +348,12 @@ impl VoltageOutput for SerialRig {
         self.enabled && self.session.is_some()
     }
 
+    /// Only a CLEAR_FAULT that went out clears the latched board faults: a
+    /// board that was not told still has its latch.
     fn clear_fault(&mut self) -> Result<(), DriverError> {
         self.send(&Message::ClearFault)?;
         self.clear_grace_until = Some(self.answered_seq().wrapping_add(CLEAR_GRACE_SAMPLES));
+        self.board_faults = BoardFaults::NONE;
         Ok(())
     }
 }
@@ -325,19 +362,18 @@ impl Rig for SerialRig {
     fn wait_for_sample(&mut self, timeout_ns: u64) -> Result<(), DriverError> {
         self.fresh = false;
         let timeout = Duration::from_nanos(timeout_ns);
+        let start = Instant::now();
         if self.session.is_none() {
-            match self.reconnector.take() {
+            match self.take_session(timeout) {
                 Some(session) => {
+                    if !session.initial {
+                        self.stats.reconnects += 1;
+                    }
                     self.install(session);
-                    self.stats.reconnects += 1;
                 }
-                None => {
-                    std::thread::sleep(timeout);
-                    return Err(LINK_LOST);
-                }
+                None => return Err(LINK_LOST),
             }
         }
-        let start = Instant::now();
         loop {
             match self.pump() {
                 Ok(true) => {
@@ -365,6 +401,10 @@ impl Rig for SerialRig {
                 return Err(LINK_LOST);
             }
         }
+    }
+
+    fn board_faults(&self) -> BoardFaults {
+        self.board_faults
     }
 
     fn link(&self) -> Option<LinkStats> {

@@ -7,7 +7,7 @@ use drivers::CELL_COUNT;
 use drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
+use crate::config::{ConfigError, readable};
 
 /// Gains, offsets and geometry of the four cells (`[calibration]`). The
 /// default is the datasheet's: nominal gain, zero offset, the plate's
@@ -52,30 +52,128 @@ impl CellCalibration {
         f
     }
 
-    /// Gains positive and finite, everything else finite.
+    /// Every value finite and in its range ([`ranges`]); the first problem
+    /// names its key (`calibration.gain[2]`).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require(
-            "calibration.gain",
-            self.gain.iter().all(|g| g.is_finite() && *g > 0.0),
-            "four finite gains > 0 (N per count)",
-        )?;
-        ConfigError::require(
-            "calibration.offset",
-            self.offset.iter().all(|o| o.is_finite()),
-            "four finite offsets (counts)",
-        )?;
-        ConfigError::require(
-            "calibration.x",
-            self.x.iter().chain(&self.y).all(|v| v.is_finite()),
-            "finite cell positions (m)",
-        )?;
-        ConfigError::require(
-            "calibration.mount_x",
-            self.mount_x.is_finite() && self.mount_y.is_finite(),
-            "a finite mount point (m)",
-        )
+        check_cells(self, &|name, i| match i {
+            Some(i) => format!("calibration.{name}[{i}]"),
+            None => format!("calibration.{name}"),
+        })
+        .map_err(|r| ConfigError::Invalid {
+            key: r.key,
+            expected: format!("{}, got {}", r.expected, readable(r.value)),
+        })
     }
 }
+
+/// The ranges of a calibration's values, with their units and reasons:
+/// what both `[calibration]` and a calibration file are checked against.
+pub mod ranges {
+    use drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
+
+    /// A cell's gain, N per count: from 0.1 to 10 times the nominal
+    /// (2e-5 to 2e-3); further off is a wrong channel or unit, not a cell.
+    pub const GAIN_RATIO: [f64; 2] = [0.1, 10.0];
+    /// The largest |offset|, counts: a raw reading is a 32-bit number.
+    pub const OFFSET_MAX: f64 = 2_147_483_648.0;
+    /// The largest |x|, |y| of a cell or the mount, m: the plate is 80 mm
+    /// square, the rig stands on it.
+    pub const POSITION_MAX_M: f64 = 0.5;
+    /// The largest test mass, kg (the cells read a few kg at full scale).
+    pub const MASS_MAX_KG: f64 = 100.0;
+    /// The largest force residual, N.
+    pub const FORCE_RESIDUAL_MAX_N: f64 = 1000.0;
+    /// The largest centre-of-pressure error, mm.
+    pub const COP_ERROR_MAX_MM: f64 = 1000.0;
+
+    /// Why a gain is refused, or `None`.
+    pub fn gain(g: f64) -> Option<String> {
+        let [lo, hi] =
+            GAIN_RATIO.map(|r| crate::config::significant(r * NOMINAL_GAIN_N_PER_COUNT, 3));
+        if !(g.is_finite() && g > 0.0) {
+            Some("a gain > 0 (N per count)".to_owned())
+        } else if !(lo..=hi).contains(&g) {
+            Some(format!(
+                "a gain from {lo:e} to {hi:e} N per count (0.1 to 10 times the nominal {NOMINAL_GAIN_N_PER_COUNT:e}: further off is a wrong channel or unit, not a cell)"
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// Why an uncertainty of `of` (a gain, N per count) is refused.
+    pub fn gain_std(std: f64, of: f64) -> Option<String> {
+        (!(std.is_finite() && std >= 0.0 && std <= of.abs())).then(|| {
+            "an uncertainty from 0 to the gain itself (N per count: beyond 100 % the gain is not known)".to_owned()
+        })
+    }
+
+    /// Why an offset (or with `std`, its uncertainty) is refused.
+    pub fn offset(o: f64, std: bool) -> Option<String> {
+        let ok = o.is_finite() && o.abs() <= OFFSET_MAX && (!std || o >= 0.0);
+        (!ok).then(|| {
+            if std {
+                format!("an uncertainty from 0 to {OFFSET_MAX} counts (a raw reading is 32 bits)")
+            } else {
+                format!("an offset within +-{OFFSET_MAX} counts (a raw reading is 32 bits)")
+            }
+        })
+    }
+
+    /// Why a position on the plate is refused.
+    pub fn position(v: f64) -> Option<String> {
+        (!(v.is_finite() && v.abs() <= POSITION_MAX_M)).then(|| {
+            format!("a position within +-{POSITION_MAX_M} m of the plate's centre (the plate is 80 mm square)")
+        })
+    }
+
+    /// Why a number that must be finite, from `lo` to `hi`, is refused.
+    pub fn between(v: f64, lo: f64, hi: f64, what: &str) -> Option<String> {
+        (!(v.is_finite() && v >= lo && v <= hi)).then(|| what.to_owned())
+    }
+}
+
+/// One refused value of a calibration.
+struct Refusal {
+    key: String,
+    value: f64,
+    expected: String,
+}
+
+fn refuse(key: String, value: f64, problem: Option<String>) -> Result<(), Refusal> {
+    match problem {
+        None => Ok(()),
+        Some(expected) => Err(Refusal {
+            key,
+            value,
+            expected,
+        }),
+    }
+}
+
+/// The four cells' gains, offsets and positions and the mount point in
+/// their ranges; `key(name, index)` names a value.
+fn check_cells(
+    c: &CellCalibration,
+    key: &dyn Fn(&str, Option<usize>) -> String,
+) -> Result<(), Refusal> {
+    for i in 0..CELL_COUNT {
+        refuse(key("gain", Some(i)), c.gain[i], ranges::gain(c.gain[i]))?;
+        refuse(
+            key("offset", Some(i)),
+            c.offset[i],
+            ranges::offset(c.offset[i], false),
+        )?;
+        refuse(key("x", Some(i)), c.x[i], ranges::position(c.x[i]))?;
+        refuse(key("y", Some(i)), c.y[i], ranges::position(c.y[i]))?;
+    }
+    refuse(key("mount_x", None), c.mount_x, ranges::position(c.mount_x))?;
+    refuse(key("mount_y", None), c.mount_y, ranges::position(c.mount_y))
+}
+
+/// The largest calibration file read, bytes (1 MiB: `daq-calib` writes
+/// about 2 KiB, a few hundred placements included).
+pub const CALIBRATION_FILE_MAX_BYTES: u64 = 1 << 20;
 
 /// The calibration file `daq-calib` writes and the daemon loads: versioned,
 /// human-readable TOML.
@@ -220,46 +318,104 @@ impl CalibrationFile {
                 file.version
             )));
         }
-        let c = &file.cells;
-        for i in 0..CELL_COUNT {
-            let g = c.gain[i];
-            if !(g.is_finite() && g > 0.0) {
-                return Err(fail(format!(
-                    "cells.gain[{i}] = {g}: expected a gain > 0 (N per count)"
-                )));
-            }
-            let ratio = g / NOMINAL_GAIN_N_PER_COUNT;
-            if !(0.1..=10.0).contains(&ratio) {
-                return Err(fail(format!(
-                    "cells.gain[{i}] = {g:e}: implausible, {ratio:.2} times the nominal {NOMINAL_GAIN_N_PER_COUNT:e} N per count"
-                )));
-            }
-            for (key, v) in [
-                ("offset", c.offset[i]),
-                ("x", c.x[i]),
-                ("y", c.y[i]),
-                ("gain_std", c.gain_std[i]),
-            ] {
-                if !v.is_finite() {
-                    return Err(fail(format!(
-                        "cells.{key}[{i}] = {v}: expected a finite number"
-                    )));
-                }
-            }
-        }
-        if !(file.mount.x.is_finite() && file.mount.y.is_finite()) {
-            return Err(fail("mount: expected finite x and y (m)".into()));
-        }
+        file.check().map_err(|r| {
+            fail(format!(
+                "{} = {}: expected {}",
+                r.key,
+                readable(r.value),
+                r.expected
+            ))
+        })?;
         Ok(file)
     }
 
+    /// Every value of the file in its range: the cells as `[calibration]`
+    /// is checked, their uncertainties, the tare and the placements.
+    fn check(&self) -> Result<(), Refusal> {
+        let c = &self.cells;
+        check_cells(&self.to_cells(), &|name, i| match (name, i) {
+            ("mount_x", _) => "mount.x".to_owned(),
+            ("mount_y", _) => "mount.y".to_owned(),
+            (name, Some(i)) => format!("cells.{name}[{i}]"),
+            (name, None) => format!("cells.{name}"),
+        })?;
+        for i in 0..CELL_COUNT {
+            refuse(
+                format!("cells.gain_std[{i}]"),
+                c.gain_std[i],
+                ranges::gain_std(c.gain_std[i], c.gain[i]),
+            )?;
+            refuse(
+                format!("cells.offset_std[{i}]"),
+                c.offset_std[i],
+                ranges::offset(c.offset_std[i], true),
+            )?;
+        }
+        if let Some(tare) = &self.tare {
+            refuse(
+                "tare.samples".to_owned(),
+                tare.samples as f64,
+                (tare.samples == 0).then(|| "at least 1 sample".to_owned()),
+            )?;
+            for (i, &std) in tare.std.iter().enumerate() {
+                refuse(format!("tare.std[{i}]"), std, ranges::offset(std, true))?;
+            }
+        }
+        for (k, p) in self.placements.iter().enumerate() {
+            let key = |name: &str| format!("placements[{k}].{name}");
+            refuse(
+                key("mass_kg"),
+                p.mass_kg,
+                (!(p.mass_kg > 0.0 && p.mass_kg <= ranges::MASS_MAX_KG)).then(|| {
+                    format!(
+                        "a mass above 0 and at most {} kg (a test mass the plate carries)",
+                        ranges::MASS_MAX_KG
+                    )
+                }),
+            )?;
+            refuse(key("x"), p.x, ranges::position(p.x))?;
+            refuse(key("y"), p.y, ranges::position(p.y))?;
+            let most = ranges::FORCE_RESIDUAL_MAX_N;
+            refuse(
+                key("force_residual_n"),
+                p.force_residual_n,
+                ranges::between(
+                    p.force_residual_n,
+                    -most,
+                    most,
+                    &format!("a force within +-{most} N"),
+                ),
+            )?;
+            let most = ranges::COP_ERROR_MAX_MM;
+            refuse(
+                key("cop_error_mm"),
+                p.cop_error_mm,
+                ranges::between(
+                    p.cop_error_mm,
+                    0.0,
+                    most,
+                    &format!("a distance from 0 to {most} mm"),
+                ),
+            )?;
+        }
+        Ok(())
+    }
+
     /// Reads and checks a calibration file; returns it and its hash.
+    ///
+    /// Only a regular file of at most [`CALIBRATION_FILE_MAX_BYTES`] is
+    /// read (a FIFO, a device such as /dev/zero or a directory is refused
+    /// by name before it is opened, and a FIFO swapped in meanwhile cannot
+    /// block: see [`crate::config::read_text_file`]).
     pub fn load(path: &std::path::Path) -> Result<(Self, u64), CalibrationError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| CalibrationError {
-            path: shown.clone(),
-            problem: format!("cannot read: {e}"),
-        })?;
+        let text =
+            crate::config::read_text_file(path, CALIBRATION_FILE_MAX_BYTES).map_err(|e| {
+                CalibrationError {
+                    path: shown.clone(),
+                    problem: format!("cannot read: {e}"),
+                }
+            })?;
         Ok((Self::parse(&shown, &text)?, calibration_hash(&text)))
     }
 }
@@ -297,7 +453,7 @@ mod file_tests {
             ),
             (
                 GOOD.replace("2.06e-4", "0.5"),
-                "cal.toml: cells.gain[0] = 5e-1: implausible",
+                "cal.toml: cells.gain[0] = 0.5: expected a gain from 2e-5 to 2e-3 N per count",
             ),
             (
                 GOOD.replace("version = 1", "version = 7"),
@@ -318,5 +474,122 @@ mod file_tests {
                 .to_string();
             assert!(e.starts_with(expected), "{e}");
         }
+    }
+
+    #[test]
+    fn every_field_is_checked_in_full() {
+        let with = |extra: &str| GOOD.replace("[cells]\n", &format!("[cells]\n{extra}"));
+        let full = format!(
+            "{}[tare]\nsamples = 500\nstd = [80.0, 80.0, 80.0, 80.0]\n[[placements]]\nmass_kg = 0.2\nx = 0.03\ny = 0.03\nforce_residual_n = -0.002\ncop_error_mm = 0.3\n",
+            with("gain_std = [1e-7, 1e-7, 1e-7, 1e-7]\noffset_std = [3.6, 3.6, 3.6, 3.6]\n")
+        );
+        let f = CalibrationFile::parse("cal.toml", &full).unwrap();
+        assert_eq!(f.placements.len(), 1);
+        let cases = [
+            (
+                with("offset_std = [3.6, nan, 3.6, 3.6]\n"),
+                "cal.toml: cells.offset_std[1] = NaN: expected an uncertainty from 0 to 2147483648 counts",
+            ),
+            (
+                with("gain_std = [1e-7, 1e-7, -1e-7, 1e-7]\n"),
+                "cal.toml: cells.gain_std[2] = -1e-7: expected an uncertainty from 0 to the gain itself",
+            ),
+            (
+                with("gain_std = [1e-3, 1e-7, 1e-7, 1e-7]\n"),
+                "cal.toml: cells.gain_std[0] = 0.001: expected an uncertainty from 0 to the gain itself",
+            ),
+            (
+                GOOD.replace("412.0", "1e300"),
+                "cal.toml: cells.offset[0] = 1e300: expected an offset within +-2147483648 counts",
+            ),
+            (
+                GOOD.replace("y = [0.04, 0.04", "y = [0.04, inf"),
+                "cal.toml: cells.y[1] = inf: expected a position within +-0.5 m",
+            ),
+            (
+                format!("{GOOD}[mount]\nx = 0.0\ny = -7.0\n"),
+                "cal.toml: mount.y = -7: expected a position within +-0.5 m",
+            ),
+            (
+                full.replace("samples = 500", "samples = 0"),
+                "cal.toml: tare.samples = 0: expected at least 1 sample",
+            ),
+            (
+                full.replace("std = [80.0, 80.0", "std = [80.0, -80.0"),
+                "cal.toml: tare.std[1] = -80: expected an uncertainty from 0",
+            ),
+            (
+                full.replace("mass_kg = 0.2", "mass_kg = -0.2"),
+                "cal.toml: placements[0].mass_kg = -0.2: expected a mass above 0 and at most 100 kg",
+            ),
+            (
+                full.replace("cop_error_mm = 0.3", "cop_error_mm = nan"),
+                "cal.toml: placements[0].cop_error_mm = NaN: expected a distance from 0 to 1000 mm",
+            ),
+            (
+                full.replace("force_residual_n = -0.002", "force_residual_n = -inf"),
+                "cal.toml: placements[0].force_residual_n = -inf: expected a force within +-1000 N",
+            ),
+        ];
+        for (text, expected) in cases {
+            let e = CalibrationFile::parse("cal.toml", &text)
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with(expected), "{e}");
+        }
+    }
+
+    #[test]
+    fn only_a_regular_file_is_loaded_and_a_fifo_does_not_block() {
+        let dir = std::env::temp_dir().join(format!("daq-calfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("fifo.toml");
+        let _ = std::fs::remove_file(&fifo);
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo(3) on a NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let started = std::time::Instant::now();
+        for (path, expected) in [
+            (
+                fifo.clone(),
+                format!(
+                    "{}: cannot read: a FIFO, not a regular file",
+                    fifo.display()
+                ),
+            ),
+            (
+                "/dev/zero".into(),
+                "/dev/zero: cannot read: a character device, not a regular file".to_owned(),
+            ),
+            (
+                dir.clone(),
+                format!(
+                    "{}: cannot read: a directory, not a regular file",
+                    dir.display()
+                ),
+            ),
+        ] {
+            assert_eq!(
+                CalibrationFile::load(&path).unwrap_err().to_string(),
+                expected
+            );
+        }
+        assert!(started.elapsed() < std::time::Duration::from_secs(1));
+        let big = dir.join("big.toml");
+        let mut text = GOOD.to_owned();
+        text.push_str(&"#".repeat(CALIBRATION_FILE_MAX_BYTES as usize));
+        std::fs::write(&big, &text).unwrap();
+        let e = CalibrationFile::load(&big).unwrap_err().to_string();
+        assert!(
+            e.contains("cannot read: ") && e.contains("more than the 1048576"),
+            "{e}"
+        );
+        std::fs::write(&big, GOOD).unwrap();
+        let (file, hash) = CalibrationFile::load(&big).unwrap();
+        assert_eq!(
+            (file.to_cells().gain[0], hash),
+            (2.06e-4, calibration_hash(GOOD))
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

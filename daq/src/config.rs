@@ -6,16 +6,25 @@
 //! ```
 //! let config = daq::Config::from_toml_str("[control.joint]\nkp = 0.05\n").unwrap();
 //! assert_eq!(config.control.joint.kp, 0.05);
-//! let error = daq::Config::from_toml_str("[observer]\nk1z = -1\n").unwrap_err();
-//! assert_eq!(error.to_string(), "observer.k1z: expected a number > 0");
+//! let error = daq::Config::from_toml_str("[control.joint]\nkp = 1e300\n").unwrap_err();
+//! assert_eq!(
+//!     error.to_string(),
+//!     "control.joint.kp: expected a gain within control.bounds.joint_kp = [0.005, 0.2] N m/rad \
+//!      (a command could set no other), got 1e300"
+//! );
 //! ```
+//!
+//! Every number has a range with its unit and the reason for its ends (the
+//! README's table); every path that starts the daemon or checks it
+//! (`daqd`, `daqd --check`) reads the files through the same functions:
+//! [`Config::load`] and [`Config::load_calibration`].
 
 use std::path::{Path, PathBuf};
 
 use drivers::mock::MockConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::CellCalibration;
+use crate::calibration::{CalibrationError, CalibrationFile, CellCalibration};
 use crate::control::{ControllerMode, JointGains, OperationalGains};
 use crate::estimator::EstimatorConfig;
 use crate::ipc::IpcConfig;
@@ -51,7 +60,128 @@ impl ConfigError {
             })
         }
     }
+
+    /// `Ok` when `ok`, else an [`ConfigError::Invalid`] for `key` that says
+    /// what was expected and what was given (`got` printed readably).
+    pub fn range(key: &str, ok: bool, expected: &str, got: impl Given) -> Result<(), ConfigError> {
+        if ok {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid {
+                key: key.to_owned(),
+                expected: format!("{expected}, got {}", got.shown()),
+            })
+        }
+    }
 }
+
+/// A value as a refusal shows it: a whole number as it is, a real one
+/// [`readable`].
+pub trait Given {
+    /// The value's text.
+    fn shown(&self) -> String;
+}
+
+impl Given for f64 {
+    fn shown(&self) -> String {
+        readable(*self)
+    }
+}
+
+macro_rules! given_whole {
+    ($($t:ty),*) => {
+        $(impl Given for $t {
+            fn shown(&self) -> String {
+                self.to_string()
+            }
+        })*
+    };
+}
+
+given_whole!(u8, u16, u32, u64, usize);
+
+/// A number as a person reads it (`0.005`, `1e300`, `2.5e-7`): the one
+/// formatting every refusal uses, configuration and command alike.
+pub use crate::daemon::commands::readable;
+
+/// The largest configuration file read, bytes (1 MiB: the full
+/// configuration printed by `--print-config` is under 5 KiB).
+pub const CONFIG_FILE_MAX_BYTES: u64 = 1 << 20;
+
+/// Reads a text file of at most `limit` bytes, refusing anything but a
+/// regular file (a FIFO, a device such as /dev/zero, a directory) by name
+/// before it is opened, and never blocking on one put in its place
+/// meanwhile ([`drivers::textfile::read`]).
+pub use drivers::textfile::read as read_text_file;
+
+/// `x` rounded to `digits` significant figures (at least 1), so that a
+/// derived limit prints as it is checked: `significant(0.02066 / 100.0, 4)`
+/// is the number written `0.0002066`.
+pub fn significant(x: f64, digits: usize) -> f64 {
+    format!("{x:.*e}", digits.max(1) - 1).parse().unwrap_or(x)
+}
+
+/// The paper's plant, from which the hard limits below follow: Table 1's
+/// motor (`Ra` = 14.7 ohm, `ka` = 0.037 N m/A) at its 24 V, the 1000-line
+/// encoder decoded to 4000 counts a revolution, the 1 kHz loop, and the
+/// body's inertia about the axis `I = m2 l^2 + Izz` = 6.3e-4 kg m^2.
+pub mod plant {
+    /// The torque the full voltage gives, `v_max ka / Ra`, N m (0.0604).
+    pub fn full_torque() -> f64 {
+        let m = crate::model::NominalModel::default();
+        super::ControlConfig::default().v_max * m.ka / m.ra
+    }
+
+    /// One encoder count, rad (0.09 deg).
+    pub fn count_rad() -> f64 {
+        std::f64::consts::TAU
+            / f64::from(crate::estimator::EstimatorConfig::default().counts_per_rev)
+    }
+
+    /// One count in one tick, the smallest step of the raw rate, rad/s
+    /// (1.57).
+    pub fn count_rate() -> f64 {
+        count_rad() * super::LoopConfig::default().rate_hz
+    }
+
+    /// The body's inertia about the axis, kg m^2.
+    pub fn inertia() -> f64 {
+        crate::model::NominalModel::default().inertia()
+    }
+
+    /// The body's angular acceleration at the full voltage, rad/s^2 (96).
+    pub fn full_acceleration() -> f64 {
+        full_torque() / inertia()
+    }
+
+    /// `x` to two significant figures (what the limits are stated as).
+    pub fn two_figures(x: f64) -> f64 {
+        super::significant(x, 2)
+    }
+}
+
+/// How long the last voltage may stay on without a fresh reading behind it,
+/// s: a dead sensor (`sensor_fail_ticks`), missed deadlines
+/// (`timing_fault_ticks`), a dead daemon (the board's `watchdog_ms`). At
+/// the full 24 V the paper's motor turns the body 7 deg in 50 ms (96
+/// rad/s^2); in 100 ms 27 deg, nearly the default 30 deg limit.
+pub const BLIND_DRIVE_MAX_S: f64 = 0.05;
+
+/// How long the measured ZMP may stay outside the support polygon before
+/// `zmp_action`, s: outside it the whole rig tips about a foot's edge, with
+/// a fall time constant `sqrt(height / g)` = 0.14 s.
+pub const ZMP_OUTSIDE_MAX_S: f64 = 0.1;
+
+/// The most ticks a count of `limit_s` seconds may be at `rate_hz` (at least
+/// one).
+pub fn ticks_within(limit_s: f64, rate_hz: f64) -> u32 {
+    ((limit_s * rate_hz + 1e-9).floor() as u32).max(1)
+}
+
+/// The largest stack the loop's thread may prefault, KiB: half the 2 MiB
+/// stack Rust gives a thread (prefaulting 8 MiB overflowed it and aborted
+/// daqd).
+pub const PREFAULT_STACK_MAX_KIB: usize = 1024;
 
 /// A configuration file that could not be used: names the file.
 #[derive(Debug, thiserror::Error)]
@@ -172,18 +302,147 @@ impl Default for GainBounds {
     }
 }
 
+/// The hard ceilings of `[control.bounds]`, from the paper's plant
+/// ([`plant`]), to two figures: the gain at which one encoder count of angle
+/// (0.09 deg), or one count a tick of rate (1.57 rad/s), already asks for the
+/// full 24 V. A larger gain is a relay on the encoder's quantisation, not a
+/// gain; the operational gains act through the inertia (`u = -I kp2 q` near
+/// upright), so theirs are the joint ones over `I`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainCeilings {
+    /// kp1, N m/rad (38).
+    pub joint_kp: f64,
+    /// kv1, N m s/rad (0.038).
+    pub joint_kv: f64,
+    /// kp2, 1/s^2 (6.1e4).
+    pub operational_kp: f64,
+    /// kv2, 1/s (61).
+    pub operational_kv: f64,
+}
+
+impl GainCeilings {
+    /// The ceilings of the paper's plant.
+    pub fn of_the_paper() -> Self {
+        let kp = plant::full_torque() / plant::count_rad();
+        let kv = plant::full_torque() / plant::count_rate();
+        let i = plant::inertia();
+        Self {
+            joint_kp: plant::two_figures(kp),
+            joint_kv: plant::two_figures(kv),
+            operational_kp: plant::two_figures(kp / i),
+            operational_kv: plant::two_figures(kv / i),
+        }
+    }
+}
+
 impl GainBounds {
+    /// Each range finite, ordered, above zero for the stiffnesses (a kp of
+    /// 0 does not hold the body up; a kv of 0 is the undamped law), and at
+    /// most its [`GainCeilings`].
     fn validate(&self) -> Result<(), ConfigError> {
-        for (key, [lo, hi]) in [
-            ("control.bounds.joint_kp", self.joint_kp),
-            ("control.bounds.joint_kv", self.joint_kv),
-            ("control.bounds.operational_kp", self.operational_kp),
-            ("control.bounds.operational_kv", self.operational_kv),
+        let ceiling = GainCeilings::of_the_paper();
+        let count = "one encoder count (0.09 deg)";
+        let rate = "one count a tick (1.57 rad/s)";
+        for (key, [lo, hi], stiffness, top, unit, quantum) in [
+            (
+                "control.bounds.joint_kp",
+                self.joint_kp,
+                true,
+                ceiling.joint_kp,
+                "N m/rad",
+                count,
+            ),
+            (
+                "control.bounds.joint_kv",
+                self.joint_kv,
+                false,
+                ceiling.joint_kv,
+                "N m s/rad",
+                rate,
+            ),
+            (
+                "control.bounds.operational_kp",
+                self.operational_kp,
+                true,
+                ceiling.operational_kp,
+                "1/s^2",
+                count,
+            ),
+            (
+                "control.bounds.operational_kv",
+                self.operational_kv,
+                false,
+                ceiling.operational_kv,
+                "1/s",
+                rate,
+            ),
         ] {
-            ConfigError::require(
+            let floor_ok = if stiffness { lo > 0.0 } else { lo >= 0.0 };
+            let ok = lo.is_finite() && hi.is_finite() && floor_ok && lo <= hi && hi <= top;
+            if !ok {
+                return Err(ConfigError::Invalid {
+                    key: key.to_owned(),
+                    expected: format!(
+                        "[min, max] with 0 {} min <= max <= {} {unit} (at {} {unit}, {quantum} already asks for the paper's full 24 V: a larger gain is a relay on the quantisation, not a bound), got [{}, {}]",
+                        if stiffness { "<" } else { "<=" },
+                        readable(top),
+                        readable(top),
+                        readable(lo),
+                        readable(hi)
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The configured gains within these bounds, by the rule a `gains`
+    /// command is checked by (`daemon::commands`): a gain the daemon would
+    /// refuse by command is refused in the configuration too.
+    fn contain(
+        &self,
+        joint: &JointGains,
+        operational: &OperationalGains,
+    ) -> Result<(), ConfigError> {
+        for (key, value, bound_key, [lo, hi], unit) in [
+            (
+                "control.joint.kp",
+                joint.kp,
+                "control.bounds.joint_kp",
+                self.joint_kp,
+                "N m/rad",
+            ),
+            (
+                "control.joint.kv",
+                joint.kv,
+                "control.bounds.joint_kv",
+                self.joint_kv,
+                "N m s/rad",
+            ),
+            (
+                "control.operational.kp",
+                operational.kp,
+                "control.bounds.operational_kp",
+                self.operational_kp,
+                "1/s^2",
+            ),
+            (
+                "control.operational.kv",
+                operational.kv,
+                "control.bounds.operational_kv",
+                self.operational_kv,
+                "1/s",
+            ),
+        ] {
+            ConfigError::range(
                 key,
-                lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi,
-                "[min, max] with 0 <= min <= max",
+                value.is_finite() && value >= lo && value <= hi,
+                &format!(
+                    "a gain within {bound_key} = [{}, {}] {unit} (a command could set no other)",
+                    readable(lo),
+                    readable(hi)
+                ),
+                value,
             )?;
         }
         Ok(())
@@ -235,32 +494,56 @@ impl Default for SerialDriverConfig {
 }
 
 impl SerialDriverConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
+    /// Checks the ranges for a loop at `rate_hz`.
+    fn validate(&self, rate_hz: f64) -> Result<(), ConfigError> {
         ConfigError::require(
             "driver.port",
             !self.port.as_os_str().is_empty(),
             "the board's serial port, e.g. /dev/serial/by-id/usb-...",
         )?;
-        ConfigError::require("driver.baud", self.baud > 0, "a baud rate > 0")?;
-        ConfigError::require(
+        ConfigError::range(
+            "driver.baud",
+            (9_600..=4_000_000).contains(&self.baud),
+            "9600 to 4000000 baud (USB CDC-ACM ignores it; a UART needs >= 460800 at 1 kHz, and 4000000 is Linux's highest standard rate)",
+            self.baud,
+        )?;
+        ConfigError::range(
             "driver.supply_v",
             self.supply_v.is_finite() && self.supply_v > 0.0 && self.supply_v <= 48.0,
-            "a voltage above 0 and at most 48 V",
+            "a voltage above 0 and at most 48 V (the H-bridge's supply; the paper's motor is a 24 V one)",
+            self.supply_v,
         )?;
-        ConfigError::require(
+        let blind_ms = BLIND_DRIVE_MAX_S * 1e3;
+        ConfigError::range(
             "driver.watchdog_ms",
-            (1..=1000).contains(&self.watchdog_ms),
-            "1 to 1000 ms",
+            (1..=blind_ms as u16).contains(&self.watchdog_ms),
+            &format!(
+                "1 to {blind_ms} ms (a daemon killed outright leaves the last voltage on this long: at the full 24 V the body turns 7 deg in 50 ms)"
+            ),
+            self.watchdog_ms,
         )?;
-        ConfigError::require(
+        let period_ms = 1e3 / rate_hz;
+        ConfigError::range(
+            "driver.watchdog_ms",
+            f64::from(self.watchdog_ms) >= period_ms,
+            &format!(
+                "at least one tick, {} ms at loop.rate_hz = {} (shorter, the board opens the bridge between two commands)",
+                readable(period_ms),
+                readable(rate_hz)
+            ),
+            self.watchdog_ms,
+        )?;
+        ConfigError::range(
             "driver.handshake_timeout_ms",
             (10..=60_000).contains(&self.handshake_timeout_ms),
-            "10 to 60000 ms",
+            "10 to 60000 ms (a board answers its hello within milliseconds; a start waits a minute at most)",
+            self.handshake_timeout_ms,
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "driver.reconnect_interval_ms",
             (10..=60_000).contains(&self.reconnect_interval_ms),
-            "10 to 60000 ms",
+            "10 to 60000 ms (10 ms: no busy loop on a missing port; a board plugged back in is found within a minute)",
+            self.reconnect_interval_ms,
         )
     }
 
@@ -365,8 +648,24 @@ impl Config {
             path: path.to_path_buf(),
             error,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(ConfigFileProblem::Read(e)))?;
+        let text = read_text_file(path, CONFIG_FILE_MAX_BYTES)
+            .map_err(|e| fail(ConfigFileProblem::Read(e)))?;
         Self::from_toml_str(&text).map_err(|e| fail(e.into()))
+    }
+
+    /// The calibration the daemon starts with, and its hash: the file that
+    /// `calibration_file` names, read and checked in full
+    /// ([`CalibrationFile::load`]), or else `[calibration]` (hash 0). The
+    /// daemon's start and `daqd --check` both call this, so that what the
+    /// check passes the start takes.
+    pub fn load_calibration(&self) -> Result<(CellCalibration, u64), CalibrationError> {
+        match &self.calibration_file {
+            Some(path) => {
+                let (file, hash) = CalibrationFile::load(path)?;
+                Ok((file.to_cells(), hash))
+            }
+            None => Ok((self.calibration, 0)),
+        }
     }
 
     /// The configuration as TOML text (what `--print-config` shows).
@@ -376,44 +675,72 @@ impl Config {
 
     /// Checks every section's ranges; the first problem names its key.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require(
+        let l = &self.loop_;
+        ConfigError::range(
             "loop.rate_hz",
-            self.loop_.rate_hz >= 10.0 && self.loop_.rate_hz <= 20_000.0,
-            "a rate from 10 to 20000 Hz",
+            l.rate_hz >= 10.0 && l.rate_hz <= 20_000.0,
+            "a rate from 10 to 20000 Hz (10 Hz: a tick well inside the upright body's 160 ms fall time constant; 20 kHz: a 50 us tick is the least its read, step and write fit in)",
+            l.rate_hz,
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "loop.priority",
-            self.loop_.priority <= 99,
-            "0 (no SCHED_FIFO) or 1 to 99",
+            l.priority <= 99,
+            "0 (no SCHED_FIFO) or 1 to 99 (Linux's SCHED_FIFO priorities)",
+            l.priority,
         )?;
-        ConfigError::require("loop.spin_us", self.loop_.spin_us < 1000, "below 1000 us")?;
-        ConfigError::require(
+        let half_period_us = 0.5e6 / l.rate_hz;
+        ConfigError::range(
+            "loop.spin_us",
+            f64::from(l.spin_us) <= half_period_us,
+            &format!(
+                "0 to {} us (half the tick at loop.rate_hz = {}: spinning longer busy-waits most of the CPU away)",
+                readable(half_period_us.floor()),
+                readable(l.rate_hz)
+            ),
+            l.spin_us,
+        )?;
+        ConfigError::range(
             "loop.prefault_stack_kib",
-            self.loop_.prefault_stack_kib <= 8192,
-            "at most 8192 KiB",
+            l.prefault_stack_kib <= PREFAULT_STACK_MAX_KIB,
+            &format!(
+                "0 to {PREFAULT_STACK_MAX_KIB} KiB (half the loop thread's 2 MiB stack: prefaulting more overflows it)"
+            ),
+            l.prefault_stack_kib,
         )?;
-        if let Some(cpu) = self.loop_.cpu {
-            ConfigError::require("loop.cpu", cpu < 1024, "a CPU number below 1024")?;
+        if let Some(cpu) = l.cpu {
+            ConfigError::range(
+                "loop.cpu",
+                cpu < 1024,
+                "a CPU number from 0 to 1023 (what sched_setaffinity's CPU set holds)",
+                cpu,
+            )?;
         }
         self.model.validate()?;
-        self.supervisor.validate()?;
+        self.supervisor.validate(l.rate_hz)?;
         self.ipc.validate()?;
+        if l.lock_memory {
+            self.ipc.validate_locked()?;
+        }
         self.control.bounds.validate()?;
-        ConfigError::require(
+        ConfigError::range(
             "control.v_max",
             self.control.v_max > 0.0 && self.control.v_max <= 48.0,
-            "a voltage above 0 and at most 48 V",
+            "a voltage above 0 and at most 48 V (the H-bridge's largest supply, as driver.supply_v; the paper's motor is a 24 V one)",
+            self.control.v_max,
         )?;
         self.control.joint.validate()?;
         self.control.operational.validate()?;
-        self.observer.validate()?;
-        self.estimator.validate(self.loop_.period())?;
+        self.control
+            .bounds
+            .contain(&self.control.joint, &self.control.operational)?;
+        self.observer.validate(l.rate_hz)?;
+        self.estimator.validate(l.period())?;
         self.calibration.validate()?;
         if let DriverConfig::Serial(serial) = &self.driver {
-            serial.validate()?;
+            serial.validate(l.rate_hz)?;
             ConfigError::require(
                 "loop.pacing",
-                self.loop_.pacing == PacingConfig::Device,
+                l.pacing == PacingConfig::Device,
                 "\"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop)",
             )?;
             ConfigError::require(
@@ -498,7 +825,10 @@ mod tests {
                 "[estimator]\nvelocity_cutoff_hz = 900\n",
                 "estimator.velocity_cutoff_hz",
             ),
-            ("[calibration]\ngain = [1, 1, 0, 1]\n", "calibration.gain"),
+            (
+                "[calibration]\ngain = [1, 1, 0, 1]\n",
+                "calibration.gain[0]",
+            ),
             ("[mock.plant]\nfc = -1\n", "mock.plant.fc"),
             ("[mock.cells]\nadc_bits = 40\n", "mock.cells.adc_bits"),
         ];
@@ -537,7 +867,10 @@ mod tests {
             "[loop]\npacing = \"device\"\n{serial}watchdog_ms = 0\n"
         ))
         .unwrap_err();
-        assert_eq!(e.to_string(), "driver.watchdog_ms: expected 1 to 1000 ms");
+        assert_eq!(
+            e.to_string(),
+            "driver.watchdog_ms: expected 1 to 50 ms (a daemon killed outright leaves the last voltage on this long: at the full 24 V the body turns 7 deg in 50 ms), got 0"
+        );
         let e = Config::from_toml_str("[driver]\nkind = \"usb\"\n").unwrap_err();
         assert!(
             e.to_string().contains("mock") && e.to_string().contains("serial"),
@@ -545,6 +878,368 @@ mod tests {
         );
         let back = Config::from_toml_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
+    }
+
+    fn refusal(text: &str) -> String {
+        Config::from_toml_str(text).expect_err(text).to_string()
+    }
+
+    #[test]
+    fn a_gain_a_command_would_refuse_is_refused_in_the_configuration() {
+        let e = refusal("[control.joint]\nkp = 1e300\n");
+        assert_eq!(
+            e,
+            "control.joint.kp: expected a gain within control.bounds.joint_kp = [0.005, 0.2] N m/rad (a command could set no other), got 1e300"
+        );
+        for (text, key, bound) in [
+            (
+                "[control.joint]\nkv = 0.5\n",
+                "control.joint.kv",
+                "control.bounds.joint_kv = [0, 0.02] N m s/rad",
+            ),
+            (
+                "[control.operational]\nkp = 150\n",
+                "control.operational.kp",
+                "control.bounds.operational_kp = [1, 100] 1/s^2",
+            ),
+            (
+                "[control.operational]\nkv = 1e-300\n[control.bounds]\noperational_kv = [0.5, 20]\n",
+                "control.operational.kv",
+                "control.bounds.operational_kv = [0.5, 20] 1/s",
+            ),
+        ] {
+            let e = refusal(text);
+            assert!(
+                e.starts_with(&format!("{key}: expected a gain within {bound}")),
+                "{e}"
+            );
+        }
+        assert!(
+            refusal(
+                "[control.operational]\nkv = 1e-300\n[control.bounds]\noperational_kv = [0.5, 20]\n"
+            )
+            .ends_with("got 1e-300")
+        );
+        // At the bounds' ends, and the bounds widened: accepted, as a command would be.
+        Config::from_toml_str("[control.joint]\nkp = 0.2\nkv = 0\n").unwrap();
+        Config::from_toml_str(
+            "[control.bounds]\njoint_kp = [0.005, 1]\n[control.joint]\nkp = 0.9\n",
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn gain_bounds_are_sane_and_below_the_plants_ceilings() {
+        assert_eq!(
+            GainCeilings::of_the_paper(),
+            GainCeilings {
+                joint_kp: 38.0,
+                joint_kv: 0.038,
+                operational_kp: 61_000.0,
+                operational_kv: 61.0,
+            }
+        );
+        let e = refusal("[control.bounds]\njoint_kp = [0.005, 1e300]\n");
+        assert_eq!(
+            e,
+            "control.bounds.joint_kp: expected [min, max] with 0 < min <= max <= 38 N m/rad (at 38 N m/rad, one encoder count (0.09 deg) already asks for the paper's full 24 V: a larger gain is a relay on the quantisation, not a bound), got [0.005, 1e300]"
+        );
+        for text in [
+            "[control.bounds]\njoint_kp = [0, 0.2]\n",
+            "[control.bounds]\njoint_kp = [0.2, 0.1]\n",
+            "[control.bounds]\njoint_kp = [nan, 0.2]\n",
+            "[control.bounds]\njoint_kv = [-1, 0.02]\n",
+            "[control.bounds]\njoint_kv = [0, 0.05]\n",
+            "[control.bounds]\noperational_kp = [0, 100]\n",
+            "[control.bounds]\noperational_kp = [1, 1e5]\n",
+            "[control.bounds]\noperational_kv = [0, inf]\n",
+        ] {
+            let e = refusal(text);
+            assert!(e.starts_with("control.bounds."), "{text}: {e}");
+        }
+        Config::from_toml_str(
+            "[control.bounds]\njoint_kp = [0.001, 38]\njoint_kv = [0, 0.038]\noperational_kp = [1, 61000]\noperational_kv = [0, 61]\n",
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn the_time_limits_follow_from_the_papers_plant() {
+        // Full voltage: 96 rad/s^2; 50 ms of it turns the body 7 deg, 100 ms 27.
+        let a = plant::full_acceleration();
+        assert!((a - 95.87).abs() < 0.01, "{a}");
+        let turned = |t: f64| (0.5 * a * t * t).to_degrees();
+        assert!((turned(BLIND_DRIVE_MAX_S) - 6.9).abs() < 0.05);
+        assert!((turned(0.1) - 27.5).abs() < 0.05);
+        // The whole rig about a foot's edge: sqrt(height / g) = 0.14 s.
+        let m = NominalModel::default();
+        assert!(((m.height / m.g).sqrt() - 0.1446).abs() < 1e-3);
+        assert!(ZMP_OUTSIDE_MAX_S < (m.height / m.g).sqrt());
+        assert_eq!(
+            (ticks_within(0.05, 1000.0), ticks_within(0.05, 10.0)),
+            (50, 1)
+        );
+    }
+
+    #[test]
+    fn supervisor_counts_are_bounded_in_time() {
+        let e = refusal("[supervisor]\nsensor_fail_ticks = 4294967295\n");
+        assert_eq!(
+            e,
+            "supervisor.sensor_fail_ticks: expected 1 to 50 ticks (50 ms at 1000 Hz: a dead sensor must not drive on its last value longer; at the full 24 V the body turns 7 deg in 50 ms), got 4294967295"
+        );
+        let e = refusal("[supervisor]\ntiming_fault_ticks = 51\n");
+        assert!(
+            e.starts_with(
+                "supervisor.timing_fault_ticks: expected 1 to 50 ticks (50 ms at 1000 Hz"
+            ),
+            "{e}"
+        );
+        let e = refusal("[supervisor]\nzmp_ticks = 101\n");
+        assert!(
+            e.starts_with("supervisor.zmp_ticks: expected 1 to 100 ticks (100 ms at 1000 Hz"),
+            "{e}"
+        );
+        assert!(
+            refusal("[supervisor]\nsensor_fail_ticks = 0\n")
+                .starts_with("supervisor.sensor_fail_ticks")
+        );
+        // The same 50 ms at 2 kHz is 100 ticks; at 10 Hz one tick.
+        Config::from_toml_str("[loop]\nrate_hz = 2000\n[supervisor]\nsensor_fail_ticks = 100\ntiming_fault_ticks = 100\n")
+            .unwrap();
+        assert!(
+            refusal("[loop]\nrate_hz = 10\n[estimator]\nvelocity_cutoff_hz = 2\n[supervisor]\nsensor_fail_ticks = 1\nzmp_ticks = 1\ntiming_fault_ticks = 2\n")
+                .starts_with("supervisor.timing_fault_ticks: expected 1 to 1 ticks")
+        );
+        Config::from_toml_str(
+            "[supervisor]\nsensor_fail_ticks = 50\ntiming_fault_ticks = 50\nzmp_ticks = 100\n",
+        )
+        .unwrap();
+        let e = refusal("[supervisor]\narm_window_deg = 20\nq_limit_deg = 10\n");
+        assert!(
+            e.starts_with("supervisor.arm_window_deg: expected at most supervisor.q_limit_deg"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn ipc_sizes_keep_the_shared_memory_to_a_few_mb() {
+        let e = refusal("[ipc]\nstate_buffer = 1099511627776\n");
+        assert!(
+            e.starts_with("ipc.state_buffer: expected 1 to 32768 samples"),
+            "{e}"
+        );
+        assert!(e.ends_with("got 1099511627776"), "{e}");
+        assert!(
+            refusal("[ipc]\nmax_subscribers = 17\n")
+                .starts_with("ipc.max_subscribers: expected 1 to 16")
+        );
+        assert!(
+            refusal("[ipc]\nmax_clients = 1000\n").starts_with("ipc.max_clients: expected 1 to 16")
+        );
+        assert!(
+            refusal("[ipc]\nevents_history = 1025\n")
+                .starts_with("ipc.events_history: expected 0 to 1024 events")
+        );
+        // Locked, the state segment stays within 16 x 1026 slots (4.5 MB).
+        let e = refusal("[ipc]\nstate_buffer = 4096\n");
+        assert_eq!(
+            e,
+            "ipc.state_buffer: expected at most 2050 samples with ipc.max_subscribers = 8 and loop.lock_memory = true (the state segment, max_subscribers x (state_buffer + 2) slots of 276 B, is pinned in RAM: at most 16416 slots, 4.5 MB), got 4096"
+        );
+        Config::from_toml_str("[ipc]\nstate_buffer = 2050\n").unwrap();
+        Config::from_toml_str("[ipc]\nstate_buffer = 4096\nmax_subscribers = 4\n").unwrap();
+        Config::from_toml_str("[ipc]\nstate_buffer = 1024\nmax_subscribers = 16\n").unwrap();
+        Config::from_toml_str("[loop]\nlock_memory = false\n[ipc]\nstate_buffer = 32768\n")
+            .unwrap();
+        let defaults = Config::default().ipc.shared_memory_bytes();
+        assert!((3_800_000..4_100_000).contains(&defaults), "{defaults}");
+        let mut most = Config::default().ipc;
+        (
+            most.max_subscribers,
+            most.state_buffer,
+            most.max_clients,
+            most.events_history,
+        ) = (16, 1024, 16, 1024);
+        assert!(
+            most.shared_memory_bytes() < 8_000_000,
+            "{}",
+            most.shared_memory_bytes()
+        );
+    }
+
+    #[test]
+    fn every_other_number_has_its_range() {
+        for (text, start) in [
+            (
+                "[loop]\nrate_hz = nan\n",
+                "loop.rate_hz: expected a rate from 10 to 20000 Hz",
+            ),
+            (
+                "[loop]\nspin_us = 600\n",
+                "loop.spin_us: expected 0 to 500 us",
+            ),
+            (
+                "[loop]\nprefault_stack_kib = 8192\n",
+                "loop.prefault_stack_kib: expected 0 to 1024 KiB",
+            ),
+            (
+                "[loop]\ncpu = 4096\n",
+                "loop.cpu: expected a CPU number from 0 to 1023",
+            ),
+            (
+                "[model]\nm2 = 20.66\n",
+                "model.m2: expected 0.0002066 to 2.066 kg (within a factor 100 of Table 1's 0.02066 kg",
+            ),
+            ("[model]\nkb = -1\n", "model.kb: expected 0 to 3.7 V s/rad"),
+            ("[model]\ng = 98.1\n", "model.g: expected 9.7 to 9.9 m/s^2"),
+            (
+                "[observer]\nk1z = 1e5\n",
+                "observer.k1z: expected a number above 0 and at most 61000 rad^2/s^2",
+            ),
+            (
+                "[observer]\nk2z = 4000\n",
+                "observer.k2z: expected a number above 0 and at most 3141 rad/s",
+            ),
+            (
+                "[estimator]\ncounts_per_rev = 4294967295\n",
+                "estimator.counts_per_rev: expected 4 to 4000000 counts",
+            ),
+            (
+                "[estimator]\nvelocity_cutoff_hz = 0.5\n",
+                "estimator.velocity_cutoff_hz: expected a frequency from 1 Hz to below half the loop rate, 500 Hz",
+            ),
+            (
+                "[calibration]\noffset = [0, nan, 0, 0]\n",
+                "calibration.offset[1]: expected an offset within",
+            ),
+            (
+                "[calibration]\nmount_y = 3\n",
+                "calibration.mount_y: expected a position within +-0.5 m",
+            ),
+            (
+                "[supervisor]\nqd_limit = 1e9\n",
+                "supervisor.qd_limit: expected a rate above 0 and at most 1000 rad/s",
+            ),
+        ] {
+            let e = refusal(text);
+            assert!(e.starts_with(start), "{text}: {e}");
+            assert!(e.len() < 400, "readable: {e}");
+        }
+        let serial =
+            "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nport = \"/dev/ttyACM0\"\n";
+        for (extra, start) in [
+            ("baud = 300\n", "driver.baud: expected 9600 to 4000000 baud"),
+            (
+                "supply_v = 1e300\n",
+                "driver.supply_v: expected a voltage above 0 and at most 48 V",
+            ),
+            (
+                "watchdog_ms = 60000\n",
+                "driver.watchdog_ms: expected 1 to 50 ms",
+            ),
+            (
+                "handshake_timeout_ms = 4294967295\n",
+                "driver.handshake_timeout_ms: expected 10 to 60000 ms",
+            ),
+            (
+                "reconnect_interval_ms = 1\n",
+                "driver.reconnect_interval_ms: expected 10 to 60000 ms",
+            ),
+        ] {
+            let e = refusal(&format!("{serial}{extra}"));
+            assert!(e.starts_with(start), "{extra}: {e}");
+        }
+        let e = refusal(
+            &format!("{serial}watchdog_ms = 2\n[supervisor]\nzmp_ticks = 20\n")
+                .replace("[loop]\n", "[loop]\nrate_hz = 200\n"),
+        );
+        assert!(
+            e.starts_with(
+                "driver.watchdog_ms: expected at least one tick, 5 ms at loop.rate_hz = 200"
+            ),
+            "{e}"
+        );
+    }
+
+    fn temp(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("daq-config-{}-{name}", std::process::id()))
+    }
+
+    #[test]
+    fn only_a_regular_file_of_bounded_size_is_read() {
+        let fifo = temp("fifo.toml");
+        let _ = std::fs::remove_file(&fifo);
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo(3) on a NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let started = std::time::Instant::now();
+        let e = Config::load(&fifo).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}: cannot read: a FIFO, not a regular file",
+                fifo.display()
+            )
+        );
+        assert!(started.elapsed() < std::time::Duration::from_secs(1));
+        let _ = std::fs::remove_file(&fifo);
+        let e = Config::load(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/dev/zero: cannot read: a character device, not a regular file"
+        );
+        let e = Config::load(&std::env::temp_dir()).unwrap_err().to_string();
+        assert!(
+            e.ends_with("cannot read: a directory, not a regular file"),
+            "{e}"
+        );
+        let big = temp("big.toml");
+        std::fs::write(&big, vec![b'#'; (CONFIG_FILE_MAX_BYTES + 1) as usize]).unwrap();
+        let e = Config::load(&big).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "cannot read: 1048577 bytes, more than the 1048576 a file of this kind may have"
+            ),
+            "{e}"
+        );
+        std::fs::write(&big, "[control.joint]\nkp = 0.05\n").unwrap();
+        assert_eq!(Config::load(&big).unwrap().control.joint.kp, 0.05);
+        let _ = std::fs::remove_file(&big);
+    }
+
+    #[test]
+    fn the_start_and_the_check_load_the_calibration_alike() {
+        let c = Config::default();
+        assert_eq!(c.load_calibration().unwrap(), (c.calibration, 0));
+        let file = temp("cal.toml");
+        let text = "version = 1\ndate = \"2026-12-13T05:10:00Z\"\n[cells]\nx = [0.04, -0.04, -0.04, 0.04]\n\
+            y = [0.04, 0.04, -0.04, -0.04]\ngain = [2.06e-4, 1.93e-4, 2.11e-4, 1.97e-4]\noffset = [412.0, -287.0, 153.0, -96.0]\n";
+        std::fs::write(&file, text).unwrap();
+        let with_file = Config {
+            calibration_file: Some(file.clone()),
+            ..Config::default()
+        };
+        let (cells, hash) = with_file.load_calibration().unwrap();
+        assert_eq!(cells.gain[2], 2.11e-4);
+        assert_eq!(hash, crate::calibration::calibration_hash(text));
+        std::fs::write(&file, text.replace("1.93e-4", "-1.93e-4")).unwrap();
+        let e = with_file.load_calibration().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}: cells.gain[1] = -0.000193: expected a gain > 0 (N per count)",
+                file.display()
+            )
+        );
+        let _ = std::fs::remove_file(&file);
+        let e = with_file.load_calibration().unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: cannot read: ", file.display())),
+            "{e}"
+        );
     }
 
     #[test]

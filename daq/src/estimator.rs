@@ -31,18 +31,29 @@ impl Default for EstimatorConfig {
 impl EstimatorConfig {
     /// Checks the ranges against the tick period `dt`.
     pub fn validate(&self, dt: f64) -> Result<(), ConfigError> {
-        ConfigError::require(
+        ConfigError::range(
             "estimator.counts_per_rev",
-            self.counts_per_rev >= 4,
-            "a whole number >= 4",
+            (4..=COUNTS_PER_REV_MAX).contains(&self.counts_per_rev),
+            &format!(
+                "4 to {COUNTS_PER_REV_MAX} counts (one line decoded x4, to a 1000000-line encoder decoded x4, the finest the mock simulates)"
+            ),
+            self.counts_per_rev,
         )?;
-        ConfigError::require(
+        let nyquist = 0.5 / dt;
+        ConfigError::range(
             "estimator.velocity_cutoff_hz",
-            self.velocity_cutoff_hz > 0.0 && self.velocity_cutoff_hz < 0.5 / dt,
-            "a frequency > 0 and below half the loop rate (Hz)",
+            self.velocity_cutoff_hz >= 1.0 && self.velocity_cutoff_hz < nyquist,
+            &format!(
+                "a frequency from 1 Hz to below half the loop rate, {} Hz (under 1 Hz the rate lags the body's own 1.3 Hz closed-loop motion, and the damping turns against it; at half the loop rate nothing is filtered)",
+                crate::config::readable(nyquist)
+            ),
+            self.velocity_cutoff_hz,
         )
     }
 }
+
+/// The finest encoder, counts a revolution: 1000000 lines decoded x4.
+pub const COUNTS_PER_REV_MAX: u32 = 4_000_000;
 
 /// Angle and rate from the encoder, one tick at a time.
 #[derive(Debug, Clone)]

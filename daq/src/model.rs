@@ -76,34 +76,46 @@ impl NominalModel {
         0.5 * self.c
     }
 
-    /// Checks every parameter is a positive finite number (`a`, `b`, `kb`
-    /// may be zero).
+    /// Checks every parameter against Table 1: within a factor 100 of the
+    /// paper's value (the nominal model is this rig's; further off is a slip
+    /// of units, mm for m or g for kg), `a`, `b` and `kb` from 0, and `g`
+    /// from 9.7 to 9.9 m/s^2 (gravity on the Earth's surface).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive = [
-            ("model.m1", self.m1),
-            ("model.m2", self.m2),
-            ("model.izz", self.izz),
-            ("model.g", self.g),
-            ("model.l", self.l),
-            ("model.height", self.height),
-            ("model.c", self.c),
-            ("model.ra", self.ra),
-            ("model.ka", self.ka),
+        let table = Self::default();
+        let keys = [
+            ("model.m1", self.m1, table.m1, "kg", false),
+            ("model.m2", self.m2, table.m2, "kg", false),
+            ("model.izz", self.izz, table.izz, "kg m^2", false),
+            ("model.l", self.l, table.l, "m", false),
+            ("model.height", self.height, table.height, "m", false),
+            ("model.a", self.a, table.a, "m", true),
+            ("model.b", self.b, table.b, "m", true),
+            ("model.c", self.c, table.c, "m", false),
+            ("model.ra", self.ra, table.ra, "ohm", false),
+            ("model.ka", self.ka, table.ka, "N m/A", false),
+            ("model.kb", self.kb, table.kb, "V s/rad", true),
         ];
-        for (key, value) in positive {
-            ConfigError::require(key, value.is_finite() && value > 0.0, "a finite number > 0")?;
-        }
-        for (key, value) in [
-            ("model.a", self.a),
-            ("model.b", self.b),
-            ("model.kb", self.kb),
-        ] {
-            ConfigError::require(
+        use crate::config::{readable as show, significant};
+        for (key, value, paper, unit, zero_ok) in keys {
+            let (lo, hi) = (significant(paper / 100.0, 4), significant(paper * 100.0, 4));
+            let ok = value.is_finite() && value <= hi && (value >= lo || zero_ok && value >= 0.0);
+            let from = if zero_ok { "0".to_owned() } else { show(lo) };
+            ConfigError::range(
                 key,
-                value.is_finite() && value >= 0.0,
-                "a finite number >= 0",
+                ok,
+                &format!(
+                    "{from} to {} {unit} (within a factor 100 of Table 1's {} {unit}: the nominal model is this rig's, and further off is a slip of units)",
+                    show(hi),
+                    show(paper)
+                ),
+                value,
             )?;
         }
-        Ok(())
+        ConfigError::range(
+            "model.g",
+            (9.7..=9.9).contains(&self.g),
+            "9.7 to 9.9 m/s^2 (gravity on the Earth's surface: 9.78 at the equator, 9.83 at the poles)",
+            self.g,
+        )
     }
 }

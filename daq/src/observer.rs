@@ -41,18 +41,40 @@ impl Default for ObserverConfig {
 }
 
 impl ObserverConfig {
-    /// Both gains must be positive (both poles in the left half plane).
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require(
+    /// Both gains positive (both poles in the left half plane) and bounded,
+    /// for a loop at `rate_hz`: `k1z` so that `I k1z` times one encoder
+    /// count stays below the full 24 V of the paper's plant (the estimate
+    /// `I (k1z q + z1)` would otherwise be quantisation noise at full scale),
+    /// `k2z`, the poles' sum, below the Nyquist frequency `pi x rate_hz`.
+    pub fn validate(&self, rate_hz: f64) -> Result<(), ConfigError> {
+        let k1z_max = Self::k1z_ceiling();
+        ConfigError::range(
             "observer.k1z",
-            self.k1z.is_finite() && self.k1z > 0.0,
-            "a number > 0",
+            self.k1z.is_finite() && self.k1z > 0.0 && self.k1z <= k1z_max,
+            &format!(
+                "a number above 0 and at most {} rad^2/s^2 (I k1z times one encoder count, 0.09 deg, already asks for the paper's full 24 V there)",
+                crate::config::readable(k1z_max)
+            ),
+            self.k1z,
         )?;
-        ConfigError::require(
+        let k2z_max = std::f64::consts::PI * rate_hz;
+        ConfigError::range(
             "observer.k2z",
-            self.k2z.is_finite() && self.k2z > 0.0,
-            "a number > 0",
+            self.k2z.is_finite() && self.k2z > 0.0 && self.k2z <= k2z_max,
+            &format!(
+                "a number above 0 and at most {} rad/s (pi x loop.rate_hz: the observer's poles must stay below the Nyquist frequency)",
+                crate::config::readable(k2z_max.floor())
+            ),
+            self.k2z,
         )
+    }
+
+    /// The largest `k1z`, rad^2/s^2, from the paper's plant, to two figures
+    /// (6.1e4: the same as the operational kp2's ceiling, for the same law
+    /// `I k q`).
+    pub fn k1z_ceiling() -> f64 {
+        use crate::config::plant;
+        plant::two_figures(plant::full_torque() / (plant::inertia() * plant::count_rad()))
     }
 
     /// The continuous-time poles (alpha, beta) of `s^2 + k2z s + k1z`, as

@@ -202,51 +202,76 @@ impl Default for SupervisorConfig {
 }
 
 impl SupervisorConfig {
-    /// Checks the ranges.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// Checks the ranges, for a loop at `rate_hz` (the tick counts are
+    /// bounded in time).
+    pub fn validate(&self, rate_hz: f64) -> Result<(), ConfigError> {
         let in_range = |key: &str, v: f64, lo: f64, hi: f64, what: &str| {
-            ConfigError::require(key, v.is_finite() && v > lo && v <= hi, what)
+            ConfigError::range(key, v.is_finite() && v > lo && v <= hi, what, v)
         };
         in_range(
             "supervisor.arm_window_deg",
             self.arm_window_deg,
             0.0,
             45.0,
-            "an angle above 0 and at most 45 degrees",
+            "an angle above 0 and at most 45 degrees (the ramp must catch the body from there)",
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "supervisor.ramp_s",
             self.ramp_s.is_finite() && (0.0..=10.0).contains(&self.ramp_s),
-            "a time from 0 to 10 s",
+            "a time from 0 to 10 s (0 steps the command in; while it ramps the body is under-controlled)",
+            self.ramp_s,
         )?;
         in_range(
             "supervisor.q_limit_deg",
             self.q_limit_deg,
             0.0,
             80.0,
-            "an angle above 0 and at most 80 degrees",
+            "an angle above 0 and at most 80 degrees (the operational law's tan q is infinite at 90)",
+        )?;
+        ConfigError::range(
+            "supervisor.arm_window_deg",
+            self.arm_window_deg <= self.q_limit_deg,
+            "at most supervisor.q_limit_deg (arming beyond the angle limit trips at once)",
+            self.arm_window_deg,
         )?;
         in_range(
             "supervisor.qd_limit",
             self.qd_limit,
             0.0,
             1000.0,
-            "a rate above 0 and at most 1000 rad/s",
+            "a rate above 0 and at most 1000 rad/s (the paper's motor turns 24 V / kb = 649 rad/s unloaded: a limit far above could never trip)",
         )?;
-        ConfigError::require(
+        let ticks = |key: &str, value: u32, limit_s: f64, why: &str| {
+            let most = crate::config::ticks_within(limit_s, rate_hz);
+            ConfigError::range(
+                key,
+                (1..=most).contains(&value),
+                &format!(
+                    "1 to {most} ticks ({} ms at {} Hz: {why})",
+                    crate::config::readable(limit_s * 1e3),
+                    crate::config::readable(rate_hz)
+                ),
+                value,
+            )
+        };
+        let blind = crate::config::BLIND_DRIVE_MAX_S;
+        ticks(
             "supervisor.sensor_fail_ticks",
-            self.sensor_fail_ticks >= 1,
-            "at least 1 tick",
+            self.sensor_fail_ticks,
+            blind,
+            "a dead sensor must not drive on its last value longer; at the full 24 V the body turns 7 deg in 50 ms",
         )?;
-        ConfigError::require(
+        ticks(
             "supervisor.timing_fault_ticks",
-            self.timing_fault_ticks >= 1,
-            "at least 1 tick",
+            self.timing_fault_ticks,
+            blind,
+            "missed deadlines leave the last voltage on; at the full 24 V the body turns 7 deg in 50 ms",
         )?;
-        ConfigError::require(
+        ticks(
             "supervisor.zmp_ticks",
-            self.zmp_ticks >= 1,
-            "at least 1 tick",
+            self.zmp_ticks,
+            crate::config::ZMP_OUTSIDE_MAX_S,
+            "outside the support polygon the whole rig tips about a foot's edge, fall time constant sqrt(height / g) = 0.14 s",
         )
     }
 }

@@ -180,3 +180,172 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
     assert!(text.contains("SCHED_FIFO:"), "{text}");
     assert!(text.contains("mlockall:"), "{text}");
 }
+
+/// Runs daqd with `args`, for at most `limit`: a run that outlives it is
+/// killed and fails the test. The child's address space is capped at 4 GiB,
+/// so that a daemon that did read /dev/zero fails on its own instead of
+/// taking the machine's memory.
+fn daqd_within(args: &[&std::ffi::OsStr], limit: Duration) -> (Option<i32>, String) {
+    use std::os::unix::process::CommandExt;
+    let mut command = daqd();
+    command
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    // SAFETY: setrlimit is async-signal-safe; nothing else runs between
+    // fork and exec.
+    unsafe {
+        command.pre_exec(|| {
+            let cap = libc::rlimit {
+                rlim_cur: 4 << 30,
+                rlim_max: 4 << 30,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &cap) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    let mut child = command.spawn().unwrap();
+    let deadline = Instant::now() + limit;
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "daqd {args:?} still ran after {limit:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// `--check`, then a start, of the configuration `text`: both must refuse it
+/// with exit 2 and one line that contains every one of `expected`.
+fn refused_by_check_and_start(name: &str, text: &str, expected: &[&str]) {
+    let path = temp(name);
+    std::fs::write(&path, text).unwrap();
+    let prefix = format!("cli-{}-{name}/", std::process::id());
+    let checks: [Vec<&std::ffi::OsStr>; 2] = [
+        vec!["--config".as_ref(), path.as_os_str(), "--check".as_ref()],
+        vec![
+            "--config".as_ref(),
+            path.as_os_str(),
+            "--quiet".as_ref(),
+            "--duration".as_ref(),
+            "2".as_ref(),
+            "--ipc-prefix".as_ref(),
+            prefix.as_ref(),
+        ],
+    ];
+    for args in checks {
+        let (code, err) = daqd_within(&args, Duration::from_secs(20));
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: one line: {err}");
+        assert!(
+            err.starts_with(&format!("daqd: {}: ", path.display())),
+            "{args:?}: {err}"
+        );
+        for e in expected {
+            assert!(err.contains(e), "{args:?}: `{e}` in {err}");
+        }
+    }
+    let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn a_gain_a_command_would_refuse_is_refused_by_check_and_start() {
+    refused_by_check_and_start(
+        "kp.toml",
+        "[control.joint]\nkp = 1e300\n",
+        &[
+            "control.joint.kp: expected a gain within control.bounds.joint_kp = [0.005, 0.2] N m/rad",
+            "got 1e300",
+        ],
+    );
+}
+
+#[test]
+fn tick_counts_and_ipc_buffers_are_bounded() {
+    refused_by_check_and_start(
+        "ticks.toml",
+        "[supervisor]\nsensor_fail_ticks = 4294967295\n",
+        &[
+            "supervisor.sensor_fail_ticks: expected 1 to 50 ticks (50 ms at 1000 Hz",
+            "got 4294967295",
+        ],
+    );
+    // 8 subscribers x 1048576 samples of 276 B: a 2.3 GB locked segment.
+    refused_by_check_and_start(
+        "buffer.toml",
+        "[ipc]\nstate_buffer = 1048576\n",
+        &[
+            "ipc.state_buffer: expected 1 to 32768 samples",
+            "got 1048576",
+        ],
+    );
+}
+
+#[test]
+fn a_bad_calibration_file_exits_2_from_check_and_start_and_nothing_blocks() {
+    let dir = temp("calibration");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("fifo.toml");
+    let _ = std::fs::remove_file(&fifo);
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: mkfifo(3) on a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let negative = dir.join("negative.toml");
+    std::fs::write(
+        &negative,
+        "version = 1\ndate = \"2026-12-13T05:10:00Z\"\n[cells]\nx = [0.04, -0.04, -0.04, 0.04]\n\
+         y = [0.04, 0.04, -0.04, -0.04]\ngain = [2e-4, -2e-4, 2e-4, 2e-4]\noffset = [0, 0, 0, 0]\n",
+    )
+    .unwrap();
+    let missing = dir.join("missing.toml");
+    for (name, file, problem) in [
+        (
+            "missing",
+            missing.clone(),
+            "cannot read: No such file or directory",
+        ),
+        (
+            "fifo",
+            fifo.clone(),
+            "cannot read: a FIFO, not a regular file",
+        ),
+        (
+            "zero",
+            PathBuf::from("/dev/zero"),
+            "cannot read: a character device, not a regular file",
+        ),
+        (
+            "negative",
+            negative.clone(),
+            "cells.gain[1] = -0.0002: expected a gain > 0 (N per count)",
+        ),
+    ] {
+        let started = Instant::now();
+        refused_by_check_and_start(
+            &format!("cal-{name}.toml"),
+            &format!(
+                "calibration_file = \"{}\"\n[loop]\nlock_memory = false\npriority = 0\n",
+                file.display()
+            ),
+            &[&format!("calibration_file: {}: {problem}", file.display())],
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "{name}: took {:?}",
+            started.elapsed()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -24,6 +24,8 @@ pub mod mock;
 pub mod protocol;
 #[cfg(feature = "std")]
 pub mod serial;
+#[cfg(feature = "std")]
+pub mod textfile;
 mod traits;
 
 pub use error::{Device, DriverError, ErrorKind};

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use daq::calibration::CellCalibration;
 use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
 use daq::control::ControllerMode;
 use daq::daemon::console::Console;
@@ -138,8 +139,31 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     Ok(config)
 }
 
-fn check(config: &Config) -> ExitCode {
+/// The calibration the start takes, by the function the daemon's start
+/// runs ([`Config::load_calibration`]); a refusal names the configuration
+/// file, the key and the calibration file.
+fn start_calibration(args: &Args, config: &Config) -> Result<(CellCalibration, u64), String> {
+    config.load_calibration().map_err(|e| match &args.config {
+        Some(path) => format!("{}: calibration_file: {e}", path.display()),
+        None => format!("calibration_file: {e}"),
+    })
+}
+
+fn check(config: &Config, (_, hash): &(CellCalibration, u64)) -> ExitCode {
     println!("configuration: valid");
+    match &config.calibration_file {
+        Some(path) => println!("calibration: {} (valid, hash {hash:016x})", path.display()),
+        None => println!("calibration: [calibration] of the configuration"),
+    }
+    println!(
+        "shared memory: {:.1} MB for the IPC services{}",
+        config.ipc.shared_memory_bytes() as f64 / 1e6,
+        if config.loop_.lock_memory {
+            ", locked in RAM with the loop (mlockall)"
+        } else {
+            ""
+        }
+    );
     let executor = daq::daemon::executor_config(config);
     let report = rt_loop::probe(&executor.rt);
     println!("{report}");
@@ -198,8 +222,17 @@ fn main() -> ExitCode {
         print!("{}", config.to_toml());
         return ExitCode::SUCCESS;
     }
+    // The calibration file is configuration too: a bad one is refused
+    // here, by check and start alike, with exit code 2 and one line.
+    let calibration = match start_calibration(&args, &config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("daqd: {e}");
+            return ExitCode::from(2);
+        }
+    };
     if args.check {
-        return check(&config);
+        return check(&config, &calibration);
     }
     let options = RunOptions {
         duration_s: args.duration,

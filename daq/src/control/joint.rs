@@ -24,7 +24,8 @@ impl Default for JointGains {
 }
 
 impl JointGains {
-    /// Both gains finite and non-negative, `kp` positive.
+    /// Both gains finite and non-negative, `kp` positive;
+    /// [`crate::Config::validate`] then holds both to `[control.bounds]`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         ConfigError::require(
             "control.joint.kp",

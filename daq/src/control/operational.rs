@@ -37,7 +37,9 @@ impl Default for OperationalGains {
 }
 
 impl OperationalGains {
-    /// Gains finite and non-negative, `kp` positive, limit inside (0, 90).
+    /// Gains finite and non-negative, `kp` positive, limit inside (0, 90);
+    /// [`crate::Config::validate`] then holds both gains to
+    /// `[control.bounds]`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         ConfigError::require(
             "control.operational.kp",
@@ -49,10 +51,11 @@ impl OperationalGains {
             self.kv.is_finite() && self.kv >= 0.0,
             "a number >= 0 (1/s)",
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "control.operational.q_limit_deg",
             self.q_limit_deg > 0.0 && self.q_limit_deg < 90.0,
-            "an angle between 0 and 90 degrees",
+            "an angle between 0 and 90 degrees (the law's tan q is infinite at 90)",
+            self.q_limit_deg,
         )
     }
 }

@@ -61,27 +61,105 @@ impl IpcConfig {
             self.root.is_empty() || self.root.starts_with('/'),
             "an absolute folder, or empty for iceoryx2's default",
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "ipc.state_buffer",
-            (1..=1 << 20).contains(&self.state_buffer),
-            "1 to 1048576 samples",
+            (1..=STATE_BUFFER_MAX).contains(&self.state_buffer),
+            &format!(
+                "1 to {STATE_BUFFER_MAX} samples (32.8 s at 1 kHz, a whole test run in lockstep; with loop.lock_memory far less, see max_subscribers)"
+            ),
+            self.state_buffer,
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "ipc.max_subscribers",
-            (1..=64).contains(&self.max_subscribers),
-            "1 to 64",
+            (1..=SUBSCRIBERS_MAX).contains(&self.max_subscribers),
+            &format!(
+                "1 to {SUBSCRIBERS_MAX} (each subscriber costs a buffer in every service's shared segment)"
+            ),
+            self.max_subscribers,
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "ipc.max_clients",
-            (1..=64).contains(&self.max_clients),
-            "1 to 64",
+            (1..=CLIENTS_MAX).contains(&self.max_clients),
+            &format!(
+                "1 to {CLIENTS_MAX} (each command client costs 4 request slots in the command service)"
+            ),
+            self.max_clients,
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "ipc.events_history",
-            self.events_history <= 1024,
-            "0 to 1024",
+            self.events_history <= EVENTS_BUFFER,
+            &format!(
+                "0 to {EVENTS_BUFFER} events (an events subscriber's buffer holds {EVENTS_BUFFER})"
+            ),
+            self.events_history,
         )
     }
+
+    /// With `loop.lock_memory`, mlockall pins every segment the daemon
+    /// maps: the state service's, `max_subscribers x (state_buffer + 2) + 2`
+    /// slots of 276 B ([`slot_bytes`]), must stay within
+    /// [`LOCKED_STATE_SLOTS`] slots (4.5 MB; the default 8 x 1024 is 2.3 MB).
+    pub fn validate_locked(&self) -> Result<(), ConfigError> {
+        let subscribers = self.max_subscribers.max(1);
+        let most = (LOCKED_STATE_SLOTS / subscribers).saturating_sub(2);
+        ConfigError::range(
+            "ipc.state_buffer",
+            self.state_buffer <= most,
+            &format!(
+                "at most {most} samples with ipc.max_subscribers = {subscribers} and loop.lock_memory = true (the state segment, max_subscribers x (state_buffer + 2) slots of {} B, is pinned in RAM: at most {LOCKED_STATE_SLOTS} slots, {:.1} MB)",
+                slot_bytes::<TickState>(),
+                (LOCKED_STATE_SLOTS * slot_bytes::<TickState>()) as f64 / 1e6
+            ),
+            self.state_buffer,
+        )
+    }
+
+    /// The shared memory the daemon's services take, bytes: each
+    /// publish-subscribe service `max_subscribers x (buffer + 2) + history +
+    /// 2` slots (iceoryx2 0.10's own count), plus the command service's
+    /// request and response slots (3.9 MB with the defaults).
+    pub fn shared_memory_bytes(&self) -> usize {
+        let n = self.max_subscribers;
+        let pubsub = |slot: usize, buffer: usize, history: usize| {
+            (n * (buffer + BORROWED) + history + LOANED) * slot
+        };
+        pubsub(slot_bytes::<TickState>(), self.state_buffer, 0)
+            + pubsub(slot_bytes::<Health>(), HEALTH_BUFFER, 1)
+            + pubsub(slot_bytes::<Event>(), EVENTS_BUFFER, self.events_history)
+            + pubsub(slot_bytes::<ConfigText>(), CONFIG_BUFFER, 1)
+            + self.max_clients
+                * COMMAND_REQUESTS
+                * (slot_bytes::<Command>() + slot_bytes::<Reply>())
+    }
+}
+
+/// Largest `[ipc] state_buffer`, samples (32.8 s at 1 kHz).
+pub const STATE_BUFFER_MAX: usize = 32_768;
+/// Largest `[ipc] max_subscribers`.
+pub const SUBSCRIBERS_MAX: usize = 16;
+/// Largest `[ipc] max_clients`.
+pub const CLIENTS_MAX: usize = 16;
+/// The state service's slots, at most, when memory is locked: twice the
+/// default's (8 x (1024 + 2)), 4.5 MB.
+pub const LOCKED_STATE_SLOTS: usize = 16 * (1024 + BORROWED);
+/// The events subscriber's buffer, samples.
+const EVENTS_BUFFER: usize = 1024;
+/// The health subscriber's buffer, samples.
+const HEALTH_BUFFER: usize = 64;
+/// The configuration subscriber's buffer, samples.
+const CONFIG_BUFFER: usize = 2;
+/// Samples a subscriber may hold borrowed (iceoryx2 0.10's default).
+const BORROWED: usize = 2;
+/// Samples a publisher may hold loaned.
+const LOANED: usize = 2;
+/// Requests in flight per command client.
+const COMMAND_REQUESTS: usize = 4;
+
+/// One sample's slot in an iceoryx2 0.10 segment, bytes: the payload, its
+/// header and the allocator's bookkeeping (52 B, measured: the state
+/// segment of the default configuration is 2266110 B for 8210 slots).
+pub const fn slot_bytes<T>() -> usize {
+    size_of::<T>() + 52
 }
 
 /// An IPC set-up failure, naming the service.

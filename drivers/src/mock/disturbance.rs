@@ -250,10 +250,16 @@ fn profile_at(points: &[(f64, f64)], t: f64) -> f64 {
     y0 + (y1 - y0) * (t - t0) / (t1 - t0)
 }
 
+/// The largest torque profile read, bytes (16 MiB, some 800 000 rows: a
+/// quarter of an hour at 1 kHz).
+pub const PROFILE_MAX_BYTES: u64 = 16 << 20;
+
 fn read_profile(file: &Path) -> Result<Vec<(f64, f64)>, DisturbanceError> {
-    let text = std::fs::read_to_string(file).map_err(|e| DisturbanceError::Unreadable {
-        file: file.to_path_buf(),
-        reason: e.to_string(),
+    let text = crate::textfile::read(file, PROFILE_MAX_BYTES).map_err(|e| {
+        DisturbanceError::Unreadable {
+            file: file.to_path_buf(),
+            reason: e.to_string(),
+        }
     })?;
     parse_profile(file, &text)
 }
@@ -331,6 +337,23 @@ mod tests {
             e.to_string().starts_with("p.csv:2: time 0 s is not after"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_profile_is_read_only_from_a_regular_file() {
+        let e = read_profile(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: cannot read the torque profile: a character device, not a regular file"
+        );
+        let fifo = std::env::temp_dir().join(format!("mock-profile-{}.fifo", std::process::id()));
+        let _ = std::fs::remove_file(&fifo);
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo(3) on a NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let e = read_profile(&fifo).unwrap_err();
+        assert!(e.to_string().ends_with("a FIFO, not a regular file"), "{e}");
+        let _ = std::fs::remove_file(&fifo);
     }
 
     #[test]

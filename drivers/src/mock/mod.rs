@@ -556,7 +556,19 @@ mod tests {
         config.plant.ra = -1.0;
         assert_eq!(
             config.validate().unwrap_err().to_string(),
-            "mock.plant.ra: expected a number > 0"
+            "mock.plant.ra: expected a finite number > 0"
+        );
+        config.plant.ra = f64::INFINITY;
+        assert!(config.validate().is_err());
+        config.plant.ra = MockConfig::default().plant.ra;
+        // A step of 1e-12 s would be 1e9 RK4 steps a tick: the loop would hang.
+        config.plant.step_s = 1e-12;
+        assert!(
+            config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .starts_with("mock.plant.step_s: expected 1e-6 to 0.001 s"),
         );
     }
 }

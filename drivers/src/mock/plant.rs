@@ -97,8 +97,10 @@ impl PlantParams {
             ("step_s", self.step_s),
         ];
         for (key, value) in positive {
-            if value.is_nan() || value <= 0.0 {
-                return Err((key, "a number > 0"));
+            // An end stop may be infinitely far (none); nothing else may be.
+            let finite = value.is_finite() || key == "end_stop_deg" && value.is_infinite();
+            if !finite || value <= 0.0 {
+                return Err((key, "a finite number > 0"));
             }
         }
         let non_negative = [
@@ -113,8 +115,11 @@ impl PlantParams {
                 return Err((key, "a finite number >= 0"));
             }
         }
-        if self.step_s > 1e-3 {
-            return Err(("step_s", "at most 0.001 (finer than the 1 ms tick)"));
+        if !(1e-6..=1e-3).contains(&self.step_s) {
+            return Err((
+                "step_s",
+                "1e-6 to 0.001 s (finer than the 1 ms tick; at 1 us already 1000 RK4 steps a tick, finer only burns the loop's CPU)",
+            ));
         }
         Ok(())
     }

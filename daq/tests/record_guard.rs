@@ -45,3 +45,57 @@ fn a_second_record_onto_the_same_path_is_refused_and_the_first_kept() {
     );
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summary() {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a small tmpfs needs root");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("guard-{}-full", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&dir)
+        .status();
+    if !mounted.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    let summary = std::env::temp_dir().join(format!("guard-{}-full.json", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "3", "--ipc-prefix"])
+        .arg(format!("guard-{}-full/", std::process::id()))
+        .arg("--record")
+        .arg(dir.join("r.mcap"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .output()
+        .unwrap();
+    let _ = Command::new("umount").arg(&dir).status();
+    let _ = std::fs::remove_dir(&dir);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "a failed record is a failed run"
+    );
+    // While running: its own line, and the status lines after it.
+    let failed_at = stderr
+        .find("RECORDING FAILED: No space left on device (os error 28)")
+        .expect("the failure named while running");
+    let summary_at = stderr.find("ticks (timer pacing)").expect("the summary");
+    assert!(failed_at < summary_at);
+    assert!(
+        stderr[failed_at..summary_at]
+            .lines()
+            .any(|l| l.starts_with("t=") && l.ends_with(" RECORDING FAILED")),
+        "no status line says so"
+    );
+    let json = std::fs::read_to_string(&summary).expect("the summary JSON, written anyway");
+    let _ = std::fs::remove_file(&summary);
+    assert!(json.contains("os error 28"), "{json}");
+    assert!(json.contains("\"output_off\": true"), "{json}");
+}

@@ -128,7 +128,13 @@ struct Run {
 /// after `warmup` ticks.
 fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
     let shared = Arc::new(Shared::new());
-    let (relay, publisher) = daq::daemon::relay::start(&config.ipc, 0, None).unwrap();
+    let (relay, publisher) = daq::daemon::relay::start(
+        &config.ipc,
+        0,
+        None,
+        config.loop_.pacing == daq::config::PacingConfig::Lockstep,
+    )
+    .unwrap();
     // A live subscriber on each service, connected before the count starts.
     let sub_node = ipc::node(&config.ipc, "noalloc_sub").unwrap();
     let state_sub = ipc::open_state_subscriber(&sub_node, &config.ipc, 64).unwrap();
@@ -142,6 +148,7 @@ fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
         duration_s: Some(seconds),
         rt_granted: 0,
         calibration_hash: 0,
+        recorder_failure: None,
     });
     let measured = Measured {
         task,

@@ -47,7 +47,7 @@ fn run_at(rate_hz: f64, seconds: f64, ticks: &[TickState], round: usize) -> Outc
     };
     let logger = RecorderThread::spawn(&ipc_config, &options).unwrap();
     let node = ipc::node(&ipc_config, "bench_publisher").unwrap();
-    let services = ipc::Services::create(&node, &ipc_config).unwrap();
+    let services = ipc::Services::create(&node, &ipc_config, ipc::Delivery::Discard).unwrap();
     while services.state_subscribers() < 1 {
         std::thread::sleep(Duration::from_millis(1));
     }

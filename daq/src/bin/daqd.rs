@@ -257,6 +257,11 @@ fn main() -> ExitCode {
     };
     let result = run(config, &options, |line| console.line(line));
     let code = match &result {
+        // A failed record is a failed run, once the summary is out.
+        Ok(summary) if summary.record_error.is_some() => {
+            console.line(&summary.to_text());
+            ExitCode::from(1)
+        }
         Ok(summary) => {
             console.line(&summary.to_text());
             ExitCode::SUCCESS

@@ -150,7 +150,8 @@ pub fn run(
         );
     let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
     ipc::root::trust(&config.ipc)?;
-    let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce))?;
+    let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep;
+    let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce), lossless)?;
     let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
         Ok(s) => s,
         Err(e) => {
@@ -158,6 +159,9 @@ pub fn run(
             return Err(e);
         }
     };
+    let recorder_failure = logger.as_ref().map(crate::record::RecorderThread::failure);
+    let watch_recorder = recorder_failure.clone();
+    let mut recorder_reported = false;
     let running = spawn(executor, move |rt| {
         signals::unblock_in_this_thread();
         Ok(RigTask::new(TaskParts {
@@ -168,6 +172,7 @@ pub fn run(
             duration_s,
             rt_granted: rt_bits(rt),
             calibration_hash,
+            recorder_failure,
         }))
     });
     let running = match running {
@@ -291,6 +296,22 @@ pub fn run(
                 let _ = request.send_copy(reply);
             }
         }
+        if !recorder_reported
+            && let Some(code) = watch_recorder
+                .as_ref()
+                .map(|f| f.load(Ordering::Relaxed))
+                .filter(|code| *code != 0)
+        {
+            recorder_reported = true;
+            let why = if code > 0 {
+                std::io::Error::from_raw_os_error(code).to_string()
+            } else {
+                "the record could not be written".to_owned()
+            };
+            on_event(&format!(
+                "daqd: RECORDING FAILED: {why}; the loop goes on (its output never depends on the record), the record ends here"
+            ));
+        }
         while let Some(status) = shared.status.pop() {
             let line = status_line(&status);
             notifier.status(&line);
@@ -315,8 +336,13 @@ pub fn run(
     drop(stop_server);
     let mut summary = RunSummary::new(&config, &rt, &finished, published, started.elapsed());
     match recorded {
-        Some(Ok(report)) => summary.record = Some(report),
-        Some(Err(e)) => return Err(format!("recording: {e}")),
+        Some(Ok(mut report)) => {
+            // The daemon knows its own last tick, stop event or not.
+            report.daemon_last_seq = Some(finished.output.last.seq);
+            summary.record = Some(report);
+        }
+        // The summary is written whatever happened to the record.
+        Some(Err(e)) => summary.record_error = Some(e),
         None => {}
     }
     Ok(summary)

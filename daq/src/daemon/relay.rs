@@ -5,9 +5,12 @@
 //! loop's thread would put the heap allocator (and its locks) into every
 //! tick. Instead the loop pushes each message into a fixed-capacity,
 //! lock-free queue and wakes the publisher thread, which loans, writes and
-//! sends. The loop never allocates, never locks, and never waits for the
-//! publisher or any subscriber: when the queue is full the message is
-//! dropped and counted, and the sequence number shows the gap.
+//! sends. The loop never allocates and never locks. In timer and device
+//! pacing it never waits either: when the queue is full the message is
+//! dropped and counted, and the sequence number shows the gap. In lockstep
+//! nothing is late, so nothing may be dropped: the loop waits for room in
+//! the queue ([`Relay::send_waiting`]) and the publisher waits for every
+//! subscriber's room ([`ipc::Delivery::Wait`]).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -21,6 +24,10 @@ use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState
 
 /// Messages in flight: four seconds of ticks at 1 kHz.
 pub const RELAY_CAPACITY: usize = 4096;
+
+/// How long [`Publisher::finish`] waits for the publisher thread: in
+/// lockstep it may be held by a subscriber that stopped reading.
+pub const FINISH_LIMIT: Duration = Duration::from_secs(2);
 
 /// A message for the bus.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +56,27 @@ impl Relay {
         self.publisher.unpark();
         queued
     }
+
+    /// Queues `message`, waiting for room (lockstep) until `stop` is set;
+    /// returns false only then. Never allocates.
+    pub fn send_waiting(&self, mut message: Outgoing, stop: &AtomicBool) -> bool {
+        loop {
+            match self.queue.push(message) {
+                Ok(()) => {
+                    self.publisher.unpark();
+                    return true;
+                }
+                Err(back) => {
+                    message = back;
+                    self.publisher.unpark();
+                    if stop.load(Ordering::Relaxed) {
+                        return false;
+                    }
+                    thread::yield_now();
+                }
+            }
+        }
+    }
 }
 
 /// What the publisher thread did.
@@ -58,6 +86,9 @@ pub struct PublisherReport {
     pub published: u64,
     /// Messages iceoryx2 refused (no free sample).
     pub failed: u64,
+    /// Lockstep: the thread was still held by a subscriber that did not
+    /// read when the daemon stopped (what it held was not published).
+    pub held_by_subscriber: bool,
 }
 
 /// The publisher thread and its controls.
@@ -77,9 +108,21 @@ impl Publisher {
     }
 
     /// Publishes what is still queued, then ends the thread.
+    /// Waits up to [`FINISH_LIMIT`]: a thread still held then by a
+    /// subscriber that does not read is left to end with the process.
     pub fn finish(self) -> PublisherReport {
         self.done.store(true, Ordering::Relaxed);
         self.handle.thread().unpark();
+        let deadline = Instant::now() + FINISH_LIMIT;
+        while !self.handle.is_finished() {
+            if Instant::now() > deadline {
+                return PublisherReport {
+                    held_by_subscriber: true,
+                    ..PublisherReport::default()
+                };
+            }
+            thread::sleep(Duration::from_millis(2));
+        }
         self.handle.join().unwrap_or_default()
     }
 }
@@ -109,7 +152,13 @@ pub fn start(
     config: &IpcConfig,
     wait_for: usize,
     announce: Option<Box<ConfigText>>,
+    lossless: bool,
 ) -> Result<(Relay, Publisher), String> {
+    let delivery = if lossless {
+        ipc::Delivery::Wait
+    } else {
+        ipc::Delivery::Discard
+    };
     let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
     let done = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
@@ -120,7 +169,7 @@ pub fn start(
         .name("daqd-publish".into())
         .spawn(move || {
             let services = match ipc::node(&config, "daqd_publisher")
-                .and_then(|node| ipc::Services::create(&node, &config).map(|s| (node, s)))
+                .and_then(|node| ipc::Services::create(&node, &config, delivery).map(|s| (node, s)))
             {
                 Ok(ns) => ns,
                 Err(e) => {

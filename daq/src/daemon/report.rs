@@ -25,8 +25,13 @@ pub fn status_line(s: &Status) -> String {
         .health
         .link_text()
         .map_or(String::new(), |l| format!(" {l}"));
+    let recording = if t.flags & crate::ipc::flags::RECORDER_FAILED != 0 {
+        " RECORDING FAILED"
+    } else {
+        ""
+    };
     format!(
-        "t={:7.1}s q={:+6.2}deg v={:+6.2}V pxc={:+6.2}mm pxm={:+6.2}mm wake p99={:.0}us max={:.0}us overruns={} {state}{faults}{link}",
+        "t={:7.1}s q={:+6.2}deg v={:+6.2}V pxc={:+6.2}mm pxm={:+6.2}mm wake p99={:.0}us max={:.0}us overruns={} {state}{faults}{link}{recording}",
         s.time_s,
         t.q.to_degrees(),
         t.v_applied,
@@ -115,6 +120,8 @@ pub struct RunSummary {
     pub rt: RtSummary,
     /// What `--record` wrote.
     pub record: Option<crate::record::RecordReport>,
+    /// Why `--record` failed, if it did (the loop went on without it).
+    pub record_error: Option<String>,
     /// The serial link's figures (absent on the mock rig).
     pub link: Option<drivers::LinkStats>,
 }
@@ -164,6 +171,7 @@ impl RunSummary {
                 detail: rt.to_string().lines().map(str::to_owned).collect(),
             },
             record: None,
+            record_error: None,
             link: out.link,
         }
     }
@@ -179,16 +187,20 @@ impl RunSummary {
         let k = &self.work_us;
         let record = self.record.as_ref().map_or(String::new(), |r| {
             format!(
-                "\ndaqd: recorded {} ticks, {} health, {} events, {} gaps ({} missing), {} bytes in {}",
+                "\ndaqd: recorded {} ticks, {} health, {} events, {} bytes in {}\ndaqd: record lacks {} ticks: {}",
                 r.states,
                 r.health,
                 r.events,
-                r.gaps,
-                r.missing,
                 r.bytes,
-                r.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+                r.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+                r.lost(),
+                r.coverage_text()
             )
         });
+        let record = match &self.record_error {
+            Some(e) => format!("{record}\ndaqd: RECORDING FAILED: {e}"),
+            None => record,
+        };
         let link = self.link.map_or(String::new(), |l| {
             format!(
                 "\ndaqd: link: {} frames, {} CRC errors, {} framing errors, {} samples lost, {} late, {} reconnects, {} board faults, board clock {:+.0} ppm; {}",

@@ -3,7 +3,7 @@
 //! tick; the tick itself allocates nothing, takes no lock and logs nothing.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
 use crossbeam::queue::ArrayQueue;
 use drivers::Rig;
@@ -146,6 +146,8 @@ pub struct RigTask {
     disarms_applied: u64,
     rt_granted: u32,
     calibration_hash: u64,
+    recorder_failure: Option<Arc<AtomicI32>>,
+    recorder_failed: bool,
     last: TickState,
     health: Health,
 }
@@ -166,6 +168,9 @@ pub struct TaskParts {
     pub rt_granted: u32,
     /// Hash of the calibration in force at start (0: the configuration's).
     pub calibration_hash: u64,
+    /// The daemon's own recorder's failure (0: none; see
+    /// `RecorderThread::failure`).
+    pub recorder_failure: Option<Arc<AtomicI32>>,
 }
 
 impl RigTask {
@@ -198,6 +203,8 @@ impl RigTask {
             disarms_applied: 0,
             rt_granted: parts.rt_granted,
             calibration_hash: parts.calibration_hash,
+            recorder_failure: parts.recorder_failure,
+            recorder_failed: false,
             last: TickState::default(),
             health: Health::default(),
             shared: parts.shared,
@@ -359,7 +366,7 @@ impl RigTask {
             code,
             reserved: 0,
         };
-        if !self.relay.send(Outgoing::Event(event)) {
+        if !self.send(Outgoing::Event(event)) {
             self.publish_failures += 1;
         }
     }
@@ -409,10 +416,20 @@ impl RigTask {
         last.time_ns = now;
         last.v_applied = 0.0;
         last.flags &= !flags::OUTPUT_ENABLED;
-        if !self.relay.send(Outgoing::State(last)) {
+        if !self.send(Outgoing::State(last)) {
             self.publish_failures += 1;
         }
         self.last = last;
+    }
+
+    /// Hands `message` to the publisher; in lockstep waits for room (until
+    /// a stop), elsewhere drops it when there is none. False: not sent.
+    fn send(&self, message: Outgoing) -> bool {
+        if self.pacing == Pacing::Lockstep {
+            self.relay.send_waiting(message, &self.shared.stop)
+        } else {
+            self.relay.send(message)
+        }
     }
 
     /// Output off: called on every way out of the loop.
@@ -561,6 +578,7 @@ impl Periodic for RigTask {
             (flags::ZMP_MEASURED_VALID, out.zmp_measured.valid),
             (flags::TRUTH_VALID, truth.is_some()),
             (flags::SENSOR_STALE, !sensors_ok),
+            (flags::RECORDER_FAILED, self.recorder_failed),
         ] {
             if on {
                 f |= bit;
@@ -597,7 +615,7 @@ impl Periodic for RigTask {
             truth_zmp: t.forces.zmp_x,
             calibration_hash: self.calibration_hash,
         };
-        if !self.relay.send(Outgoing::State(tick)) {
+        if !self.send(Outgoing::State(tick)) {
             self.publish_failures += 1;
         }
         self.last = tick;
@@ -605,13 +623,25 @@ impl Periodic for RigTask {
             self.publish_event(event_kind::STATE, state as u32, now);
             self.last_state = state;
         }
+        if !self.recorder_failed
+            && let Some(code) = self
+                .recorder_failure
+                .as_ref()
+                .map(|f| f.load(Ordering::Relaxed))
+                .filter(|code| *code != 0)
+        {
+            // The record's failure is news, not a fault: the output's
+            // decision never depends on it.
+            self.recorder_failed = true;
+            self.publish_event(event_kind::RECORDER, code.max(0) as u32, now);
+        }
         if faults != self.last_faults {
             self.publish_event(event_kind::FAULT, faults & !self.last_faults, now);
             self.last_faults = faults;
         }
         if self.seq.is_multiple_of(self.rate) {
             self.fill_health(stats, now);
-            if !self.relay.send(Outgoing::Health(self.health)) {
+            if !self.send(Outgoing::Health(self.health)) {
                 self.publish_failures += 1;
             }
             let _ = self.shared.status.force_push(Status {

@@ -21,7 +21,7 @@ pub mod stop;
 
 pub use payload::*;
 pub use services::{
-    CommandClient, HealthSubscriber, IpcConfig, IpcError, Services, command_client, command_server,
-    node, open_config_subscriber, open_events_subscriber, open_health_subscriber,
+    CommandClient, Delivery, HealthSubscriber, IpcConfig, IpcError, Services, command_client,
+    command_server, node, open_config_subscriber, open_events_subscriber, open_health_subscriber,
     open_state_subscriber, request, service_name,
 };

@@ -29,6 +29,9 @@ pub mod flags {
     pub const TRUTH_VALID: u32 = 1 << 5;
     /// A sensor read failed this tick; the last good reading was used.
     pub const SENSOR_STALE: u32 = 1 << 6;
+    /// The daemon's own recorder (`daqd --record`) has failed and records
+    /// nothing more (the `RECORDER` event says why).
+    pub const RECORDER_FAILED: u32 = 1 << 7;
 }
 
 /// One tick of the loop (service `<prefix>state`, every tick).
@@ -209,6 +212,9 @@ pub mod event_kind {
     pub const COMMAND: u32 = 3;
     /// The daemon is stopping (`code` = 1 by signal, 2 by duration, 3 by error).
     pub const STOP: u32 = 4;
+    /// The daemon's own recorder failed (`code` = the OS error number, e.g.
+    /// 28 for ENOSPC, or 0 when the failure was not the OS's).
+    pub const RECORDER: u32 = 5;
 }
 
 /// Something that happened (service `<prefix>events`, when it happens).

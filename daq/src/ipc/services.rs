@@ -204,7 +204,7 @@ pub fn node(config: &IpcConfig, node_name: &str) -> Result<Node<ipc::Service>, I
         .config(&ice)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| fail("iceoryx2 node")(format!("{e:?}")))?;
+        .map_err(|e| fail("iceoryx2 node")(super::root::explain(config, &format!("{e:?}"))))?;
     // A daemon killed earlier leaves its ports registered: remove them so
     // that the single-publisher services admit the new one.
     let _ = Node::<ipc::Service>::list(&ice, |state| {
@@ -226,9 +226,39 @@ fn state_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Tick
         .max_subscribers(c.max_subscribers)
         .subscriber_max_buffer_size(c.state_buffer)
         .history_size(0)
-        .enable_safe_overflow(true)
+        // No overwrite: a full subscriber buffer either drops the new tick
+        // for that subscriber (timer and device pacing) or makes the
+        // publisher wait (lockstep); see [`Delivery`].
+        .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(|e| fail(service_name(c, "state"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "state"))(open_reason(c, &format!("{e:?}"))))
+}
+
+/// iceoryx2's reason for not opening a service, with what to do about a
+/// service that another process created with other settings.
+fn open_reason(c: &IpcConfig, reason: &str) -> String {
+    if reason.contains("DoesNotSupport") || reason.contains("Incompatible") {
+        format!(
+            "{reason}: the service exists with settings that are not daqd's (another process, e.g. a subscriber that used open_or_create with its own settings, created it; stop it, or start daqd first; [ipc] {})",
+            c.prefix
+        )
+    } else {
+        reason.to_owned()
+    }
+}
+
+/// How the state publisher delivers a tick to a subscriber whose buffer is
+/// full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Drop the tick for that subscriber (its sequence numbers show the
+    /// gap): timer and device pacing, where the loop never waits.
+    Discard,
+    /// Wait until the subscriber has room: lockstep, where nothing is late
+    /// and so nothing may be dropped. A subscriber that stops reading holds
+    /// the publisher (and so the simulation) until it reads again or the
+    /// daemon is stopped.
+    Wait,
 }
 
 fn health_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Health>, IpcError> {
@@ -288,6 +318,35 @@ fn command_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<ReqRes, I
         .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
 }
 
+/// Refuses a service that exists with settings other than the daemon's:
+/// another process created it (a subscriber that used `open_or_create`, or
+/// one that means to publish beside the daemon).
+fn ours<T: std::fmt::Debug + ZeroCopySend>(
+    factory: &PubSub<T>,
+    c: &IpcConfig,
+    leaf: &str,
+    buffer: usize,
+    history: usize,
+) -> Result<(), IpcError> {
+    let s = factory.static_config();
+    let found = (
+        s.max_publishers(),
+        s.max_subscribers(),
+        s.subscriber_max_buffer_size(),
+        s.history_size(),
+    );
+    let expected = (1, c.max_subscribers, buffer, history);
+    if found == expected {
+        return Ok(());
+    }
+    Err(IpcError {
+        what: service_name(c, leaf),
+        reason: format!(
+            "exists with settings that are not this daemon's (publishers, subscribers, buffer, history: {found:?}, expected {expected:?}): another process created it; stop what holds it, or use another [ipc] prefix"
+        ),
+    })
+}
+
 /// The daemon's publishers, created on the loop's thread.
 #[derive(Debug)]
 pub struct Services {
@@ -305,8 +364,19 @@ pub struct Services {
 impl Services {
     /// Creates the three publish-subscribe services and their single
     /// publishers; a second daemon on the same prefix is refused here.
-    pub fn create(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<Self, IpcError> {
+    pub fn create(
+        node: &Node<ipc::Service>,
+        c: &IpcConfig,
+        delivery: Delivery,
+    ) -> Result<Self, IpcError> {
         let state_factory = state_service(node, c)?;
+        let health_factory = health_service(node, c)?;
+        let events_factory = events_service(node, c)?;
+        let config_factory = config_service(node, c)?;
+        ours(&state_factory, c, "state", c.state_buffer, 0)?;
+        ours(&health_factory, c, "health", 64, 1)?;
+        ours(&events_factory, c, "events", 1024, c.events_history)?;
+        ours(&config_factory, c, "config", 2, 1)?;
         let publisher = |what: String| {
             move |e: String| IpcError {
                 what,
@@ -317,23 +387,27 @@ impl Services {
                 },
             }
         };
-        let state = state_factory
+        let builder = state_factory
             .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
             .max_loaned_samples(2)
+            .backpressure_strategy(match delivery {
+                Delivery::Discard => BackpressureStrategy::DiscardData,
+                Delivery::Wait => BackpressureStrategy::RetryUntilDelivered,
+            });
+        let state = builder
             .create()
             .map_err(|e| publisher(service_name(c, "state"))(format!("{e:?}")))?;
-        let health = health_service(node, c)?
+        let health = health_factory
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|e| publisher(service_name(c, "health"))(format!("{e:?}")))?;
-        let events = events_service(node, c)?
+        let events = events_factory
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|e| publisher(service_name(c, "events"))(format!("{e:?}")))?;
-        let config = config_service(node, c)?
+        let config = config_factory
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()

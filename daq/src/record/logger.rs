@@ -4,7 +4,8 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use super::writer::{RecordReport, Recorder, Split};
@@ -67,13 +68,30 @@ pub fn record(
     stop: &AtomicBool,
     on_start: impl FnOnce(),
 ) -> Result<RecordReport, String> {
+    record_reporting(ipc_config, options, stop, on_start, &AtomicI32::new(0))
+}
+
+/// [`record`], and on a failure of the file (disk full, say) also stores
+/// the OS error number into `failure` at once (-1 when it is not the
+/// OS's), so that the daemon can say so while it runs.
+pub fn record_reporting(
+    ipc_config: &IpcConfig,
+    options: &LogOptions,
+    stop: &AtomicBool,
+    on_start: impl FnOnce(),
+    failure: &AtomicI32,
+) -> Result<RecordReport, String> {
+    let failed = |e: super::writer::RecordError| {
+        failure.store(e.os_error().unwrap_or(-1), Ordering::Relaxed);
+        e.to_string()
+    };
     let node = ipc::node(ipc_config, "daq_log").map_err(|e| e.to_string())?;
     let state =
         ipc::open_state_subscriber(&node, ipc_config, options.buffer).map_err(|e| e.to_string())?;
     let health = ipc::open_health_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let events = ipc::open_events_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
-    let mut recorder = Recorder::create(&options.path, options.split).map_err(|e| e.to_string())?;
+    let mut recorder = Recorder::create(&options.path, options.split).map_err(failed)?;
     on_start();
     let started = Instant::now();
     loop {
@@ -89,27 +107,21 @@ pub fn record(
                 &ipc::from_fixed(&c.daemon_version),
                 c.calibration_hash,
             );
-            recorder.set_metadata(m).map_err(|e| e.to_string())?;
+            recorder.set_metadata(m).map_err(failed)?;
         }
         while let Ok(Some(sample)) = state.receive() {
-            recorder
-                .state(sample.payload())
-                .map_err(|e| e.to_string())?;
+            recorder.state(sample.payload()).map_err(failed)?;
             busy = true;
         }
         while let Ok(Some(sample)) = health.receive() {
-            recorder
-                .health(sample.payload())
-                .map_err(|e| e.to_string())?;
+            recorder.health(sample.payload()).map_err(failed)?;
             busy = true;
         }
         while let Ok(Some(sample)) = events.receive() {
-            recorder
-                .event(sample.payload())
-                .map_err(|e| e.to_string())?;
+            recorder.event(sample.payload()).map_err(failed)?;
             busy = true;
         }
-        recorder.maintain().map_err(|e| e.to_string())?;
+        recorder.maintain().map_err(failed)?;
         if stopping && !busy {
             break;
         }
@@ -117,13 +129,14 @@ pub fn record(
             std::thread::sleep(Duration::from_millis(1));
         }
     }
-    recorder.finish().map_err(|e| e.to_string())
+    recorder.finish().map_err(failed)
 }
 
 /// A recorder running on its own thread.
 #[derive(Debug)]
 pub struct RecorderThread {
     stop: std::sync::Arc<AtomicBool>,
+    failure: Arc<AtomicI32>,
     handle: std::thread::JoinHandle<Result<RecordReport, String>>,
 }
 
@@ -133,6 +146,8 @@ impl RecorderThread {
     /// nothing).
     pub fn spawn(ipc_config: &IpcConfig, options: &LogOptions) -> Result<Self, String> {
         let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let failure = Arc::new(AtomicI32::new(0));
+        let thread_failure = Arc::clone(&failure);
         let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
         let (ipc_config, options, thread_stop) = (
             ipc_config.clone(),
@@ -142,9 +157,15 @@ impl RecorderThread {
         let handle = std::thread::Builder::new()
             .name("daq-record".into())
             .spawn(move || {
-                record(&ipc_config, &options, &thread_stop, || {
-                    let _ = ready_tx.send(());
-                })
+                record_reporting(
+                    &ipc_config,
+                    &options,
+                    &thread_stop,
+                    || {
+                        let _ = ready_tx.send(());
+                    },
+                    &thread_failure,
+                )
             })
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         if ready_rx.recv().is_err() {
@@ -153,7 +174,17 @@ impl RecorderThread {
                 _ => "the recorder thread ended during set-up".into(),
             });
         }
-        Ok(Self { stop, handle })
+        Ok(Self {
+            stop,
+            failure,
+            handle,
+        })
+    }
+
+    /// 0 while it records; once its file has failed, the OS error number
+    /// (28: ENOSPC) or -1. The loop reads it every tick.
+    pub fn failure(&self) -> Arc<AtomicI32> {
+        Arc::clone(&self.failure)
     }
 
     /// Records what is still buffered, finishes the file and reports.

@@ -38,8 +38,8 @@ pub enum RecordError {
         /// The reason.
         source: std::io::Error,
     },
-    /// The MCAP writer failed.
-    #[error("{}: {source}", path.display())]
+    /// The MCAP writer failed (an I/O failure names the OS's reason).
+    #[error("{}: {source}{}", path.display(), os_reason(source))]
     Mcap {
         /// The file.
         path: PathBuf,
@@ -72,6 +72,28 @@ pub fn create_record_file(path: &Path) -> std::io::Result<File> {
                 e
             }
         })
+}
+
+/// ": <the OS's reason>" for an MCAP error that is an I/O error.
+fn os_reason(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::Io(io) => format!(": {io}"),
+        _ => String::new(),
+    }
+}
+
+impl RecordError {
+    /// The OS error number behind it (28 for ENOSPC), if there is one.
+    pub fn os_error(&self) -> Option<i32> {
+        match self {
+            RecordError::Io { source, .. } => source.raw_os_error(),
+            RecordError::Mcap {
+                source: mcap::McapError::Io(io),
+                ..
+            } => io.raw_os_error(),
+            RecordError::Mcap { .. } => None,
+        }
+    }
 }
 
 /// When to start a new file, and how much to keep.
@@ -107,10 +129,51 @@ pub struct RecordReport {
     pub events: u64,
     /// Runs of missing tick sequence numbers.
     pub gaps: u64,
-    /// Tick sequence numbers missing in all.
+    /// Tick sequence numbers missing in all (between the first and the
+    /// last recorded).
     pub missing: u64,
     /// Bytes on disk.
     pub bytes: u64,
+    /// The first tick recorded (the daemon numbers its ticks from 1).
+    pub first_seq: Option<u64>,
+    /// The last tick recorded.
+    pub last_seq: Option<u64>,
+    /// The daemon's last tick, when its stop event was recorded.
+    pub daemon_last_seq: Option<u64>,
+}
+
+impl RecordReport {
+    /// Ticks the daemon published before the recorder's first.
+    pub fn before_join(&self) -> u64 {
+        self.first_seq.map_or(0, |first| first.saturating_sub(1))
+    }
+
+    /// Ticks the daemon published after the recorder's last (known once
+    /// the daemon's stop event was recorded, or told by the daemon).
+    pub fn after_leave(&self) -> Option<u64> {
+        let last = self.last_seq.unwrap_or(0);
+        self.daemon_last_seq.map(|end| end.saturating_sub(last))
+    }
+
+    /// Every tick the record lacks, start and end included.
+    pub fn lost(&self) -> u64 {
+        self.before_join() + self.missing + self.after_leave().unwrap_or(0)
+    }
+
+    /// "N ticks before the recorder joined, N missing in M gaps, N after it
+    /// left", as a person reads it.
+    pub fn coverage_text(&self) -> String {
+        let after = match self.after_leave() {
+            Some(n) => format!("{n} after it left"),
+            None => "the daemon was still running when it left".to_owned(),
+        };
+        format!(
+            "{} ticks before the recorder joined, {} missing in {} gaps, {after}",
+            self.before_join(),
+            self.missing,
+            self.gaps
+        )
+    }
 }
 
 struct Channels {
@@ -347,6 +410,8 @@ impl Recorder {
             self.emit(|c| c.gaps, s.time_ns, &gap)?;
         }
         self.last_seq = Some(s.seq);
+        self.report.first_seq.get_or_insert(s.seq);
+        self.report.last_seq = Some(s.seq);
         self.report.states += 1;
         self.emit(|c| c.state, s.time_ns, s)
     }
@@ -359,6 +424,9 @@ impl Recorder {
 
     /// Records an event.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
+        if e.kind == crate::ipc::event_kind::STOP {
+            self.report.daemon_last_seq = Some(e.tick_seq);
+        }
         self.report.events += 1;
         self.emit(|c| c.events, e.time_ns, e)
     }

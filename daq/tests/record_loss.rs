@@ -1,0 +1,164 @@
+//! Records hold every tick or say exactly what they lack, tried with the
+//! `daqd` and `daq-log` binaries: a lockstep record (the daemon's own
+//! recorder, and daq-log waited for) holds every sample; a recorder that is
+//! stopped for two seconds in a timer-paced run reports the ticks it lost,
+//! and one that joins late and leaves early says how many it missed at
+//! either end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use daq::record::{RecordReport, read_recording};
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("loss-{}-{name}", std::process::id()))
+}
+
+fn daq_log() -> Command {
+    let daqd = PathBuf::from(env!("CARGO_BIN_EXE_daqd"));
+    let log = daqd.with_file_name("daq-log");
+    assert!(
+        log.exists(),
+        "{} is not built (cargo test --workspace builds it)",
+        log.display()
+    );
+    Command::new(log)
+}
+
+/// Every sequence number from 1 to `last`, once, in order.
+fn assert_every_tick(path: &Path, last: u64) {
+    let rec = read_recording(path, false).unwrap();
+    let seqs: Vec<u64> = rec.states.iter().map(|s| s.seq).collect();
+    eprintln!(
+        "{}: {} ticks, seq {:?}..{:?}",
+        path.display(),
+        seqs.len(),
+        seqs.first(),
+        seqs.last()
+    );
+    assert_eq!(seqs.len() as u64, last, "ticks in the record");
+    assert!(
+        seqs.iter().zip(1..).all(|(s, i)| *s == i),
+        "the ticks are not 1..={last} in order"
+    );
+}
+
+fn report(path: &Path) -> RecordReport {
+    let text = std::fs::read_to_string(path).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    RecordReport {
+        states: v["states"].as_u64().unwrap(),
+        gaps: v["gaps"].as_u64().unwrap(),
+        missing: v["missing"].as_u64().unwrap(),
+        first_seq: v["first_seq"].as_u64(),
+        last_seq: v["last_seq"].as_u64(),
+        daemon_last_seq: v["daemon_last_seq"].as_u64(),
+        ..RecordReport::default()
+    }
+}
+
+#[test]
+fn a_lockstep_record_of_20_s_holds_every_one_of_its_20001_samples() {
+    let path = temp("lockstep.mcap");
+    let summary = temp("lockstep.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--pacing", "lockstep", "--duration", "20", "--quiet"])
+        .args(["--ipc-prefix", &format!("loss-{}-own/", std::process::id())])
+        .arg("--record")
+        .arg(&path)
+        .arg("--summary-json")
+        .arg(&summary)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(out.status.success());
+    assert!(stderr.contains("record lacks 0 ticks"), "{stderr}");
+    assert_every_tick(&path, 20_001);
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&summary);
+}
+
+#[test]
+fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
+    let prefix = format!("loss-{}-ext/", std::process::id());
+    let path = temp("external.mcap");
+    let json = temp("external.json");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--pacing", "lockstep", "--duration", "20", "--quiet"])
+        .args(["--wait-for-subscribers", "1", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut log = daq_log()
+        .args(["record", "--ipc-prefix", &prefix, "--report-json"])
+        .arg(&json)
+        .arg(&path)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(daemon.wait().unwrap().success());
+    // The daemon is done: stop the logger as an operator would.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(log.id() as i32, libc::SIGINT) };
+    let out = log.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(out.status.success());
+    assert_every_tick(&path, 20_001);
+    let r = report(&json);
+    assert_eq!(
+        (r.before_join(), r.missing, r.after_leave()),
+        (0, 0, Some(0))
+    );
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&json);
+}
+
+#[test]
+fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
+    let prefix = format!("loss-{}-stall/", std::process::id());
+    let path = temp("stalled.mcap");
+    let json = temp("stalled.json");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "8", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut log = daq_log()
+        .args(["record", "--ipc-prefix", &prefix, "--duration", "4s"])
+        .arg("--report-json")
+        .arg(&json)
+        .arg(&path)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    // Two seconds without reading: more than its 1024-tick buffer.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(log.id() as i32, libc::SIGSTOP) };
+    let resume = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < resume {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // SAFETY: as above.
+    unsafe { libc::kill(log.id() as i32, libc::SIGCONT) };
+    let out = log.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(daemon.wait().unwrap().success());
+    let r = report(&json);
+    eprintln!("{}", r.coverage_text());
+    // It joined 1.5 s late, lost about 1 s of ticks while stopped (2 s
+    // less its buffer), and left before the daemon's end.
+    assert!(r.before_join() > 0, "{}", r.coverage_text());
+    assert!(r.gaps >= 1 && r.missing > 0, "{}", r.coverage_text());
+    assert_eq!(r.after_leave(), None, "{}", r.coverage_text());
+    assert!(stderr.contains("before the recorder joined"), "{stderr}");
+    let rec = read_recording(&path, false).unwrap();
+    assert_eq!(rec.states.len() as u64, r.states);
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&json);
+}

@@ -167,17 +167,16 @@ fn a_file_cut_mid_chunk_still_yields_every_complete_chunk() {
         err.starts_with(&format!("{}: truncated", cut_path.display())),
         "{err}"
     );
-    // ... reads its complete chunks when asked ...
-    // (the reader may also decode the whole messages at the start of the
-    // cut chunk: each is a complete record, and they must be the very
-    // messages of the full file) ...
+    // ... reads its complete chunks when asked (exactly those: the cut
+    // chunk cannot be verified, so none of its messages is read) ...
     let lenient = read_recording(&cut_path, true).unwrap();
     let got =
         lenient.states.len() + lenient.health.len() + lenient.events.len() + lenient.gap_reports;
-    assert!(
-        got >= expected,
+    assert_eq!(
+        got, expected,
         "{got} messages read, {expected} in the complete chunks"
     );
+    assert!(lenient.damage.is_empty(), "cut, not damaged");
     assert!(lenient.truncated.is_some());
     let full = read_recording(&path, false).unwrap();
     assert!(lenient.states.len() < full.states.len());
@@ -229,6 +228,151 @@ print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
         "1001 1 1001 True"
     );
     let _ = std::fs::remove_file(path);
+}
+
+/// Whether python3 has the official `mcap` package (a missing one fails
+/// the test where DAQ_REQUIRE_PYTHON is set).
+fn have_python_mcap() -> bool {
+    let have = Command::new("python3")
+        .args(["-c", "import mcap"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
+            "DAQ_REQUIRE_PYTHON is set but python3 cannot import mcap"
+        );
+        eprintln!("skipped: python3 has no mcap package (pip install mcap)");
+    }
+    have
+}
+
+/// A record of many chunks, written with the logger's own writer: 60 s of
+/// varied ticks fill its 4 MiB chunks (about 11 of them).
+fn many_chunks(name: &str) -> PathBuf {
+    let path = temp(name);
+    let _ = std::fs::remove_file(&path);
+    let mut recorder = daq::record::Recorder::create(&path, Split::default()).unwrap();
+    recorder
+        .set_metadata(std::collections::BTreeMap::from([(
+            "config".to_owned(),
+            "[control]\n".to_owned(),
+        )]))
+        .unwrap();
+    for seq in 1..=60_000u64 {
+        let t = seq as f64 * 1e-3;
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                tick: seq,
+                q: 0.1 * (6.0 * t).sin(),
+                qd: 0.6 * (6.0 * t).cos(),
+                u: 0.05 * (3.0 * t).sin(),
+                v_cmd: -2.0 * (6.0 * t).sin(),
+                pxc: 0.003 * (6.0 * t).cos(),
+                pxm: 0.004 * (6.1 * t).cos(),
+                cell_force: [1.0 + t.sin(), 2.0 + t.cos(), 3.0 - t.sin(), 4.0 - t.cos()],
+                cell_raw: [seq as i32, -(seq as i32), 7 * seq as i32, 11],
+                wake_latency_ns: (seq * 7919 % 50_000) as u32,
+                ..TickState::default()
+            })
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    path
+}
+
+#[test]
+fn recover_keeps_every_intact_chunk_around_a_zeroed_one_and_python_verifies_the_copy() {
+    if !have_python_mcap() {
+        return;
+    }
+    let path = many_chunks("zeroed.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let chunks: Vec<(usize, usize, usize)> = summary
+        .chunk_indexes
+        .iter()
+        .map(|index| {
+            let messages = summary.stream_chunk(&bytes, index).unwrap().count();
+            (
+                index.chunk_start_offset as usize,
+                index.chunk_length as usize,
+                messages,
+            )
+        })
+        .collect();
+    assert!(chunks.len() >= 5, "several chunks: {}", chunks.len());
+    let total: usize = chunks.iter().map(|c| c.2).sum();
+    // A crash (no summary, no footer: the file ends after the last chunk's
+    // message indexes) on a disk that zeroed 256 bytes of a middle chunk.
+    let middle = chunks.len() / 2;
+    let (start, len, lost) = chunks[middle];
+    let last = chunks.last().unwrap();
+    let mut damaged = bytes[..last.0 + last.1].to_vec();
+    let mid = start + len / 2;
+    damaged[mid..mid + 256].fill(0);
+    let input = temp("zeroed-in.mcap");
+    let output = temp("zeroed-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &damaged).unwrap();
+    // The official reader with CRC checks refuses the damaged input ...
+    let check = r#"
+import sys
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.records import Message, DataEnd
+f = sys.argv[1]
+seek = sum(1 for _ in make_reader(open(f, "rb"), validate_crcs=True).iter_messages())
+stream, data_end = 0, False
+for r in StreamReader(open(f, "rb"), validate_crcs=True).records:
+    stream += isinstance(r, Message)
+    data_end = data_end or isinstance(r, DataEnd)
+print(seek, stream, data_end)
+"#;
+    let out = Command::new("python3")
+        .args(["-c", check])
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "python reads the damaged input");
+    // ... recovery skips the damaged chunk alone ...
+    let r = recover(&input, &output).unwrap();
+    eprintln!(
+        "{} chunks, {total} messages; chunk {} zeroed ({lost} messages); recover kept {} in {} chunks, skipped {:?}",
+        chunks.len(),
+        middle + 1,
+        r.messages,
+        r.chunks,
+        r.skipped
+    );
+    assert!(r.was_truncated);
+    assert_eq!(
+        r.messages as usize,
+        total - lost,
+        "every intact chunk's messages"
+    );
+    assert_eq!(r.skipped.len(), 1, "{:?}", r.skipped);
+    let skipped = &r.skipped[0];
+    assert_eq!(skipped.part, daq::record::Part::Chunk(middle + 1));
+    assert_eq!(
+        (skipped.offset, skipped.bytes, skipped.messages),
+        (start as u64, len as u64, Some(lost as u64))
+    );
+    // ... and the copy passes the official reader with CRC checks, seeking
+    // (summary, chunk CRCs) and streaming (chunk and data section CRCs).
+    let out = tests::run_ok(Command::new("python3").args(["-c", check]).arg(&output));
+    let expected = format!("{} {} True", total - lost, total - lost);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), expected);
+    let saved = read_recording(&output, false).unwrap();
+    assert_eq!(saved.states.len(), total - lost);
+    assert_eq!(saved.metadata["config"], "[control]\n");
+    for p in [path, input, output] {
+        let _ = std::fs::remove_file(p);
+    }
 }
 
 #[test]

@@ -8,10 +8,12 @@
 mod logger;
 mod read;
 pub mod schema;
+mod verify;
 mod writer;
 
 pub use logger::{LogOptions, RecorderThread, record};
 pub use read::{ReadError, Recording, Recovered, read_recording, recover};
+pub use verify::{Damage, Part};
 pub use writer::{
     EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, RecordError, RecordReport, Recorder,
     STATE_TOPIC, Split,

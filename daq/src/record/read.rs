@@ -1,16 +1,18 @@
 //! Reading a recording back: for export, plots, replay and tests, and
-//! recovering what a crash left.
+//! recovering what a crash or a damaged disk left.
+//!
+//! Every reader here goes through [`super::verify`]: regular files only,
+//! memory-mapped, every chunk's CRC (and the data section's and the
+//! summary's) checked before its data is used. A damaged record is refused
+//! by name; [`recover`] keeps its intact chunks.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use enumset::enum_set;
-use mcap::read::{LinearReader, Options};
-use mcap::records::Record;
-use mcap::{MessageStream, WriteOptions};
+use mcap::WriteOptions;
 
+use super::verify::{self, Damage, Item};
 use super::writer::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, STATE_TOPIC};
 use crate::ipc::{Event, Health, TickState};
 
@@ -25,6 +27,15 @@ pub enum ReadError {
         /// The reason.
         source: std::io::Error,
     },
+    /// A FIFO, a device, a folder: a record is read from a regular file
+    /// only (a FIFO would block, a device never end).
+    #[error("{}: not a regular file ({kind}): a record is read from a regular file only", path.display())]
+    NotAFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is: "a FIFO", "a character device", "a directory", ...
+        kind: &'static str,
+    },
     /// The file does not start with the MCAP magic.
     #[error("{}: not an MCAP file (no MCAP magic at the start)", path.display())]
     NotMcap {
@@ -32,12 +43,21 @@ pub enum ReadError {
         path: PathBuf,
     },
     /// The file ends before its footer: a recording cut short.
-    #[error("{}: truncated or damaged MCAP ({reason}); `daq-log recover` saves every complete chunk", path.display())]
+    #[error("{}: truncated: {reason}; `daq-log recover` saves every complete chunk", path.display())]
     Truncated {
         /// The file.
         path: PathBuf,
         /// What the reader found.
         reason: String,
+    },
+    /// A chunk (or another part) fails its CRC or cannot be read: the
+    /// record is refused, never read with changed or missing data.
+    #[error("{}: damaged: {}; `daq-log recover` saves the intact part", path.display(), describe(damage))]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Every damaged part, in file order.
+        damage: Vec<Damage>,
     },
     /// A message could not be decoded.
     #[error("{}: message {index} on {topic}: {reason}", path.display())]
@@ -61,6 +81,17 @@ pub enum ReadError {
     },
 }
 
+fn describe(damage: &[Damage]) -> String {
+    match damage {
+        [] => "no part named".into(),
+        [one] => one.to_string(),
+        [first, rest @ ..] => format!(
+            "{first} (and {} more: `daq-log info` lists them)",
+            rest.len()
+        ),
+    }
+}
+
 /// A recording in memory.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
@@ -74,66 +105,40 @@ pub struct Recording {
     pub gap_reports: usize,
     /// The `daqd` metadata record (config, calibration, versions, start).
     pub metadata: BTreeMap<String, String>,
+    /// Chunks read (each verified, where its writer stored a CRC).
+    pub chunks: usize,
+    /// Of those, chunks without a CRC: not verifiable.
+    pub unverified_chunks: usize,
     /// Set when the file was cut short and only its complete chunks were read.
     pub truncated: Option<String>,
+    /// What is damaged (only a lenient read returns a damaged recording:
+    /// what it holds is the intact part).
+    pub damage: Vec<Damage>,
 }
 
-fn load(path: &Path) -> Result<Vec<u8>, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(ReadError::NotMcap {
-            path: path.to_path_buf(),
-        });
-    }
-    Ok(bytes)
-}
-
-/// Reads `path`. A truncated file is an error unless `lenient`, in which
-/// case every message of its complete chunks is returned and `truncated`
-/// says what was lost.
+/// Reads `path`, verifying it. A truncated or damaged file is an error
+/// unless `lenient`, in which case every message of its intact chunks is
+/// returned, `truncated` says what was cut and `damage` what is damaged.
 pub fn read_recording(path: &Path, lenient: bool) -> Result<Recording, ReadError> {
-    let bytes = load(path)?;
+    let bytes = verify::open(path)?;
     let mut rec = Recording::default();
-    let options = enum_set!(Options::IgnoreEndMagic);
-    // Metadata records sit outside chunks: a linear pass finds them, even
-    // in a truncated file.
-    if let Ok(reader) = LinearReader::new_with_options(&bytes, options) {
-        for record in reader {
-            match record {
-                Ok(Record::Metadata(m)) if m.name == METADATA_NAME => rec.metadata = m.metadata,
-                Ok(_) => {}
-                Err(_) => break,
+    let mut index = 0;
+    let scanned = verify::scan(&bytes, |item| {
+        let message = match item {
+            Item::Metadata(m) if m.name == METADATA_NAME => {
+                rec.metadata = m.metadata;
+                return Ok(());
             }
-        }
-    }
-    let stream =
-        MessageStream::new_with_options(&bytes, if lenient { options } else { enum_set!() })
-            .map_err(|e| ReadError::Truncated {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?;
-    for (index, message) in stream.enumerate() {
-        let message = match message {
-            Ok(m) => m,
-            Err(e) if lenient => {
-                rec.truncated = Some(e.to_string());
-                break;
-            }
-            Err(e) => {
-                return Err(ReadError::Truncated {
-                    path: path.to_path_buf(),
-                    reason: e.to_string(),
-                });
-            }
+            Item::Message(m) => m,
+            _ => return Ok(()),
         };
         let topic = message.channel.topic.as_str();
+        let this = index;
+        index += 1;
         let bad = |reason: serde_json::Error| ReadError::BadMessage {
             path: path.to_path_buf(),
             topic: topic.to_owned(),
-            index,
+            index: this,
             reason: reason.to_string(),
         };
         match topic {
@@ -149,30 +154,50 @@ pub fn read_recording(path: &Path, lenient: bool) -> Result<Recording, ReadError
             GAPS_TOPIC => rec.gap_reports += 1,
             _ => {}
         }
-    }
-    if !lenient && bytes.len() < 2 * mcap::MAGIC.len() + 8 {
-        return Err(ReadError::Truncated {
-            path: path.to_path_buf(),
-            reason: "too short".into(),
-        });
+        Ok(())
+    })?;
+    rec.chunks = scanned.chunks;
+    rec.unverified_chunks = scanned.unverified;
+    rec.truncated = scanned.truncated;
+    rec.damage = scanned.damage;
+    if !lenient {
+        if !rec.damage.is_empty() {
+            return Err(ReadError::Damaged {
+                path: path.to_path_buf(),
+                damage: rec.damage,
+            });
+        }
+        if let Some(reason) = rec.truncated {
+            return Err(ReadError::Truncated {
+                path: path.to_path_buf(),
+                reason,
+            });
+        }
     }
     Ok(rec)
 }
 
-/// What a recovery saved.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What a recovery saved, and what it skipped.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Recovered {
     /// Messages saved.
     pub messages: u64,
-    /// Whether the input was cut short (else it was whole already).
+    /// Intact chunks they came from.
+    pub chunks: usize,
+    /// Whether the input was cut short (else it was finished).
     pub was_truncated: bool,
+    /// How it was cut short.
+    pub truncated: Option<String>,
+    /// What was skipped: damaged chunks and bytes, dropped whole.
+    pub skipped: Vec<Damage>,
 }
 
-/// Copies every message of `input`'s complete chunks, and its metadata,
-/// into a new, whole MCAP file `output`.
+/// Copies every message of `input`'s intact chunks, and its metadata and
+/// attachments, into a new, whole MCAP file `output`. A damaged chunk is
+/// skipped whole (never copied, so never given a fresh CRC), and the walk
+/// goes on at the next chunk that verifies.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
-    let bytes = load(input)?;
-    let options = enum_set!(Options::IgnoreEndMagic);
+    let bytes = verify::open(input)?;
     let fail = |reason: String| ReadError::Write {
         path: output.to_path_buf(),
         reason,
@@ -183,44 +208,21 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         .library(concat!("daq-log recover ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
         .map_err(|e| fail(e.to_string()))?;
-    if let Ok(reader) = LinearReader::new_with_options(&bytes, options) {
-        for record in reader {
-            match record {
-                Ok(Record::Metadata(m)) => {
-                    writer.write_metadata(&m).map_err(|e| fail(e.to_string()))?
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
+    let scanned = verify::scan(&bytes, |item| {
+        match item {
+            Item::Metadata(m) => writer.write_metadata(&m),
+            Item::Message(m) => writer.write(&m),
+            Item::Attachment(a) => writer.attach(&a),
         }
-    }
-    let mut messages = 0;
-    let mut was_truncated = false;
-    let stream =
-        MessageStream::new_with_options(&bytes, options).map_err(|e| ReadError::Truncated {
-            path: input.to_path_buf(),
-            reason: e.to_string(),
-        })?;
-    for message in stream {
-        match message {
-            Ok(m) => {
-                writer.write(&m).map_err(|e| fail(e.to_string()))?;
-                messages += 1;
-            }
-            Err(_) => {
-                was_truncated = true;
-                break;
-            }
-        }
-    }
+        .map_err(|e| fail(e.to_string()))
+    })?;
     writer.finish().map_err(|e| fail(e.to_string()))?;
-    if !was_truncated {
-        was_truncated = MessageStream::new(&bytes)
-            .map(|s| s.into_iter().any(|m| m.is_err()))
-            .unwrap_or(true);
-    }
+    drop(writer);
     Ok(Recovered {
-        messages,
-        was_truncated,
+        messages: scanned.messages,
+        chunks: scanned.chunks,
+        was_truncated: scanned.truncated.is_some(),
+        truncated: scanned.truncated,
+        skipped: scanned.damage,
     })
 }

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 
 use clap::{Parser, Subcommand};
-use daq::record::{LogOptions, Split, read_recording, record, recover};
+use daq::record::{LogOptions, Part, Split, read_recording, record, recover};
 use tools::cli::{ipc_config, parse_duration, parse_size, stop_flag};
 
 /// Record daqd to MCAP.
@@ -50,7 +50,7 @@ enum What {
         #[arg(long, value_name = "FILE")]
         report_json: Option<PathBuf>,
     },
-    /// Save every complete chunk of a cut-short recording into a whole file.
+    /// Save every intact chunk of a cut-short or damaged recording into a whole file.
     Recover {
         /// The damaged recording.
         input: PathBuf,
@@ -111,6 +111,7 @@ fn run(args: Args) -> Result<(), String> {
                     ""
                 }
             );
+            eprintln!("daq-log: {}", report.coverage_text());
             if report.gaps > 0 {
                 eprintln!(
                     "daq-log: WARNING: samples were lost: the gaps are in the file on daq-log/gaps"
@@ -126,16 +127,28 @@ fn run(args: Args) -> Result<(), String> {
         What::Recover { input, output } => {
             let r = recover(&input, &output).map_err(|e| e.to_string())?;
             println!(
-                "{}: {} messages saved to {}{}",
+                "{}: {} messages of {} intact chunks saved to {}",
                 input.display(),
                 r.messages,
+                r.chunks,
                 output.display(),
-                if r.was_truncated {
-                    " (the input was cut short)"
-                } else {
-                    " (the input was whole)"
-                }
             );
+            for d in &r.skipped {
+                println!("  skipped {d}");
+            }
+            match &r.truncated {
+                Some(why) => println!("  the input was cut short: {why}"),
+                None if r.skipped.is_empty() => println!("  the input was whole"),
+                None => {}
+            }
+            if !r.skipped.is_empty() {
+                let known: u64 = r.skipped.iter().filter_map(|d| d.messages).sum();
+                println!(
+                    "  {} damaged part(s) skipped ({known} messages by the indexes, {} bytes); the damaged data was not copied",
+                    r.skipped.len(),
+                    r.skipped.iter().map(|d| d.bytes).sum::<u64>(),
+                );
+            }
             Ok(())
         }
         What::Info { file } => {
@@ -154,8 +167,30 @@ fn run(args: Args) -> Result<(), String> {
             println!("  health:  {}", rec.health.len());
             println!("  events:  {}", rec.events.len());
             println!("  gaps:    {} reported by the logger", rec.gap_reports);
+            let damaged_chunks = rec
+                .damage
+                .iter()
+                .filter(|d| matches!(d.part, Part::Chunk(_)))
+                .count();
+            println!(
+                "  chunks:  {} verified{}{}",
+                rec.chunks - rec.unverified_chunks,
+                if rec.unverified_chunks > 0 {
+                    format!(", {} without a CRC (not verifiable)", rec.unverified_chunks)
+                } else {
+                    String::new()
+                },
+                if damaged_chunks > 0 {
+                    format!(", {damaged_chunks} damaged")
+                } else {
+                    String::new()
+                }
+            );
             if let Some(why) = &rec.truncated {
                 println!("  TRUNCATED: {why} (`daq-log recover` makes a whole copy)");
+            }
+            for d in &rec.damage {
+                println!("  DAMAGED: {d}");
             }
             for key in [
                 "daemon_version",
@@ -166,6 +201,13 @@ fn run(args: Args) -> Result<(), String> {
                 if let Some(v) = rec.metadata.get(key) {
                     println!("  {key}: {v}");
                 }
+            }
+            if !rec.damage.is_empty() {
+                return Err(format!(
+                    "{}: damaged: {} part(s) fail their checks ({damaged_chunks} chunk(s)); the counts above are of the intact part; `daq-log recover` saves it",
+                    file.display(),
+                    rec.damage.len()
+                ));
             }
             Ok(())
         }

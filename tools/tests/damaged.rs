@@ -1,0 +1,436 @@
+//! Damaged records and files that are not records: every reader verifies
+//! (a chunk whose CRC fails is named, never read as data), `daq-log recover`
+//! keeps every intact chunk around a damaged one without ever allocating
+//! more than the file holds, and a FIFO, a device or a folder is refused at
+//! once.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use daq::ipc::{Health, TickState};
+use daq::record::{Recorder, Split};
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("daq-damaged-{}-{name}", std::process::id()))
+}
+
+/// A record of several chunks: 60 s of ticks at 1 kHz with values that
+/// vary, so that the writer's 4 MiB chunks fill up (8 or so), a health
+/// report every second and the `daqd` metadata.
+fn record(name: &str) -> PathBuf {
+    let path = temp(name);
+    let _ = std::fs::remove_file(&path);
+    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    recorder
+        .set_metadata(BTreeMap::from([
+            ("daemon_version".to_owned(), "test".to_owned()),
+            ("config".to_owned(), "[control]\n".to_owned()),
+        ]))
+        .unwrap();
+    for seq in 1..=60_000u64 {
+        let t = seq as f64 * 1e-3;
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                tick: seq,
+                counts: (4000.0 * (0.7 * t).sin()) as i64,
+                q: 0.1 * (6.0 * t).sin(),
+                qd: 0.6 * (6.0 * t).cos(),
+                u: 0.05 * (3.0 * t).sin(),
+                tau_hat: 0.01 * (2.0 * t).cos(),
+                v_cmd: -2.0 * (6.0 * t).sin(),
+                v_applied: -2.0 * (6.0 * t).sin(),
+                pxc: 0.003 * (6.0 * t).cos(),
+                pxm: 0.004 * (6.1 * t).cos(),
+                pym: 0.001 * (5.0 * t).sin(),
+                cell_force: [1.0 + t.sin(), 2.0 + t.cos(), 3.0 - t.sin(), 4.0 - t.cos()],
+                cell_raw: [seq as i32, -(seq as i32), 7 * seq as i32, 11],
+                wake_latency_ns: (seq * 7919 % 50_000) as u32,
+                work_ns: (seq * 104_729 % 90_000) as u32,
+                ..TickState::default()
+            })
+            .unwrap();
+        if seq % 1000 == 0 {
+            recorder
+                .health(&Health {
+                    time_ns: seq * 1_000_000,
+                    ..Health::default()
+                })
+                .unwrap();
+        }
+    }
+    recorder.finish().unwrap();
+    path
+}
+
+/// Each chunk of a whole record: (offset, length, messages), from its
+/// summary.
+fn chunks(bytes: &[u8]) -> Vec<(usize, usize, usize)> {
+    let summary = mcap::Summary::read(bytes).unwrap().expect("a summary");
+    summary
+        .chunk_indexes
+        .iter()
+        .map(|index| {
+            let messages = summary.stream_chunk(bytes, index).unwrap().count();
+            (
+                index.chunk_start_offset as usize,
+                index.chunk_length as usize,
+                messages,
+            )
+        })
+        .collect()
+}
+
+/// Where the compressed data of the chunk at `offset` starts.
+fn chunk_data(bytes: &[u8], offset: usize) -> usize {
+    // opcode, length, start, end, uncompressed size, CRC, compression string,
+    // compressed size.
+    let name = u32::from_le_bytes(bytes[offset + 37..offset + 41].try_into().unwrap()) as usize;
+    offset + 41 + name + 8
+}
+
+/// Runs a tool with a time limit: a tool that hangs (on a FIFO, say) is
+/// killed and the test fails.
+fn run(exe: &str, args: &[&std::ffi::OsStr]) -> Output {
+    let mut child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "{exe} {args:?} did not finish within 20 s: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn daq_log(args: &[&std::ffi::OsStr]) -> Output {
+    run(env!("CARGO_BIN_EXE_daq-log"), args)
+}
+
+fn os(s: &str) -> &std::ffi::OsStr {
+    std::ffi::OsStr::new(s)
+}
+
+/// Messages of a record read by the mcap crate with CRC checks, or the
+/// first error.
+fn verified_messages(path: &Path) -> Result<usize, String> {
+    let bytes = std::fs::read(path).unwrap();
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::EnumSet::only(mcap::read::Options::ValidateChunkCrcs),
+    )
+    .map_err(|e| e.to_string())?;
+    let mut n = 0;
+    for m in stream {
+        m.map_err(|e| e.to_string())?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+/// The records of the chunk at `bytes[start..start + len]`, decompressed
+/// without a CRC check (and with no record longer than the file).
+fn unchecked_records(bytes: &[u8], start: usize, len: usize) -> Result<Vec<Vec<u8>>, String> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_record_length_limit(bytes.len()),
+    );
+    let mut input = &bytes[start..start + len];
+    let mut records = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(n) => {
+                let n = n.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { data, .. } => records.push(data.to_vec()),
+        }
+    }
+    Ok(records)
+}
+
+/// A copy of `bytes` with one bit flipped in chunk 2's compressed data,
+/// where the decompressor does not notice: the chunk decodes, to other
+/// values, and only its CRC tells (the damage the issue saw exported).
+fn flip_a_bit_silently(bytes: &[u8], chunk: (usize, usize, usize)) -> (Vec<u8>, usize) {
+    let (start, len, _) = chunk;
+    let data = chunk_data(bytes, start);
+    let plain = unchecked_records(bytes, start, len).unwrap();
+    for at in (data + (start + len - data) / 2..start + len).step_by(97) {
+        let mut damaged = bytes.to_vec();
+        damaged[at] ^= 0x10;
+        if let Ok(read) = unchecked_records(&damaged, start, len)
+            && read.len() == plain.len()
+            && read != plain
+        {
+            return (damaged, at);
+        }
+    }
+    panic!("no bit of chunk 2 flips silently");
+}
+
+#[test]
+fn a_flipped_bit_in_a_chunk_is_refused_by_every_reader_and_named_by_info() {
+    let path = record("flip.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let chunks = chunks(&bytes);
+    assert!(chunks.len() >= 4, "several chunks: {}", chunks.len());
+    let (damaged, at) = flip_a_bit_silently(&bytes, chunks[1]);
+    let flipped = temp("flipped.mcap");
+    let _ = std::fs::remove_file(&flipped);
+    std::fs::write(&flipped, &damaged).unwrap();
+    eprintln!(
+        "flipped bit 4 of byte {at} in chunk 2 of {} (offset {}, {} bytes, {} messages)",
+        chunks.len(),
+        chunks[1].0,
+        chunks[1].1,
+        chunks[1].2
+    );
+    let named = format!("chunk 2 at offset {}", chunks[1].0);
+    let tools = [
+        ("daq-export", env!("CARGO_BIN_EXE_daq-export")),
+        ("daq-plot", env!("CARGO_BIN_EXE_daq-plot")),
+        ("daq-replay", env!("CARGO_BIN_EXE_daq-replay")),
+    ];
+    let csv = temp("flipped.csv");
+    let png = temp("flipped.png");
+    let prefix = format!("damaged-{}/", std::process::id());
+    for (name, exe) in tools {
+        let args: Vec<&std::ffi::OsStr> = match name {
+            "daq-export" => vec![flipped.as_os_str(), os("-o"), csv.as_os_str()],
+            "daq-plot" => vec![flipped.as_os_str(), os("-o"), png.as_os_str()],
+            _ => vec![flipped.as_os_str(), os("--ipc-prefix"), os(&prefix)],
+        };
+        let out = run(exe, &args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        eprintln!("{err}");
+        assert_eq!(out.status.code(), Some(1), "{name} refuses: {err}");
+        assert_eq!(err.lines().count(), 1, "{name}: one line: {err}");
+        assert!(
+            err.starts_with(&format!("{name}: {}: damaged: ", flipped.display())),
+            "{name}: {err}"
+        );
+        assert!(err.contains(&named), "{name} names the chunk: {err}");
+        assert!(err.contains("CRC"), "{name} says why: {err}");
+        assert!(err.contains("daq-log recover"), "{name}: {err}");
+    }
+    assert!(!csv.exists(), "no CSV of a damaged record");
+    assert!(!png.exists(), "no figure of a damaged record");
+
+    let out = daq_log(&[os("info"), flipped.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{text}{err}");
+    assert_ne!(out.status.code(), Some(0), "info says damaged: {text}{err}");
+    assert!(
+        text.lines()
+            .any(|l| l.contains("DAMAGED") && l.contains(&named) && l.contains("CRC")),
+        "{text}"
+    );
+    assert!(err.contains("damaged"), "{err}");
+    // The whole file is whole to info.
+    let out = daq_log(&[os("info"), path.as_os_str()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for p in [path, flipped] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn recover_skips_a_zeroed_chunk_and_keeps_every_other() {
+    let path = record("zeroed.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let chunks = chunks(&bytes);
+    assert!(chunks.len() >= 4, "several chunks: {}", chunks.len());
+    let total: usize = chunks.iter().map(|c| c.2).sum();
+    // 256 zeroed bytes in the middle of a middle chunk.
+    let mut damaged = bytes.clone();
+    let middle = chunks.len() / 2;
+    let (start, len, lost) = chunks[middle];
+    let mid = start + len / 2;
+    damaged[mid..mid + 256].fill(0);
+    let input = temp("zeroed-in.mcap");
+    let output = temp("zeroed-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &damaged).unwrap();
+    let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{text}{err}");
+    assert!(out.status.success(), "{text}{err}");
+    let kept = verified_messages(&output).expect("the output verifies");
+    eprintln!(
+        "{} chunks, {total} messages; chunk {} held {lost}; recover kept {kept}, skipped {}",
+        chunks.len(),
+        middle + 1,
+        total - kept
+    );
+    assert_eq!(kept, total - lost, "every message of every intact chunk");
+    assert!(
+        text.contains(&format!(
+            "chunk {} at offset {start} ({len} bytes",
+            middle + 1
+        )),
+        "{text}"
+    );
+    assert!(text.contains(&format!("{lost} messages")), "{text}");
+    // What was kept is the very data of the intact chunks.
+    let whole = daq::record::read_recording(&path, false).unwrap();
+    let saved = daq::record::read_recording(&output, false).unwrap();
+    assert_eq!(saved.metadata, whole.metadata);
+    let seqs: Vec<u64> = saved.states.iter().map(|s| s.seq).collect();
+    let expected: Vec<u64> = whole
+        .states
+        .iter()
+        .map(|s| s.seq)
+        .filter(|s| seqs.binary_search(s).is_ok())
+        .collect();
+    assert_eq!(seqs, expected);
+    for (a, b) in saved.states.iter().zip(
+        whole
+            .states
+            .iter()
+            .filter(|s| seqs.binary_search(&s.seq).is_ok()),
+    ) {
+        assert_eq!(a, b);
+    }
+    for p in [path, input, output] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn recover_on_garbage_length_fields_keeps_the_rest_and_allocates_nothing_wild() {
+    let path = record("garbage.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let chunks = chunks(&bytes);
+    assert!(chunks.len() >= 5, "several chunks: {}", chunks.len());
+    let total: usize = chunks.iter().map(|c| c.2).sum();
+    let mut damaged = bytes.clone();
+    let put = |d: &mut Vec<u8>, at: usize, v: u64| d[at..at + 8].copy_from_slice(&v.to_le_bytes());
+    // Lengths read from JSON text, as a reader out of step would: about
+    // 3.5e18 bytes. Chunk 2: its record length; chunk 3: its uncompressed
+    // and its compressed size; chunk 4: the length of its compression name,
+    // and the message index after it claims more than any disk.
+    let json = u64::from_le_bytes(*b"\"seq\":10");
+    let (c2, c3, c4) = (chunks[1].0, chunks[2].0, chunks[3].0);
+    put(&mut damaged, c2 + 1, json);
+    put(&mut damaged, c3 + 25, json);
+    let name = u32::from_le_bytes(bytes[c3 + 37..c3 + 41].try_into().unwrap()) as usize;
+    put(&mut damaged, c3 + 41 + name, json);
+    damaged[c4 + 37..c4 + 41].copy_from_slice(&0xfff0_0000u32.to_le_bytes());
+    put(&mut damaged, c4 + chunks[3].1 + 1, u64::MAX - 4);
+    let input = temp("garbage-in.mcap");
+    let output = temp("garbage-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &damaged).unwrap();
+    let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{text}{err}");
+    assert!(out.status.success(), "no abort, no panic: {text}{err}");
+    let kept = verified_messages(&output).expect("the output verifies");
+    let lost: usize = chunks[1..4].iter().map(|c| c.2).sum();
+    eprintln!(
+        "{} chunks, {total} messages; chunks 2-4 held {lost}; recover kept {kept}",
+        chunks.len()
+    );
+    assert_eq!(kept, total - lost, "every message of the other chunks");
+    for c in [c2, c3, c4] {
+        assert!(text.contains(&format!("offset {c}")), "{c}: {text}");
+    }
+    // The readers refuse it, by name, without a panic or an abort.
+    let out = daq_log(&[os("info"), input.as_os_str()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("damaged"), "{err}");
+    let out = run(
+        env!("CARGO_BIN_EXE_daq-export"),
+        &[input.as_os_str(), os("-o"), temp("garbage.csv").as_os_str()],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("damaged"), "{err}");
+    for p in [path, input, output] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
+    let fifo = temp("fifo.mcap");
+    let _ = std::fs::remove_file(&fifo);
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: a valid, NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let folder = temp("folder.mcap");
+    std::fs::create_dir_all(&folder).unwrap();
+    let cases = [
+        (Path::new("/dev/zero"), "a character device"),
+        (fifo.as_path(), "a FIFO"),
+        (folder.as_path(), "a directory"),
+    ];
+    for (file, kind) in cases {
+        let started = Instant::now();
+        let outs = [
+            ("daq-log", daq_log(&[os("info"), file.as_os_str()])),
+            (
+                "daq-export",
+                run(env!("CARGO_BIN_EXE_daq-export"), &[file.as_os_str()]),
+            ),
+        ];
+        for (name, out) in outs {
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(
+                out.status.code(),
+                Some(1),
+                "{name} {}: {err}",
+                file.display()
+            );
+            assert_eq!(err.lines().count(), 1, "{name}: one line: {err}");
+            assert!(
+                err.starts_with(&format!(
+                    "{name}: {}: not a regular file ({kind})",
+                    file.display()
+                )),
+                "{name}: {err}"
+            );
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "at once: {:?}",
+            started.elapsed()
+        );
+    }
+    let _ = std::fs::remove_file(fifo);
+    let _ = std::fs::remove_dir(folder);
+}

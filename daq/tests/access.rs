@@ -186,7 +186,7 @@ fn a_state_service_created_with_other_settings_is_refused() {
         .max_subscribers(c.max_subscribers)
         .subscriber_max_buffer_size(c.state_buffer)
         .history_size(0)
-        .enable_safe_overflow(true)
+        .enable_safe_overflow(false)
         .create()
         .unwrap();
     let (code, text) =

@@ -91,7 +91,7 @@ fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let mut log = daq_log()
+    let log = daq_log()
         .args(["record", "--ipc-prefix", &prefix, "--report-json"])
         .arg(&json)
         .arg(&path)
@@ -127,7 +127,7 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let mut log = daq_log()
+    let log = daq_log()
         .args(["record", "--ipc-prefix", &prefix, "--duration", "4s"])
         .arg("--report-json")
         .arg(&json)
@@ -159,6 +159,16 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
     assert!(stderr.contains("before the recorder joined"), "{stderr}");
     let rec = read_recording(&path, false).unwrap();
     assert_eq!(rec.states.len() as u64, r.states);
+    // The file says the same of itself.
+    let info = daq_log().arg("info").arg(&path).output().unwrap();
+    let info = String::from_utf8_lossy(&info.stdout);
+    eprintln!("{info}");
+    let lacks = info
+        .lines()
+        .find(|l| l.trim_start().starts_with("lacks:"))
+        .expect("daq-log info says what the record lacks");
+    assert!(lacks.contains("before the recorder joined"), "{lacks}");
+    assert!(lacks.contains("the daemon was still running"), "{lacks}");
     let _ = std::fs::remove_file(&path);
     let _ = std::fs::remove_file(&json);
 }

@@ -22,7 +22,7 @@ fn daq_calib_recovers_the_true_gains_offsets_and_mount_and_the_zmp_follows() {
     let mut config = daemon_config("calibration");
     config.loop_.pacing = PacingConfig::Timer;
     config.loop_.priority = 0;
-    config.supervisor.timing_fault_ticks = u32::MAX;
+    config.supervisor.timing_fault_ticks = 50;
     let g = NOMINAL_GAIN_N_PER_COUNT;
     let true_gain = [g * 1.03, g * 0.97, g * 1.02, g * 0.985];
     let true_offset = [412.0, -287.0, 153.0, -96.0];
@@ -139,7 +139,7 @@ fn the_daemon_refuses_a_bad_calibration_and_keeps_the_one_in_force() {
     let mut config = daemon_config("badcal");
     config.loop_.pacing = PacingConfig::Timer;
     config.loop_.priority = 0;
-    config.supervisor.timing_fault_ticks = u32::MAX;
+    config.supervisor.timing_fault_ticks = 50;
     let ipc_config = config.ipc.clone();
     let daemon = Daemon::start(config, 60.0);
     let bad = std::env::temp_dir().join(format!("daq-badcal-{}.toml", std::process::id()));

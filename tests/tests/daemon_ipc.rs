@@ -60,7 +60,7 @@ fn command_service_refuses_with_reasons_and_arms_and_disarms() {
     config.loop_.priority = 0;
     // A shared test machine may stall a normal-priority thread: that is not
     // what this test is about.
-    config.supervisor.timing_fault_ticks = u32::MAX;
+    config.supervisor.timing_fault_ticks = 50;
     let ipc_config = config.ipc.clone();
     let daemon = Daemon::start(config, 30.0);
     let node = ipc::node(&ipc_config, "test_client").unwrap();

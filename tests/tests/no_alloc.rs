@@ -128,13 +128,9 @@ struct Run {
 /// after `warmup` ticks.
 fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
     let shared = Arc::new(Shared::new());
-    let (relay, publisher) = daq::daemon::relay::start(
-        &config.ipc,
-        0,
-        None,
-        config.loop_.pacing == daq::config::PacingConfig::Lockstep,
-    )
-    .unwrap();
+    // No subscriber waited for: the publisher drops for a full buffer
+    // (these subscribers are read only at the end).
+    let (relay, publisher) = daq::daemon::relay::start(&config.ipc, 0, None, false).unwrap();
     // A live subscriber on each service, connected before the count starts.
     let sub_node = ipc::node(&config.ipc, "noalloc_sub").unwrap();
     let state_sub = ipc::open_state_subscriber(&sub_node, &config.ipc, 64).unwrap();

@@ -29,7 +29,7 @@ fn python_example_prints_the_live_state_without_loss() {
     let mut config = daemon_config("python");
     config.loop_.pacing = PacingConfig::Timer;
     config.loop_.priority = 0;
-    config.supervisor.timing_fault_ticks = u32::MAX;
+    config.supervisor.timing_fault_ticks = 50;
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
     let script = concat!(

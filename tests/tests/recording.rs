@@ -23,7 +23,7 @@ fn record_run(name: &str, seconds: f64, real_time: bool) -> (PathBuf, Vec<TickSt
     if real_time {
         config.loop_.pacing = daq::config::PacingConfig::Timer;
         config.loop_.priority = 0;
-        config.supervisor.timing_fault_ticks = u32::MAX;
+        config.supervisor.timing_fault_ticks = 50;
     }
     let path = temp(&format!("{name}.mcap"));
     let ipc_config = config.ipc.clone();

@@ -36,7 +36,7 @@ fn serial_config(test: &str, port: &Path) -> Config {
     c.loop_.pacing = PacingConfig::Device;
     c.driver = DriverConfig::Serial(SerialDriverConfig {
         port: port.to_path_buf(),
-        watchdog_ms: 100,
+        watchdog_ms: 50,
         ..SerialDriverConfig::default()
     });
     c.supervisor.timing_fault_ticks = 50;
@@ -420,7 +420,7 @@ fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
     let file = std::env::temp_dir().join(format!("daq-binary-{}.toml", std::process::id()));
     std::fs::write(
         &file,
-        "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nwatchdog_ms = 100\n",
+        "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nwatchdog_ms = 50\n",
     )
     .unwrap();
     tests::run_ok(

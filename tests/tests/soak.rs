@@ -18,9 +18,10 @@ fn soak(name: &str, seconds: f64) -> RunSummary {
     // now and then: bench/soak.sh measured a 21 ms stall seen by daqd and
     // by cyclictest on the other CPU at the same moment. The lab default
     // (5 missed deadlines) would latch a timing fault for it; here the
-    // threshold is 100 ms, so that this test says whether the daemon keeps
-    // time and every sample, not whether the hypervisor did.
-    config.supervisor.timing_fault_ticks = 100;
+    // threshold is the most the configuration allows, 50 ms, so that this
+    // test says whether the daemon keeps time and every sample, not
+    // whether the hypervisor did.
+    config.supervisor.timing_fault_ticks = 50;
     let (states, summary) = run_and_collect(config, seconds);
     assert_no_gap(&states);
     let ticks = (seconds * 1000.0).round() as u64;

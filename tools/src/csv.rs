@@ -5,7 +5,9 @@ use std::io::{self, Write};
 
 use daq::ipc::TickState;
 
-/// The header: every column's name carries its unit.
+/// The header: every column's name carries its unit (`_m` metres, `_n`
+/// newtons, `_nm` newton metres, `_rad_s` rad/s, `_us` microseconds);
+/// `flags` and `faults` are the bits of docs/ipc.md (`TickState`).
 pub const HEADER: &str = "seq,t_s,state,faults,counts,q_rad,qd_rad_s,u_nm,tau_hat_nm,v_cmd_v,v_applied_v,\
 pxc_m,pxm_m,pym_m,cell0_n,cell1_n,cell2_n,cell3_n,cell0_raw,cell1_raw,cell2_raw,cell3_raw,\
 flags,wake_latency_us,true_q_rad,true_qd_rad_s,true_tau_p_nm,true_zmp_m";

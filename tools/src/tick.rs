@@ -1,14 +1,23 @@
 //! A lockstep tick as the daemon would have published it, so that
 //! experiments are recorded, exported and plotted like daemon runs.
 
-use daq::LockstepTick;
+use daq::control::ControllerMode;
 use daq::ipc::{IPC_VERSION, TickState, flags};
 use daq::supervisor::State;
+use daq::{Config, LockstepTick};
 
-/// The `TickState` of lockstep tick `t` (always balancing, output on).
-pub fn from_lockstep(t: &LockstepTick) -> TickState {
+/// The `TickState` of lockstep tick `t` of a run of `config` (always
+/// balancing, output on), with every flag the daemon would set
+/// (docs/ipc.md, `TickState::flags`).
+pub fn from_lockstep(t: &LockstepTick, config: &Config) -> TickState {
     let o = &t.out;
     let mut f = flags::OUTPUT_ENABLED | flags::TRUTH_VALID;
+    if config.control.compensation {
+        f |= flags::COMPENSATION;
+    }
+    if config.control.mode == ControllerMode::Operational {
+        f |= flags::OPERATIONAL;
+    }
     if o.voltage.saturated {
         f |= flags::SATURATED;
     }
@@ -39,5 +48,32 @@ pub fn from_lockstep(t: &LockstepTick) -> TickState {
         truth_tau_p: t.truth.forces.tau_p,
         truth_zmp: t.truth.forces.zmp_x,
         ..TickState::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_experiments_ticks_carry_its_controller_and_compensation_flags() {
+        for (name, compensation, operational) in [
+            ("e1", false, false),
+            ("e2", true, false),
+            ("e3", true, true),
+        ] {
+            let config = daq::experiment::find(name)
+                .unwrap()
+                .configure(&Config::default());
+            let mut sim = daq::Lockstep::new(&config).unwrap();
+            let mut first = None;
+            sim.run(0.01, |t| {
+                first.get_or_insert(from_lockstep(t, &config).flags);
+            })
+            .unwrap();
+            let f = first.unwrap();
+            assert_eq!(f & flags::COMPENSATION != 0, compensation, "{name}");
+            assert_eq!(f & flags::OPERATIONAL != 0, operational, "{name}");
+        }
     }
 }

@@ -107,13 +107,14 @@ fn plot_draws_png_and_svg() {
 #[test]
 fn replay_republishes_every_tick_on_the_bus() {
     let rec = recording("replay.mcap");
+    // The daemon's own settings (a subscriber with others is refused);
+    // replay waits for it, so its 1024-tick buffer loses nothing.
     let ipc_config = IpcConfig {
         prefix: format!("replay-{}/", std::process::id()),
-        state_buffer: 4096,
         ..IpcConfig::default()
     };
     let node = ipc::node(&ipc_config, "replay_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &ipc_config, 4096).unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &ipc_config, 1024).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
         .arg(&rec)
         .args([

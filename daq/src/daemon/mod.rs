@@ -115,15 +115,15 @@ pub fn run(
     options: &RunOptions,
     mut on_event: impl FnMut(&str),
 ) -> Result<RunSummary, String> {
-    let calibration_hash = match &config.calibration_file {
-        Some(path) => {
-            let (file, hash) = crate::calibration::CalibrationFile::load(path)
-                .map_err(|e| format!("calibration: {e}"))?;
-            config.calibration = file.to_cells();
-            hash
-        }
-        None => 0,
-    };
+    // The same checks as `daqd --check` and the command line's: an
+    // embedder (a test, a tool) gets no way around them.
+    config
+        .validate()
+        .map_err(|e| format!("configuration: {e}"))?;
+    let (cells, calibration_hash) = config
+        .load_calibration()
+        .map_err(|e| format!("calibration: {e}"))?;
+    config.calibration = cells;
     let stop = options.stop.clone().unwrap_or_default();
     signals::stop_on_signals(&stop)?;
     // Every thread started from here on blocks the stop signals but the
@@ -150,7 +150,10 @@ pub fn run(
         );
     let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
     ipc::root::trust(&config.ipc)?;
-    let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep;
+    // In lockstep with a recorder or subscribers it waited for, the
+    // publisher waits for them: nothing is late in virtual time, so
+    // nothing may be dropped. Subscribers it did not wait for may drop.
+    let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep && wait > 0;
     let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce), lossless)?;
     let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
         Ok(s) => s,

@@ -239,7 +239,7 @@ fn state_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Tick
 fn open_reason(c: &IpcConfig, reason: &str) -> String {
     if reason.contains("DoesNotSupport") || reason.contains("Incompatible") {
         format!(
-            "{reason}: the service exists with settings that are not daqd's (another process, e.g. a subscriber that used open_or_create with its own settings, created it; stop it, or start daqd first; [ipc] {})",
+            "{reason}: it exists with settings that are not this daemon's (another process, e.g. a subscriber that used open_or_create with its own settings, created it; stop it, or start daqd first; [ipc] prefix {})",
             c.prefix
         )
     } else {

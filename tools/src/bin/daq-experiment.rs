@@ -97,7 +97,7 @@ fn run(args: Args) -> anyhow::Result<bool> {
         let mut states = Vec::new();
         let mut failure: Option<anyhow::Error> = None;
         let summary = e.run(&base, |t| {
-            let s = tick::from_lockstep(t);
+            let s = tick::from_lockstep(t, &config);
             if failure.is_none() {
                 failure = csv::write_row(&mut out, &s, 0)
                     .map_err(|err| {

@@ -54,8 +54,15 @@ fn run(args: Args) -> Result<(usize, f64), String> {
     let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
     let stop = stop_flag()?;
     let node = ipc::node(&ipc_config, "daq_replay").map_err(|e| e.to_string())?;
-    let services = ipc::Services::create(&node, &ipc_config, ipc::Delivery::Discard)
-        .map_err(|e| e.to_string())?;
+    // As fast as it goes, to subscribers it waited for: each gets every
+    // tick (as from a lockstep daemon); in real time nothing waits.
+    let delivery = if args.speed == 0.0 && args.wait_for_subscribers > 0 {
+        ipc::Delivery::Wait
+    } else {
+        ipc::Delivery::Discard
+    };
+    let services =
+        ipc::Services::create(&node, &ipc_config, delivery).map_err(|e| e.to_string())?;
     if let Some(text) = rec.metadata.get("config") {
         let announce = Box::new(ConfigText::new(text, 0));
         if let Ok(sample) = services.config.loan_uninit() {

@@ -2,15 +2,19 @@
 """Print the balance rig's live state from daqd, with the official iceoryx2
 Python bindings (pip install iceoryx2==0.10.0).
 
-    python3 examples/python/live_state.py [--prefix rig/] [--count N]
+    python3 examples/python/live_state.py [--ipc-prefix rig/] [--count N]
 
 The structures mirror docs/ipc.md field for field; the type names must be
-those the daemon registers ("rig::TickState", "rig::Health").
+those the daemon registers ("rig::TickState", "rig::Health"). It opens the
+daemon's service and never creates it (a service created by a subscriber
+would have the subscriber's settings, and daqd would refuse it), so it may
+start before daqd: it waits for the service to appear.
 """
 
 import argparse
 import ctypes
 import math
+import os
 import sys
 
 import iceoryx2 as iox2
@@ -63,19 +67,36 @@ STATES = {0: "disabled", 1: "armed", 2: "balancing", 3: "FAULT"}
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--prefix", default="rig/", help="daqd's [ipc] prefix")
+    parser.add_argument(
+        "--ipc-prefix",
+        "--prefix",
+        dest="prefix",
+        default=os.environ.get("DAQ_IPC_PREFIX", "rig/"),
+        help="daqd's [ipc] prefix (default: $DAQ_IPC_PREFIX, else rig/)",
+    )
     parser.add_argument("--count", type=int, default=0, help="stop after N lines (0: run until Ctrl-C)")
     parser.add_argument("--every", type=int, default=100, help="print one line every N ticks")
     parser.add_argument("--timeout", type=float, default=10.0, help="give up after this many seconds without a sample")
     args = parser.parse_args()
 
-    iox2.set_log_level(iox2.LogLevel.Error)
+    iox2.set_log_level(iox2.LogLevel.Fatal)
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-    service = (
-        node.service_builder(iox2.ServiceName.new(args.prefix + "state"))
-        .publish_subscribe(TickState)
-        .open_or_create()
-    )
+    name = iox2.ServiceName.new(args.prefix + "state")
+    service, waited = None, 0.0
+    while service is None:
+        try:
+            service = node.service_builder(name).publish_subscribe(TickState).open()
+        except iox2.PublishSubscribeOpenError:
+            if waited == 0.0:
+                print(f"waiting for daqd on {args.prefix}state ...", file=sys.stderr, flush=True)
+            if waited > args.timeout:
+                print(f"no {args.prefix}state within {args.timeout} s: is daqd running?", file=sys.stderr)
+                return 1
+            try:
+                node.wait(iox2.Duration.from_millis(50))
+            except iox2.NodeWaitFailure:
+                return 1
+            waited += 0.05
     subscriber = service.subscriber_builder().create()
 
     printed, last_seq, lost, idle = 0, None, 0, 0.0

@@ -60,3 +60,51 @@ fn python_example_prints_the_live_state_without_loss() {
         assert!(seq <= summary.published);
     }
 }
+
+#[test]
+fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
+    if !bindings_present() {
+        assert!(
+            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
+            "DAQ_REQUIRE_PYTHON is set but python3 cannot import iceoryx2"
+        );
+        eprintln!("skipped: python3 has no iceoryx2 bindings (pip install iceoryx2==0.10.0)");
+        return;
+    }
+    let mut config = daemon_config("python-first");
+    config.loop_.pacing = PacingConfig::Timer;
+    config.loop_.priority = 0;
+    config.supervisor.timing_fault_ticks = 50;
+    let prefix = config.ipc.prefix.clone();
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/python/live_state.py"
+    );
+    let child = Command::new("python3")
+        .args([
+            script,
+            "--ipc-prefix",
+            &prefix,
+            "--count",
+            "3",
+            "--every",
+            "50",
+        ])
+        .args(["--timeout", "60"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 runs");
+    // It is waiting (it must not create the service) when the daemon starts.
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let daemon = Daemon::start(config, 20.0);
+    let out = child.wait_with_output().unwrap();
+    daemon.stop();
+    let summary = daemon.join();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{text}\n{err}");
+    assert!(err.contains("waiting for daqd"), "{err}");
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(summary.published > 0);
+}

@@ -217,7 +217,7 @@ fn the_official_python_reader_decodes_the_file() {
     let script = r#"
 import json, sys
 from mcap.reader import make_reader
-r = make_reader(open(sys.argv[1], "rb"))
+r = make_reader(open(sys.argv[1], "rb"), validate_crcs=True)
 seqs = [json.loads(m.data)["seq"] for _, c, m in r.iter_messages(topics=["rig/state"])]
 meta = {m.name: m.metadata for m in r.iter_metadata()}
 print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])

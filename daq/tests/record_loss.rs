@@ -172,3 +172,36 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
     let _ = std::fs::remove_file(&path);
     let _ = std::fs::remove_file(&json);
 }
+
+#[test]
+fn a_long_lockstep_record_keeps_every_health_report_too() {
+    // 100 s of virtual time: more health reports (one a second) than a
+    // health subscriber's 64-report buffer holds, while the ticks never
+    // let the recorder rest.
+    let path = temp("health.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--pacing", "lockstep", "--duration", "100", "--quiet"])
+        .args([
+            "--ipc-prefix",
+            &format!("loss-{}-health/", std::process::id()),
+        ])
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rec = read_recording(&path, false).unwrap();
+    eprintln!(
+        "{} ticks, {} health reports, {} events",
+        rec.states.len(),
+        rec.health.len(),
+        rec.events.len()
+    );
+    assert_eq!(rec.states.len(), 100_001);
+    assert_eq!(rec.health.len(), 100, "one health report a second");
+    let _ = std::fs::remove_file(&path);
+}

@@ -12,6 +12,10 @@ use super::writer::{RecordReport, Recorder, Split};
 use crate::config::Config;
 use crate::ipc::{self, IpcConfig};
 
+/// Ticks taken in one turn of the recorder's loop (health comes once
+/// every 1000 ticks, so it is read long before its 64 reports fill).
+const STATE_BATCH: usize = 256;
+
 /// What and how to record.
 #[derive(Debug, Clone)]
 pub struct LogOptions {
@@ -109,7 +113,14 @@ pub fn record_reporting(
             );
             recorder.set_metadata(m).map_err(failed)?;
         }
-        while let Ok(Some(sample)) = state.receive() {
+        // At most a batch of ticks before health and events get their
+        // turn: a lockstep daemon that waits for this recorder never lets
+        // the state buffer run dry, and health (a 64-report buffer) and
+        // events must not overflow meanwhile.
+        for _ in 0..STATE_BATCH {
+            let Ok(Some(sample)) = state.receive() else {
+                break;
+            };
             recorder.state(sample.payload()).map_err(failed)?;
             busy = true;
         }

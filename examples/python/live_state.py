@@ -81,16 +81,17 @@ def main() -> int:
 
     iox2.set_log_level(iox2.LogLevel.Fatal)
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-    name = iox2.ServiceName.new(args.prefix + "state")
+    prefix = args.prefix if args.prefix.endswith("/") else args.prefix + "/"
+    name = iox2.ServiceName.new(prefix + "state")
     service, waited = None, 0.0
     while service is None:
         try:
             service = node.service_builder(name).publish_subscribe(TickState).open()
         except iox2.PublishSubscribeOpenError:
             if waited == 0.0:
-                print(f"waiting for daqd on {args.prefix}state ...", file=sys.stderr, flush=True)
+                print(f"waiting for daqd on {prefix}state ...", file=sys.stderr, flush=True)
             if waited > args.timeout:
-                print(f"no {args.prefix}state within {args.timeout} s: is daqd running?", file=sys.stderr)
+                print(f"no {prefix}state within {args.timeout} s: is daqd running?", file=sys.stderr)
                 return 1
             try:
                 node.wait(iox2.Duration.from_millis(50))
@@ -126,7 +127,7 @@ def main() -> int:
                 printed += 1
         idle = 0.0 if got else idle + 0.01
         if idle > args.timeout:
-            print(f"no sample on {args.prefix}state for {args.timeout} s: is daqd running?", file=sys.stderr)
+            print(f"no sample on {prefix}state for {args.timeout} s: is daqd running?", file=sys.stderr)
             return 1
     return 0
 

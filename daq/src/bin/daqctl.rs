@@ -14,7 +14,7 @@ use daq::supervisor::{State, fault};
 
 /// Send a command to the running daqd.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(version, about, allow_negative_numbers = true)]
 struct Args {
     /// The daemon's configuration file (for its `[ipc]` settings).
     #[arg(long, short)]
@@ -73,6 +73,7 @@ enum What {
         file: std::path::PathBuf,
     },
     /// Mock only: put a test mass on the plate.
+    #[command(allow_negative_numbers = true)]
     PlaceMass {
         /// Mass, kg.
         kg: f64,
@@ -176,7 +177,7 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
     }
     let t = last.unwrap_or_default();
     println!(
-        "seq {} state {} faults {} q {:+.3} deg qd {:+.3} rad/s v {:+.3} V pxc {:+.2} mm pxm {:+.2} mm",
+        "seq {} state {} faults {} q {:+.3} deg qd {:+.3} rad/s v {:+.3} V pxc {:+.2} mm pxm {:+.2} mm pym {:+.2} mm force {:.2} N calibration {:016x}{}",
         t.seq,
         State::from_code(t.state).map_or("?", State::as_str),
         fault::describe(t.faults),
@@ -184,17 +185,39 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
         t.qd,
         t.v_applied,
         t.pxc * 1e3,
-        t.pxm * 1e3
-    );
-    if let Ok(Some(h)) = health.receive() {
-        let h = h.payload();
-        println!(
-            "ticks {} overruns {} wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}",
-            h.ticks, h.overruns, h.wake_us[0], h.wake_us[1], h.wake_us[2], h.wake_us[3]
-        );
-        if let Some(link) = h.link_text() {
-            println!("{link}");
+        t.pxm * 1e3,
+        t.pym * 1e3,
+        t.cell_force.iter().sum::<f64>(),
+        t.calibration_hash,
+        if t.flags & ipc::flags::RECORDER_FAILED != 0 {
+            " RECORDING FAILED"
+        } else {
+            ""
         }
+    );
+    // Health comes once a second (a new subscriber gets the latest within
+    // a tenth of one): wait for it as long as for the state.
+    let health_deadline = std::time::Instant::now() + timeout.max(Duration::from_millis(1500));
+    let report = loop {
+        if let Ok(Some(h)) = health.receive() {
+            break Some(*h.payload());
+        }
+        if std::time::Instant::now() > health_deadline {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    match report {
+        Some(h) => {
+            println!(
+                "ticks {} overruns {} wake us p50 {:.0} p99 {:.0} p99.9 {:.0} max {:.0}",
+                h.ticks, h.overruns, h.wake_us[0], h.wake_us[1], h.wake_us[2], h.wake_us[3]
+            );
+            if let Some(link) = h.link_text() {
+                println!("{link}");
+            }
+        }
+        None => println!("no health report yet (the daemon sends one a second)"),
     }
     Ok(())
 }

@@ -44,6 +44,15 @@ impl Default for IpcConfig {
 }
 
 impl IpcConfig {
+    /// The prefix as service names use it: with a trailing `/`.
+    pub fn prefix_dir(&self) -> String {
+        if self.prefix.ends_with('/') {
+            self.prefix.clone()
+        } else {
+            format!("{}/", self.prefix)
+        }
+    }
+
     /// Checks the ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
         ConfigError::require(
@@ -178,8 +187,10 @@ fn fail(what: impl Into<String>) -> impl FnOnce(String) -> IpcError {
 }
 
 /// The full name of service `leaf` under the configured prefix.
+/// A prefix without its trailing `/` gets one (`--ipc-prefix lab` names
+/// `lab/state`, not `labstate`).
 pub fn service_name(config: &IpcConfig, leaf: &str) -> String {
-    format!("{}{leaf}", config.prefix)
+    format!("{}{leaf}", config.prefix_dir())
 }
 
 fn name(config: &IpcConfig, leaf: &str) -> Result<ServiceName, IpcError> {

@@ -45,7 +45,10 @@ pub fn root_dir(config: &IpcConfig) -> PathBuf {
 
 /// Where the daemon of `config` serves its stop socket.
 pub fn socket_path(config: &IpcConfig) -> PathBuf {
-    root_dir(config).join(format!("{}stop.sock", config.prefix.replace('/', "_")))
+    root_dir(config).join(format!(
+        "{}stop.sock",
+        config.prefix_dir().replace('/', "_")
+    ))
 }
 
 /// The daemon's answer to a disarm.
@@ -154,5 +157,12 @@ mod tests {
             socket_path(&c),
             PathBuf::from("/run/daqd/iceoryx2/lab_a_stop.sock")
         );
+        // The same prefix without its trailing slash is the same daemon.
+        c.prefix = "lab/a".into();
+        assert_eq!(
+            socket_path(&c),
+            PathBuf::from("/run/daqd/iceoryx2/lab_a_stop.sock")
+        );
+        assert_eq!(crate::ipc::service_name(&c, "state"), "lab/a/state");
     }
 }

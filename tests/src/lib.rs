@@ -146,3 +146,21 @@ pub fn assert_no_gap(states: &[TickState]) {
         assert_eq!(s.seq, i as u64 + 1, "sequence gap before sample {i}");
     }
 }
+
+/// Whether python3 can import `module` (the official package that a test
+/// reads our output with). Where `DAQ_REQUIRE_PYTHON` is set (CI) a missing
+/// one fails the test; elsewhere the test says it skips.
+pub fn python_has(module: &str, pip: &str) -> bool {
+    let have = std::process::Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
+            "DAQ_REQUIRE_PYTHON is set but python3 cannot import {module}"
+        );
+        eprintln!("skipped: python3 has no {module} package (pip install {pip})");
+    }
+    have
+}

@@ -10,20 +10,12 @@ use daq::config::PacingConfig;
 use tests::{Daemon, daemon_config};
 
 fn bindings_present() -> bool {
-    Command::new("python3")
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .is_ok_and(|o| o.status.success())
+    tests::python_has("iceoryx2", "iceoryx2==0.10.0")
 }
 
 #[test]
 fn python_example_prints_the_live_state_without_loss() {
     if !bindings_present() {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import iceoryx2"
-        );
-        eprintln!("skipped: python3 has no iceoryx2 bindings (pip install iceoryx2==0.10.0)");
         return;
     }
     let mut config = daemon_config("python");
@@ -64,11 +56,6 @@ fn python_example_prints_the_live_state_without_loss() {
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
     if !bindings_present() {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import iceoryx2"
-        );
-        eprintln!("skipped: python3 has no iceoryx2 bindings (pip install iceoryx2==0.10.0)");
         return;
     }
     let mut config = daemon_config("python-first");

@@ -201,16 +201,7 @@ fn a_file_cut_mid_chunk_still_yields_every_complete_chunk() {
 
 #[test]
 fn the_official_python_reader_decodes_the_file() {
-    let have = Command::new("python3")
-        .args(["-c", "import mcap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import mcap"
-        );
-        eprintln!("skipped: python3 has no mcap package (pip install mcap)");
+    if !have_python_mcap() {
         return;
     }
     let (path, _) = record_run("python", 1.0, false);
@@ -233,18 +224,7 @@ print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
 /// Whether python3 has the official `mcap` package (a missing one fails
 /// the test where DAQ_REQUIRE_PYTHON is set).
 fn have_python_mcap() -> bool {
-    let have = Command::new("python3")
-        .args(["-c", "import mcap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import mcap"
-        );
-        eprintln!("skipped: python3 has no mcap package (pip install mcap)");
-    }
-    have
+    tests::python_has("mcap", "mcap")
 }
 
 /// A record of many chunks, written with the logger's own writer: 60 s of

@@ -153,7 +153,15 @@ fn e2_balances_over_the_serial_link_as_on_the_mock_driver() {
     // Every sample answered, none lost on a clean wire.
     let link = summary.link.expect("link figures");
     assert_eq!((link.crc_errors, link.lost_samples), (0, 0), "{link:?}");
-    assert!(counters.commands + 20 >= summary.ticks, "{counters:?}");
+    // Every tick that had a new sample answered it (a tick without one,
+    // on a loaded machine, sends no drive: docs/protocol.md).
+    assert!(
+        counters.commands + summary.sensor_errors + 20 >= summary.ticks,
+        "{} commands, {} ticks without a new sample, {} ticks: {counters:?}",
+        counters.commands,
+        summary.sensor_errors,
+        summary.ticks
+    );
     assert_eq!(counters.watchdog_trips, 0);
 }
 

@@ -132,8 +132,6 @@ pub fn run(
     let shared = Arc::new(Shared::with_stop(stop));
     let _guard = StopOnDrop(Arc::clone(&shared));
     let executor = executor_config(&config);
-    let rig = build_rig(&config)?;
-    let rig_line = rig.describe();
     let loop_config = config.clone();
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
@@ -162,6 +160,17 @@ pub fn run(
             return Err(e);
         }
     };
+    // The rig last, just before the loop: a board in session wants every
+    // sample answered, and until the loop takes the session over a helper
+    // thread of normal priority answers for it.
+    let rig = match build_rig(&config) {
+        Ok(rig) => rig,
+        Err(e) => {
+            publisher.finish();
+            return Err(e);
+        }
+    };
+    let rig_line = rig.describe();
     let recorder_failure = logger.as_ref().map(crate::record::RecorderThread::failure);
     let watch_recorder = recorder_failure.clone();
     let mut recorder_reported = false;

@@ -47,6 +47,9 @@ pub(crate) struct Session {
     pub(crate) tally: Tally,
     /// The session the driver opened at start (not a reconnection).
     pub(crate) initial: bool,
+    /// Whether the host's last COMMAND drove the bridge (the loop sets
+    /// it; a session the thread holds never drives).
+    pub(crate) host_drives: bool,
 }
 
 /// What a session's frames told since the driver last drained it.
@@ -108,7 +111,14 @@ impl Session {
                     Some(Ok(Message::Fault(f))) => {
                         self.tally.fault_reports += 1;
                         self.tally.last_fault_code = f.code;
-                        self.tally.faults |= BoardFaults::from_fault_code(f.code);
+                        // A watchdog expiry while the host drove nothing
+                        // (before the loop took the session, or with the
+                        // output off) opened nothing: it is counted with
+                        // the reports, not latched. A trip while driving
+                        // latches, by this report or by its status bit.
+                        if f.code != fault_code::WATCHDOG || self.host_drives {
+                            self.tally.faults |= BoardFaults::from_fault_code(f.code);
+                        }
                     }
                     // A repeated hello, or the host's own kinds: nothing to do.
                     Some(Ok(_)) | Some(Err(_)) | None => {}
@@ -223,6 +233,7 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
                         latest: None,
                         tally: Tally::default(),
                         initial: false,
+                        host_drives: false,
                     });
                 }
                 Some(Ok(Message::Fault(f))) if f.code == fault_code::VERSION => {

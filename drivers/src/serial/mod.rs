@@ -318,6 +318,9 @@ impl VoltageOutput for SerialRig {
             enable: true,
         }));
         self.enabled = result.is_ok();
+        if let Some(session) = self.session.as_mut() {
+            session.host_drives = self.enabled;
+        }
         self.applied_v = if self.enabled {
             duty / full * self.config.supply_v
         } else {
@@ -334,9 +337,10 @@ impl VoltageOutput for SerialRig {
     fn disable(&mut self) -> Result<(), DriverError> {
         self.enabled = false;
         self.applied_v = 0.0;
-        if self.session.is_none() {
+        let Some(session) = self.session.as_mut() else {
             return Ok(());
-        }
+        };
+        session.host_drives = false;
         self.send(&Message::Command(Command {
             answers_seq: self.answered_seq(),
             duty: 0,

@@ -65,10 +65,19 @@ fn wait_until_driving(subscriber: &StateSubscriber, child: &mut Child) {
 /// and whether daqd exited with success (it is killed if it has not
 /// exited after a minute: then it ignored the signal).
 fn terminate_and_count(child: &mut Child, subscriber: &StateSubscriber) -> (usize, bool, u64) {
+    signal_and_count(libc::SIGTERM, child, subscriber)
+}
+
+/// [`terminate_and_count`] with another signal.
+fn signal_and_count(
+    signal: libc::c_int,
+    child: &mut Child,
+    subscriber: &StateSubscriber,
+) -> (usize, bool, u64) {
     while let Ok(Some(_)) = subscriber.receive() {}
     let sent = rt_loop::monotonic_ns();
     // SAFETY: kill(2) on our own child's pid.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut driven_after = 0;
     let mut ticks_after = 0;
@@ -96,7 +105,7 @@ fn terminate_and_count(child: &mut Child, subscriber: &StateSubscriber) -> (usiz
         }
     }
     eprintln!(
-        "after SIGTERM: {driven_after} ticks drove the output, {ticks_after} ticks published; exit {status:?}"
+        "after signal {signal}: {driven_after} ticks drove the output, {ticks_after} ticks published; exit {status:?}"
     );
     (
         driven_after,
@@ -332,4 +341,67 @@ fn the_daemon_refuses_a_text_that_fills_its_field_and_marks_a_cut_reason() {
     );
     let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
     assert!(exited);
+}
+
+#[test]
+fn idle_and_dribbling_connections_to_the_stop_socket_do_not_delay_a_disarm() {
+    use std::io::{Read, Write};
+    use std::os::unix::net::UnixStream;
+    let prefix = prefix("idle");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    let path = ipc::stop::socket_path(&config);
+    // More idle connections than the socket holds, and a few that dribble.
+    let mut idle: Vec<UnixStream> = (0..300)
+        .filter_map(|_| UnixStream::connect(&path).ok())
+        .collect();
+    for c in idle.iter_mut().take(5) {
+        let _ = c.write_all(b"dis");
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &prefix, "disarm"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!(
+        "{} idle connections held; daqctl disarm: {stdout}{}",
+        idle.len(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "disarm locked out by idle clients");
+    assert!(stdout.starts_with("accepted: disarmed"), "{stdout}");
+    drop(idle);
+    // What is not a request line is refused with a line, not dropped.
+    for request in [&b"\xff\xfe\n"[..], b"disarm", b"arm\n"] {
+        let mut s = UnixStream::connect(&path).unwrap();
+        s.write_all(request).unwrap();
+        let mut answer = String::new();
+        let _ = s.read_to_string(&mut answer);
+        eprintln!("{request:?}: {answer}");
+        assert!(answer.starts_with("refused "), "{request:?}: {answer:?}");
+    }
+    let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+}
+
+#[test]
+fn a_closed_terminal_sighup_stops_daqd_cleanly_with_the_output_off() {
+    let prefix = prefix("hup");
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    let (driven_after, exited, ticks_after) =
+        signal_and_count(libc::SIGHUP, &mut child, &subscriber);
+    assert!(exited, "daqd did not stop cleanly on SIGHUP");
+    assert!(ticks_after >= 1, "no last sample saying the output is off");
+    assert!(driven_after <= 2, "{driven_after} ticks drove after SIGHUP");
+    assert!(
+        !ipc::stop::socket_path(&config).exists(),
+        "stop socket left behind"
+    );
 }

@@ -1,4 +1,5 @@
-//! SIGINT and SIGTERM reach the real-time loop itself.
+//! SIGINT, SIGTERM and SIGHUP reach the real-time loop itself (a closed
+//! terminal or ssh session stops daqd cleanly, as Ctrl-C does).
 //!
 //! The handler only stores `true` into the loop's stop flag (an atomic
 //! store, async-signal-safe), and the signals are blocked in every thread
@@ -11,9 +12,9 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-const STOP_SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
+const STOP_SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
 
-/// Makes SIGINT and SIGTERM set `flag`.
+/// Makes SIGINT, SIGTERM and SIGHUP set `flag`.
 pub fn stop_on_signals(flag: &Arc<AtomicBool>) -> Result<(), String> {
     for signal in STOP_SIGNALS {
         signal_hook::flag::register(signal, Arc::clone(flag))

@@ -4,11 +4,12 @@
 //!
 //! It shares nothing with the housekeeping thread: a housekeeping thread
 //! stuck on a file or a terminal, or a command service whose client slots
-//! are all held, leaves it serving. Each connection gets 100 ms to send its
-//! line, so a client that connects and says nothing delays the next one by
-//! at most that.
+//! are all held, leaves it serving. It never waits on a client: every
+//! connection is non-blocking and polled with the rest, gets 100 ms to send
+//! its line, and up to 256 are held at once (the oldest idle one makes room
+//! for a newcomer), so idle or dribbling clients delay no one.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::os::unix::fs::{FileTypeExt, PermissionsExt};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
@@ -96,59 +97,177 @@ impl Drop for StopServer {
     }
 }
 
+/// Connections held at once; beyond that the oldest is refused to make
+/// room (a newcomer with a request is never the one put out).
+const MAX_CLIENTS: usize = 256;
+/// The longest request line read.
+const LINE_MAX: usize = 64;
+
+/// One connection: what it sent so far, and where it stands.
+struct Client {
+    stream: UnixStream,
+    since: Instant,
+    line: Vec<u8>,
+    /// Waiting for the loop to apply disarm number `n`, since then.
+    asked: Option<(u64, Instant)>,
+}
+
+/// Serves every connection from one thread without ever waiting on one:
+/// the listener and the clients are non-blocking and polled together, so
+/// clients that connect and say nothing (or dribble) delay no one.
 fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
-    for stream in listener.incoming() {
-        if quit.load(Ordering::Acquire) {
-            return;
+    use std::os::fd::AsRawFd;
+    if listener.set_nonblocking(true).is_err() {
+        return;
+    }
+    let mut clients: Vec<Client> = Vec::new();
+    let mut fds: Vec<libc::pollfd> = Vec::new();
+    while !quit.load(Ordering::Acquire) {
+        fds.clear();
+        fds.push(libc::pollfd {
+            fd: listener.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        });
+        for c in &clients {
+            fds.push(libc::pollfd {
+                fd: c.stream.as_raw_fd(),
+                events: if c.asked.is_none() { libc::POLLIN } else { 0 },
+                revents: 0,
+            });
         }
-        if let Ok(stream) = stream {
-            let _ = answer(stream, shared);
+        // Short waits while an answer waits for the loop.
+        let timeout_ms = if clients.iter().any(|c| c.asked.is_some()) {
+            1
+        } else if clients.is_empty() {
+            100
+        } else {
+            10
+        };
+        // SAFETY: poll(2) on an array of valid pollfd of the given length.
+        unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
+        while let Ok((stream, _)) = listener.accept() {
+            if stream.set_nonblocking(true).is_err() {
+                continue;
+            }
+            if clients.len() >= MAX_CLIENTS
+                && let Some(oldest) = clients.iter().position(|c| c.asked.is_none())
+            {
+                let old = clients.remove(oldest);
+                reply(&old.stream, "refused too many connections held open\n");
+            }
+            clients.push(Client {
+                stream,
+                since: Instant::now(),
+                line: Vec::new(),
+                asked: None,
+            });
         }
+        clients.retain_mut(|c| step(c, shared));
     }
 }
 
-fn answer(stream: UnixStream, shared: &Shared) -> std::io::Result<()> {
-    stream.set_read_timeout(Some(REQUEST_TIMEOUT))?;
-    stream.set_write_timeout(Some(REQUEST_TIMEOUT))?;
-    let mut line = String::new();
-    BufReader::new((&stream).take(64)).read_line(&mut line)?;
-    let reply = if line.trim_end() == DISARM_REQUEST {
-        disarm(shared)
-    } else {
-        format!(
-            "refused unknown request {:?}: expected `{DISARM_REQUEST}`\n",
-            line.trim_end()
-        )
-    };
-    (&stream).write_all(reply.as_bytes())
-}
-
-/// Counts one disarm for the loop and waits until it has applied it.
-fn disarm(shared: &Shared) -> String {
-    if !shared.running.load(Ordering::Acquire) {
-        return "refused the loop has not started yet: its output is off until it runs and is armed\n"
-            .to_owned();
+/// Advances one connection; false when it is done (answered or given up).
+fn step(c: &mut Client, shared: &Shared) -> bool {
+    if let Some((asked, at)) = c.asked {
+        return match applied(shared, asked, at) {
+            Some(answer) => {
+                reply(&c.stream, &answer);
+                false
+            }
+            None => true,
+        };
     }
-    let asked = shared.disarm_requests.fetch_add(1, Ordering::AcqRel) + 1;
-    let deadline = Instant::now() + APPLY_TIMEOUT;
+    let mut buf = [0u8; LINE_MAX];
+    let mut closed = false;
     loop {
-        if shared.disarms_applied.load(Ordering::Acquire) >= asked {
-            let word = shared.state_word.load(Ordering::Acquire);
-            let state = State::from_code((word >> 32) as u32).map_or("?", State::as_str);
-            return accepted_line(state, word as u32);
+        match (&c.stream).read(&mut buf) {
+            Ok(0) => {
+                closed = true;
+                break;
+            }
+            Ok(n) => {
+                c.line.extend_from_slice(&buf[..n]);
+                if c.line.len() > LINE_MAX || c.line.contains(&b'\n') {
+                    break;
+                }
+            }
+            Err(_) => break,
         }
-        if shared.stopped.load(Ordering::Acquire) {
-            return accepted_line(
-                "stopped",
-                (shared.state_word.load(Ordering::Acquire)) as u32,
-            );
-        }
-        if Instant::now() > deadline {
-            return format!(
-                "refused the loop did not apply it within {} ms\n",
-                APPLY_TIMEOUT.as_millis()
-            );
-        }
-        std::thread::sleep(Duration::from_micros(200));
     }
+    if let Some(end) = c.line.iter().position(|b| *b == b'\n') {
+        let request = String::from_utf8_lossy(&c.line[..end]).into_owned();
+        if request.trim_end() == DISARM_REQUEST {
+            match ask(shared) {
+                Ok(asked) => {
+                    c.asked = Some((asked, Instant::now()));
+                    return true;
+                }
+                Err(refusal) => reply(&c.stream, refusal),
+            }
+        } else {
+            reply(
+                &c.stream,
+                &format!("refused unknown request {request:?}: expected `{DISARM_REQUEST}`\n"),
+            );
+        }
+        return false;
+    }
+    if c.line.len() > LINE_MAX {
+        reply(
+            &c.stream,
+            "refused a request longer than a line: expected `disarm`\n",
+        );
+        return false;
+    }
+    if closed || c.since.elapsed() > REQUEST_TIMEOUT {
+        reply(
+            &c.stream,
+            &format!(
+                "refused no request line within {} ms: expected `{DISARM_REQUEST}` and a newline\n",
+                REQUEST_TIMEOUT.as_millis()
+            ),
+        );
+        return false;
+    }
+    true
+}
+
+/// Writes an answer without waiting (a client that does not read it loses
+/// it).
+fn reply(stream: &UnixStream, text: &str) {
+    let _ = (&*stream).write(text.as_bytes());
+}
+
+/// Counts one disarm for the loop; refused while the loop has not started.
+fn ask(shared: &Shared) -> Result<u64, &'static str> {
+    if !shared.running.load(Ordering::Acquire) {
+        return Err(
+            "refused the loop has not started yet: its output is off until it runs and is armed\n",
+        );
+    }
+    Ok(shared.disarm_requests.fetch_add(1, Ordering::AcqRel) + 1)
+}
+
+/// The answer once the loop has applied disarm number `asked` (or has
+/// stopped, or has not within [`APPLY_TIMEOUT`]); `None` while it may.
+fn applied(shared: &Shared, asked: u64, at: Instant) -> Option<String> {
+    if shared.disarms_applied.load(Ordering::Acquire) >= asked {
+        let word = shared.state_word.load(Ordering::Acquire);
+        let state = State::from_code((word >> 32) as u32).map_or("?", State::as_str);
+        return Some(accepted_line(state, word as u32));
+    }
+    if shared.stopped.load(Ordering::Acquire) {
+        return Some(accepted_line(
+            "stopped",
+            shared.state_word.load(Ordering::Acquire) as u32,
+        ));
+    }
+    if at.elapsed() > APPLY_TIMEOUT {
+        return Some(format!(
+            "refused the loop did not apply it within {} ms\n",
+            APPLY_TIMEOUT.as_millis()
+        ));
+    }
+    None
 }

@@ -136,7 +136,9 @@ impl Plan {
     /// Reads and checks a plan file.
     pub fn load(path: &Path) -> Result<Self, PlanError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| PlanError {
+        // A plan is a short text: regular files only, 1 MiB at most (a
+        // FIFO or /dev/zero is refused at once).
+        let text = drivers::textfile::read(path, 1 << 20).map_err(|e| PlanError {
             path: shown.clone(),
             problem: format!("cannot read: {e}"),
         })?;

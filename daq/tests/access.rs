@@ -157,6 +157,10 @@ fn a_root_another_user_owns_or_others_may_write_is_refused() {
     );
     assert_eq!(code, Some(1));
     assert!(text.contains("belongs to uid 65534"), "{text}");
+    // --check says what the start would.
+    let (code, text) = output(daqd().arg("--config").arg(&config).arg("--check"));
+    assert_eq!(code, Some(1));
+    assert!(text.contains("belongs to uid 65534"), "{text}");
     chown(&root, 0);
     std::fs::set_permissions(&root, std::os::unix::fs::PermissionsExt::from_mode(0o777)).unwrap();
     let (code, text) = output(

@@ -121,7 +121,7 @@ fn bad_arguments_are_refused_with_one_line() {
     for (args, expected) in [
         (
             vec!["--duration", "-3"],
-            "--duration: expected a number of seconds > 0",
+            "--duration: expected a number of seconds above 0",
         ),
         (
             vec!["--scenario", "e9"],
@@ -348,4 +348,21 @@ fn a_bad_calibration_file_exits_2_from_check_and_start_and_nothing_blocks() {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn waiting_for_more_subscribers_than_can_come_and_a_duration_past_a_year_are_refused() {
+    for (args, key) in [
+        (
+            &["--pacing", "lockstep", "--wait-for-subscribers", "99"][..],
+            "--wait-for-subscribers",
+        ),
+        (&["--duration", "1e300"][..], "--duration"),
+    ] {
+        let out = daqd().args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        eprintln!("{args:?}: {stderr}");
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(key), "{stderr}");
+    }
 }

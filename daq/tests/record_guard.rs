@@ -99,3 +99,45 @@ fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summ
     assert!(json.contains("os error 28"), "{json}");
     assert!(json.contains("\"output_off\": true"), "{json}");
 }
+
+#[test]
+fn a_daemon_refused_at_start_leaves_no_record_behind() {
+    use std::process::Stdio;
+    let prefix = format!("guard-{}-twice/", std::process::id());
+    let mut first = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "30", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let path = std::env::temp_dir().join(format!("guard-{}-second.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    // The second daqd on the prefix is refused ("already has its
+    // publisher") once the first has claimed it.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let stderr = loop {
+        let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+            .args([
+                "--duration",
+                "1",
+                "--quiet",
+                "--ipc-prefix",
+                &prefix,
+                "--record",
+            ])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        if stderr.contains("already has its publisher") {
+            break stderr;
+        }
+        let _ = std::fs::remove_file(&path);
+        assert!(std::time::Instant::now() < deadline, "{stderr}");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    eprintln!("{stderr}");
+    assert!(!path.exists(), "a refused daemon left {}", path.display());
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
+    assert!(first.wait().unwrap().success());
+}

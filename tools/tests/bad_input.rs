@@ -119,3 +119,32 @@ fn daq_board_sim_refuses_bad_options_by_name() {
         );
     }
 }
+
+#[test]
+fn a_closed_pipe_ends_daq_log_info_quietly() {
+    // `daq-log info FILE | head -1`: the pipe closes after one line.
+    let path = temp("piped.mcap");
+    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    for seq in 1..=10 {
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                ..TickState::default()
+            })
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "'{}' info '{}' | head -1",
+            env!("CARGO_BIN_EXE_daq-log"),
+            path.display()
+        ))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let _ = std::fs::remove_file(&path);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

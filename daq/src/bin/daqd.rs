@@ -125,11 +125,19 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     if let Some(prefix) = &args.ipc_prefix {
         config.ipc.prefix = prefix.clone();
     }
+    // A year of ticks at most: beyond it the tick count is not exact.
+    const DURATION_MAX_S: f64 = 366.0 * 86_400.0;
     if let Some(d) = args.duration
-        && !(d.is_finite() && d > 0.0)
+        && !(d.is_finite() && d > 0.0 && d <= DURATION_MAX_S)
     {
         return Err(format!(
-            "--duration: expected a number of seconds > 0, got {d}"
+            "--duration: expected a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped), got {d}"
+        ));
+    }
+    if args.wait_for_subscribers > config.ipc.max_subscribers {
+        return Err(format!(
+            "--wait-for-subscribers: {} can never come: [ipc] max_subscribers is {}",
+            args.wait_for_subscribers, config.ipc.max_subscribers
         ));
     }
     config.validate().map_err(|e| match &args.config {
@@ -168,6 +176,11 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64)) -> ExitCode {
     let report = rt_loop::probe(&executor.rt);
     println!("{report}");
     let rt_ok = report.fully_granted();
+    // The start's own check of the root, before anything is created in it.
+    if let Err(e) = daq::ipc::root::trust(&config.ipc) {
+        println!("iceoryx2: {e}");
+        return ExitCode::from(1);
+    }
     match daq::ipc::node(&config.ipc, "daqd_check") {
         Ok(_) => println!(
             "iceoryx2: node created (root {})",

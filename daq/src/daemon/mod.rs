@@ -152,7 +152,18 @@ pub fn run(
     // publisher waits for them: nothing is late in virtual time, so
     // nothing may be dropped. Subscribers it did not wait for may drop.
     let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep && wait > 0;
-    let (relay, publisher) = relay::start(&config.ipc, wait, Some(announce), lossless)?;
+    let (relay, publisher) = match relay::start(&config.ipc, wait, Some(announce), lossless) {
+        Ok(started) => started,
+        Err(e) => {
+            // A daemon that never ran leaves no record behind: an empty
+            // file would only block the same path on the next try (and
+            // might hold another daemon's ticks).
+            if let Some(logger) = logger {
+                logger.discard();
+            }
+            return Err(e);
+        }
+    };
     let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
         Ok(s) => s,
         Err(e) => {

@@ -198,6 +198,17 @@ impl RecorderThread {
         Arc::clone(&self.failure)
     }
 
+    /// Ends a recording that must not stand (the daemon did not start):
+    /// stops the thread and removes the files it made.
+    pub fn discard(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Ok(Ok(report)) = self.handle.join() {
+            for file in &report.files {
+                let _ = std::fs::remove_file(file);
+            }
+        }
+    }
+
     /// Records what is still buffered, finishes the file and reports.
     pub fn finish(self) -> Result<RecordReport, String> {
         self.stop.store(true, Ordering::Relaxed);

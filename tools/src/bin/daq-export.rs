@@ -18,7 +18,7 @@ use tools::csv;
 struct Args {
     /// The recording (MCAP).
     file: PathBuf,
-    /// Output file (default: standard output).
+    /// Output file (default, or `-`: standard output).
     #[arg(long, short)]
     output: Option<PathBuf>,
     /// First second to export, from the recording's first tick.
@@ -52,7 +52,9 @@ fn run(args: Args) -> Result<usize, String> {
     let t0 = first.time_ns;
     let from = args.from.unwrap_or(0.0);
     let to = args.to.unwrap_or(f64::INFINITY);
-    let (mut out, name): (Box<dyn Write>, String) = match &args.output {
+    // `-o -` is standard output, as without -o.
+    let output = args.output.as_ref().filter(|p| p.as_os_str() != "-");
+    let (mut out, name): (Box<dyn Write>, String) = match output {
         Some(p) => (
             Box::new(BufWriter::new(
                 File::create(p).map_err(|e| format!("{}: cannot create: {e}", p.display()))?,
@@ -79,6 +81,7 @@ fn run(args: Args) -> Result<usize, String> {
 }
 
 fn main() -> ExitCode {
+    tools::cli::end_quietly_on_a_closed_pipe();
     match run(Args::parse()) {
         Ok(rows) => {
             eprintln!("daq-export: {rows} rows");

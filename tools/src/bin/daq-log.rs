@@ -111,7 +111,11 @@ fn run(args: Args) -> Result<(), String> {
                     ""
                 }
             );
-            eprintln!("daq-log: {}", report.coverage_text());
+            eprintln!(
+                "daq-log: record lacks {} ticks: {}",
+                report.lost(),
+                report.coverage_text()
+            );
             if report.gaps > 0 {
                 eprintln!(
                     "daq-log: WARNING: samples were lost: the gaps are in the file on daq-log/gaps"
@@ -242,6 +246,7 @@ fn run(args: Args) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    tools::cli::end_quietly_on_a_closed_pipe();
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

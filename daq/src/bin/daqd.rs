@@ -259,6 +259,17 @@ fn main() -> ExitCode {
             duration: None,
         }),
     };
+    // A summary that could not be written is known now, not after the run.
+    if let Some(path) = &args.summary_json
+        && let Err(e) = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+    {
+        eprintln!("daqd: --summary-json {}: cannot write: {e}", path.display());
+        return ExitCode::from(2);
+    }
     // From here every line goes through the console thread: a terminal
     // that stops reading must not hold the daemon (nor its exit).
     let console = match Console::stderr() {

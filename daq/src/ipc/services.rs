@@ -62,8 +62,13 @@ impl IpcConfig {
                 && self
                     .prefix
                     .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "/_-.".contains(c)),
-            "a non-empty name of letters, digits and / _ - . (at most 200)",
+                    .all(|c| c.is_ascii_alphanumeric() || "/_-.".contains(c))
+                && self
+                    .prefix
+                    .split('/')
+                    .enumerate()
+                    .all(|(i, part)| !part.starts_with('.') && (!part.is_empty() || i > 0)),
+            "a non-empty name of letters, digits and / _ - . (at most 200), its parts not starting with `.` and not with `/` (e.g. `rig/` or `lab/rig-a/`)",
         )?;
         ConfigError::require(
             "ipc.root",

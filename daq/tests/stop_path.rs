@@ -405,3 +405,41 @@ fn a_closed_terminal_sighup_stops_daqd_cleanly_with_the_output_off() {
         "stop socket left behind"
     );
 }
+
+#[test]
+fn the_python_stop_socket_client_of_docs_ipc_md_disarms_the_daemon() {
+    // The doc's own program, with this test's socket path in place of the
+    // default one.
+    let doc =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/ipc.md")).unwrap();
+    let section = &doc[doc.find("## The stop socket").expect("the section")..];
+    let start = section.find("```python\n").expect("a Python block") + "```python\n".len();
+    let program = &section[start..start + section[start..].find("```").unwrap()];
+    let prefix = prefix("doc");
+    let config = ipc_config(&prefix);
+    let path = ipc::stop::socket_path(&config);
+    let program = program.replace("/tmp/iceoryx2/rig_stop.sock", &path.display().to_string());
+    assert!(program.contains(&path.display().to_string()), "{program}");
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    let out = Command::new("python3")
+        .args(["-c", &program])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!(
+        "{program}\n-> {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success());
+    assert_eq!(
+        stdout.trim(),
+        "accepted disabled 0x0",
+        "as the doc's comment says"
+    );
+    let (driven_after, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+    assert_eq!(driven_after, 0);
+}

@@ -390,7 +390,14 @@ mod tests {
         // Tick 5 took 3.5 ms: deadlines 6, 7, 8 were gone when it ended.
         let after = done.output[6];
         assert!(after.skipped >= 3, "{after:?}");
-        assert_eq!(after.index, 6 + after.skipped);
+        // On a loaded machine earlier ticks may have skipped deadlines too:
+        // count from the tick before it, not from 0.
+        assert_eq!(
+            after.index,
+            done.output[5].index + 1 + after.skipped,
+            "{after:?} after {:?}",
+            done.output[5]
+        );
         assert_eq!(
             after.deadline_ns,
             done.output[5].deadline_ns + (1 + after.skipped) * 1_000_000

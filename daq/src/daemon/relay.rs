@@ -13,7 +13,7 @@
 //! subscriber's room ([`ipc::Delivery::Wait`]).
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
@@ -96,6 +96,10 @@ pub struct PublisherReport {
 pub struct Publisher {
     handle: JoinHandle<PublisherReport>,
     done: Arc<AtomicBool>,
+    /// Messages published so far (finish waits while it grows).
+    progress: Arc<AtomicU64>,
+    /// Set when finish stops waiting: nothing is retried any more.
+    give_up: Arc<AtomicBool>,
     announcements: std::sync::mpsc::Sender<Box<ConfigText>>,
 }
 
@@ -108,14 +112,20 @@ impl Publisher {
     }
 
     /// Publishes what is still queued, then ends the thread.
-    /// Waits up to [`FINISH_LIMIT`]: a thread still held then by a
-    /// subscriber that does not read is left to end with the process.
+    /// Waits while the thread makes progress; one that has published
+    /// nothing for [`FINISH_LIMIT`] (held by a subscriber that does not
+    /// read) is left to end with the process.
     pub fn finish(self) -> PublisherReport {
         self.done.store(true, Ordering::Relaxed);
         self.handle.thread().unpark();
-        let deadline = Instant::now() + FINISH_LIMIT;
+        let mut seen = self.progress.load(Ordering::Relaxed);
+        let mut since = Instant::now();
         while !self.handle.is_finished() {
-            if Instant::now() > deadline {
+            let now = self.progress.load(Ordering::Relaxed);
+            if now != seen {
+                (seen, since) = (now, Instant::now());
+            } else if since.elapsed() > FINISH_LIMIT {
+                self.give_up.store(true, Ordering::Relaxed);
                 return PublisherReport {
                     held_by_subscriber: true,
                     ..PublisherReport::default()
@@ -161,6 +171,9 @@ pub fn start(
     };
     let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
     let done = Arc::new(AtomicBool::new(false));
+    let progress = Arc::new(AtomicU64::new(0));
+    let give_up = Arc::new(AtomicBool::new(false));
+    let (thread_progress, thread_give_up) = (Arc::clone(&progress), Arc::clone(&give_up));
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
     let (announce_tx, announce_rx) = std::sync::mpsc::channel::<Box<ConfigText>>();
     let config = config.clone();
@@ -168,6 +181,7 @@ pub fn start(
     let handle = thread::Builder::new()
         .name("daqd-publish".into())
         .spawn(move || {
+            let (progress, give_up) = (thread_progress, thread_give_up);
             let services = match ipc::node(&config, "daqd_publisher")
                 .and_then(|node| ipc::Services::create(&node, &config, delivery).map(|s| (node, s)))
             {
@@ -199,8 +213,21 @@ pub fn start(
             loop {
                 let finishing = d.load(Ordering::Relaxed);
                 while let Some(message) = q.pop() {
-                    if publish(&services, &message) {
+                    // Waiting for the subscribers (lockstep), a message
+                    // that finds no free sample is tried again, not
+                    // dropped: the samples come back as they read.
+                    let sent = loop {
+                        if publish(&services, &message) {
+                            break true;
+                        }
+                        if !lossless || give_up.load(Ordering::Relaxed) {
+                            break false;
+                        }
+                        thread::sleep(Duration::from_micros(50));
+                    };
+                    if sent {
                         report.published += 1;
+                        progress.fetch_add(1, Ordering::Relaxed);
                     } else {
                         report.failed += 1;
                     }
@@ -235,6 +262,8 @@ pub fn start(
             Publisher {
                 handle,
                 done,
+                progress,
+                give_up,
                 announcements: announce_tx,
             },
         )),

@@ -596,7 +596,14 @@ impl Watch {
             if let Some(i) = self.states[from..].iter().position(&want) {
                 return from + i;
             }
-            assert!(Instant::now() < end, "{what}: not within {limit:?}");
+            if Instant::now() >= end {
+                let last = self.states.last();
+                panic!(
+                    "{what}: not within {limit:?}; last tick: {:?}, faults {}",
+                    last.map(|s| (s.seq, State::from_code(s.state))),
+                    last.map_or("none".into(), |s| fault::describe(s.faults))
+                );
+            }
             std::thread::sleep(Duration::from_millis(5));
         }
     }

@@ -60,6 +60,32 @@ fn wait_until_driving(subscriber: &StateSubscriber, child: &mut Child) {
     }
 }
 
+/// A quiet daqd on the embedded default on its own prefix, driving the
+/// output, with a subscriber to its ticks.
+struct Driving {
+    prefix: String,
+    config: daq::ipc::IpcConfig,
+    node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    subscriber: StateSubscriber,
+    child: Child,
+}
+
+fn driving_daqd(test: &str) -> Driving {
+    let prefix = prefix(test);
+    let config = ipc_config(&prefix);
+    let node = ipc::node(&config, "stop_test").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
+    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
+    wait_until_driving(&subscriber, &mut child);
+    Driving {
+        prefix,
+        config,
+        node,
+        subscriber,
+        child,
+    }
+}
+
 /// Sends SIGTERM, waits for daqd to exit, and counts the published ticks
 /// that drove the output after the signal was sent. Returns that count
 /// and whether daqd exited with success (it is killed if it has not
@@ -120,12 +146,13 @@ fn ask(client: &ipc::CommandClient, command: ipc::Command) -> ipc::Reply {
 
 #[test]
 fn sigterm_stops_the_output_while_housekeeping_is_asked_to_read_a_fifo_and_dev_zero() {
-    let prefix = prefix("fifo");
-    let config = ipc_config(&prefix);
-    let node = ipc::node(&config, "stop_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
-    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
-    wait_until_driving(&subscriber, &mut child);
+    let Driving {
+        prefix: _prefix,
+        config,
+        node,
+        subscriber,
+        mut child,
+    } = driving_daqd("fifo");
     let fifo = std::env::temp_dir().join(format!("stop-{}-calibration.fifo", std::process::id()));
     let _ = std::fs::remove_file(&fifo);
     let c_path = std::ffi::CString::new(fifo.display().to_string()).unwrap();
@@ -229,12 +256,13 @@ fn sigterm_stops_the_output_and_daqd_exits_while_its_terminal_is_stopped() {
 
 #[test]
 fn a_disarm_gets_through_with_every_command_client_slot_held() {
-    let prefix = prefix("slots");
-    let config = ipc_config(&prefix);
-    let node = ipc::node(&config, "stop_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
-    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
-    wait_until_driving(&subscriber, &mut child);
+    let Driving {
+        prefix,
+        config,
+        node,
+        subscriber,
+        mut child,
+    } = driving_daqd("slots");
     // Hold every slot of the command service, and show that it is full.
     let held: Vec<_> = (0..config.max_clients)
         .map(|_| ipc::command_client(&node, &config).expect("a free slot"))
@@ -309,12 +337,13 @@ fn a_path_too_long_for_the_command_is_refused_not_cut() {
 
 #[test]
 fn the_daemon_refuses_a_text_that_fills_its_field_and_marks_a_cut_reason() {
-    let prefix = prefix("text");
-    let config = ipc_config(&prefix);
-    let node = ipc::node(&config, "stop_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
-    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
-    wait_until_driving(&subscriber, &mut child);
+    let Driving {
+        prefix: _prefix,
+        config,
+        node,
+        subscriber,
+        mut child,
+    } = driving_daqd("text");
     let client = ipc::command_client(&node, &config).unwrap();
     // A client that fills the field (no terminating zero) is refused.
     let mut full = ipc::Command::new(command_kind::LOAD_CALIBRATION, 0.0, 0.0, 0.0);
@@ -347,12 +376,13 @@ fn the_daemon_refuses_a_text_that_fills_its_field_and_marks_a_cut_reason() {
 fn idle_and_dribbling_connections_to_the_stop_socket_do_not_delay_a_disarm() {
     use std::io::{Read, Write};
     use std::os::unix::net::UnixStream;
-    let prefix = prefix("idle");
-    let config = ipc_config(&prefix);
-    let node = ipc::node(&config, "stop_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
-    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
-    wait_until_driving(&subscriber, &mut child);
+    let Driving {
+        prefix,
+        config,
+        node: _node,
+        subscriber,
+        mut child,
+    } = driving_daqd("idle");
     let path = ipc::stop::socket_path(&config);
     // More idle connections than the socket holds, and a few that dribble.
     let mut idle: Vec<UnixStream> = (0..300)
@@ -389,12 +419,13 @@ fn idle_and_dribbling_connections_to_the_stop_socket_do_not_delay_a_disarm() {
 
 #[test]
 fn a_closed_terminal_sighup_stops_daqd_cleanly_with_the_output_off() {
-    let prefix = prefix("hup");
-    let config = ipc_config(&prefix);
-    let node = ipc::node(&config, "stop_test").unwrap();
-    let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();
-    let mut child = daqd(&prefix, true).stderr(Stdio::null()).spawn().unwrap();
-    wait_until_driving(&subscriber, &mut child);
+    let Driving {
+        prefix: _prefix,
+        config,
+        node: _node,
+        subscriber,
+        mut child,
+    } = driving_daqd("hup");
     let (driven_after, exited, ticks_after) =
         signal_and_count(libc::SIGHUP, &mut child, &subscriber);
     assert!(exited, "daqd did not stop cleanly on SIGHUP");

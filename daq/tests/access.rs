@@ -57,7 +57,7 @@ fn write_config(name: &str, root: &str, prefix: &str) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[supervisor]\narm_at_start = true\n[ipc]\nroot = \"{root}\"\nprefix = \"{prefix}\"\n"
+            "[supervisor]\narm_at_start = true\ntiming_fault_ticks = 50\nsensor_fail_ticks = 50\n[ipc]\nroot = \"{root}\"\nprefix = \"{prefix}\"\n"
         ),
     )
     .unwrap();

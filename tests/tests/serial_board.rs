@@ -423,12 +423,14 @@ fn the_daq_board_sim_binary_serves_daqd_as_the_readme_says() {
         "{text}"
     );
     let summary = std::env::temp_dir().join(format!("daq-binary-{}.json", std::process::id()));
-    // The README's command, with the test machine's watchdog (see
-    // `serial_config`) from a file.
+    // The README's command, with the test machine's watchdog and limits
+    // (see `serial_config`: a shared VM stalls for 5-25 ms now and then)
+    // from a file.
     let file = std::env::temp_dir().join(format!("daq-binary-{}.toml", std::process::id()));
     std::fs::write(
         &file,
-        "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nwatchdog_ms = 50\n",
+        "[loop]\npacing = \"device\"\n[driver]\nkind = \"serial\"\nwatchdog_ms = 50\n\
+         [supervisor]\ntiming_fault_ticks = 50\nsensor_fail_ticks = 50\n",
     )
     .unwrap();
     tests::run_ok(

@@ -10,9 +10,11 @@
 //! | `<prefix>command` | request-response | [`Command`] -> [`Reply`] | on request |
 //! | `<root>/<prefix>stop.sock` | Unix stream socket | `disarm` -> one line | on request ([`stop`]) |
 //!
-//! Each publish-subscribe service admits one publisher (the daemon); the
-//! publisher never blocks on a subscriber (a full subscriber buffer loses
-//! its oldest sample, and the sequence numbers say what was lost).
+//! Each publish-subscribe service admits one publisher (the daemon). In
+//! timer and device pacing it never waits for a subscriber (a tick that
+//! finds a full buffer is not delivered to it, and the sequence numbers say
+//! what was lost); in lockstep it waits for the subscribers it waited for
+//! ([`Delivery`], docs/ipc.md).
 
 mod payload;
 pub mod root;

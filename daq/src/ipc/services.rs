@@ -156,11 +156,12 @@ pub const CLIENTS_MAX: usize = 16;
 /// The state service's slots, at most, when memory is locked: twice the
 /// default's (8 x (1024 + 2)), 4.5 MB.
 pub const LOCKED_STATE_SLOTS: usize = 16 * (1024 + BORROWED);
-/// The events subscriber's buffer, samples.
+/// The events service's subscriber buffer, samples (the builder's and
+/// the memory figure's).
 const EVENTS_BUFFER: usize = 1024;
-/// The health subscriber's buffer, samples.
+/// The health service's subscriber buffer, samples.
 const HEALTH_BUFFER: usize = 64;
-/// The configuration subscriber's buffer, samples.
+/// The configuration service's subscriber buffer, samples.
 const CONFIG_BUFFER: usize = 2;
 /// Samples a subscriber may hold borrowed (iceoryx2 0.10's default).
 const BORROWED: usize = 2;
@@ -282,7 +283,7 @@ fn health_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Hea
         .publish_subscribe::<Health>()
         .max_publishers(1)
         .max_subscribers(c.max_subscribers)
-        .subscriber_max_buffer_size(64)
+        .subscriber_max_buffer_size(HEALTH_BUFFER)
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -294,7 +295,7 @@ fn events_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Eve
         .publish_subscribe::<Event>()
         .max_publishers(1)
         .max_subscribers(c.max_subscribers)
-        .subscriber_max_buffer_size(1024)
+        .subscriber_max_buffer_size(EVENTS_BUFFER)
         .history_size(c.events_history)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -309,7 +310,7 @@ fn config_service(
         .publish_subscribe::<ConfigText>()
         .max_publishers(1)
         .max_subscribers(c.max_subscribers)
-        .subscriber_max_buffer_size(2)
+        .subscriber_max_buffer_size(CONFIG_BUFFER)
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -329,7 +330,7 @@ fn command_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<ReqRes, I
         .request_response::<Command, Reply>()
         .max_servers(1)
         .max_clients(c.max_clients)
-        .max_active_requests_per_client(4)
+        .max_active_requests_per_client(COMMAND_REQUESTS)
         .open_or_create()
         .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
 }
@@ -390,9 +391,15 @@ impl Services {
         let events_factory = events_service(node, c)?;
         let config_factory = config_service(node, c)?;
         ours(&state_factory, c, "state", c.state_buffer, 0)?;
-        ours(&health_factory, c, "health", 64, 1)?;
-        ours(&events_factory, c, "events", 1024, c.events_history)?;
-        ours(&config_factory, c, "config", 2, 1)?;
+        ours(&health_factory, c, "health", HEALTH_BUFFER, 1)?;
+        ours(
+            &events_factory,
+            c,
+            "events",
+            EVENTS_BUFFER,
+            c.events_history,
+        )?;
+        ours(&config_factory, c, "config", CONFIG_BUFFER, 1)?;
         let publisher = |what: String| {
             move |e: String| IpcError {
                 what,
@@ -403,14 +410,13 @@ impl Services {
                 },
             }
         };
-        let builder = state_factory
+        let state = state_factory
             .publisher_builder()
-            .max_loaned_samples(2)
+            .max_loaned_samples(LOANED)
             .backpressure_strategy(match delivery {
                 Delivery::Discard => BackpressureStrategy::DiscardData,
                 Delivery::Wait => BackpressureStrategy::RetryUntilDelivered,
-            });
-        let state = builder
+            })
             .create()
             .map_err(|e| publisher(service_name(c, "state"))(format!("{e:?}")))?;
         let health = health_factory

@@ -100,9 +100,17 @@ macro_rules! given_whole {
 
 given_whole!(u8, u16, u32, u64, usize);
 
-/// A number as a person reads it (`0.005`, `1e300`, `2.5e-7`): the one
-/// formatting every refusal uses, configuration and command alike.
-pub use crate::daemon::commands::readable;
+/// A number as a person reads it (`0.005`, `1e300`, `2.5e-7`, not three
+/// hundred digits): the one formatting every refusal uses, configuration
+/// and command alike.
+pub fn readable(value: f64) -> String {
+    let magnitude = value.abs();
+    if value != 0.0 && value.is_finite() && !(1e-4..1e6).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
 
 /// The largest configuration file read, bytes (1 MiB: the full
 /// configuration printed by `--print-config` is under 5 KiB).

@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 
 use crate::calibration::CellCalibration;
-use crate::config::Config;
+use crate::config::{Config, readable};
 use crate::control::ControllerMode;
 use crate::experiment::{Experiment, find};
 use crate::ipc::{Command, IPC_VERSION, command_kind, command_text};
@@ -91,16 +91,6 @@ fn within(name: &str, value: f64, [lo, hi]: [f64; 2]) -> Result<(), String> {
             readable(lo),
             readable(hi)
         ))
-    }
-}
-
-/// A number as a person reads it: `1e300`, not three hundred digits.
-pub fn readable(value: f64) -> String {
-    let magnitude = value.abs();
-    if value != 0.0 && value.is_finite() && !(1e-4..1e6).contains(&magnitude) {
-        format!("{value:e}")
-    } else {
-        format!("{value}")
     }
 }
 

@@ -52,11 +52,6 @@ impl Console {
         }
     }
 
-    /// Lines dropped so far because the terminal did not take them.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-
     /// Waits up to `limit` for every queued line to be written. Returns
     /// whether they were; if not, the terminal is not reading, and the
     /// caller exits anyway (the writer thread ends with the process).

@@ -237,8 +237,7 @@ pub fn run(
         notifier.poll(&shared);
         while let Ok(Some(request)) = server.receive() {
             let command = *request.payload();
-            let word = shared.state_word.load(Ordering::Relaxed);
-            let (state_now, faults_now) = ((word >> 32) as u32, word as u32);
+            let (state_now, faults_now) = shared.state_now();
             match check(&command, &config) {
                 Ok(Checked::Ready(req)) => {
                     token += 1;
@@ -276,7 +275,7 @@ pub fn run(
         if let Some(result) = reading.as_ref().and_then(|(read, _)| read.poll())
             && let Some((_, request)) = reading.take()
         {
-            let word = shared.state_word.load(Ordering::Relaxed);
+            let (state_now, faults_now) = shared.state_now();
             match result {
                 Ok((cells, hash)) => {
                     token += 1;
@@ -289,13 +288,13 @@ pub fn run(
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
-                            (word >> 32) as u32,
-                            word as u32,
+                            state_now,
+                            faults_now,
                         ));
                     }
                 }
                 Err(e) => {
-                    let _ = request.send_copy(refusal(&e, (word >> 32) as u32, word as u32));
+                    let _ = request.send_copy(refusal(&e, state_now, faults_now));
                 }
             }
         }

@@ -252,16 +252,14 @@ fn ask(shared: &Shared) -> Result<u64, &'static str> {
 /// The answer once the loop has applied disarm number `asked` (or has
 /// stopped, or has not within [`APPLY_TIMEOUT`]); `None` while it may.
 fn applied(shared: &Shared, asked: u64, at: Instant) -> Option<String> {
+    // The state is read after the count: the loop stores it first.
     if shared.disarms_applied.load(Ordering::Acquire) >= asked {
-        let word = shared.state_word.load(Ordering::Acquire);
-        let state = State::from_code((word >> 32) as u32).map_or("?", State::as_str);
-        return Some(accepted_line(state, word as u32));
+        let (state, faults) = shared.state_now();
+        let state = State::from_code(state).map_or("?", State::as_str);
+        return Some(accepted_line(state, faults));
     }
     if shared.stopped.load(Ordering::Acquire) {
-        return Some(accepted_line(
-            "stopped",
-            shared.state_word.load(Ordering::Acquire) as u32,
-        ));
+        return Some(accepted_line("stopped", shared.state_now().1));
     }
     if at.elapsed() > APPLY_TIMEOUT {
         return Some(format!(

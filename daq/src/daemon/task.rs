@@ -78,6 +78,15 @@ impl Shared {
     }
 }
 
+impl Shared {
+    /// The supervisor state and latched faults the last tick stored (as in
+    /// `TickState::state` and `::faults`).
+    pub fn state_now(&self) -> (u32, u32) {
+        let word = self.state_word.load(Ordering::Acquire);
+        ((word >> 32) as u32, word as u32)
+    }
+}
+
 impl Default for Shared {
     fn default() -> Self {
         Self::new()

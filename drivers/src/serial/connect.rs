@@ -47,9 +47,6 @@ pub(crate) struct Session {
     pub(crate) tally: Tally,
     /// The session the driver opened at start (not a reconnection).
     pub(crate) initial: bool,
-    /// Whether the host's last COMMAND drove the bridge (the loop sets
-    /// it; a session the thread holds never drives).
-    pub(crate) host_drives: bool,
 }
 
 /// What a session's frames told since the driver last drained it.
@@ -71,11 +68,14 @@ impl Session {
     /// each FAULT report, and each trip bit of a sample, latches its class
     /// in the tally, except the trip bits of samples up to
     /// `trips_ignored_until` (a board that has not read the CLEAR_FAULT
-    /// yet). Returns how many new samples came; `Err` on a hang-up.
+    /// yet), and a watchdog expiry while the host drives nothing
+    /// (`host_drives`: whether its last COMMAND drove the bridge). Returns
+    /// how many new samples came; `Err` on a hang-up.
     pub(crate) fn pump(
         &mut self,
         rx: &mut [u8],
         trips_ignored_until: Option<u32>,
+        host_drives: bool,
         mut on_sample: impl FnMut(&Sample),
     ) -> Result<u32, ()> {
         let fd = self.port.as_raw_fd();
@@ -116,7 +116,7 @@ impl Session {
                         // output off) opened nothing: it is counted with
                         // the reports, not latched. A trip while driving
                         // latches, by this report or by its status bit.
-                        if f.code != fault_code::WATCHDOG || self.host_drives {
+                        if f.code != fault_code::WATCHDOG || host_drives {
                             self.tally.faults |= BoardFaults::from_fault_code(f.code);
                         }
                     }
@@ -130,7 +130,8 @@ impl Session {
     /// Held by the thread: answers the newest sample, if a new one came,
     /// with a COMMAND that keeps the bridge open. `Err` on a hang-up.
     fn answer_idle(&mut self, rx: &mut [u8]) -> Result<(), ()> {
-        if self.pump(rx, None, |_| {})? == 0 {
+        // The thread that holds a session never drives it.
+        if self.pump(rx, None, false, |_| {})? == 0 {
             return Ok(());
         }
         let Some(s) = self.latest else {
@@ -233,7 +234,6 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
                         latest: None,
                         tally: Tally::default(),
                         initial: false,
-                        host_drives: false,
                     });
                 }
                 Some(Ok(Message::Fault(f))) if f.code == fault_code::VERSION => {

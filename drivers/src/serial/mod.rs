@@ -211,7 +211,7 @@ impl SerialRig {
             return Err(());
         };
         let clock = &mut self.clock;
-        let got = session.pump(&mut self.rx, self.clear_grace_until, |s| {
+        let got = session.pump(&mut self.rx, self.clear_grace_until, self.enabled, |s| {
             clock.sample(s.timestamp_us, Instant::now());
         });
         self.drain(&mut session);
@@ -318,9 +318,6 @@ impl VoltageOutput for SerialRig {
             enable: true,
         }));
         self.enabled = result.is_ok();
-        if let Some(session) = self.session.as_mut() {
-            session.host_drives = self.enabled;
-        }
         self.applied_v = if self.enabled {
             duty / full * self.config.supply_v
         } else {
@@ -337,10 +334,9 @@ impl VoltageOutput for SerialRig {
     fn disable(&mut self) -> Result<(), DriverError> {
         self.enabled = false;
         self.applied_v = 0.0;
-        let Some(session) = self.session.as_mut() else {
+        if self.session.is_none() {
             return Ok(());
-        };
-        session.host_drives = false;
+        }
         self.send(&Message::Command(Command {
             answers_seq: self.answered_seq(),
             duty: 0,

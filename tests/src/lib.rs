@@ -63,6 +63,7 @@ impl Daemon {
             wait_for_subscribers: wait,
             stop: Some(Arc::clone(&stop)),
             record: None,
+            calibration: None,
         };
         let handle = std::thread::spawn(move || daq::daemon::run(config, &options, |_| {}));
         Self { handle, stop }

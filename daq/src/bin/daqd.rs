@@ -258,6 +258,7 @@ fn main() -> ExitCode {
             buffer: config.ipc.state_buffer,
             duration: None,
         }),
+        calibration: Some(calibration),
     };
     // A summary that could not be written is known now, not after the run.
     if let Some(path) = &args.summary_json

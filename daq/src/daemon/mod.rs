@@ -53,6 +53,11 @@ pub struct RunOptions {
     /// Record every sample to MCAP on a non-real-time thread of the daemon
     /// (`--record FILE`), through the same IPC path as `daq-log`.
     pub record: Option<crate::record::LogOptions>,
+    /// The calibration and its hash, when the caller has already loaded
+    /// them with [`Config::load_calibration`] (daqd does, to refuse a bad
+    /// file with the configuration's exit code): then the file is not
+    /// read a second time.
+    pub calibration: Option<(crate::calibration::CellCalibration, u64)>,
 }
 
 /// Builds the rig the configuration names.
@@ -120,9 +125,12 @@ pub fn run(
     config
         .validate()
         .map_err(|e| format!("configuration: {e}"))?;
-    let (cells, calibration_hash) = config
-        .load_calibration()
-        .map_err(|e| format!("calibration: {e}"))?;
+    let (cells, calibration_hash) = match options.calibration {
+        Some(loaded) => loaded,
+        None => config
+            .load_calibration()
+            .map_err(|e| format!("calibration: {e}"))?,
+    };
     config.calibration = cells;
     let stop = options.stop.clone().unwrap_or_default();
     signals::stop_on_signals(&stop)?;
@@ -135,6 +143,9 @@ pub fn run(
     let loop_config = config.clone();
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
+    // Nothing is created in the iceoryx2 root (the recorder's node
+    // included) before it is known to be the daemon's.
+    ipc::root::trust(&config.ipc)?;
     let logger = match &options.record {
         Some(log) => Some(
             crate::record::RecorderThread::spawn(&config.ipc, log)
@@ -147,39 +158,24 @@ pub fn run(
             logger.is_some() && config.loop_.pacing == crate::config::PacingConfig::Lockstep,
         );
     let announce = Box::new(ipc::ConfigText::new(&config.to_toml(), calibration_hash));
-    ipc::root::trust(&config.ipc)?;
     // In lockstep with a recorder or subscribers it waited for, the
     // publisher waits for them: nothing is late in virtual time, so
     // nothing may be dropped. Subscribers it did not wait for may drop.
     let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep && wait > 0;
     let (relay, publisher) = match relay::start(&config.ipc, wait, Some(announce), lossless) {
         Ok(started) => started,
-        Err(e) => {
-            // A daemon that never ran leaves no record behind: an empty
-            // file would only block the same path on the next try (and
-            // might hold another daemon's ticks).
-            if let Some(logger) = logger {
-                logger.discard();
-            }
-            return Err(e);
-        }
+        Err(e) => return Err(abandon_start(e, None, logger)),
     };
     let stop_server = match StopServer::start(&config.ipc, Arc::clone(&shared)) {
         Ok(s) => s,
-        Err(e) => {
-            publisher.finish();
-            return Err(e);
-        }
+        Err(e) => return Err(abandon_start(e, Some(publisher), logger)),
     };
     // The rig last, just before the loop: a board in session wants every
     // sample answered, and until the loop takes the session over a helper
     // thread of normal priority answers for it.
     let rig = match build_rig(&config) {
         Ok(rig) => rig,
-        Err(e) => {
-            publisher.finish();
-            return Err(e);
-        }
+        Err(e) => return Err(abandon_start(e, Some(publisher), logger)),
     };
     let rig_line = rig.describe();
     let recorder_failure = logger.as_ref().map(crate::record::RecorderThread::failure);
@@ -200,10 +196,7 @@ pub fn run(
     });
     let running = match running {
         Ok(r) => r,
-        Err(e) => {
-            publisher.finish();
-            return Err(e.to_string());
-        }
+        Err(e) => return Err(abandon_start(e.to_string(), Some(publisher), logger)),
     };
     let rt = running.rt().clone();
     on_event(&format!(
@@ -368,6 +361,24 @@ pub fn run(
         None => {}
     }
     Ok(summary)
+}
+
+/// A start that failed before the loop ran: the publisher thread ends,
+/// and the record begun is removed (a daemon that never ran leaves no
+/// record behind: an empty file would only block the same path on the
+/// next try, and might hold another daemon's ticks). Returns `reason`.
+fn abandon_start(
+    reason: String,
+    publisher: Option<relay::Publisher>,
+    logger: Option<crate::record::RecorderThread>,
+) -> String {
+    if let Some(publisher) = publisher {
+        publisher.finish();
+    }
+    if let Some(logger) = logger {
+        logger.discard();
+    }
+    reason
 }
 
 fn refusal(reason: &str, state: u32, faults: u32) -> Reply {

@@ -143,6 +143,32 @@ pub struct RecordReport {
 }
 
 impl RecordReport {
+    /// Counts tick `seq` (in the order received); returns the gap before
+    /// it, `(first missing, how many)`, if there is one. The recorder and
+    /// `daq-log info` count a record's ticks with this alone.
+    pub fn count_tick(&mut self, seq: u64) -> Option<(u64, u64)> {
+        let gap = self
+            .last_seq
+            .filter(|last| seq > last + 1)
+            .map(|last| (last + 1, seq - last - 1));
+        if let Some((_, missing)) = gap {
+            self.gaps += 1;
+            self.missing += missing;
+        }
+        self.first_seq.get_or_insert(seq);
+        self.last_seq = Some(seq);
+        self.states += 1;
+        gap
+    }
+
+    /// Counts an event: the daemon's stop event tells its last tick.
+    pub fn count_event(&mut self, e: &Event) {
+        if e.kind == crate::ipc::event_kind::STOP {
+            self.daemon_last_seq = Some(e.tick_seq);
+        }
+        self.events += 1;
+    }
+
     /// Ticks the daemon published before the recorder's first.
     pub fn before_join(&self) -> u64 {
         self.first_seq.map_or(0, |first| first.saturating_sub(1))
@@ -304,7 +330,6 @@ pub struct Recorder {
     file: Option<OpenFile>,
     metadata: Option<BTreeMap<String, String>>,
     last_sync: Instant,
-    last_seq: Option<u64>,
     report: RecordReport,
     buffer: Vec<u8>,
 }
@@ -336,7 +361,6 @@ impl Recorder {
             file: None,
             metadata: None,
             last_sync: Instant::now(),
-            last_seq: None,
             report: RecordReport::default(),
             buffer: Vec::with_capacity(2048),
         };
@@ -397,22 +421,14 @@ impl Recorder {
 
     /// Records a tick, noting any gap in the sequence numbers.
     pub fn state(&mut self, s: &TickState) -> Result<(), RecordError> {
-        if let Some(last) = self.last_seq
-            && s.seq > last + 1
-        {
+        if let Some((first_missing, missing)) = self.report.count_tick(s.seq) {
             let gap = Gap {
-                first_missing: last + 1,
-                missing: s.seq - last - 1,
+                first_missing,
+                missing,
                 time_ns: s.time_ns,
             };
-            self.report.gaps += 1;
-            self.report.missing += gap.missing;
             self.emit(|c| c.gaps, s.time_ns, &gap)?;
         }
-        self.last_seq = Some(s.seq);
-        self.report.first_seq.get_or_insert(s.seq);
-        self.report.last_seq = Some(s.seq);
-        self.report.states += 1;
         self.emit(|c| c.state, s.time_ns, s)
     }
 
@@ -424,10 +440,7 @@ impl Recorder {
 
     /// Records an event.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
-        if e.kind == crate::ipc::event_kind::STOP {
-            self.report.daemon_last_seq = Some(e.tick_seq);
-        }
-        self.report.events += 1;
+        self.report.count_event(e);
         self.emit(|c| c.events, e.time_ns, e)
     }
 

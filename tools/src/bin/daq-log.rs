@@ -171,28 +171,13 @@ fn run(args: Args) -> Result<(), String> {
             println!("  health:  {}", rec.health.len());
             println!("  events:  {}", rec.events.len());
             println!("  gaps:    {} reported by the logger", rec.gap_reports);
-            let coverage = daq::record::RecordReport {
-                states: rec.states.len() as u64,
-                gaps: rec
-                    .states
-                    .windows(2)
-                    .filter(|w| w[1].seq > w[0].seq + 1)
-                    .count() as u64,
-                missing: rec
-                    .states
-                    .windows(2)
-                    .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
-                    .sum(),
-                first_seq: rec.states.first().map(|s| s.seq),
-                last_seq: rec.states.last().map(|s| s.seq),
-                daemon_last_seq: rec
-                    .events
-                    .iter()
-                    .rev()
-                    .find(|e| e.kind == daq::ipc::event_kind::STOP)
-                    .map(|e| e.tick_seq),
-                ..daq::record::RecordReport::default()
-            };
+            let mut coverage = daq::record::RecordReport::default();
+            for tick in &rec.states {
+                coverage.count_tick(tick.seq);
+            }
+            for event in &rec.events {
+                coverage.count_event(event);
+            }
             println!(
                 "  lacks:   {} ticks: {}",
                 coverage.lost(),

@@ -25,8 +25,9 @@ use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState
 /// Messages in flight: four seconds of ticks at 1 kHz.
 pub const RELAY_CAPACITY: usize = 4096;
 
-/// How long [`Publisher::finish`] waits for the publisher thread: in
-/// lockstep it may be held by a subscriber that stopped reading.
+/// How long [`Publisher::finish`] waits for a publisher thread that
+/// publishes nothing: in lockstep it may be held by a subscriber that
+/// stopped reading.
 pub const FINISH_LIMIT: Duration = Duration::from_secs(2);
 
 /// A message for the bus.
@@ -84,11 +85,10 @@ impl Relay {
 pub struct PublisherReport {
     /// Messages published.
     pub published: u64,
-    /// Messages iceoryx2 refused (no free sample).
+    /// Messages not published: iceoryx2 refused them (no free sample),
+    /// or, in lockstep, they were still queued behind a subscriber that
+    /// stopped reading when the daemon stopped.
     pub failed: u64,
-    /// Lockstep: the thread was still held by a subscriber that did not
-    /// read when the daemon stopped (what it held was not published).
-    pub held_by_subscriber: bool,
 }
 
 /// The publisher thread and its controls.
@@ -96,6 +96,9 @@ pub struct PublisherReport {
 pub struct Publisher {
     handle: JoinHandle<PublisherReport>,
     done: Arc<AtomicBool>,
+    /// The loop's queue (what is left in it when the thread is given up
+    /// on was not published).
+    queue: Arc<ArrayQueue<Outgoing>>,
     /// Messages published so far (finish waits while it grows).
     progress: Arc<AtomicU64>,
     /// Set when finish stops waiting: nothing is retried any more.
@@ -126,9 +129,11 @@ impl Publisher {
                 (seen, since) = (now, Instant::now());
             } else if since.elapsed() > FINISH_LIMIT {
                 self.give_up.store(true, Ordering::Relaxed);
+                // The thread's own count is out of reach; what it did not
+                // take from the queue is known, and counted as lost.
                 return PublisherReport {
-                    held_by_subscriber: true,
-                    ..PublisherReport::default()
+                    published: seen,
+                    failed: self.queue.len() as u64,
                 };
             }
             thread::sleep(Duration::from_millis(2));
@@ -256,12 +261,13 @@ pub fn start(
     match ready_rx.recv() {
         Ok(Ok(())) => Ok((
             Relay {
-                queue,
+                queue: Arc::clone(&queue),
                 publisher: handle.thread().clone(),
             },
             Publisher {
                 handle,
                 done,
+                queue,
                 progress,
                 give_up,
                 announcements: announce_tx,

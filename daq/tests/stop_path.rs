@@ -140,6 +140,21 @@ fn signal_and_count(
     )
 }
 
+/// `daqctl disarm` on `prefix` succeeds: the loop applied it.
+fn daqctl_disarms(prefix: &str) {
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", prefix, "disarm"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!(
+        "daqctl disarm: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "daqctl disarm failed");
+    assert!(stdout.starts_with("accepted: disarmed"), "{stdout}");
+}
+
 fn ask(client: &ipc::CommandClient, command: ipc::Command) -> ipc::Reply {
     ipc::request(client, command, Duration::from_secs(10)).expect("a reply")
 }
@@ -269,17 +284,7 @@ fn a_disarm_gets_through_with_every_command_client_slot_held() {
         .collect();
     let refused = ipc::command_client(&node, &config).map(|_| ()).unwrap_err();
     eprintln!("{} clients held; one more: {refused}", held.len());
-    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
-        .args(["--ipc-prefix", &prefix, "disarm"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    eprintln!(
-        "daqctl disarm: {stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "daqctl disarm failed");
-    assert!(stdout.starts_with("accepted: disarmed"), "{stdout}");
+    daqctl_disarms(&prefix);
     // The loop applied it before the answer: every tick after it is off.
     let answered = rt_loop::monotonic_ns();
     let mut seen = 0;
@@ -391,18 +396,8 @@ fn idle_and_dribbling_connections_to_the_stop_socket_do_not_delay_a_disarm() {
     for c in idle.iter_mut().take(5) {
         let _ = c.write_all(b"dis");
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
-        .args(["--ipc-prefix", &prefix, "disarm"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    eprintln!(
-        "{} idle connections held; daqctl disarm: {stdout}{}",
-        idle.len(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "disarm locked out by idle clients");
-    assert!(stdout.starts_with("accepted: disarmed"), "{stdout}");
+    eprintln!("{} idle connections held", idle.len());
+    daqctl_disarms(&prefix);
     drop(idle);
     // What is not a request line is refused with a line, not dropped.
     for request in [&b"\xff\xfe\n"[..], b"disarm", b"arm\n"] {

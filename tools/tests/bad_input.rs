@@ -55,11 +55,11 @@ fn a_file_that_is_not_mcap_is_refused_by_name() {
     let _ = std::fs::remove_file(path);
 }
 
-#[test]
-fn a_truncated_recording_is_refused_by_name() {
-    let path = temp("whole.mcap");
+/// A whole record of `ticks` ticks, 1 ms apart.
+fn recording(name: &str, ticks: u64) -> PathBuf {
+    let path = temp(name);
     let mut recorder = Recorder::create(&path, Split::default()).unwrap();
-    for seq in 1..=3000 {
+    for seq in 1..=ticks {
         recorder
             .state(&TickState {
                 seq,
@@ -70,6 +70,12 @@ fn a_truncated_recording_is_refused_by_name() {
             .unwrap();
     }
     recorder.finish().unwrap();
+    path
+}
+
+#[test]
+fn a_truncated_recording_is_refused_by_name() {
+    let path = recording("whole.mcap", 3000);
     let bytes = std::fs::read(&path).unwrap();
     let cut = temp("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
@@ -123,18 +129,7 @@ fn daq_board_sim_refuses_bad_options_by_name() {
 #[test]
 fn a_closed_pipe_ends_daq_log_info_quietly() {
     // `daq-log info FILE | head -1`: the pipe closes after one line.
-    let path = temp("piped.mcap");
-    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
-    for seq in 1..=10 {
-        recorder
-            .state(&TickState {
-                seq,
-                time_ns: seq * 1_000_000,
-                ..TickState::default()
-            })
-            .unwrap();
-    }
-    recorder.finish().unwrap();
+    let path = recording("piped.mcap", 10);
     let out = Command::new("sh")
         .arg("-c")
         .arg(format!(

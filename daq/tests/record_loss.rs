@@ -88,7 +88,7 @@ fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
     let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
         .args(["--pacing", "lockstep", "--duration", "20", "--quiet"])
         .args(["--wait-for-subscribers", "1", "--ipc-prefix", &prefix])
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let log = daq_log()
@@ -98,7 +98,9 @@ fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    assert!(daemon.wait().unwrap().success());
+    let daemon = daemon.wait_with_output().unwrap();
+    eprintln!("daqd: {}", String::from_utf8_lossy(&daemon.stderr));
+    assert!(daemon.status.success());
     // The daemon is done: stop the logger as an operator would.
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(log.id() as i32, libc::SIGINT) };

@@ -49,6 +49,39 @@ fn lockstep_daemon_publishes_every_tick_with_the_lockstep_physics() {
     assert!(summary.output_off);
 }
 
+/// A subscriber is counted when it opens its port but receives only once
+/// it has attached to the publisher's connection (at its first
+/// `receive`). A lockstep daemon that waited for it fills its buffer before
+/// then; iceoryx2 drops what does not fit for a receiver not yet attached
+/// (a dead one looks the same), so the publisher sends again what reached
+/// no one. This subscriber sleeps 1.5 s, long past its 1024-sample buffer,
+/// before it reads at all.
+#[test]
+fn a_lockstep_subscriber_that_reads_late_still_gets_every_tick() {
+    let mut config = daemon_config("late-reader");
+    config.ipc.state_buffer = 1024;
+    let node = ipc::node(&config.ipc, "late_reader").unwrap();
+    let subscriber = ipc::open_state_subscriber(&node, &config.ipc, 1024).unwrap();
+    let daemon = Daemon::start(config, 3.0);
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut states = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let finished = daemon.is_finished();
+        while let Ok(Some(sample)) = subscriber.receive() {
+            states.push(*sample.payload());
+        }
+        if finished || Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let summary = daemon.join();
+    assert_eq!(states.len(), 3001, "every tick and the final sample");
+    assert_no_gap(&states);
+    assert_eq!(summary.publish_failures, 0);
+}
+
 fn ask(client: &ipc::CommandClient, command: Command) -> Reply {
     ipc::request(client, command, Duration::from_secs(2)).expect("the daemon answers")
 }

@@ -142,20 +142,48 @@ impl Publisher {
     }
 }
 
-fn publish(services: &Services, message: &Outgoing) -> bool {
+/// What became of one message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Published {
+    /// Handed to this many subscribers.
+    To(usize),
+    /// No sample to loan, or iceoryx2 refused to send it.
+    Refused,
+}
+
+fn publish(services: &Services, message: &Outgoing) -> Published {
     fn send<T: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
         publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
         value: T,
-    ) -> bool {
+    ) -> Published {
         match publisher.loan_uninit() {
-            Ok(sample) => sample.write_payload(value).send().is_ok(),
-            Err(_) => false,
+            Ok(sample) => match sample.write_payload(value).send() {
+                Ok(n) => Published::To(n),
+                Err(_) => Published::Refused,
+            },
+            Err(_) => Published::Refused,
         }
     }
     match *message {
         Outgoing::State(s) => send(&services.state, s),
         Outgoing::Health(h) => send(&services.health, h),
         Outgoing::Event(e) => send(&services.events, e),
+    }
+}
+
+/// Whether a lossless publisher must send `message` again: it was refused,
+/// or it is a tick that reached no subscriber while there are some. A
+/// subscriber is counted from when it opens its port, but iceoryx2 hands
+/// it samples only once it has attached (at its first `receive`); until
+/// then a full buffer drops them, as for a dead receiver. Sending again
+/// what reached no one cannot duplicate a tick.
+fn send_again(services: &Services, message: &Outgoing, outcome: Published) -> bool {
+    match outcome {
+        Published::Refused => true,
+        Published::To(0) => {
+            matches!(message, Outgoing::State(_)) && services.state_subscribers() > 0
+        }
+        Published::To(_) => false,
     }
 }
 
@@ -219,13 +247,15 @@ pub fn start(
                 let finishing = d.load(Ordering::Relaxed);
                 while let Some(message) = q.pop() {
                     // Waiting for the subscribers (lockstep), a message
-                    // that finds no free sample is tried again, not
-                    // dropped: the samples come back as they read.
+                    // that finds no free sample, or a tick that reached no
+                    // subscriber yet attached, is tried again, not dropped:
+                    // the samples come back as they read.
                     let sent = loop {
-                        if publish(&services, &message) {
-                            break true;
+                        let outcome = publish(&services, &message);
+                        if !lossless || !send_again(&services, &message, outcome) {
+                            break outcome != Published::Refused;
                         }
-                        if !lossless || give_up.load(Ordering::Relaxed) {
+                        if give_up.load(Ordering::Relaxed) {
                             break false;
                         }
                         thread::sleep(Duration::from_micros(50));

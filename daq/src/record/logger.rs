@@ -90,12 +90,15 @@ pub fn record_reporting(
         e.to_string()
     };
     let node = ipc::node(ipc_config, "daq_log").map_err(|e| e.to_string())?;
-    let state =
-        ipc::open_state_subscriber(&node, ipc_config, options.buffer).map_err(|e| e.to_string())?;
     let health = ipc::open_health_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let events = ipc::open_events_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let mut recorder = Recorder::create(&options.path, options.split).map_err(failed)?;
+    // The state port last, just before the loop's first receive: a
+    // lockstep daemon starts on it, and ticks reach it only once that
+    // receive has attached it (docs/ipc.md).
+    let state =
+        ipc::open_state_subscriber(&node, ipc_config, options.buffer).map_err(|e| e.to_string())?;
     on_start();
     let started = Instant::now();
     loop {

@@ -85,7 +85,7 @@ fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
     let prefix = format!("loss-{}-ext/", std::process::id());
     let path = temp("external.mcap");
     let json = temp("external.json");
-    let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
+    let daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
         .args(["--pacing", "lockstep", "--duration", "20", "--quiet"])
         .args(["--wait-for-subscribers", "1", "--ipc-prefix", &prefix])
         .stderr(Stdio::piped())

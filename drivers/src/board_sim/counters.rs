@@ -37,12 +37,10 @@ pub struct SimCounters {
     pub bytes_flipped_down: u64,
     /// Garbage bursts sent.
     pub garbage_bursts: u64,
-    /// Watchdog trips: the watchdog expired while the output drove, opened
-    /// the bridge and latched.
+    /// Watchdog trips: no feeding command for the watchdog time while the
+    /// output drove; the bridge opened and the trip latched. (The watchdog
+    /// runs only while the output drives.)
     pub watchdog_trips: u64,
-    /// Watchdog expiries with the bridge already open (reported, nothing
-    /// to latch).
-    pub watchdog_idle_expiries: u64,
     /// FAULT reports sent.
     pub fault_reports: u64,
     /// Overcurrent trips.
@@ -83,7 +81,6 @@ pub(super) struct Shared {
     pub(super) bytes_flipped_down: AtomicU64,
     pub(super) garbage_bursts: AtomicU64,
     pub(super) watchdog_trips: AtomicU64,
-    pub(super) watchdog_idle_expiries: AtomicU64,
     pub(super) fault_reports: AtomicU64,
     pub(super) overcurrent_trips: AtomicU64,
     pub(super) peak_current_a: AtomicU64,
@@ -121,7 +118,6 @@ impl Shared {
             bytes_flipped_down: get(&s.bytes_flipped_down),
             garbage_bursts: get(&s.garbage_bursts),
             watchdog_trips: get(&s.watchdog_trips),
-            watchdog_idle_expiries: get(&s.watchdog_idle_expiries),
             fault_reports: get(&s.fault_reports),
             overcurrent_trips: get(&s.overcurrent_trips),
             peak_current_a: f64::from_bits(get(&s.peak_current_a)),
@@ -187,7 +183,6 @@ impl Default for Shared {
             bytes_flipped_down: AtomicU64::new(0),
             garbage_bursts: AtomicU64::new(0),
             watchdog_trips: AtomicU64::new(0),
-            watchdog_idle_expiries: AtomicU64::new(0),
             fault_reports: AtomicU64::new(0),
             overcurrent_trips: AtomicU64::new(0),
             peak_current_a: AtomicU64::new(0),

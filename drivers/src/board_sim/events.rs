@@ -19,16 +19,10 @@ pub enum SimEvent {
     },
     /// The bridge drives.
     OutputEnabled,
-    /// The bridge opened on command.
+    /// The bridge opened on command (or for a new session).
     OutputDisabled,
     /// The watchdog opened the bridge.
     WatchdogTripped {
-        /// Time since the last command that fed it, ms.
-        since_ms: u32,
-    },
-    /// The watchdog expired with the bridge already open: reported (FAULT
-    /// 2), nothing latched.
-    WatchdogExpired {
         /// Time since the last command that fed it, ms.
         since_ms: u32,
     },
@@ -70,14 +64,10 @@ impl fmt::Display for SimEvent {
                 "refused a host of protocol {host_version} (FAULT 5), staying silent"
             ),
             SimEvent::OutputEnabled => write!(f, "output enabled"),
-            SimEvent::OutputDisabled => write!(f, "output disabled by command"),
+            SimEvent::OutputDisabled => write!(f, "output disabled (by command, or a new session)"),
             SimEvent::WatchdogTripped { since_ms } => write!(
                 f,
                 "watchdog tripped: no command answering a recent sample for {since_ms} ms, output off (latched)"
-            ),
-            SimEvent::WatchdogExpired { since_ms } => write!(
-                f,
-                "watchdog expired: no command answering a recent sample for {since_ms} ms, output already off"
             ),
             SimEvent::FaultInjected { code, status } => match code {
                 Some(code) => write!(f, "fault injected: FAULT {code}, status {status:#06x}"),

@@ -1,6 +1,9 @@
 //! The board's firmware, emulated: session, watchdog, current limit,
 //! sensor and injected fault reports, plant, and the sample stream through
-//! the wire's faults.
+//! the wire's faults. It talks through a [`Port`]: the pty with the
+//! board's own clock ([`Board::run`]), or bytes in memory with periods
+//! stepped by the caller (`Firmware`), so that the rules of
+//! `docs/protocol.md` can be checked frame by frame without a clock.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -17,24 +20,99 @@ use crate::protocol::{
 };
 use crate::{CELL_COUNT, Encoder, LoadCells, VoltageOutput};
 
+/// The board's end of the wire, non-blocking.
+pub(super) trait Port {
+    /// Reads what the host sent.
+    fn read(&mut self, buf: &mut [u8]) -> Io;
+    /// Writes one encoded frame (delimiter included).
+    fn send_frame(&mut self, frame: &[u8]) -> Io;
+    /// Writes raw bytes (garbage between frames).
+    fn write(&mut self, bytes: &[u8]) -> Io;
+}
+
+/// The pty, with a writer that keeps a frame cut short from spoiling the
+/// next.
+pub(super) struct PtyPort {
+    pub(super) pty: pty::Pty,
+    writer: FrameWriter,
+}
+
+impl PtyPort {
+    pub(super) fn new(pty: pty::Pty) -> Self {
+        Self {
+            pty,
+            writer: FrameWriter::default(),
+        }
+    }
+}
+
+impl Port for PtyPort {
+    fn read(&mut self, buf: &mut [u8]) -> Io {
+        fdio::read(self.pty.fd(), buf)
+    }
+    fn send_frame(&mut self, frame: &[u8]) -> Io {
+        self.writer.send(self.pty.fd(), frame)
+    }
+    fn write(&mut self, bytes: &[u8]) -> Io {
+        fdio::write(self.pty.fd(), bytes)
+    }
+}
+
+/// Bytes in memory: what the host sent, not yet read, and what the board
+/// wrote, not yet taken.
+#[derive(Debug, Default)]
+pub(super) struct MemoryPort {
+    pub(super) from_host: VecDeque<u8>,
+    pub(super) to_host: Vec<u8>,
+}
+
+impl Port for MemoryPort {
+    fn read(&mut self, buf: &mut [u8]) -> Io {
+        if self.from_host.is_empty() {
+            return Io::WouldBlock;
+        }
+        let n = buf.len().min(self.from_host.len());
+        for (b, byte) in buf.iter_mut().zip(self.from_host.drain(..n)) {
+            *b = byte;
+        }
+        Io::Ready(n)
+    }
+    fn send_frame(&mut self, frame: &[u8]) -> Io {
+        self.write(frame)
+    }
+    fn write(&mut self, bytes: &[u8]) -> Io {
+        self.to_host.extend_from_slice(bytes);
+        Io::Ready(bytes.len())
+    }
+}
+
+/// Where a sample's timestamp comes from.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Clock {
+    /// Real time since the board's timer started, as its crystal counts
+    /// it, whenever the firmware gets to take the sample.
+    Real(Instant),
+    /// The periods stepped so far, at the nominal period.
+    Stepped,
+}
+
 /// The firmware's state, on the emulator's thread.
-pub(super) struct Board<F> {
+pub(super) struct Board<P, F> {
     config: BoardSimConfig,
     rig: MockRig,
-    pty: pty::Pty,
+    pub(super) port: P,
     shared: Arc<Shared>,
     on_event: F,
     wire: wire::Wire,
     decoder: FrameDecoder,
-    writer: FrameWriter,
     period: Duration,
-    /// When the board's timer started: its timestamps are real time as its
-    /// crystal counts it, whenever the firmware gets to take the sample.
-    started: Instant,
+    clock: Clock,
     /// Samples taken (the board's counter since start).
     tick: u64,
     session: bool,
-    plant_running: bool,
+    /// The operator's hand holds the body at rest, upright, until the
+    /// bridge first drives in a session.
+    held: bool,
     seq: u32,
     /// The newest sample taken this session (sent or not): what a COMMAND
     /// must answer, or one of the few before it, to feed the watchdog.
@@ -44,12 +122,10 @@ pub(super) struct Board<F> {
     /// The last frame's delimiter was flipped: the next frame merges with it.
     merge_next: bool,
     unsent_since_last: bool,
+    /// The watchdog time applied, in sample periods (at least one).
     watchdog_ticks: u64,
-    /// The last COMMAND that fed the watchdog (or the session's start).
+    /// The board's tick when the last COMMAND that fed the watchdog came.
     last_fed_tick: u64,
-    /// The watchdog expired and no COMMAND has fed it since: reported
-    /// once per silence.
-    watchdog_expired: bool,
     enabled: bool,
     duty: i16,
     /// The watchdog's latch.
@@ -72,53 +148,13 @@ pub(super) struct Board<F> {
 /// Lost samples remembered until an answer passes them.
 const PENDING_LOST_MAX: usize = 65_536;
 
-impl<F: FnMut(SimEvent)> Board<F> {
-    pub(super) fn new(
-        config: BoardSimConfig,
-        rig: MockRig,
-        pty: pty::Pty,
-        shared: Arc<Shared>,
-        on_event: F,
-    ) -> Self {
-        let nominal_ns = 1_000_000_000 / u64::from(config.rate_hz);
-        let period =
-            Duration::from_nanos((nominal_ns as f64 * (1.0 + config.clock_ppm * 1e-6)) as u64);
-        Self {
-            wire: wire::Wire::new(config.wire),
-            plant_running: !config.hold_until_hello,
-            config,
-            rig,
-            pty,
-            shared,
-            on_event,
-            decoder: FrameDecoder::new(),
-            writer: FrameWriter::default(),
-            period,
-            started: Instant::now(),
-            tick: 0,
-            session: false,
-            seq: 0,
-            newest: None,
-            delivered_one: false,
-            merge_next: false,
-            unsent_since_last: false,
-            watchdog_ticks: 5,
-            last_fed_tick: 0,
-            watchdog_expired: false,
-            enabled: false,
-            duty: 0,
-            latched: false,
-            overcurrent: false,
-            peak_current: 0.0,
-            stall_left: 0,
-            sensor_failed: false,
-            sensor_reported_tick: 0,
-            pulse_status: 0,
-            awaiting: None,
-            pending_lost: VecDeque::with_capacity(1024),
-        }
-    }
+/// The shortest watchdog the emulated board applies, ms: a request below
+/// it (0 included) is clamped up to it.
+pub(super) const WATCHDOG_MIN_MS: u16 = 1;
 
+impl<F: FnMut(SimEvent)> Board<PtyPort, F> {
+    /// The board's clock: reads commands as they come, and takes a sample
+    /// each period until the handle hangs up.
     pub(super) fn run(mut self) {
         let mut next = Instant::now() + self.period;
         while !self.shared.hang_up.load(Ordering::Relaxed) {
@@ -129,7 +165,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
                 if now >= next {
                     break;
                 }
-                if fdio::wait_readable(self.pty.fd(), next - now) == Io::Ready(1) {
+                if fdio::wait_readable(self.port.pty.fd(), next - now) == Io::Ready(1) {
                     self.receive();
                 }
             }
@@ -145,36 +181,75 @@ impl<F: FnMut(SimEvent)> Board<F> {
         let _ = self.rig.disable();
         self.shared.output_enabled.store(false, Ordering::Relaxed);
     }
+}
+
+impl<P: Port, F: FnMut(SimEvent)> Board<P, F> {
+    pub(super) fn new(
+        config: BoardSimConfig,
+        rig: MockRig,
+        port: P,
+        clock: Clock,
+        shared: Arc<Shared>,
+        on_event: F,
+    ) -> Self {
+        let nominal_ns = 1_000_000_000 / u64::from(config.rate_hz);
+        let period =
+            Duration::from_nanos((nominal_ns as f64 * (1.0 + config.clock_ppm * 1e-6)) as u64);
+        Self {
+            wire: wire::Wire::new(config.wire),
+            held: true,
+            config,
+            rig,
+            port,
+            shared,
+            on_event,
+            decoder: FrameDecoder::new(),
+            period,
+            clock,
+            tick: 0,
+            session: false,
+            seq: 0,
+            newest: None,
+            delivered_one: false,
+            merge_next: false,
+            unsent_since_last: false,
+            watchdog_ticks: 5,
+            last_fed_tick: 0,
+            enabled: false,
+            duty: 0,
+            latched: false,
+            overcurrent: false,
+            peak_current: 0.0,
+            stall_left: 0,
+            sensor_failed: false,
+            sensor_reported_tick: 0,
+            pulse_status: 0,
+            awaiting: None,
+            pending_lost: VecDeque::with_capacity(1024),
+        }
+    }
 
     /// One sample period: commands in, injected faults, watchdog, plant,
     /// sample out.
-    fn step(&mut self) {
+    pub(super) fn step(&mut self) {
         self.receive();
         self.apply_injected();
-        // The watchdog counts from the session's start: every sample wants
-        // its answer, whether or not the output drives.
-        if self.session
-            && !self.watchdog_expired
-            && self.tick - self.last_fed_tick > self.watchdog_ticks
-        {
-            self.watchdog_expired = true;
+        // The watchdog runs only while the bridge drives (docs/protocol.md,
+        // "Watchdog"): from the COMMAND that enabled it, restarted by each
+        // that feeds it. A sample instant `watchdog_ticks` periods after the
+        // last feeding COMMAND's period is at least `watchdog_ms` after it,
+        // and less than one period more.
+        if self.enabled && self.tick - self.last_fed_tick >= self.watchdog_ticks {
             let since_ms =
                 ((self.tick - self.last_fed_tick) * 1000 / u64::from(self.config.rate_hz)) as u32;
-            if self.enabled {
-                self.enabled = false;
-                self.latched = true;
-                self.shared.watchdog_trips.fetch_add(1, Ordering::Relaxed);
-                (self.on_event)(SimEvent::WatchdogTripped { since_ms });
-            } else {
-                // Nothing drives: nothing to keep off, only to report.
-                self.shared
-                    .watchdog_idle_expiries
-                    .fetch_add(1, Ordering::Relaxed);
-                (self.on_event)(SimEvent::WatchdogExpired { since_ms });
-            }
+            self.enabled = false;
+            self.duty = 0;
+            self.latched = true;
+            self.shared.watchdog_trips.fetch_add(1, Ordering::Relaxed);
+            (self.on_event)(SimEvent::WatchdogTripped { since_ms });
             self.report(fault_code::WATCHDOG, since_ms);
         }
-        if self.plant_running {
+        if !self.held {
             if self.enabled {
                 let volts = f64::from(self.duty) / f64::from(self.config.pwm_max)
                     * self.config.mock.supply_v;
@@ -214,10 +289,12 @@ impl<F: FnMut(SimEvent)> Board<F> {
         for fault in injected {
             if fault.status & status::OVERCURRENT != 0 {
                 self.enabled = false;
+                self.duty = 0;
                 self.overcurrent = true;
             }
             if fault.status & status::WATCHDOG_TRIPPED != 0 {
                 self.enabled = false;
+                self.duty = 0;
                 self.latched = true;
             }
             self.pulse_status |= fault.status & !status::TRIPS;
@@ -245,6 +322,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             && amps > limit
         {
             self.enabled = false;
+            self.duty = 0;
             self.overcurrent = true;
             self.shared
                 .overcurrent_trips
@@ -254,10 +332,10 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
     }
 
-    fn receive(&mut self) {
+    pub(super) fn receive(&mut self) {
         let mut buf = [0u8; 512];
         loop {
-            let n = match fdio::read(self.pty.fd(), &mut buf) {
+            let n = match self.port.read(&mut buf) {
                 Io::Ready(n) => n,
                 Io::WouldBlock | Io::HangUp => return,
             };
@@ -280,7 +358,10 @@ impl<F: FnMut(SimEvent)> Board<F> {
     fn handle(&mut self, message: Message) {
         match message {
             Message::HostHello(h) => {
-                let watchdog_ms = h.watchdog_ms.clamp(1, self.config.watchdog_max_ms.max(1));
+                let watchdog_ms = h.watchdog_ms.clamp(
+                    WATCHDOG_MIN_MS,
+                    self.config.watchdog_max_ms.max(WATCHDOG_MIN_MS),
+                );
                 self.send(&Message::BoardHello(BoardHello {
                     protocol_version: self.config.protocol_version,
                     board_id: self.config.board_id,
@@ -289,28 +370,35 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     pwm_max: self.config.pwm_max,
                     watchdog_ms,
                 }));
+                // Any HOST_HELLO ends the session before it: the bridge
+                // opens (a new host starts from rest) and no COMMAND of the
+                // old session answers a sample any more. Latched trips stay.
+                self.open_bridge();
+                self.session = false;
+                self.newest = None;
+                self.awaiting = None;
                 if h.protocol_version != self.config.protocol_version {
                     self.report(fault_code::VERSION, u32::from(h.protocol_version));
-                    self.session = false;
                     (self.on_event)(SimEvent::VersionRefused {
                         host_version: h.protocol_version,
                     });
                     return;
                 }
-                // A new host: the output stays as it is (off, or latched),
-                // and the counter and the watchdog start afresh.
                 self.session = true;
-                self.plant_running = true;
                 self.seq = 0;
-                self.newest = None;
                 self.delivered_one = false;
                 self.shared.samples_lost.store(0, Ordering::Relaxed);
                 self.shared.samples_lost_seen.store(0, Ordering::Relaxed);
                 self.pending_lost.clear();
-                self.watchdog_ticks =
-                    (u64::from(watchdog_ms) * u64::from(self.config.rate_hz)).div_ceil(1000);
-                self.last_fed_tick = self.tick;
-                self.watchdog_expired = false;
+                self.watchdog_ticks = (u64::from(watchdog_ms) * u64::from(self.config.rate_hz))
+                    .div_ceil(1000)
+                    .max(1);
+                // The emulator's operator stands the body back up for the
+                // new run and holds it until the bridge drives (with the
+                // bridge open, the rig cannot refuse).
+                let _ = self.rig.disable();
+                let _ = self.rig.stand_up();
+                self.held = true;
                 self.shared.sessions.fetch_add(1, Ordering::Relaxed);
                 (self.on_event)(SimEvent::Session {
                     host_version: h.protocol_version,
@@ -335,30 +423,27 @@ impl<F: FnMut(SimEvent)> Board<F> {
                     self.awaiting = None;
                     self.shared.record_answer(sent.elapsed());
                 }
-                // Only an answer to one of the last few samples feeds the
-                // watchdog or drives; any COMMAND may open the bridge.
-                let fresh = feeds_watchdog(self.newest, c.answers_seq);
+                // Only an answer to one of the last few samples of this
+                // session feeds the watchdog or drives; any COMMAND opens
+                // the bridge with `enable = 0`.
+                let fresh = self.session && feeds_watchdog(self.newest, c.answers_seq);
                 if fresh {
                     self.last_fed_tick = self.tick;
-                    self.watchdog_expired = false;
                 } else {
                     self.shared.stale_commands.fetch_add(1, Ordering::Relaxed);
                 }
-                let duty = c
-                    .duty
-                    .clamp(-(self.config.pwm_max as i16), self.config.pwm_max as i16);
+                // Out of range is clamped: the sign is the direction.
+                let full = self.config.pwm_max as i16;
+                let duty = c.duty.clamp(-full, full);
                 if c.enable && fresh && !self.latched && !self.overcurrent {
                     if !self.enabled {
                         (self.on_event)(SimEvent::OutputEnabled);
                     }
                     self.enabled = true;
+                    self.held = false;
                     self.duty = duty;
                 } else if !c.enable {
-                    if self.enabled {
-                        (self.on_event)(SimEvent::OutputDisabled);
-                    }
-                    self.enabled = false;
-                    self.duty = 0;
+                    self.open_bridge();
                 }
             }
             Message::ClearFault => {
@@ -373,6 +458,15 @@ impl<F: FnMut(SimEvent)> Board<F> {
             // Board-to-host kinds from a host: ignored.
             Message::BoardHello(_) | Message::Sample(_) | Message::Fault(_) => {}
         }
+    }
+
+    /// Opens the bridge (on command, or for a new session).
+    fn open_bridge(&mut self) {
+        if self.enabled {
+            (self.on_event)(SimEvent::OutputDisabled);
+        }
+        self.enabled = false;
+        self.duty = 0;
     }
 
     /// Takes a sample and sends it (or not: stall, drop, full port).
@@ -415,9 +509,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
         bits |= std::mem::take(&mut self.pulse_status);
         let sample = Sample {
             seq: self.seq,
-            // The board's timer, in its crystal's microseconds.
-            timestamp_us: (self.started.elapsed().as_secs_f64() * 1e6
-                / (1.0 + self.config.clock_ppm * 1e-6)) as u64 as u32,
+            timestamp_us: self.timestamp_us(),
             encoder: encoder.unwrap_or(0),
             adc,
             status: bits,
@@ -439,7 +531,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
         let mut garbage = [0u8; 48];
         let n = self.wire.garbage(self.period.as_secs_f64(), &mut garbage);
-        if n > 0 && fdio::write(self.pty.fd(), &garbage[..n]) == Io::Ready(n) {
+        if n > 0 && self.port.write(&garbage[..n]) == Io::Ready(n) {
             self.shared.garbage_bursts.fetch_add(1, Ordering::Relaxed);
             // The burst ends in a delimiter: no merge across it.
             self.merge_next = false;
@@ -466,6 +558,18 @@ impl<F: FnMut(SimEvent)> Board<F> {
         }
     }
 
+    /// The board's timer at this sample, us (wraps).
+    fn timestamp_us(&self) -> u32 {
+        match self.clock {
+            // In its crystal's microseconds.
+            Clock::Real(started) => {
+                (started.elapsed().as_secs_f64() * 1e6 / (1.0 + self.config.clock_ppm * 1e-6))
+                    as u64 as u32
+            }
+            Clock::Stepped => (self.tick * 1_000_000 / u64::from(self.config.rate_hz)) as u32,
+        }
+    }
+
     fn lost(&mut self, seq: u32) {
         if self.delivered_one {
             self.shared.samples_lost.fetch_add(1, Ordering::Relaxed);
@@ -487,7 +591,7 @@ impl<F: FnMut(SimEvent)> Board<F> {
             .bytes_flipped_up
             .fetch_add(flipped as u64, Ordering::Relaxed);
         let merged = std::mem::replace(&mut self.merge_next, false);
-        match self.writer.send(self.pty.fd(), &frame[..n]) {
+        match self.port.send_frame(&frame[..n]) {
             Io::Ready(k) if k == n => {
                 self.merge_next = delimiter;
                 if flipped > 0 || merged {

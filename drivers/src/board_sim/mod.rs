@@ -3,20 +3,29 @@
 //!
 //! It runs its own sample clock (1 kHz by default) on its own thread,
 //! answers HOST_HELLO, streams samples, applies each COMMAND's duty to the
-//! plant, and keeps the board-side watchdog from the session's start: only
+//! plant, and keeps the board-side watchdog while the bridge drives: only
 //! a COMMAND answering one of the board's last
 //! [`WATCHDOG_FRESH_SAMPLES`](crate::protocol::WATCHDOG_FRESH_SAMPLES)
 //! samples feeds it (an older one may open the bridge, never drive it).
-//! When none came for the watchdog time it reports FAULT 2, and if the
-//! output drives it opens the bridge and latches the trip until
-//! CLEAR_FAULT and a command with enable. Faults on the wire (bit flips,
-//! garbage, dropped frames), a stall, a hang-up and the board's own fault
-//! reports ([`BoardSim::inject`]) can be injected. `daq-board-sim` is its
-//! command line.
+//! When none came for the watchdog time while it drives, it opens the
+//! bridge, reports FAULT 2 and latches the trip until CLEAR_FAULT and a
+//! command with enable. Faults on the wire (bit flips, garbage, dropped
+//! frames), a stall, a hang-up and the board's own fault reports
+//! ([`BoardSim::inject`]) can be injected. `daq-board-sim` is its command
+//! line.
+//!
+//! Each session (each HOST_HELLO of its version) stands the simulated body
+//! back up at rest, as an operator does by hand before a new run, and
+//! holds it there until the bridge first drives: a daemon that reconnects
+//! after a hang-up finds it upright, so that clear-fault and arm work.
 //!
 //! When the host machine stalls (a VM's hypervisor), the emulator stalls
 //! with it: its clock skips the periods it slept through instead of
 //! bursting them, as a board frozen together with its host would.
+//!
+//! [`Firmware`] is the same firmware without its clock and its pty: bytes
+//! in, periods stepped by the caller, bytes out, for tests that check the
+//! rules of `docs/protocol.md` frame by frame.
 
 mod counters;
 mod events;
@@ -36,7 +45,7 @@ use std::thread::JoinHandle;
 use crate::mock::{MockConfig, MockRig};
 use crate::protocol::{PROTOCOL_VERSION, fault_code, status};
 use counters::Shared;
-use firmware::Board;
+use firmware::{Board, Clock, MemoryPort, PtyPort};
 
 /// The emulated board.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,11 +60,9 @@ pub struct BoardSimConfig {
     /// emulates an incompatible board).
     pub protocol_version: u16,
     /// The longest watchdog a host may ask for, ms (longer requests are
-    /// clamped to it).
+    /// clamped to it; shorter than 1 ms, 0 included, to 1 ms). BOARD_HELLO
+    /// announces the value applied.
     pub watchdog_max_ms: u16,
-    /// Hold the plant at rest until the first HOST_HELLO (someone holds
-    /// the pendulum upright until the daemon is up).
-    pub hold_until_hello: bool,
     /// The plant.
     pub mock: MockConfig,
     /// Faults on the wire.
@@ -82,7 +89,6 @@ impl Default for BoardSimConfig {
             pwm_max: 4095,
             protocol_version: PROTOCOL_VERSION,
             watchdog_max_ms: 100,
-            hold_until_hello: true,
             mock: MockConfig::default(),
             wire: WireFaults::default(),
             link: None,
@@ -175,30 +181,18 @@ impl BoardSim {
         config: BoardSimConfig,
         on_event: impl FnMut(SimEvent) + Send + 'static,
     ) -> Result<Self, BoardSimError> {
-        if !(10..=10_000).contains(&config.rate_hz) {
-            return Err(BoardSimError::Invalid(format!(
-                "rate_hz: expected 10 to 10000 Hz, got {}",
-                config.rate_hz
-            )));
-        }
-        if config.pwm_max == 0 || config.pwm_max > i16::MAX as u16 {
-            return Err(BoardSimError::Invalid(format!(
-                "pwm_max: expected 1 to 32767, got {}",
-                config.pwm_max
-            )));
-        }
-        config.wire.validate().map_err(BoardSimError::Invalid)?;
-        if !(config.clock_ppm.is_finite() && config.clock_ppm.abs() <= 100_000.0) {
-            return Err(BoardSimError::Invalid(format!(
-                "clock_ppm: expected -100000 to 100000 ppm, got {}",
-                config.clock_ppm
-            )));
-        }
-        let rig = MockRig::new(&config.mock).map_err(|e| BoardSimError::Invalid(e.to_string()))?;
+        let rig = validate(&config)?;
         let pty = pty::Pty::open(config.link.as_deref())?;
         let pty_path = pty.path().to_path_buf();
         let shared = Arc::new(Shared::default());
-        let board = Board::new(config.clone(), rig, pty, Arc::clone(&shared), on_event);
+        let board = Board::new(
+            config.clone(),
+            rig,
+            PtyPort::new(pty),
+            Clock::Real(std::time::Instant::now()),
+            Arc::clone(&shared),
+            on_event,
+        );
         let (granted_tx, granted) = std::sync::mpsc::sync_channel(1);
         let priority = config.fifo_priority;
         let thread = std::thread::Builder::new()
@@ -274,6 +268,107 @@ impl BoardSim {
 impl Drop for BoardSim {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// Checks the configuration's ranges (the message names the field) and
+/// builds the plant.
+fn validate(config: &BoardSimConfig) -> Result<MockRig, BoardSimError> {
+    if !(10..=10_000).contains(&config.rate_hz) {
+        return Err(BoardSimError::Invalid(format!(
+            "rate_hz: expected 10 to 10000 Hz, got {}",
+            config.rate_hz
+        )));
+    }
+    if config.pwm_max == 0 || config.pwm_max > i16::MAX as u16 {
+        return Err(BoardSimError::Invalid(format!(
+            "pwm_max: expected 1 to 32767, got {}",
+            config.pwm_max
+        )));
+    }
+    if config.watchdog_max_ms == 0 {
+        return Err(BoardSimError::Invalid(
+            "watchdog_max_ms: expected 1 to 65535 ms, got 0".into(),
+        ));
+    }
+    config.wire.validate().map_err(BoardSimError::Invalid)?;
+    if !(config.clock_ppm.is_finite() && config.clock_ppm.abs() <= 100_000.0) {
+        return Err(BoardSimError::Invalid(format!(
+            "clock_ppm: expected -100000 to 100000 ppm, got {}",
+            config.clock_ppm
+        )));
+    }
+    MockRig::new(&config.mock).map_err(|e| BoardSimError::Invalid(e.to_string()))
+}
+
+/// The emulated board's firmware without a clock or a pty: what a host
+/// sends goes in as bytes, the caller steps the sample periods, and what
+/// the board sends comes out as bytes. The rules are [`BoardSim`]'s,
+/// exactly (it runs the same code); a sample's timestamp is the periods
+/// stepped at the nominal rate, and `link` and `fifo_priority` are unused.
+pub struct Firmware {
+    board: Board<MemoryPort, Box<dyn FnMut(SimEvent) + Send>>,
+    shared: Arc<Shared>,
+}
+
+impl Firmware {
+    /// The board at power-up, before any period. `on_event` hears what it
+    /// does.
+    pub fn new(
+        config: BoardSimConfig,
+        on_event: impl FnMut(SimEvent) + Send + 'static,
+    ) -> Result<Self, BoardSimError> {
+        let rig = validate(&config)?;
+        let shared = Arc::new(Shared::default());
+        let board = Board::new(
+            config,
+            rig,
+            MemoryPort::default(),
+            Clock::Stepped,
+            Arc::clone(&shared),
+            Box::new(on_event) as Box<dyn FnMut(SimEvent) + Send>,
+        );
+        Ok(Self { board, shared })
+    }
+
+    /// Bytes from the host, acted on at once (as the board's UART
+    /// interrupt would): a HOST_HELLO is answered, a COMMAND applied.
+    pub fn receive(&mut self, bytes: &[u8]) {
+        self.board.port.from_host.extend(bytes);
+        self.board.receive();
+    }
+
+    /// One sample period ends: injected faults, the watchdog, the plant,
+    /// and (in a session) the sample.
+    pub fn period(&mut self) {
+        self.board.step();
+    }
+
+    /// Everything the board has sent since the last call, delimiters
+    /// included.
+    pub fn take_sent(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.board.port.to_host)
+    }
+
+    /// Makes the board report a fault of its own at the next period (as
+    /// [`BoardSim::inject`]).
+    pub fn inject(&self, fault: InjectedFault) {
+        self.shared
+            .injected
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(fault);
+    }
+
+    /// Sends no sample for the next `samples` periods (as
+    /// [`BoardSim::stall`]).
+    pub fn stall(&self, samples: u64) {
+        self.shared.stall_samples.store(samples, Ordering::Relaxed);
+    }
+
+    /// What the board has done so far.
+    pub fn counters(&self) -> SimCounters {
+        self.shared.snapshot()
     }
 }
 

@@ -274,6 +274,15 @@ fn check_hello(config: &SerialConfig, path: &str, h: &BoardHello) -> Result<(), 
             ),
         });
     }
+    if h.watchdog_ms == 0 || h.watchdog_ms > config.watchdog_ms {
+        return Err(SerialError::Board {
+            path,
+            what: format!(
+                "applies a watchdog of {} ms; driver.watchdog_ms asks {} ms (expected 1 ms up to what was asked: a longer watchdog leaves the motor on longer than configured when the host dies)",
+                h.watchdog_ms, config.watchdog_ms
+            ),
+        });
+    }
     if h.pwm_max == 0 || h.pwm_max > i16::MAX as u16 {
         return Err(SerialError::Board {
             path,

@@ -54,7 +54,8 @@ pub struct SerialConfig {
     pub baud: u32,
     /// The H-bridge's supply, V: full-scale duty applies this.
     pub supply_v: f64,
-    /// The board-side watchdog time to ask for, ms.
+    /// The board-side watchdog time to ask for, ms. A board that applies
+    /// a longer one (its BOARD_HELLO says) is refused.
     pub watchdog_ms: u16,
     /// The sample rate the loop expects, Hz; a board announcing another is
     /// refused.
@@ -92,6 +93,8 @@ pub struct SerialRig {
     /// The board's duty scale.
     pwm_max: u16,
     board_id: u32,
+    /// The watchdog time the board applies, ms (its BOARD_HELLO).
+    watchdog_ms: u16,
     enabled: bool,
     /// What the bridge drives while `enabled`, V (held when no sample
     /// came).
@@ -118,7 +121,11 @@ impl SerialRig {
     /// bridge open) until the loop's first wait takes the session over.
     pub fn open(config: SerialConfig) -> Result<Self, SerialError> {
         let session = connect::open_session(&config)?;
-        let (pwm_max, board_id) = (session.hello.pwm_max, session.hello.board_id);
+        let (pwm_max, board_id, watchdog_ms) = (
+            session.hello.pwm_max,
+            session.hello.board_id,
+            session.hello.watchdog_ms,
+        );
         let reconnector = Reconnector::start(config.clone(), session)?;
         Ok(Self {
             config,
@@ -128,6 +135,7 @@ impl SerialRig {
             catching_up: true,
             pwm_max,
             board_id,
+            watchdog_ms,
             enabled: false,
             applied_v: 0.0,
             clear_grace_until: None,
@@ -148,6 +156,7 @@ impl SerialRig {
     fn install(&mut self, mut session: Session) {
         self.pwm_max = session.hello.pwm_max;
         self.board_id = session.hello.board_id;
+        self.watchdog_ms = session.hello.watchdog_ms;
         self.drain(&mut session);
         self.session = Some(session);
         self.fresh = false;
@@ -420,15 +429,22 @@ impl Rig for SerialRig {
         Some(s)
     }
 
+    /// The board as its BOARD_HELLO announced it: the watchdog is the one
+    /// it applies (and what was asked, when the board clamped it shorter).
     fn describe(&self) -> String {
+        let asked = if self.watchdog_ms == self.config.watchdog_ms {
+            String::new()
+        } else {
+            format!(", asked {} ms", self.config.watchdog_ms)
+        };
         format!(
-            "DAQ board {:#010x} on {} (protocol {}, {} Hz, PWM +-{}, watchdog asked {} ms)",
+            "DAQ board {:#010x} on {} (protocol {}, {} Hz, PWM +-{}, watchdog {} ms{asked})",
             self.board_id,
             self.config.port.display(),
             PROTOCOL_VERSION,
             self.config.rate_hz,
             self.pwm_max,
-            self.config.watchdog_ms
+            self.watchdog_ms,
         )
     }
 }

@@ -98,7 +98,7 @@ macro_rules! given_whole {
     };
 }
 
-given_whole!(u8, u16, u32, u64, usize);
+given_whole!(u8, u16, u32, u64, usize, i32);
 
 /// A number as a person reads it (`0.005`, `1e300`, `2.5e-7`, not three
 /// hundred digits): the one formatting every refusal uses, configuration
@@ -253,8 +253,13 @@ pub struct LoopConfig {
     pub prefault_stack_kib: usize,
     /// Timer pacing: spin this long before each deadline, us.
     pub spin_us: u32,
-    /// Refuse to run unless SCHED_FIFO, mlockall and pinning are granted.
+    /// Refuse to run unless SCHED_FIFO, mlockall, pinning and the CPU
+    /// latency QoS are granted.
     pub require_rt: bool,
+    /// Hold the kernel's CPU latency QoS (`/dev/cpu_dma_latency`) at this
+    /// many us while the loop runs, so that no CPU sleeps in an idle state
+    /// slower to leave (0: the shallowest); -1: do not ask for it.
+    pub cpu_dma_latency_us: i32,
 }
 
 impl Default for LoopConfig {
@@ -268,6 +273,7 @@ impl Default for LoopConfig {
             prefault_stack_kib: 256,
             spin_us: 0,
             require_rt: false,
+            cpu_dma_latency_us: 0,
         }
     }
 }
@@ -281,6 +287,11 @@ impl LoopConfig {
     /// The tick period, whole ns.
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    /// The CPU latency QoS to hold, us (`None`: not asked for, -1).
+    pub fn cpu_dma_latency(&self) -> Option<u32> {
+        u32::try_from(self.cpu_dma_latency_us).ok()
     }
 }
 
@@ -715,6 +726,18 @@ impl Config {
             ),
             l.prefault_stack_kib,
         )?;
+        let period_us = (1e6 / l.rate_hz).floor();
+        ConfigError::range(
+            "loop.cpu_dma_latency_us",
+            l.cpu_dma_latency_us == -1
+                || (l.cpu_dma_latency_us >= 0 && f64::from(l.cpu_dma_latency_us) <= period_us),
+            &format!(
+                "-1 (do not ask for the CPU latency QoS) or 0 to {} us (one tick at loop.rate_hz = {}: an idle state slower to leave than a tick costs whole deadlines)",
+                readable(period_us),
+                readable(l.rate_hz)
+            ),
+            l.cpu_dma_latency_us,
+        )?;
         if let Some(cpu) = l.cpu {
             ConfigError::range(
                 "loop.cpu",
@@ -1090,6 +1113,14 @@ mod tests {
             (
                 "[loop]\nprefault_stack_kib = 8192\n",
                 "loop.prefault_stack_kib: expected 0 to 1024 KiB",
+            ),
+            (
+                "[loop]\ncpu_dma_latency_us = -2\n",
+                "loop.cpu_dma_latency_us: expected -1 (do not ask for the CPU latency QoS) or 0 to 1000 us",
+            ),
+            (
+                "[loop]\ncpu_dma_latency_us = 1001\n",
+                "loop.cpu_dma_latency_us: expected -1 (do not ask for the CPU latency QoS) or 0 to 1000 us",
             ),
             (
                 "[loop]\ncpu = 4096\n",

@@ -173,12 +173,55 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
         config.mock.disturbance,
         drivers::mock::DisturbanceConfig::E3
     );
-    let out = daqd().arg("--check").output().unwrap();
-    assert!(out.status.success());
+    let out = daqd()
+        .args(["--check", "--cpu", "0", "--probe-seconds", "1"])
+        .output()
+        .unwrap();
     let text = String::from_utf8(out.stdout).unwrap();
+    println!("{text}");
+    assert!(out.status.success(), "{text}");
     assert!(text.contains("configuration: valid"), "{text}");
     assert!(text.contains("SCHED_FIFO:"), "{text}");
     assert!(text.contains("mlockall:"), "{text}");
+    assert!(text.contains("CPU latency:"), "{text}");
+    // What the machine can do: each fact, then the probe and its advice.
+    assert!(text.contains("machine, for the loop's CPU 0:"), "{text}");
+    for fact in [
+        "preemption",
+        "isolated CPU",
+        "nohz_full",
+        "governor",
+        "SMT sibling",
+        "RT throttling",
+    ] {
+        assert!(text.contains(&format!("\n  {fact} ")), "{fact}: {text}");
+    }
+    assert!(text.contains("wake-up latency over "), "{text}");
+    assert!(text.contains("  verdict: "), "{text}");
+    assert!(
+        text.contains("recommended [supervisor] timing_fault_ticks = "),
+        "{text}"
+    );
+    assert!(
+        text.contains("recommended [driver] watchdog_ms = "),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_probe_time_out_of_range_is_refused() {
+    for bad in ["-1", "nan", "1e9"] {
+        let out = daqd()
+            .args(["--check", "--probe-seconds", bad])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {stderr}");
+        assert!(
+            stderr.contains("--probe-seconds: expected 0 (no probe) to 86400 s"),
+            "{stderr}"
+        );
+    }
 }
 
 /// Runs daqd with `args`, for at most `limit`: a run that outlives it is
@@ -364,5 +407,100 @@ fn waiting_for_more_subscribers_than_can_come_and_a_duration_past_a_year_are_ref
         eprintln!("{args:?}: {stderr}");
         assert_eq!(out.status.code(), Some(2), "{stderr}");
         assert!(stderr.contains(key), "{stderr}");
+    }
+}
+
+/// `Cpus_allowed_list` of a status file.
+fn allowed_cpus(status: &str) -> String {
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .expect("Cpus_allowed_list")
+        .trim()
+        .to_owned()
+}
+
+#[test]
+fn with_a_loop_cpu_every_other_thread_of_daqd_runs_off_it() {
+    use std::io::BufRead;
+    let mine = allowed_cpus(&std::fs::read_to_string("/proc/self/status").unwrap());
+    let allowed = rt_loop::parse_cpu_list(&mine).unwrap();
+    let loop_cpu = *allowed.last().unwrap();
+    let record = temp("affinity.mcap");
+    let mut child = daqd()
+        .args([
+            "--quiet",
+            "--duration",
+            "60",
+            "--cpu",
+            &loop_cpu.to_string(),
+        ])
+        .args(["--ipc-prefix", &format!("cli-{}-cpu/", std::process::id())])
+        .arg("--record")
+        .arg(&record)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Every thread is up once daqd names its stop socket.
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut start = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        start.push(line.clone());
+        if line.contains("disarm on") {
+            break;
+        }
+    }
+    let mut threads = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{}/task", child.id())).unwrap() {
+        let status = std::fs::read_to_string(task.unwrap().path().join("status")).unwrap();
+        let name = status
+            .lines()
+            .next()
+            .unwrap()
+            .trim_start_matches("Name:")
+            .trim()
+            .to_owned();
+        threads.push((name, allowed_cpus(&status)));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    std::thread::spawn(move || lines.for_each(drop));
+    let status = child.wait().unwrap();
+    let _ = std::fs::remove_file(&record);
+    println!(
+        "allowed {mine}, loop CPU {loop_cpu}; threads {threads:?}\n{}",
+        start.join("\n")
+    );
+    assert!(status.success(), "{status}: {}", start.join("\n"));
+    let names: Vec<&str> = threads.iter().map(|(n, _)| n.as_str()).collect();
+    for expected in [
+        "daqd",
+        "daqd-rt",
+        "daqd-publish",
+        "daqd-stop",
+        "daqd-console",
+        "daq-record",
+    ] {
+        assert!(names.contains(&expected), "no thread {expected}: {names:?}");
+    }
+    for (name, cpus) in &threads {
+        if name == "daqd-rt" {
+            assert_eq!(cpus, &loop_cpu.to_string(), "{threads:?}");
+        } else if allowed.len() > 1 {
+            let cpus = rt_loop::parse_cpu_list(cpus).unwrap();
+            assert!(
+                !cpus.contains(&loop_cpu),
+                "{name} may run on the loop's CPU: {threads:?}"
+            );
+            assert_eq!(cpus.len(), allowed.len() - 1, "{name}: {threads:?}");
+        } else {
+            // One CPU: nothing else to go to, and daqd says so.
+            assert_eq!(cpus, &mine, "{threads:?}");
+            assert!(
+                start.iter().any(|l| l.contains("the only one")),
+                "{start:?}"
+            );
+        }
     }
 }

@@ -201,7 +201,8 @@ where
     let handle = thread::Builder::new()
         .name(config.thread_name.clone())
         .spawn(move || {
-            let rt = rt_setup::apply(&config.rt);
+            // The latency QoS is held until the loop has ended.
+            let (rt, _qos) = rt_setup::apply(&config.rt);
             if config.require_rt && !rt.fully_granted() {
                 let _ = ready_tx.send(Err(StartError::RtRefused(Box::new(rt))));
                 return None;
@@ -348,6 +349,7 @@ mod tests {
                 fifo_priority: None,
                 lock_memory: false,
                 prefault_stack: 0,
+                cpu_dma_latency_us: None,
             },
             require_rt: false,
             thread_name: "test-loop".into(),

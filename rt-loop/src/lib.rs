@@ -5,7 +5,10 @@
 //! pre-faulted; paces it by absolute timer deadlines, by the device's own
 //! sample clock, or in virtual time; and measures, as cyclictest does, the
 //! wake-up latency and the work time into allocation-free histograms.
-//! Missed ticks are counted and skipped, never run in a burst.
+//! Missed ticks are counted and skipped, never run in a burst. It holds the
+//! kernel's CPU latency QoS while the loop runs, keeps the threads started
+//! after it off the loop's CPU ([`keep_off_cpu`]), and says what the machine
+//! can do for a loop ([`Machine`], [`measure_latency`]).
 //!
 //! ```
 //! use rt_loop::{ExecutorConfig, Flow, LoopStats, Pacing, Periodic, RtRequest, TickInfo, spawn};
@@ -24,7 +27,7 @@
 //!     period_ns: 1_000_000,
 //!     pacing: Pacing::Lockstep,
 //!     spin_ns: 0,
-//!     rt: RtRequest { cpu: None, fifo_priority: None, lock_memory: false, prefault_stack: 0 },
+//!     rt: RtRequest { cpu: None, fifo_priority: None, lock_memory: false, prefault_stack: 0, cpu_dma_latency_us: None },
 //!     require_rt: false,
 //!     thread_name: "doc".into(),
 //! };
@@ -32,15 +35,20 @@
 //! assert_eq!((done.output, done.stats.ticks), (10, 10));
 //! ```
 
+mod capability;
 mod clock;
 mod executor;
 mod histogram;
 mod rt_setup;
 
+pub use capability::{Fact, LatencyProbe, Machine, Verdict, measure_latency, parse_cpu_list};
 pub use clock::{monotonic_ns, sleep_until, wait_until};
 pub use executor::{
     DeviceWait, ExecutorConfig, Finished, Flow, LoopStats, Pacing, Periodic, Running, StartError,
     TickInfo, run, spawn,
 };
 pub use histogram::{BINS, Histogram};
-pub use rt_setup::{Grant, RtReport, RtRequest, apply, probe, rt_throttling};
+pub use rt_setup::{
+    CPU_DMA_LATENCY, Grant, LatencyHold, OffCpu, RtReport, RtRequest, apply, keep_off_cpu, probe,
+    rt_throttling,
+};

@@ -1,10 +1,13 @@
 //! Asking Linux for real-time conditions, and saying which were granted.
 //!
-//! Each request (CPU affinity, SCHED_FIFO, mlockall, a pre-faulted stack) is
-//! tried on the calling thread; a refusal is reported with its reason, never
-//! hidden, so that the caller can go on degraded or refuse to run.
+//! Each request (CPU affinity, SCHED_FIFO, mlockall, a pre-faulted stack,
+//! the CPU latency QoS) is tried on the calling thread; a refusal is
+//! reported with its reason, never hidden, so that the caller can go on
+//! degraded or refuse to run.
 
 use std::fmt;
+use std::fs::File;
+use std::io::Write;
 
 use thread_priority::{
     RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
@@ -22,6 +25,10 @@ pub struct RtRequest {
     pub lock_memory: bool,
     /// Bytes of stack to touch before the first tick.
     pub prefault_stack: usize,
+    /// Hold the kernel's CPU latency QoS (`/dev/cpu_dma_latency`) at this
+    /// many microseconds while the loop runs: no CPU enters an idle state
+    /// that takes longer than this to leave (0: none but polling).
+    pub cpu_dma_latency_us: Option<u32>,
 }
 
 impl Default for RtRequest {
@@ -31,6 +38,7 @@ impl Default for RtRequest {
             fifo_priority: Some(80),
             lock_memory: true,
             prefault_stack: 256 * 1024,
+            cpu_dma_latency_us: Some(0),
         }
     }
 }
@@ -77,6 +85,8 @@ pub struct RtReport {
     pub fifo: Grant,
     /// Memory locking.
     pub memory_lock: Grant,
+    /// The CPU latency QoS (`/dev/cpu_dma_latency`).
+    pub cpu_dma_latency: Grant,
     /// Bytes of stack pre-faulted.
     pub stack_prefaulted: usize,
     /// `kernel.sched_rt_runtime_us` and `sched_rt_period_us`: real-time
@@ -87,7 +97,10 @@ pub struct RtReport {
 impl RtReport {
     /// Whether everything asked for was granted.
     pub fn fully_granted(&self) -> bool {
-        !(self.affinity.is_refused() || self.fifo.is_refused() || self.memory_lock.is_refused())
+        !(self.affinity.is_refused()
+            || self.fifo.is_refused()
+            || self.memory_lock.is_refused()
+            || self.cpu_dma_latency.is_refused())
     }
 
     /// The refusals, one line each.
@@ -96,6 +109,7 @@ impl RtReport {
             ("CPU affinity", &self.affinity),
             ("SCHED_FIFO", &self.fifo),
             ("mlockall", &self.memory_lock),
+            ("CPU latency QoS", &self.cpu_dma_latency),
         ]
         .into_iter()
         .filter_map(|(what, g)| match g {
@@ -111,6 +125,7 @@ impl fmt::Display for RtReport {
         writeln!(f, "CPU affinity: {}", self.affinity)?;
         writeln!(f, "SCHED_FIFO:   {}", self.fifo)?;
         writeln!(f, "mlockall:     {}", self.memory_lock)?;
+        writeln!(f, "CPU latency:  {}", self.cpu_dma_latency)?;
         writeln!(
             f,
             "stack:        {} KiB pre-faulted",
@@ -172,6 +187,105 @@ fn pin(cpu: usize) -> Grant {
     }
 }
 
+fn thread_affinity() -> Option<libc::cpu_set_t> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set for the kernel to fill.
+    unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        (libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0)
+            .then_some(set)
+    }
+}
+
+fn set_thread_affinity(set: &libc::cpu_set_t) -> bool {
+    // SAFETY: `set` is a valid cpu_set_t of the size passed.
+    unsafe { libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), set) == 0 }
+}
+
+/// A CPU set as Linux writes one (`0,2-3`).
+fn cpu_list(set: &libc::cpu_set_t) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut cpu = 0;
+    let size = libc::CPU_SETSIZE as usize;
+    while cpu < size {
+        // SAFETY: CPU_ISSET only reads the set, `cpu` is below CPU_SETSIZE.
+        if unsafe { libc::CPU_ISSET(cpu, set) } {
+            let first = cpu;
+            // SAFETY: as above.
+            while cpu + 1 < size && unsafe { libc::CPU_ISSET(cpu + 1, set) } {
+                cpu += 1;
+            }
+            parts.push(if first == cpu {
+                first.to_string()
+            } else {
+                format!("{first}-{cpu}")
+            });
+        }
+        cpu += 1;
+    }
+    parts.join(",")
+}
+
+/// The calling thread kept off one CPU (the loop's): every thread it starts
+/// from now on inherits the narrower affinity, so none of them is
+/// scheduled beside the loop. Dropping it gives the calling thread back
+/// the affinity it had.
+#[derive(Debug)]
+pub struct OffCpu {
+    saved: Option<libc::cpu_set_t>,
+    /// What the calling thread now runs on, or why it still shares the CPU.
+    pub outcome: Grant,
+}
+
+impl Drop for OffCpu {
+    fn drop(&mut self) {
+        if let Some(saved) = &self.saved {
+            set_thread_affinity(saved);
+        }
+    }
+}
+
+/// Takes `cpu` out of the calling thread's affinity (see [`OffCpu`]).
+/// Where `cpu` is the only CPU it may use, it stays as it was and the
+/// outcome says so.
+pub fn keep_off_cpu(cpu: usize) -> OffCpu {
+    let refused = |why: String| OffCpu {
+        saved: None,
+        outcome: Grant::Refused(why),
+    };
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return refused(format!("CPU {cpu} is beyond CPU_SETSIZE"));
+    }
+    let Some(saved) = thread_affinity() else {
+        return refused(format!(
+            "sched_getaffinity failed: {}",
+            std::io::Error::last_os_error()
+        ));
+    };
+    let mut narrower = saved;
+    // SAFETY: CPU_CLR and CPU_COUNT only touch the set; `cpu` is below CPU_SETSIZE.
+    let left = unsafe {
+        libc::CPU_CLR(cpu, &mut narrower);
+        libc::CPU_COUNT(&narrower)
+    };
+    if left == 0 {
+        return refused(format!(
+            "CPU {cpu} is the only one this process may use ({}): the other threads share it",
+            cpu_list(&saved)
+        ));
+    }
+    if !set_thread_affinity(&narrower) {
+        return refused(format!(
+            "sched_setaffinity(CPUs {}) failed: {}",
+            cpu_list(&narrower),
+            std::io::Error::last_os_error()
+        ));
+    }
+    OffCpu {
+        saved: Some(saved),
+        outcome: Grant::Granted(format!("CPUs {}", cpu_list(&narrower))),
+    }
+}
+
 fn fifo(priority: u8) -> Grant {
     let Ok(value) = ThreadPriorityValue::try_from(priority) else {
         return Grant::Refused(format!("priority {priority} is outside 1-99"));
@@ -221,6 +335,58 @@ fn prefault_stack(bytes: usize) -> usize {
     if bytes == 0 { 0 } else { touch(bytes) }
 }
 
+/// The kernel's CPU latency QoS request: `/dev/cpu_dma_latency`.
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// A CPU latency QoS request in force: the kernel keeps it while the file
+/// is open and drops it when this is dropped (the file closed).
+#[derive(Debug)]
+pub struct LatencyHold {
+    _file: File,
+}
+
+fn hold_cpu_latency(us: u32) -> (Grant, Option<LatencyHold>) {
+    // The kernel takes a binary s32; above i32::MAX it is not a request.
+    let Ok(value) = i32::try_from(us) else {
+        return (
+            Grant::Refused(format!("{us} us is beyond the kernel's s32")),
+            None,
+        );
+    };
+    let mut file = match std::fs::OpenOptions::new()
+        .write(true)
+        .open(CPU_DMA_LATENCY)
+    {
+        Ok(file) => file,
+        Err(e) => {
+            let hint = match e.kind() {
+                std::io::ErrorKind::NotFound => {
+                    "this kernel (or container) has no PM QoS device; deep idle states stay allowed"
+                }
+                std::io::ErrorKind::PermissionDenied => {
+                    "it is root's, mode 0600: a udev rule giving the daemon's group rw \
+                     (systemd/99-daq-board.rules), and under systemd DeviceAllow=/dev/cpu_dma_latency rw"
+                }
+                _ => "deep idle states stay allowed",
+            };
+            return (
+                Grant::Refused(format!("cannot open {CPU_DMA_LATENCY}: {e} ({hint})")),
+                None,
+            );
+        }
+    };
+    match file.write_all(&value.to_ne_bytes()) {
+        Ok(()) => (
+            Grant::Granted(format!("held at {us} us through {CPU_DMA_LATENCY}")),
+            Some(LatencyHold { _file: file }),
+        ),
+        Err(e) => (
+            Grant::Refused(format!("writing {us} to {CPU_DMA_LATENCY} failed: {e}")),
+            None,
+        ),
+    }
+}
+
 fn read_proc(path: &str) -> Option<i64> {
     std::fs::read_to_string(path).ok()?.trim().parse().ok()
 }
@@ -233,9 +399,14 @@ pub fn rt_throttling() -> Option<(i64, i64)> {
     ))
 }
 
-/// Applies `request` to the calling thread and reports each outcome.
-pub fn apply(request: &RtRequest) -> RtReport {
-    RtReport {
+/// Applies `request` to the calling thread and reports each outcome. The
+/// CPU latency QoS lasts as long as the returned hold: keep it for the
+/// loop's lifetime.
+pub fn apply(request: &RtRequest) -> (RtReport, Option<LatencyHold>) {
+    let (cpu_dma_latency, hold) = request
+        .cpu_dma_latency_us
+        .map_or((Grant::NotRequested, None), hold_cpu_latency);
+    let report = RtReport {
         affinity: request.cpu.map_or(Grant::NotRequested, pin),
         memory_lock: if request.lock_memory {
             lock_memory()
@@ -243,9 +414,11 @@ pub fn apply(request: &RtRequest) -> RtReport {
             Grant::NotRequested
         },
         fifo: request.fifo_priority.map_or(Grant::NotRequested, fifo),
+        cpu_dma_latency,
         stack_prefaulted: prefault_stack(request.prefault_stack),
         rt_throttling: rt_throttling(),
-    }
+    };
+    (report, hold)
 }
 
 /// What the calling process could get, without changing the calling thread:
@@ -253,7 +426,8 @@ pub fn apply(request: &RtRequest) -> RtReport {
 pub fn probe(request: &RtRequest) -> RtReport {
     let request = request.clone();
     std::thread::spawn(move || {
-        let report = apply(&RtRequest {
+        // The QoS is asked for and let go at once: the check holds nothing.
+        let (report, _released) = apply(&RtRequest {
             lock_memory: false,
             ..request.clone()
         });
@@ -280,7 +454,90 @@ pub fn probe(request: &RtRequest) -> RtReport {
         affinity: Grant::Refused("probe thread failed".into()),
         fifo: Grant::Refused("probe thread failed".into()),
         memory_lock: Grant::Refused("probe thread failed".into()),
+        cpu_dma_latency: Grant::Refused("probe thread failed".into()),
         stack_prefaulted: 0,
         rt_throttling: rt_throttling(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn allowed_list_of_this_thread() -> String {
+        // SAFETY: gettid has no preconditions.
+        let tid = unsafe { libc::gettid() };
+        let status = std::fs::read_to_string(format!("/proc/self/task/{tid}/status")).unwrap();
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            .unwrap()
+            .trim()
+            .to_owned()
+    }
+
+    #[test]
+    fn threads_started_off_a_cpu_inherit_it_and_the_starter_gets_its_mask_back() {
+        std::thread::spawn(|| {
+            let before = allowed_list_of_this_thread();
+            let allowed = crate::parse_cpu_list(&before).unwrap();
+            let loop_cpu = *allowed.last().unwrap();
+            let off = keep_off_cpu(loop_cpu);
+            let child = std::thread::spawn(allowed_list_of_this_thread)
+                .join()
+                .unwrap();
+            println!(
+                "allowed {before}; off CPU {loop_cpu}: {}; a new thread: {child}",
+                off.outcome
+            );
+            if allowed.len() > 1 {
+                assert!(off.outcome.is_granted(), "{}", off.outcome);
+                let child_cpus = crate::parse_cpu_list(&child).unwrap();
+                assert!(!child_cpus.contains(&loop_cpu), "{child}");
+                assert_eq!(child_cpus.len(), allowed.len() - 1, "{child}");
+            } else {
+                assert!(
+                    off.outcome.to_string().contains("the only one"),
+                    "{}",
+                    off.outcome
+                );
+                assert_eq!(child, before);
+            }
+            drop(off);
+            assert_eq!(allowed_list_of_this_thread(), before);
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn the_latency_qos_is_held_while_its_hold_lives_or_its_refusal_named() {
+        let (report, hold) = apply(&RtRequest {
+            cpu: None,
+            fifo_priority: None,
+            lock_memory: false,
+            prefault_stack: 0,
+            cpu_dma_latency_us: Some(0),
+        });
+        println!("{}", report.cpu_dma_latency);
+        match &report.cpu_dma_latency {
+            Grant::Granted(what) => {
+                assert!(hold.is_some());
+                assert!(what.contains("held at 0 us"), "{what}");
+                // The device reads back the QoS in force: ours, the strictest.
+                let mut now = [0u8; 4];
+                std::io::Read::read_exact(&mut File::open(CPU_DMA_LATENCY).unwrap(), &mut now)
+                    .unwrap();
+                assert_eq!(i32::from_ne_bytes(now), 0);
+                assert!(report.fully_granted());
+            }
+            Grant::Refused(why) => {
+                assert!(hold.is_none());
+                assert!(why.contains(CPU_DMA_LATENCY), "{why}");
+                assert!(!report.fully_granted());
+                assert!(report.refusals()[0].starts_with("CPU latency QoS: "));
+            }
+            Grant::NotRequested => panic!("it was requested"),
+        }
+    }
 }

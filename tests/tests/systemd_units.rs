@@ -37,6 +37,28 @@ fn analyze(args: &[&str]) -> (bool, String) {
 }
 
 #[test]
+fn daqd_service_may_open_the_cpu_latency_qos_and_the_udev_rule_lets_it() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd");
+    let unit = std::fs::read_to_string(format!("{dir}/daqd.service")).unwrap();
+    let allowed: Vec<&str> = unit
+        .lines()
+        .filter_map(|l| l.strip_prefix("DeviceAllow="))
+        .collect();
+    println!("DeviceAllow: {allowed:?}");
+    assert!(unit.contains("\nDevicePolicy=closed\n"), "{unit}");
+    assert!(allowed.contains(&"/dev/cpu_dma_latency rw"), "{allowed:?}");
+    let rules = std::fs::read_to_string(format!("{dir}/99-daq-board.rules")).unwrap();
+    let rule = rules
+        .lines()
+        .find(|l| l.contains("KERNEL==\"cpu_dma_latency\""))
+        .unwrap_or_else(|| panic!("no udev rule for cpu_dma_latency: {rules}"));
+    assert!(
+        rule.contains("GROUP=\"daqd\"") && rule.contains("MODE=\"0660\""),
+        "{rule}"
+    );
+}
+
+#[test]
 fn units_verify_and_daqd_service_exposure_is_at_most_two() {
     let dir = staged_units();
     let daqd = dir.join("daqd.service");

@@ -56,9 +56,14 @@ struct Args {
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
-    /// Validate the configuration and the environment, report what is and is not real-time capable, exit.
+    /// Validate the configuration and the environment, report what is and is not real-time capable
+    /// (permissions, the kernel and CPU, and a measured latency probe), exit.
     #[arg(long)]
     check: bool,
+    /// `--check`: run the latency probe this long on the loop's CPU (0: skip it). An hour of it
+    /// is what the lab chooses `timing_fault_ticks` and `watchdog_ms` from.
+    #[arg(long, value_name = "SECONDS", default_value_t = 3.0)]
+    probe_seconds: f64,
     /// Write the run's summary as JSON to this file at exit.
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
@@ -157,7 +162,62 @@ fn start_calibration(args: &Args, config: &Config) -> Result<(CellCalibration, u
     })
 }
 
-fn check(config: &Config, (_, hash): &(CellCalibration, u64)) -> ExitCode {
+/// The longest latency probe `--probe-seconds` takes: a day.
+const PROBE_SECONDS_MAX: f64 = 86_400.0;
+
+/// What the machine can do for the loop: its kernel and CPU, then the
+/// latency probe and the limits it recommends.
+fn check_capability(config: &Config, probe_seconds: f64) {
+    println!("{}", rt_loop::Machine::inspect(config.loop_.cpu));
+    if probe_seconds == 0.0 {
+        println!("latency probe: skipped (--probe-seconds 0)");
+        return;
+    }
+    let mut executor = daq::daemon::executor_config(config);
+    // The probe is the loop's timing, whatever the pacing: a deadline each
+    // tick, at the priority the loop would get (lockstep asks for none).
+    if executor.rt.fifo_priority.is_none() && config.loop_.priority > 0 {
+        executor.rt.fifo_priority = Some(config.loop_.priority);
+    }
+    if executor.rt.cpu_dma_latency_us.is_none() {
+        executor.rt.cpu_dma_latency_us = config.loop_.cpu_dma_latency();
+    }
+    println!(
+        "latency probe: {probe_seconds} s of empty ticks at {} Hz, {}, {}, CPU latency QoS {} (as the loop runs)",
+        config.loop_.rate_hz,
+        config
+            .loop_
+            .cpu
+            .map_or("not pinned".to_owned(), |cpu| format!("on CPU {cpu}")),
+        executor
+            .rt
+            .fifo_priority
+            .map_or("SCHED_OTHER".to_owned(), |p| format!(
+                "SCHED_FIFO {p} if granted"
+            )),
+        executor
+            .rt
+            .cpu_dma_latency_us
+            .map_or("not asked for".to_owned(), |us| format!(
+                "{us} us if granted"
+            )),
+    );
+    match rt_loop::measure_latency(&executor, probe_seconds) {
+        Ok(probe) => {
+            if !probe.rt.fully_granted() {
+                println!("  measured degraded: {}", probe.rt.refusals().join("; "));
+            }
+            println!("  {probe}");
+            let advice = daq::daemon::advice::Advice::from_probe(&probe, config);
+            for line in advice.to_string().lines() {
+                println!("  {line}");
+            }
+        }
+        Err(e) => println!("latency probe: could not run: {e}"),
+    }
+}
+
+fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64) -> ExitCode {
     println!("configuration: valid");
     match &config.calibration_file {
         Some(path) => println!("calibration: {} (valid, hash {hash:016x})", path.display()),
@@ -202,8 +262,9 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64)) -> ExitCode {
             return ExitCode::from(1);
         }
     }
+    check_capability(config, probe_seconds);
     if rt_ok {
-        println!("real time: every request can be granted");
+        println!("real time: every request can be granted (what the machine makes of it: above)");
         ExitCode::SUCCESS
     } else if config.loop_.require_rt {
         println!("real time: REFUSED and required: daqd would not start");
@@ -244,8 +305,16 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if !(args.probe_seconds.is_finite() && (0.0..=PROBE_SECONDS_MAX).contains(&args.probe_seconds))
+    {
+        eprintln!(
+            "daqd: --probe-seconds: expected 0 (no probe) to {PROBE_SECONDS_MAX} s (a day), got {}",
+            args.probe_seconds
+        );
+        return ExitCode::from(2);
+    }
     if args.check {
-        return check(&config, &calibration);
+        return check(&config, &calibration, args.probe_seconds);
     }
     let options = RunOptions {
         duration_s: args.duration,
@@ -271,6 +340,9 @@ fn main() -> ExitCode {
         eprintln!("daqd: --summary-json {}: cannot write: {e}", path.display());
         return ExitCode::from(2);
     }
+    // The console thread runs off the loop's CPU too (the run keeps the
+    // threads it starts off it as well).
+    let _off_loop_cpu = config.loop_.cpu.map(rt_loop::keep_off_cpu);
     // From here every line goes through the console thread: a terminal
     // that stops reading must not hold the daemon (nor its exit).
     let console = match Console::stderr() {

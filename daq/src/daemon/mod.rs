@@ -3,6 +3,7 @@
 //! the housekeeping thread, and stops cleanly (output off first) on SIGINT,
 //! SIGTERM or at the end of `--duration`.
 
+pub mod advice;
 mod calibration_read;
 pub mod commands;
 pub mod console;
@@ -91,6 +92,10 @@ pub fn executor_config(config: &Config) -> ExecutorConfig {
                 .then_some(l.priority),
             lock_memory: l.lock_memory,
             prefault_stack: l.prefault_stack_kib * 1024,
+            // Lockstep never sleeps: no idle state to keep it out of.
+            cpu_dma_latency_us: l
+                .cpu_dma_latency()
+                .filter(|_| l.pacing != crate::config::PacingConfig::Lockstep),
         },
         require_rt: l.require_rt,
         thread_name: "daqd-rt".into(),
@@ -101,6 +106,7 @@ fn rt_bits(rt: &RtReport) -> u32 {
     u32::from(rt.fifo.is_granted())
         | u32::from(rt.memory_lock.is_granted()) << 1
         | u32::from(rt.affinity.is_granted()) << 2
+        | u32::from(rt.cpu_dma_latency.is_granted()) << 3
 }
 
 /// Stops the loop if the housekeeping side unwinds (a bug): the loop then
@@ -143,6 +149,11 @@ pub fn run(
     let loop_config = config.clone();
     let loop_shared = Arc::clone(&shared);
     let duration_s = options.duration_s;
+    // The loop's CPU is the loop's: this thread, and every thread started
+    // from it from here on (recorder, publisher, stop socket, the serial
+    // link's helper, calibration reads), runs off it; the loop's thread
+    // pins itself to it. The mask is given back when the run ends.
+    let off_loop_cpu = config.loop_.cpu.map(rt_loop::keep_off_cpu);
     // Nothing is created in the iceoryx2 root (the recorder's node
     // included) before it is known to be the daemon's.
     ipc::root::trust(&config.ipc)?;
@@ -207,6 +218,14 @@ pub fn run(
         on_event(&format!("daqd: {line}"));
     }
     if !rt.fully_granted() {
+    if let (Some(cpu), Some(off)) = (config.loop_.cpu, &off_loop_cpu) {
+        on_event(&match &off.outcome {
+            rt_loop::Grant::Granted(cpus) => {
+                format!("daqd: other threads: {cpus}, off the loop's CPU {cpu}")
+            }
+            other => format!("daqd: other threads: on the loop's CPU {cpu} too: {other}"),
+        });
+    }
         on_event(
             "daqd: WARNING: running degraded, without all real-time guarantees (see above; --require-rt refuses this)",
         );

@@ -88,6 +88,8 @@ pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
     /// Ticks that overran.
+    /// The CPU latency QoS (`/dev/cpu_dma_latency`) held.
+    pub cpu_latency_held: bool,
     pub overruns: u64,
     /// Deadlines skipped after overruns.
     pub skipped: u64,
@@ -180,6 +182,7 @@ impl RunSummary {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
+                cpu_latency_held: rt.cpu_dma_latency.is_granted(),
 
     /// The summary as a few lines for the terminal.
     pub fn to_text(&self) -> String {

@@ -145,7 +145,7 @@ pub struct Health {
     pub wake_log2_us: [u64; 16],
     /// Latched fault bits.
     pub faults: u32,
-    /// Real-time grants: bit 0 SCHED_FIFO, bit 1 mlockall, bit 2 CPU pinned.
+    /// Real-time grants: bit 0 SCHED_FIFO, bit 1 mlockall, bit 2 CPU pinned, bit 3 CPU latency QoS held.
     pub rt_granted: u32,
     /// Serial DAQ board: 0 no link (mock rig), 1 in session, 2
     /// disconnected (reconnecting). This and the link figures below read

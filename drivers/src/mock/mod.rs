@@ -162,6 +162,8 @@ pub struct MockRig {
     period_ns: u64,
     rig_on_plate: bool,
     masses: [Option<PlateMass>; MAX_MASSES],
+    /// The initial angle, rad (where [`MockRig::stand_up`] puts the body).
+    q0: f64,
 }
 
 /// Most test masses the mock's plate takes at once.
@@ -176,6 +178,14 @@ pub struct PlateMass {
     pub x: f64,
     /// Position on the plate, m.
     pub y: f64,
+}
+
+/// Why the simulated body was not stood up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum StandUpError {
+    /// The output is driven: disarm first.
+    #[error("the output is driven: disarm first")]
+    Driven,
 }
 
 /// Why a calibration action on the mock plate was refused.
@@ -216,7 +226,22 @@ impl MockRig {
             period_ns: 1_000_000,
             rig_on_plate: true,
             masses: [None; MAX_MASSES],
+            q0: config.q0_deg.to_radians(),
         })
+    }
+
+    /// Stands the simulated body back up: at rest at its initial angle
+    /// (`q0_deg`), the disturbance started again from now, the stall fault
+    /// and the test masses left as they are. What an operator does by hand
+    /// on the real rig after a fall; only with the output off.
+    pub fn stand_up(&mut self) -> Result<(), StandUpError> {
+        if self.drive != Drive::Open {
+            return Err(StandUpError::Driven);
+        }
+        let q0 = self.q0;
+        self.plant = Plant::new(*self.plant.params(), PlantState { q: q0, qd: 0.0 });
+        self.disturbance_offset = self.time;
+        Ok(())
     }
 
     /// Lifts the rig off the plate (`false`, for a tare or a calibration
@@ -495,6 +520,25 @@ mod tests {
         };
         let mut rig = MockRig::new(&config).unwrap();
         assert_eq!(rig.read_counts().unwrap(), -3);
+    }
+
+    #[test]
+    fn a_fallen_body_stands_up_at_rest_only_with_the_output_off() {
+        let config = MockConfig {
+            q0_deg: 10.0,
+            ..MockConfig::default()
+        };
+        let mut rig = MockRig::new(&config).unwrap();
+        // Left open, the body falls onto its end stop.
+        rig.advance(3.0);
+        let fallen = rig.truth().q.to_degrees();
+        assert!(fallen > 45.0, "fell to {fallen} deg");
+        rig.set_voltage(1.0).unwrap();
+        assert_eq!(rig.stand_up(), Err(StandUpError::Driven));
+        rig.disable().unwrap();
+        rig.stand_up().unwrap();
+        let t = rig.truth();
+        assert_eq!((t.q.to_degrees(), t.qd), (10.0, 0.0), "back at q0, at rest");
     }
 
     #[test]

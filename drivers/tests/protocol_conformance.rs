@@ -232,7 +232,7 @@ fn the_emulator_sends_exactly_the_boards_frames_of_each_sequence() {
         // current period or after the current host frame.
         let mut expected = Vec::new();
         let mut sent = Vec::new();
-        let mut compare = |expected: &mut Vec<Message>, sent: &mut Vec<Message>, at: &str| {
+        let compare = |expected: &mut Vec<Message>, sent: &mut Vec<Message>, at: &str| {
             let want: Vec<_> = expected.drain(..).map(without_adc).collect();
             let got: Vec<_> = sent.drain(..).map(without_adc).collect();
             assert_eq!(

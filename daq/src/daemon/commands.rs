@@ -52,6 +52,27 @@ pub enum Request {
     RigOnPlate(bool),
 }
 
+impl Request {
+    /// The [`command_kind`] this request came as (the `code` of the
+    /// `COMMAND` event the loop publishes when it applies it).
+    pub fn kind(&self) -> u32 {
+        match self {
+            Self::Arm => command_kind::ARM,
+            Self::Disarm => command_kind::DISARM,
+            Self::ClearFault => command_kind::CLEAR_FAULT,
+            Self::ZeroEncoder => command_kind::ZERO_ENCODER,
+            Self::SetController(_) => command_kind::SET_CONTROLLER,
+            Self::SetCompensation(_) => command_kind::SET_COMPENSATION,
+            Self::SetGains { .. } => command_kind::SET_GAINS,
+            Self::StartScenario(_) => command_kind::START_SCENARIO,
+            Self::SetCalibration(..) => command_kind::LOAD_CALIBRATION,
+            Self::PlaceMass(_) => command_kind::PLACE_MASS,
+            Self::ClearMasses => command_kind::CLEAR_MASSES,
+            Self::RigOnPlate(_) => command_kind::RIG_ON_PLATE,
+        }
+    }
+}
+
 /// A command that passed its checks.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Checked {
@@ -187,6 +208,32 @@ pub fn check(command: &Command, config: &Config) -> Result<Checked, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_checked_command_keeps_its_kind_for_its_event() {
+        let config = Config::default();
+        let mut kinds = Vec::new();
+        for kind in 1.. {
+            let command = match kind {
+                command_kind::SET_GAINS => Command::new(kind, 0.0, 0.05, 0.003),
+                command_kind::START_SCENARIO => Command::with_text(kind, "e1").unwrap(),
+                command_kind::LOAD_CALIBRATION => Command::with_text(kind, "/cal.toml").unwrap(),
+                _ => Command::new(kind, 1.0, 0.0, 0.0),
+            };
+            match check(&command, &config) {
+                Ok(Checked::Ready(request)) => kinds.push(request.kind()),
+                // Read off the housekeeping thread, then put in force as a
+                // calibration of that kind.
+                Ok(Checked::ReadCalibration(_)) => {
+                    kinds.push(Request::SetCalibration(CellCalibration::default(), 7).kind());
+                }
+                Err(e) if e.starts_with("unknown command kind") => break,
+                Err(e) => panic!("kind {kind}: {e}"),
+            }
+        }
+        assert!(kinds.len() >= 12, "{kinds:?}");
+        assert_eq!(kinds, (1..=kinds.len() as u32).collect::<Vec<u32>>());
+    }
 
     #[test]
     fn out_of_bounds_gains_and_unknown_kinds_are_refused_with_reasons() {

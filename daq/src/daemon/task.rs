@@ -13,9 +13,17 @@ use super::commands::{Outcome, Request};
 use super::relay::{Outgoing, Relay};
 use crate::config::Config;
 use crate::control::ControllerMode;
-use crate::ipc::{Event, Health, IPC_VERSION, TickState, event_kind, flags};
+use crate::ipc::{
+    Event, Health, IPC_VERSION, TickState, command_kind, event_kind, flags, stop_code,
+};
 use crate::stack::{ControlStack, Reading, TickOutput};
 use crate::supervisor::{Observation, State, Supervisor, fault};
+
+/// Commands the loop holds queued, and applies at most, in one tick.
+const COMMANDS_PER_TICK: usize = 32;
+
+/// The health report's period on the loop's clock, ns.
+const HEALTH_PERIOD_NS: u64 = 1_000_000_000;
 
 /// A command token and its request, housekeeping to loop.
 pub type CommandIn = ArrayQueue<(u64, Request)>;
@@ -68,8 +76,8 @@ impl Shared {
             disarm_requests: AtomicU64::new(0),
             disarms_applied: AtomicU64::new(0),
             stopped: AtomicBool::new(false),
-            commands: ArrayQueue::new(32),
-            outcomes: ArrayQueue::new(32),
+            commands: ArrayQueue::new(COMMANDS_PER_TICK),
+            outcomes: ArrayQueue::new(COMMANDS_PER_TICK),
             status: ArrayQueue::new(4),
             heartbeat_ns: AtomicU64::new(0),
             running: AtomicBool::new(false),
@@ -139,8 +147,11 @@ pub struct RigTask {
     config: Config,
     shared: Arc<Shared>,
     pacing: Pacing,
-    rate: u64,
+    period_ns: u64,
     start_ns: u64,
+    /// The loop's time (since `start_ns`) at which the next health report
+    /// is due.
+    next_health_ns: u64,
     end_tick: Option<u64>,
     reading: Reading,
     seq: u64,
@@ -187,15 +198,15 @@ impl RigTask {
     pub fn new(parts: TaskParts) -> Self {
         let config = parts.config;
         let dt = config.loop_.period();
-        let rate = config.loop_.rate_hz.round() as u64;
         Self {
             rig: parts.rig,
             stack: ControlStack::new(&config),
             supervisor: Supervisor::new(config.supervisor, config.model.half_base(), dt),
             relay: parts.relay,
             pacing: config.loop_.pacing.to_rt(),
-            rate: rate.max(1),
+            period_ns: config.loop_.period_ns().max(1),
             start_ns: 0,
+            next_health_ns: HEALTH_PERIOD_NS,
             end_tick: parts
                 .duration_s
                 .map(|d| (d * config.loop_.rate_hz).round() as u64),
@@ -362,9 +373,10 @@ impl RigTask {
         }
     }
 
-    fn publish_event(&mut self, kind: u32, code: u32, time_ns: u64) {
+    /// The next event, numbered, with the state and faults as they are.
+    fn event(&mut self, kind: u32, code: u32, time_ns: u64) -> Event {
         self.event_seq += 1;
-        let event = Event {
+        Event {
             version: IPC_VERSION,
             kind,
             seq: self.event_seq,
@@ -374,13 +386,20 @@ impl RigTask {
             faults: self.supervisor.faults(),
             code,
             reserved: 0,
-        };
+        }
+    }
+
+    fn publish_event(&mut self, kind: u32, code: u32, time_ns: u64) {
+        let event = self.event(kind, code, time_ns);
         if !self.send(Outgoing::Event(event)) {
             self.publish_failures += 1;
         }
     }
 
-    fn fill_health(&mut self, stats: &LoopStats, time_ns: u64) {
+    /// The health figures as of `time_ns`, after `ticks` ticks run (in a
+    /// tick: that tick included, so that `ticks - missing_samples` is the
+    /// wake-up histogram's count).
+    fn fill_health(&mut self, stats: &LoopStats, time_ns: u64, ticks: u64) {
         self.health_seq += 1;
         let q = [0.5, 0.99, 0.999, 1.0];
         self.health = Health {
@@ -388,7 +407,7 @@ impl RigTask {
             state: self.supervisor.state() as u32,
             seq: self.health_seq,
             time_ns,
-            ticks: stats.ticks,
+            ticks,
             overruns: stats.overruns,
             skipped: stats.skipped,
             missing_samples: stats.missing_samples,
@@ -416,19 +435,25 @@ impl RigTask {
         }
     }
 
-    /// Republishes the last tick with the output shown off, as the last
-    /// sample of the run.
-    fn publish_stopped(&mut self, now: u64) {
+    /// The last tick again, numbered, at `now`, with the output shown off:
+    /// the last sample of a run.
+    fn stopped_sample(&mut self, now: u64) -> TickState {
         self.seq += 1;
         let mut last = self.last;
         last.seq = self.seq;
         last.time_ns = now;
         last.v_applied = 0.0;
         last.flags &= !flags::OUTPUT_ENABLED;
+        self.last = last;
+        last
+    }
+
+    /// Publishes [`Self::stopped_sample`].
+    fn publish_stopped(&mut self, now: u64) {
+        let last = self.stopped_sample(now);
         if !self.send(Outgoing::State(last)) {
             self.publish_failures += 1;
         }
-        self.last = last;
     }
 
     /// Hands `message` to the publisher; in lockstep waits for room (until
@@ -449,8 +474,20 @@ impl RigTask {
 
 impl Drop for RigTask {
     /// Whatever ends the task (a panic included), the motor is left off.
+    /// A loop that unwinds (a bug: it ends by an error) says so on the bus
+    /// as `finish` would: the last sample with the output off, then the
+    /// stop event with code 3. Neither waits for room in the queue, even
+    /// in lockstep: nothing may hold a loop that is failing.
     fn drop(&mut self) {
         let _ = self.rig.disable();
+        if std::thread::panicking() {
+            self.shared.stopped.store(true, Ordering::Release);
+            let now = self.last.time_ns;
+            let last = self.stopped_sample(now);
+            let _ = self.relay.send(Outgoing::State(last));
+            let stop = self.event(event_kind::STOP, stop_code::ERROR, now);
+            let _ = self.relay.send(Outgoing::Event(stop));
+        }
     }
 }
 
@@ -503,8 +540,23 @@ impl Periodic for RigTask {
         if self.seq == 0 && self.config.supervisor.arm_at_start {
             let _ = self.apply(Request::Arm, &out);
         }
-        while let Some((token, request)) = self.shared.commands.pop() {
+        // The kinds of the commands applied this tick, for their events
+        // (published after the tick's state, so that an event's `tick_seq`
+        // is the tick the command took effect in).
+        let mut applied = [0u32; COMMANDS_PER_TICK + 1];
+        let mut n_applied = 0;
+        // At most a queue's worth a tick: the tick's work stays bounded
+        // however fast commands come; the rest wait for the next tick.
+        for _ in 0..COMMANDS_PER_TICK {
+            let Some((token, request)) = self.shared.commands.pop() else {
+                break;
+            };
+            let kind = request.kind();
             let outcome = self.apply(request, &out);
+            if let Outcome::Accepted(_) = outcome {
+                applied[n_applied] = kind;
+                n_applied += 1;
+            }
             let _ = self.shared.outcomes.force_push((
                 token,
                 outcome,
@@ -517,6 +569,8 @@ impl Periodic for RigTask {
         let disarms = self.shared.disarm_requests.load(Ordering::Acquire);
         if disarms != self.disarms_applied {
             self.supervisor.disarm();
+            applied[n_applied] = command_kind::DISARM;
+            n_applied += 1;
         }
         // Supervise.
         self.missing_streak = if info.sample_missing {
@@ -628,6 +682,9 @@ impl Periodic for RigTask {
             self.publish_failures += 1;
         }
         self.last = tick;
+        for &kind in &applied[..n_applied] {
+            self.publish_event(event_kind::COMMAND, kind, now);
+        }
         if state != self.last_state {
             self.publish_event(event_kind::STATE, state as u32, now);
             self.last_state = state;
@@ -648,8 +705,15 @@ impl Periodic for RigTask {
             self.publish_event(event_kind::FAULT, faults & !self.last_faults, now);
             self.last_faults = faults;
         }
-        if self.seq.is_multiple_of(self.rate) {
-            self.fill_health(stats, now);
+        // Health once a second of the loop's clock (wall time in timer and
+        // device pacing, virtual in lockstep), with the tick that completes
+        // each second since the first tick: skipped deadlines do not
+        // stretch it, and a stall of several seconds sends one report, not
+        // a burst.
+        if elapsed + self.period_ns >= self.next_health_ns {
+            let behind = (elapsed + self.period_ns - self.next_health_ns) / HEALTH_PERIOD_NS;
+            self.next_health_ns += (behind + 1) * HEALTH_PERIOD_NS;
+            self.fill_health(stats, now, stats.ticks + 1);
             if !self.send(Outgoing::Health(self.health)) {
                 self.publish_failures += 1;
             }
@@ -689,10 +753,13 @@ impl Periodic for RigTask {
         } else {
             StopReason::Duration
         };
-        self.fill_health(stats, self.last.time_ns);
+        self.fill_health(stats, self.last.time_ns, stats.ticks);
         self.publish_event(
             event_kind::STOP,
-            if reason == StopReason::Signal { 1 } else { 2 },
+            match reason {
+                StopReason::Signal => stop_code::SIGNAL,
+                StopReason::Duration => stop_code::DURATION,
+            },
             self.last.time_ns,
         );
         TaskOutput {

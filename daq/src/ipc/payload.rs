@@ -206,15 +206,29 @@ impl Health {
 pub mod event_kind {
     /// The supervisor changed state (`code` = new state).
     pub const STATE: u32 = 1;
-    /// A fault tripped (`code` = the new fault bits).
+    /// The latched faults changed (`code` = the bits newly latched; 0 when
+    /// the change only cleared bits, i.e. a clear-fault).
     pub const FAULT: u32 = 2;
-    /// A command was applied (`code` = command kind).
+    /// A command was applied (`code` = its [`command_kind`](super::command_kind);
+    /// one event per accepted command, in the order applied, a stop-socket
+    /// disarm included; refused commands publish none).
     pub const COMMAND: u32 = 3;
-    /// The daemon is stopping (`code` = 1 by signal, 2 by duration, 3 by error).
+    /// The loop has ended (`code` = a [`stop_code`](super::stop_code)).
     pub const STOP: u32 = 4;
     /// The daemon's own recorder failed (`code` = the OS error number, e.g.
     /// 28 for ENOSPC, or 0 when the failure was not the OS's).
     pub const RECORDER: u32 = 5;
+}
+
+/// `Event::code` of a [`event_kind::STOP`] event: why the loop ended.
+pub mod stop_code {
+    /// SIGINT, SIGTERM or SIGHUP (or an embedder's stop flag).
+    pub const SIGNAL: u32 = 1;
+    /// `--duration` reached.
+    pub const DURATION: u32 = 2;
+    /// The loop ended by an error (it panicked: a bug); the output was
+    /// switched off.
+    pub const ERROR: u32 = 3;
 }
 
 /// Something that happened (service `<prefix>events`, when it happens).

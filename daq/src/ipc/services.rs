@@ -287,7 +287,7 @@ fn health_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Hea
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| fail(service_name(c, "health"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "health"))(open_reason(c, &format!("{e:?}"))))
 }
 
 fn events_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Event>, IpcError> {
@@ -299,7 +299,7 @@ fn events_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Eve
         .history_size(c.events_history)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "events"))(open_reason(c, &format!("{e:?}"))))
 }
 
 fn config_service(
@@ -314,7 +314,7 @@ fn config_service(
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| fail(service_name(c, "config"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "config"))(open_reason(c, &format!("{e:?}"))))
 }
 
 type ReqRes = iceoryx2::service::port_factory::request_response::PortFactory<
@@ -332,7 +332,7 @@ fn command_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<ReqRes, I
         .max_clients(c.max_clients)
         .max_active_requests_per_client(COMMAND_REQUESTS)
         .open_or_create()
-        .map_err(|e| fail(service_name(c, "command"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "command"))(open_reason(c, &format!("{e:?}"))))
 }
 
 /// Refuses a service that exists with settings other than the daemon's:

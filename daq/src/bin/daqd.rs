@@ -92,7 +92,14 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     match args.driver.as_deref() {
         Some("serial") => {
             if !matches!(config.driver, DriverConfig::Serial(_)) {
-                config.driver = DriverConfig::Serial(SerialDriverConfig::default());
+                let mut serial = SerialDriverConfig::default();
+                // The embedded default is the demo against daq-board-sim on
+                // an ordinary kernel: the board's watchdog tolerates what its
+                // supervisor limits do (50 ms); a file of one's own keeps 5.
+                if args.config.is_none() {
+                    serial.watchdog_ms = (daq::config::BLIND_DRIVE_MAX_S * 1e3) as u16;
+                }
+                config.driver = DriverConfig::Serial(serial);
             }
             config.loop_.pacing = PacingConfig::Device;
         }

@@ -2,13 +2,14 @@
 """Print the balance rig's live state from daqd, with the official iceoryx2
 Python bindings (pip install iceoryx2==0.10.0).
 
-    python3 examples/python/live_state.py [--ipc-prefix rig/] [--count N]
+    python3 examples/python/live_state.py [--ipc-prefix rig/] [--ipc-root DIR] [--count N]
 
-The structures mirror docs/ipc.md field for field; the type names must be
-those the daemon registers ("rig::TickState", "rig::Health"). It opens the
-daemon's service and never creates it (a service created by a subscriber
-would have the subscriber's settings, and daqd would refuse it), so it may
-start before daqd: it waits for the service to appear.
+The structure mirrors docs/ipc.md field for field; the type name must be
+the one the daemon registers ("rig::TickState"). It opens the daemon's
+service and never creates it (docs/ipc.md, rules O1 and O2: a service
+created by a subscriber would have the subscriber's settings, and daqd
+would refuse it), so it may start before or after daqd: before, it says
+so and waits for the service to appear.
 """
 
 import argparse
@@ -74,20 +75,34 @@ def main() -> int:
         default=os.environ.get("DAQ_IPC_PREFIX", "rig/"),
         help="daqd's [ipc] prefix (default: $DAQ_IPC_PREFIX, else rig/)",
     )
+    parser.add_argument(
+        "--ipc-root",
+        dest="root",
+        default=os.environ.get("DAQ_IPC_ROOT", ""),
+        help="daqd's [ipc] root (default: $DAQ_IPC_ROOT, else iceoryx2's /tmp/iceoryx2)",
+    )
     parser.add_argument("--count", type=int, default=0, help="stop after N lines (0: run until Ctrl-C)")
     parser.add_argument("--every", type=int, default=100, help="print one line every N ticks")
     parser.add_argument("--timeout", type=float, default=10.0, help="give up after this many seconds without a sample")
     args = parser.parse_args()
 
     iox2.set_log_level(iox2.LogLevel.Fatal)
-    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    config = iox2.config.global_config()
+    if args.root:
+        config.global_cfg.root_path = iox2.Path.new(args.root.rstrip("/") + "/")
+    node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)
     prefix = args.prefix if args.prefix.endswith("/") else args.prefix + "/"
     name = iox2.ServiceName.new(prefix + "state")
     service, waited = None, 0.0
     while service is None:
         try:
             service = node.service_builder(name).publish_subscribe(TickState).open()
-        except iox2.PublishSubscribeOpenError:
+        except iox2.PublishSubscribeOpenError as e:
+            if str(e) not in ("DoesNotExist", "HangsInCreation", "IsMarkedForDestruction"):
+                # Waiting would not help: e.g. IncompatibleTypes (this
+                # TickState is not the daemon's).
+                print(f"cannot open {prefix}state: {e}", file=sys.stderr)
+                return 1
             if waited == 0.0:
                 print(f"waiting for daqd on {prefix}state ...", file=sys.stderr, flush=True)
             if waited > args.timeout:

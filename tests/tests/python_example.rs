@@ -1,47 +1,98 @@
-//! The shipped Python example reads the live state through the official
-//! iceoryx2 Python bindings, which proves `docs/ipc.md`'s layout from
-//! outside this project's code. CI installs the bindings
-//! (`pip install iceoryx2==0.10.0`) and sets `DAQ_REQUIRE_PYTHON=1`; without
-//! them elsewhere the test says so and passes.
+//! `docs/ipc.md` from outside this project's code, through the official
+//! iceoryx2 Python bindings: the shipped example reads the live state
+//! whether it starts before or after the daemon, and the doc's own
+//! conformance programs (a minimal subscriber and a minimal command
+//! client), taken from the page as they stand, run against the daemon.
+//!
+//! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`);
+//! there (`CI=true` or `DAQ_REQUIRE_PYTHON`) a missing python3 or package
+//! fails these tests. Elsewhere each test says what is missing and passes
+//! without running.
 
-use std::process::Command;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 use daq::config::PacingConfig;
+use daq::ipc::{self, event_kind};
 use tests::{Daemon, daemon_config};
 
-fn bindings_present() -> bool {
-    tests::python_has("iceoryx2", "iceoryx2==0.10.0")
+/// Whether python3 with the iceoryx2 0.10 bindings is here. Missing under
+/// CI, the test fails saying what is missing; elsewhere it says it skips.
+fn python_ready() -> bool {
+    let required = std::env::var("CI").is_ok_and(|v| v == "true")
+        || std::env::var_os("DAQ_REQUIRE_PYTHON").is_some();
+    let probe = "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))";
+    let missing = match Command::new("python3").args(["-c", probe]).output() {
+        Err(e) => Some(format!("python3 cannot be run ({e})")),
+        Ok(out) if !out.status.success() => Some(format!(
+            "python3 cannot import iceoryx2 ({})",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        )),
+        Ok(out) => {
+            let version = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+            (!version.starts_with("0.10.")).then(|| format!("iceoryx2 {version} is installed"))
+        }
+    };
+    match missing {
+        None => true,
+        Some(why) => {
+            assert!(
+                !required,
+                "{why}: these tests need python3 with `pip install iceoryx2==0.10.0` (.ci/run installs it), and CI=true or DAQ_REQUIRE_PYTHON requires them"
+            );
+            eprintln!(
+                "SKIPPED: {why} (pip install iceoryx2==0.10.0); not under CI, so this test passes without running"
+            );
+            false
+        }
+    }
 }
 
-#[test]
-fn python_example_prints_the_live_state_without_loss() {
-    if !bindings_present() {
-        return;
-    }
-    let mut config = daemon_config("python");
+const EXAMPLE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../examples/python/live_state.py"
+);
+
+/// A daemon in timer pacing, as a lab runs it, tolerant of a loaded test
+/// machine.
+fn timer_config(test: &str) -> daq::Config {
+    let mut config = daemon_config(test);
     config.loop_.pacing = PacingConfig::Timer;
     config.loop_.priority = 0;
     config.supervisor.timing_fault_ticks = 50;
+    config
+}
+
+fn text(out: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() {
+    if !python_ready() {
+        return;
+    }
+    let config = timer_config("python");
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../examples/python/live_state.py"
-    );
     let out = Command::new("python3")
-        .args([script, "--prefix", &prefix, "--count", "5", "--every", "50"])
+        .args([
+            EXAMPLE, "--prefix", &prefix, "--count", "5", "--every", "50",
+        ])
         .output()
         .expect("python3 runs");
     daemon.stop();
     let summary = daemon.join();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 5, "{text}");
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 5, "{stdout}");
     for line in lines {
         assert!(
             line.contains("balancing") && line.ends_with("lost 0"),
@@ -55,43 +106,174 @@ fn python_example_prints_the_live_state_without_loss() {
 
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
-    if !bindings_present() {
+    if !python_ready() {
         return;
     }
-    let mut config = daemon_config("python-first");
-    config.loop_.pacing = PacingConfig::Timer;
-    config.loop_.priority = 0;
-    config.supervisor.timing_fault_ticks = 50;
+    let config = timer_config("python-first");
     let prefix = config.ipc.prefix.clone();
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../examples/python/live_state.py"
-    );
     let child = Command::new("python3")
-        .args([
-            script,
-            "--ipc-prefix",
-            &prefix,
-            "--count",
-            "3",
-            "--every",
-            "50",
-        ])
-        .args(["--timeout", "60"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
+        .args([EXAMPLE, "--ipc-prefix", &prefix, "--count", "3"])
+        .args(["--every", "50", "--timeout", "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("python3 runs");
-    // It is waiting (it must not create the service) when the daemon starts.
-    std::thread::sleep(std::time::Duration::from_secs(2));
+    // It is waiting (it must not create the service) when the daemon
+    // starts: the daemon would refuse a service with the example's settings.
+    std::thread::sleep(Duration::from_secs(2));
     let daemon = Daemon::start(config, 20.0);
     let out = child.wait_with_output().unwrap();
     daemon.stop();
     let summary = daemon.join();
-    let text = String::from_utf8_lossy(&out.stdout);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{text}\n{err}");
-    assert!(err.contains("waiting for daqd"), "{err}");
-    assert_eq!(text.lines().count(), 3, "{text}");
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains(&format!("waiting for daqd on {prefix}state")),
+        "{stderr}"
+    );
+    assert_eq!(stdout.lines().count(), 3, "{stdout}");
+    assert!(stdout.lines().all(|l| l.ends_with("lost 0")), "{stdout}");
     assert!(summary.published > 0);
+}
+
+/// The first Python block after `heading` in docs/ipc.md.
+fn doc_program(heading: &str) -> String {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/ipc.md"))
+        .expect("docs/ipc.md");
+    let section = &doc[doc
+        .find(heading)
+        .unwrap_or_else(|| panic!("docs/ipc.md has no `{heading}`"))..];
+    let start = section.find("```python\n").expect("a Python block") + "```python\n".len();
+    section[start..start + section[start..].find("```").unwrap()].to_owned()
+}
+
+/// docs/ipc.md's minimal subscriber, started before a lockstep daemon
+/// that waits for it, gets every tick from 1 to the output-off one and the
+/// stop event.
+#[test]
+fn the_doc_subscriber_gets_every_tick_in_order_and_the_stop() {
+    if !python_ready() {
+        return;
+    }
+    let program = doc_program("#### A minimal subscriber");
+    let config = daemon_config("doc-subscriber");
+    let child = Command::new("python3")
+        .args(["-c", &program])
+        .env("DAQ_IPC_PREFIX", &config.ipc.prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs");
+    // 2 s of lockstep: the daemon waits for this one subscriber (D2).
+    let daemon = Daemon::start(config, 2.0);
+    let out = child.wait_with_output().unwrap();
+    let summary = daemon.join();
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let ticks: Vec<Vec<u64>> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("tick "))
+        .map(|l| l.split(' ').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    let last_line = stdout.lines().last().unwrap_or("");
+    eprintln!(
+        "the doc's subscriber printed {} ticks, first {:?}, last {:?}; `{last_line}`; the daemon ran {} ticks",
+        ticks.len(),
+        ticks.first(),
+        ticks.last(),
+        summary.ticks
+    );
+    assert_eq!(summary.ticks, 2000);
+    for (i, t) in ticks.iter().enumerate() {
+        assert_eq!(t[0], i as u64 + 1, "a gap or a repeat before tick {i}");
+        // Time runs on (the output-off sample repeats its tick's time).
+        if i > 0 {
+            assert!(t[1] >= ticks[i - 1][1], "time went back: {t:?}");
+        }
+    }
+    assert_eq!(ticks.len(), 2001, "2000 ticks and the output-off one");
+    let last = ticks.last().unwrap();
+    assert_eq!(
+        last[3] & u64::from(ipc::flags::OUTPUT_ENABLED),
+        0,
+        "{last:?}"
+    );
+    assert_eq!(last_line, "stop 2 last 2001 lost 0");
+}
+
+/// Runs the doc's command client with `args` against the daemon of
+/// `config`; its output line and exit code.
+fn doc_command(program: &str, config: &daq::Config, args: &[&str]) -> (String, Option<i32>) {
+    let out = Command::new("python3")
+        .args(["-c", program])
+        .args(args)
+        .env("DAQ_IPC_PREFIX", &config.ipc.prefix)
+        .env("DAQ_IPC_ROOT", &config.ipc.root)
+        .output()
+        .expect("python3 runs");
+    let (stdout, stderr) = text(&out);
+    eprintln!("command.py {} -> {stdout}{stderr}", args.join(" "));
+    (stdout.trim().to_owned(), out.status.code())
+}
+
+/// docs/ipc.md's minimal command client, on an iceoryx2 root of its own
+/// (N2): its commands are accepted or refused with the daemon's reasons,
+/// and each accepted one shows as a COMMAND event (E3).
+#[test]
+fn the_doc_command_client_is_answered_and_its_commands_show_as_events() {
+    if !python_ready() {
+        return;
+    }
+    let program = doc_program("#### A minimal command client");
+    assert!(
+        program.contains(&format!("IPC_VERSION = {}\n", ipc::IPC_VERSION)),
+        "docs/ipc.md's command client does not send this daemon's IPC_VERSION {}",
+        ipc::IPC_VERSION
+    );
+    let mut config = timer_config("doc-command");
+    let root = std::env::temp_dir().join(format!("daq-doc-root-{}", std::process::id()));
+    config.ipc.root = root.display().to_string();
+    let node = ipc::node(&config.ipc, "doc_command_test").unwrap();
+    let events = ipc::open_events_subscriber(&node, &config.ipc).unwrap();
+    let daemon = Daemon::start(config.clone(), 60.0);
+    let gains = doc_command(&program, &config, &["gains", "0", "0.05", "0.003"]);
+    let refused = doc_command(&program, &config, &["gains", "0", "5", "0.003"]);
+    let disarm = doc_command(&program, &config, &["disarm"]);
+    // The events of the accepted ones, as they come.
+    let mut commands = Vec::new();
+    let give_up = Instant::now() + Duration::from_secs(30);
+    while commands.len() < 2 && Instant::now() < give_up {
+        while let Some(e) = events.receive().unwrap() {
+            if e.payload().kind == event_kind::COMMAND {
+                commands.push(e.payload().code);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    daemon.stop();
+    daemon.join();
+    drop((events, node));
+    let _ = std::fs::remove_dir_all(&root);
+    assert_eq!(gains.1, Some(0), "{gains:?}");
+    assert!(
+        gains.0.starts_with("accepted ") && gains.0.ends_with(" gains set"),
+        "{gains:?}"
+    );
+    assert_eq!(refused.1, Some(1), "{refused:?}");
+    assert!(
+        refused.0.starts_with("refused ")
+            && refused
+                .0
+                .ends_with("kp = 5 is outside its bounds [0.005, 0.2] (config [control.bounds])"),
+        "{refused:?}"
+    );
+    assert_eq!(disarm.1, Some(0), "{disarm:?}");
+    assert!(
+        disarm.0.starts_with("accepted ") && disarm.0.ends_with(" disarmed: output off"),
+        "{disarm:?}"
+    );
+    assert_eq!(
+        commands,
+        [ipc::command_kind::SET_GAINS, ipc::command_kind::DISARM]
+    );
 }

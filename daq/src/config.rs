@@ -747,7 +747,8 @@ impl Config {
             )?;
         }
         self.model.validate()?;
-        self.supervisor.validate(l.rate_hz)?;
+        self.supervisor
+            .validate(l.rate_hz, matches!(self.driver, DriverConfig::Mock))?;
         self.ipc.validate()?;
         if l.lock_memory {
             self.ipc.validate_locked()?;
@@ -1019,13 +1020,23 @@ mod tests {
             e,
             "supervisor.sensor_fail_ticks: expected 1 to 50 ticks (50 ms at 1000 Hz: a dead sensor must not drive on its last value longer; at the full 24 V the body turns 7 deg in 50 ms), got 4294967295"
         );
-        let e = refusal("[supervisor]\ntiming_fault_ticks = 51\n");
+        // A real rig drives blind for at most 50 ms; the simulated one
+        // (the default driver) may wait out 1 s of a desktop's stalls.
+        let e = refusal("[driver]\nkind = \"serial\"\n[supervisor]\ntiming_fault_ticks = 51\n");
         assert!(
             e.starts_with(
                 "supervisor.timing_fault_ticks: expected 1 to 50 ticks (50 ms at 1000 Hz"
             ),
             "{e}"
         );
+        let e = refusal("[supervisor]\ntiming_fault_ticks = 1001\n");
+        assert!(
+            e.starts_with(
+                "supervisor.timing_fault_ticks: expected 1 to 1000 ticks (1000 ms at 1000 Hz: on the simulated rig"
+            ),
+            "{e}"
+        );
+        Config::from_toml_str("[supervisor]\ntiming_fault_ticks = 1000\n").unwrap();
         let e = refusal("[supervisor]\nzmp_ticks = 101\n");
         assert!(
             e.starts_with("supervisor.zmp_ticks: expected 1 to 100 ticks (100 ms at 1000 Hz"),
@@ -1039,7 +1050,7 @@ mod tests {
         Config::from_toml_str("[loop]\nrate_hz = 2000\n[supervisor]\nsensor_fail_ticks = 100\ntiming_fault_ticks = 100\n")
             .unwrap();
         assert!(
-            refusal("[loop]\nrate_hz = 10\n[estimator]\nvelocity_cutoff_hz = 2\n[supervisor]\nsensor_fail_ticks = 1\nzmp_ticks = 1\ntiming_fault_ticks = 2\n")
+            refusal("[loop]\nrate_hz = 10\n[estimator]\nvelocity_cutoff_hz = 2\n[driver]\nkind = \"serial\"\n[supervisor]\nsensor_fail_ticks = 1\nzmp_ticks = 1\ntiming_fault_ticks = 2\n")
                 .starts_with("supervisor.timing_fault_ticks: expected 1 to 1 ticks")
         );
         Config::from_toml_str(

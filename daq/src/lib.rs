@@ -20,6 +20,7 @@ pub mod observer;
 pub mod record;
 pub mod stack;
 pub mod supervisor;
+pub mod trip;
 pub mod voltage;
 pub mod zmp;
 

@@ -16,6 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::trip::TripCause;
 
 /// Supervisor states, as published (`TickState::state`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -201,10 +202,16 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// The longest run of missed deadlines a simulated rig may be set to
+/// tolerate, s: nothing but the simulated body can fall, and a desktop or
+/// VM kernel stalls a thread for 50-100 ms now and then (70 ms seen on the
+/// development VM under load).
+pub const SIMULATED_TIMING_MAX_S: f64 = 1.0;
+
 impl SupervisorConfig {
     /// Checks the ranges, for a loop at `rate_hz` (the tick counts are
-    /// bounded in time).
-    pub fn validate(&self, rate_hz: f64) -> Result<(), ConfigError> {
+    /// bounded in time) driving a `simulated` rig (the mock) or a real one.
+    pub fn validate(&self, rate_hz: f64, simulated: bool) -> Result<(), ConfigError> {
         let in_range = |key: &str, v: f64, lo: f64, hi: f64, what: &str| {
             ConfigError::range(key, v.is_finite() && v > lo && v <= hi, what, v)
         };
@@ -261,12 +268,21 @@ impl SupervisorConfig {
             blind,
             "a dead sensor must not drive on its last value longer; at the full 24 V the body turns 7 deg in 50 ms",
         )?;
-        ticks(
-            "supervisor.timing_fault_ticks",
-            self.timing_fault_ticks,
-            blind,
-            "missed deadlines leave the last voltage on; at the full 24 V the body turns 7 deg in 50 ms",
-        )?;
+        if simulated {
+            ticks(
+                "supervisor.timing_fault_ticks",
+                self.timing_fault_ticks,
+                SIMULATED_TIMING_MAX_S,
+                "on the simulated rig; a real rig's limit is 50 ms, since missed deadlines leave the last voltage on",
+            )?;
+        } else {
+            ticks(
+                "supervisor.timing_fault_ticks",
+                self.timing_fault_ticks,
+                blind,
+                "missed deadlines leave the last voltage on; at the full 24 V the body turns 7 deg in 50 ms",
+            )?;
+        }
         ticks(
             "supervisor.zmp_ticks",
             self.zmp_ticks,
@@ -295,6 +311,10 @@ pub struct Observation {
     pub zmp_x: Option<f64>,
     /// Whether the controller refused this tick.
     pub control_refused: bool,
+    /// This tick's wake-up latency, ns.
+    pub stall_ns: u64,
+    /// This tick's sequence number.
+    pub seq: u64,
 }
 
 /// Why an arm request was refused.
@@ -334,6 +354,10 @@ pub struct Supervisor {
     sensor_fails: u32,
     zmp_outside: u32,
     ramp: f64,
+    /// The longest stall (a late wake or a long tick) in the current run of missed deadlines, ns.
+    longest_stall_ns: u64,
+    /// Why the latched fault tripped.
+    cause: TripCause,
 }
 
 impl Supervisor {
@@ -350,7 +374,15 @@ impl Supervisor {
             sensor_fails: 0,
             zmp_outside: 0,
             ramp: 0.0,
+            longest_stall_ns: 0,
+            cause: TripCause::default(),
         }
+    }
+
+    /// Why the latched fault tripped: the bits of the tick that latched it
+    /// and its figures (bits 0 when none is latched).
+    pub fn cause(&self) -> TripCause {
+        self.cause
     }
 
     /// The current state.
@@ -407,12 +439,21 @@ impl Supervisor {
             self.faults = 0;
             self.sensor_fails = 0;
             self.zmp_outside = 0;
+            self.cause = TripCause::default();
         }
         had
     }
 
     /// Latches `bits` and switches to fault.
+    /// A trip from outside the checks (a board fault, a failed output)
+    /// records no figures.
     pub fn trip(&mut self, bits: u32) {
+        if self.faults == 0 {
+            self.cause = TripCause {
+                bits,
+                ..TripCause::default()
+            };
+        }
         self.faults |= bits;
         self.state = State::Fault;
     }
@@ -443,6 +484,9 @@ impl Supervisor {
         }
         if o.consecutive_overruns > 0 {
             self.warnings |= warning::OVERRUN;
+            self.longest_stall_ns = self.longest_stall_ns.max(o.stall_ns);
+        } else {
+            self.longest_stall_ns = 0;
         }
         if o.consecutive_overruns >= c.timing_fault_ticks {
             trip |= fault::TIMING;
@@ -467,7 +511,20 @@ impl Supervisor {
         }
         let tripped = trip & !self.faults;
         if trip != 0 {
+            let first = self.faults == 0;
             self.trip(trip);
+            if first {
+                self.cause = TripCause {
+                    bits: trip,
+                    tick_seq: o.seq,
+                    q: o.q,
+                    qd: o.qd,
+                    misses: o.consecutive_overruns,
+                    sensor_fails: self.sensor_fails,
+                    zmp_ticks: self.zmp_outside,
+                    longest_stall_ns: self.longest_stall_ns,
+                };
+            }
         }
         let scale = match self.state {
             State::Armed => {
@@ -507,6 +564,8 @@ mod tests {
             consecutive_overruns: 0,
             zmp_x: Some(0.0),
             control_refused: false,
+            stall_ns: 0,
+            seq: 0,
         }
     }
 

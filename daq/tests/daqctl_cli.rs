@@ -52,3 +52,108 @@ fn a_prefix_without_its_slash_status_with_health_and_negative_numbers() {
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     assert!(child.wait().unwrap().success());
 }
+
+/// What `daqctl status` printed, once it shows `want` (the body falls over
+/// a second or two after the trip).
+fn status_until(prefix: &str, want: &str) -> String {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (code, text) = daqctl(prefix, &["status"]);
+        if code == Some(0) && text.contains(want) {
+            return text;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "status never showed {want:?}: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn a_timing_fault_explains_itself_and_the_fallen_body_stands_up_again() {
+    let prefix = format!("ctl-fall-{}/", std::process::id());
+    let config = std::env::temp_dir().join(format!("ctl-fall-{}.toml", std::process::id()));
+    // The embedded default with the real rig's blind limit (50 ticks), the
+    // device stalling for 300 ms at 1 s: far more deadlines in a row.
+    std::fs::write(
+        &config,
+        format!(
+            "{}\n[mock.fault]\nkind = \"stall\"\nstart_s = 1.0\nduration_ms = 300.0\n",
+            daq::config::DEFAULT_TOML
+                .replace("timing_fault_ticks = 500", "timing_fault_ticks = 50")
+        ),
+    )
+    .unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "120", "--ipc-prefix", &prefix])
+        .arg("--config")
+        .arg(&config)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let text = status_until(&prefix, "stand-up first");
+    let why = text
+        .lines()
+        .find(|l| l.starts_with("fault at seq "))
+        .unwrap_or_else(|| panic!("no cause line: {text}"));
+    assert!(
+        why.contains("timing fault: ")
+            && why.contains(" deadlines missed in a row, the longest stall ")
+            && why.ends_with(" ms; limit supervisor.timing_fault_ticks = 50"),
+        "{why}"
+    );
+    // The figures: at least the limit missed, and a wake about as late as
+    // the 300 ms stall (printed, not bounded above: the machine may add).
+    let misses: u32 = why
+        .split("timing fault: ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    let late_ms: f64 = why
+        .split("the longest stall ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    eprintln!("judged: {misses} misses, a {late_ms} ms stall");
+    assert!(misses >= 50 && late_ms >= 250.0, "{why}");
+    // Out of the fault without a restart: clear, stand up, arm.
+    assert_eq!(
+        daqctl(&prefix, &["arm"]).0,
+        Some(1),
+        "arm with a fault latched"
+    );
+    assert_eq!(daqctl(&prefix, &["clear-fault"]).0, Some(0));
+    let (code, text) = daqctl(&prefix, &["arm"]);
+    assert!(code == Some(1) && text.contains("upright"), "{text}");
+    let (code, text) = daqctl(&prefix, &["stand-up"]);
+    assert!(
+        code == Some(0) && text.contains("upright at rest"),
+        "{text}"
+    );
+    let (code, text) = daqctl(&prefix, &["arm"]);
+    assert!(
+        code == Some(0) && text.starts_with("accepted: armed"),
+        "{text}"
+    );
+    let text = status_until(&prefix, "state balancing");
+    assert!(text.contains("faults none"), "{text}");
+    // Standing up while driven is refused.
+    let (code, text) = daqctl(&prefix, &["stand-up"]);
+    assert!(code == Some(1) && text.contains("disarm first"), "{text}");
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    // The status line said the same, with the way out.
+    assert!(
+        stderr.lines().any(|l| l.contains(" FAULT (")
+            && l.contains(" deadlines missed in a row, the longest stall ")
+            && l.contains("-- output off; to go on: daqctl clear-fault, then daqctl arm")),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_file(&config);
+}

@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 use daq::Config;
 use daq::ipc::{self, Command, command_kind};
 use daq::supervisor::{State, fault};
+use daq::trip::TripCause;
 
 /// Send a command to the running daqd.
 #[derive(Debug, Parser)]
@@ -90,6 +91,8 @@ enum What {
         #[arg(value_parser = ["on", "off"])]
         on: String,
     },
+    /// Mock only, output off: stand the simulated body up after a fall.
+    StandUp,
     /// Print the daemon's latest tick state and health.
     Status,
 }
@@ -131,6 +134,7 @@ fn command(what: &What) -> Result<Option<Command>, String> {
             0.0,
             0.0,
         ),
+        What::StandUp => Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0),
         What::Status => return Ok(None),
     }))
 }
@@ -197,16 +201,20 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
     );
     // Health comes once a second (a new subscriber gets the latest within
     // a tenth of one): wait for it as long as for the state.
-    let health_deadline = std::time::Instant::now() + timeout.max(Duration::from_millis(1500));
-    let report = loop {
-        if let Ok(Some(h)) = health.receive() {
-            break Some(*h.payload());
+    let health_deadline = std::time::Instant::now() + timeout.max(Duration::from_millis(2500));
+    // With a fault latched, a report from before the trip does not say
+    // why: wait for one that does (the next comes within a second).
+    let mut report: Option<ipc::Health> = None;
+    loop {
+        while let Ok(Some(h)) = health.receive() {
+            report = Some(*h.payload());
         }
-        if std::time::Instant::now() > health_deadline {
-            break None;
+        let explained = report.is_some_and(|h| t.faults == 0 || h.trip_bits != 0);
+        if explained || std::time::Instant::now() > health_deadline {
+            break;
         }
         std::thread::sleep(Duration::from_millis(5));
-    };
+    }
     match report {
         Some(h) => {
             println!(
@@ -216,10 +224,43 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
             if let Some(link) = h.link_text() {
                 println!("{link}");
             }
+            if t.faults != 0 {
+                // The limits are the daemon's own, from its announced
+                // configuration (this command's file when there is none).
+                let daemon = announced_config(&node, config).unwrap_or_else(|| config.clone());
+                let cause = TripCause::from_health(&h);
+                if cause.bits != 0 {
+                    println!(
+                        "fault at seq {}: {}",
+                        cause.tick_seq,
+                        cause.explain(&daemon.supervisor)
+                    );
+                }
+                let simulated = matches!(daemon.driver, daq::config::DriverConfig::Mock);
+                println!("{}", TripCause::way_out(t.q, &daemon.supervisor, simulated));
+            }
         }
         None => println!("no health report yet (the daemon sends one a second)"),
     }
     Ok(())
+}
+
+/// The daemon's configuration as it announced it (its history reaches a
+/// new subscriber within a tenth of a second); `None` if it does not come
+/// within half a second.
+fn announced_config(
+    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    config: &Config,
+) -> Option<Config> {
+    let subscriber = ipc::open_config_subscriber(node, &config.ipc).ok()?;
+    let deadline = std::time::Instant::now() + Duration::from_millis(500);
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(sample)) = subscriber.receive() {
+            return Config::from_toml_str(&sample.payload().toml()).ok();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
 }
 
 fn main() -> ExitCode {

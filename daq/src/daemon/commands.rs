@@ -50,6 +50,8 @@ pub enum Request {
     ClearMasses,
     /// Mock: the rig on (true) or off the plate.
     RigOnPlate(bool),
+    /// Mock: stand the fallen body up.
+    StandUp,
 }
 
 impl Request {
@@ -68,6 +70,7 @@ impl Request {
             Self::SetCalibration(..) => command_kind::LOAD_CALIBRATION,
             Self::PlaceMass(_) => command_kind::PLACE_MASS,
             Self::ClearMasses => command_kind::CLEAR_MASSES,
+            Self::StandUp => command_kind::STAND_UP,
             Self::RigOnPlate(_) => command_kind::RIG_ON_PLATE,
         }
     }
@@ -186,6 +189,7 @@ pub fn check(command: &Command, config: &Config) -> Result<Checked, String> {
             y: command.c,
         }),
         command_kind::CLEAR_MASSES => Request::ClearMasses,
+        command_kind::STAND_UP => Request::StandUp,
         command_kind::RIG_ON_PLATE => match command.a {
             0.0 => Request::RigOnPlate(false),
             1.0 => Request::RigOnPlate(true),
@@ -199,7 +203,7 @@ pub fn check(command: &Command, config: &Config) -> Result<Checked, String> {
             return Err(format!(
                 "unknown command kind {other}: expected 1 arm, 2 disarm, 3 clear-fault, 4 zero-encoder, \
                  5 controller, 6 compensation, 7 gains, 8 scenario, 9 calibration, 10 place mass, \
-                 11 clear masses, 12 rig on plate"
+                 11 clear masses, 12 rig on plate, 13 stand up"
             ));
         }
     }))

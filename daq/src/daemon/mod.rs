@@ -189,6 +189,7 @@ pub fn run(
         Err(e) => return Err(abandon_start(e, Some(publisher), logger)),
     };
     let rig_line = rig.describe();
+    let simulated = matches!(config.driver, crate::config::DriverConfig::Mock);
     let recorder_failure = logger.as_ref().map(crate::record::RecorderThread::failure);
     let watch_recorder = recorder_failure.clone();
     let mut recorder_reported = false;
@@ -217,7 +218,6 @@ pub fn run(
     for line in rt.to_string().lines() {
         on_event(&format!("daqd: {line}"));
     }
-    if !rt.fully_granted() {
     if let (Some(cpu), Some(off)) = (config.loop_.cpu, &off_loop_cpu) {
         on_event(&match &off.outcome {
             rt_loop::Grant::Granted(cpus) => {
@@ -226,6 +226,7 @@ pub fn run(
             other => format!("daqd: other threads: on the loop's CPU {cpu} too: {other}"),
         });
     }
+    if !rt.fully_granted() {
         on_event(
             "daqd: WARNING: running degraded, without all real-time guarantees (see above; --require-rt refuses this)",
         );
@@ -347,7 +348,7 @@ pub fn run(
             ));
         }
         while let Some(status) = shared.status.pop() {
-            let line = status_line(&status);
+            let line = status_line(&status, &config.supervisor, simulated);
             notifier.status(&line);
             if options.status_lines {
                 on_event(&line);

@@ -9,17 +9,26 @@ use serde::Serialize;
 use super::relay::PublisherReport;
 use super::task::{Status, StopReason, TaskOutput};
 use crate::config::Config;
-use crate::supervisor::{State, fault};
+use crate::supervisor::{State, SupervisorConfig, fault};
+use crate::trip::TripCause;
 
 /// One status line: time, q, v, both ZMPs, wake-up p99 and max, overruns,
-/// supervisor state.
-pub fn status_line(s: &Status) -> String {
+/// supervisor state; with a fault latched, why it tripped (its figures and
+/// the key of its limit in `limits`) and the way out (`simulated`: the
+/// mock rig, whose body `daqctl stand-up` stands up).
+pub fn status_line(s: &Status, limits: &SupervisorConfig, simulated: bool) -> String {
     let t = &s.state;
     let state = State::from_code(t.state).map_or("?", State::as_str);
     let faults = if t.faults == 0 {
         String::new()
     } else {
-        format!(" ({})", fault::describe(t.faults))
+        let cause = TripCause::from_health(&s.health);
+        let why = if cause.bits == 0 {
+            fault::describe(t.faults)
+        } else {
+            cause.explain(limits)
+        };
+        format!(" ({why}) -- {}", TripCause::way_out(t.q, limits, simulated))
     };
     let link = s
         .health
@@ -76,6 +85,8 @@ pub struct RtSummary {
     pub memory_locked: bool,
     /// CPU pinning granted.
     pub pinned: bool,
+    /// The CPU latency QoS (`/dev/cpu_dma_latency`) held.
+    pub cpu_latency_held: bool,
     /// One line per request, as reported at start.
     pub detail: Vec<String>,
 }
@@ -88,8 +99,6 @@ pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
     /// Ticks that overran.
-    /// The CPU latency QoS (`/dev/cpu_dma_latency`) held.
-    pub cpu_latency_held: bool,
     pub overruns: u64,
     /// Deadlines skipped after overruns.
     pub skipped: u64,
@@ -170,6 +179,7 @@ impl RunSummary {
                 fifo: rt.fifo.is_granted(),
                 memory_locked: rt.memory_lock.is_granted(),
                 pinned: rt.affinity.is_granted(),
+                cpu_latency_held: rt.cpu_dma_latency.is_granted(),
                 detail: rt.to_string().lines().map(str::to_owned).collect(),
             },
             record: None,
@@ -182,7 +192,6 @@ impl RunSummary {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
-                cpu_latency_held: rt.cpu_dma_latency.is_granted(),
 
     /// The summary as a few lines for the terminal.
     pub fn to_text(&self) -> String {

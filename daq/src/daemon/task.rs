@@ -370,6 +370,18 @@ impl RigTask {
                     }
                 }
             }
+            Request::StandUp => match self.rig.simulation() {
+                None => Outcome::Refused(
+                    "only the simulated body stands up by command: stand the rig up by hand",
+                ),
+                Some(_) if self.supervisor.state().drives() => {
+                    Outcome::Refused("the output is driven: disarm first")
+                }
+                Some(sim) => match sim.stand_up() {
+                    Ok(()) => Outcome::Accepted("the simulated body stands upright at rest"),
+                    Err(_) => Outcome::Refused("the output is driven: disarm first"),
+                },
+            },
         }
     }
 
@@ -420,6 +432,7 @@ impl RigTask {
             rt_granted: self.rt_granted,
             ..Health::default()
         };
+        self.supervisor.cause().write_to(&mut self.health);
         if let Some(link) = self.rig.link() {
             let h = &mut self.health;
             h.link_state = if link.connected { 1 } else { 2 };
@@ -600,6 +613,8 @@ impl Periodic for RigTask {
                 .max(self.missing_streak),
             zmp_x: out.zmp_measured.valid.then_some(out.zmp_measured.x),
             control_refused: out.control_error.is_some(),
+            stall_ns: info.latency_ns.max(info.last_work_ns),
+            seq: self.seq + 1,
         };
         let verdict = self.supervisor.check(&observation);
         // Write, or keep the output off.

@@ -11,7 +11,7 @@ fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 }
 
 /// Version of every payload layout below; bumped on any change.
-pub const IPC_VERSION: u32 = 3;
+pub const IPC_VERSION: u32 = 4;
 
 /// `TickState::flags` bits.
 pub mod flags {
@@ -180,6 +180,32 @@ pub struct Health {
     /// slower); 0 until two seconds of samples.
     #[serde(default)]
     pub board_clock_ppm: f64,
+    /// Why the latched fault tripped (IPC version 4): the bits of the tick
+    /// that latched it (0: none latched); the figures below are that
+    /// tick's (`daq::trip::TripCause`).
+    #[serde(default)]
+    pub trip_bits: u32,
+    /// Deadlines missed in a row.
+    #[serde(default)]
+    pub trip_misses: u32,
+    /// The tick's `TickState::seq`.
+    #[serde(default)]
+    pub trip_tick_seq: u64,
+    /// Angle, rad.
+    #[serde(default)]
+    pub trip_q: f64,
+    /// Rate, rad/s.
+    #[serde(default)]
+    pub trip_qd: f64,
+    /// The longest stall in the run of missed deadlines (the later of a tick's wake-up latency and the previous tick's work time), ns.
+    #[serde(default)]
+    pub trip_longest_stall_ns: u64,
+    /// Failed sensor reads in a row.
+    #[serde(default)]
+    pub trip_sensor_fails: u32,
+    /// Ticks in a row with the measured ZMP outside the support.
+    #[serde(default)]
+    pub trip_zmp_ticks: u32,
 }
 
 impl Health {
@@ -323,6 +349,9 @@ pub mod command_kind {
     pub const CLEAR_MASSES: u32 = 11;
     /// Mock only: `a` = 0 lifts the rig off the plate, 1 puts it back.
     pub const RIG_ON_PLATE: u32 = 12;
+    /// Mock only, output off: stand the simulated body up at rest (after a
+    /// fall), its disturbance started again.
+    pub const STAND_UP: u32 = 13;
 }
 
 /// A request on the command service (`<prefix>command`).
@@ -476,10 +505,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_health_report_recorded_before_the_link_figures_still_reads() {
+    fn a_health_report_recorded_before_the_link_and_trip_figures_still_reads() {
         let mut value = serde_json::to_value(Health::default()).unwrap();
         let map = value.as_object_mut().unwrap();
-        map.retain(|k, _| !k.starts_with("link_") && !k.starts_with("board_"));
+        map.retain(|k, _| {
+            !k.starts_with("link_") && !k.starts_with("board_") && !k.starts_with("trip_")
+        });
         let back: Health = serde_json::from_value(value).unwrap();
         assert_eq!(back, Health::default());
     }
@@ -487,7 +518,7 @@ mod tests {
     #[test]
     fn sizes_are_fixed_and_padding_free() {
         assert_eq!(size_of::<TickState>(), 224);
-        assert_eq!(size_of::<Health>(), 344);
+        assert_eq!(size_of::<Health>(), 392);
         assert_eq!(size_of::<Event>(), 48);
         assert_eq!(size_of::<Command>(), 160);
         assert_eq!(size_of::<Reply>(), 112);

@@ -185,6 +185,34 @@ pub fn health() -> Vec<u8> {
                 Number,
                 "the board's clock against the host's, ppm (+ slower)",
             ),
+            (
+                "trip_bits",
+                Uint,
+                "fault bits of the tick that latched the fault (0: none latched)",
+            ),
+            ("trip_misses", Uint, "deadlines missed in a row at the trip"),
+            (
+                "trip_tick_seq",
+                Uint,
+                "sequence number of the tripping tick",
+            ),
+            ("trip_q", Number, "angle at the trip, rad"),
+            ("trip_qd", Number, "rate at the trip, rad/s"),
+            (
+                "trip_longest_stall_ns",
+                Uint,
+                "longest stall (late wake or long tick) in the run of missed deadlines, ns",
+            ),
+            (
+                "trip_sensor_fails",
+                Uint,
+                "failed sensor reads in a row at the trip",
+            ),
+            (
+                "trip_zmp_ticks",
+                Uint,
+                "ticks in a row with the measured ZMP outside the support",
+            ),
         ],
     )
 }

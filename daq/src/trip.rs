@@ -1,0 +1,201 @@
+//! Why a fault tripped, with its figures, and the way out: what the status
+//! line and `daqctl status` say about a latched fault.
+//!
+//! ```
+//! use daq::supervisor::{SupervisorConfig, fault};
+//! use daq::trip::TripCause;
+//!
+//! let cause = TripCause {
+//!     bits: fault::TIMING,
+//!     misses: 9,
+//!     longest_stall_ns: 8_500_000,
+//!     ..TripCause::default()
+//! };
+//! assert_eq!(
+//!     cause.explain(&SupervisorConfig::default()),
+//!     "timing fault: 9 deadlines missed in a row, the longest stall 8.5 ms; limit supervisor.timing_fault_ticks = 5"
+//! );
+//! ```
+
+use crate::ipc::Health;
+use crate::supervisor::{SupervisorConfig, fault};
+
+/// What the supervisor saw in the tick that latched a fault (the first
+/// trip after a clear; later trips add bits, not causes).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TripCause {
+    /// The fault bits that tripped in that tick (0: nothing latched).
+    pub bits: u32,
+    /// The tick's sequence number.
+    pub tick_seq: u64,
+    /// Angle, rad.
+    pub q: f64,
+    /// Rate, rad/s.
+    pub qd: f64,
+    /// Deadlines missed in a row.
+    pub misses: u32,
+    /// Failed sensor reads in a row.
+    pub sensor_fails: u32,
+    /// Ticks in a row with the measured ZMP outside the support.
+    pub zmp_ticks: u32,
+    /// The longest stall in the run of missed deadlines (the later of a tick's wake-up latency and the previous tick's work time), ns.
+    pub longest_stall_ns: u64,
+}
+
+impl TripCause {
+    /// The cause as the health report carries it.
+    pub fn from_health(h: &Health) -> Self {
+        Self {
+            bits: h.trip_bits,
+            tick_seq: h.trip_tick_seq,
+            q: h.trip_q,
+            qd: h.trip_qd,
+            misses: h.trip_misses,
+            sensor_fails: h.trip_sensor_fails,
+            zmp_ticks: h.trip_zmp_ticks,
+            longest_stall_ns: h.trip_longest_stall_ns,
+        }
+    }
+
+    /// Puts the cause into a health report.
+    pub fn write_to(&self, h: &mut Health) {
+        h.trip_bits = self.bits;
+        h.trip_tick_seq = self.tick_seq;
+        h.trip_q = self.q;
+        h.trip_qd = self.qd;
+        h.trip_misses = self.misses;
+        h.trip_sensor_fails = self.sensor_fails;
+        h.trip_zmp_ticks = self.zmp_ticks;
+        h.trip_longest_stall_ns = self.longest_stall_ns;
+    }
+
+    /// One clause per tripped bit, with the figure that tripped it and the
+    /// configuration key that sets its limit.
+    pub fn explain(&self, limits: &SupervisorConfig) -> String {
+        let mut parts = Vec::new();
+        for (bit, _) in fault::NAMES {
+            if self.bits & bit != 0 {
+                parts.push(self.clause(bit, limits));
+            }
+        }
+        if parts.is_empty() {
+            "no fault".to_owned()
+        } else {
+            parts.join("; ")
+        }
+    }
+
+    fn clause(&self, bit: u32, c: &SupervisorConfig) -> String {
+        match bit {
+            fault::ANGLE => format!(
+                "angle limit: |q| = {:.1} deg; limit supervisor.q_limit_deg = {}",
+                self.q.abs().to_degrees(),
+                c.q_limit_deg
+            ),
+            fault::RATE => format!(
+                "rate limit: |qd| = {:.2} rad/s; limit supervisor.qd_limit = {}",
+                self.qd.abs(),
+                c.qd_limit
+            ),
+            fault::NON_FINITE => "a computed value was not finite (NaN or infinity)".to_owned(),
+            fault::SENSOR => format!(
+                "sensor failure: {} reads failed in a row; limit supervisor.sensor_fail_ticks = {}",
+                self.sensor_fails, c.sensor_fail_ticks
+            ),
+            fault::TIMING => format!(
+                "timing fault: {} deadlines missed in a row, the longest stall {:.1} ms; limit supervisor.timing_fault_ticks = {}",
+                self.misses,
+                self.longest_stall_ns as f64 * 1e-6,
+                c.timing_fault_ticks
+            ),
+            fault::OUTPUT => {
+                "output failure: the voltage could not be set or switched off".to_owned()
+            }
+            fault::ZMP => format!(
+                "ZMP outside the support: {} ticks in a row; limit supervisor.zmp_ticks = {}",
+                self.zmp_ticks, c.zmp_ticks
+            ),
+            fault::CONTROL => "the controller refused a tick (see the events)".to_owned(),
+            fault::BOARD => {
+                "the DAQ board reported a fault (daqctl status shows its count)".to_owned()
+            }
+            _ => format!("fault bit {bit:#x}"),
+        }
+    }
+
+    /// What the operator does next, given the angle now and whether the
+    /// rig is the simulated one.
+    pub fn way_out(q_now: f64, limits: &SupervisorConfig, simulated: bool) -> String {
+        let upright = q_now.is_finite() && q_now.abs() <= limits.arm_window_deg.to_radians();
+        let clear = "output off; to go on: daqctl clear-fault, then daqctl arm";
+        match (upright, simulated) {
+            (true, _) => clear.to_owned(),
+            (false, true) => format!(
+                "{clear}; the simulated body lies at {:.0} deg: daqctl stand-up first",
+                q_now.to_degrees()
+            ),
+            (false, false) => format!(
+                "{clear}; the body lies at {:.0} deg: stand it up by hand first (arm takes |q| <= supervisor.arm_window_deg = {})",
+                q_now.to_degrees(),
+                limits.arm_window_deg
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_health_report_carries_the_cause_whole() {
+        let cause = TripCause {
+            bits: fault::TIMING | fault::SENSOR,
+            tick_seq: 4200,
+            q: 0.1,
+            qd: -0.2,
+            misses: 9,
+            sensor_fails: 3,
+            zmp_ticks: 1,
+            longest_stall_ns: 8_500_000,
+        };
+        let mut h = Health::default();
+        cause.write_to(&mut h);
+        assert_eq!(TripCause::from_health(&h), cause);
+    }
+
+    #[test]
+    fn every_clause_names_its_figure_and_key() {
+        let c = SupervisorConfig::default();
+        let cause = TripCause {
+            bits: fault::ANGLE | fault::RATE | fault::SENSOR | fault::ZMP,
+            q: -0.7,
+            qd: 3.25,
+            sensor_fails: 50,
+            zmp_ticks: 20,
+            ..TripCause::default()
+        };
+        let text = cause.explain(&c);
+        assert_eq!(
+            text,
+            format!(
+                "angle limit: |q| = 40.1 deg; limit supervisor.q_limit_deg = {}; rate limit: |qd| = 3.25 rad/s; limit supervisor.qd_limit = {}; sensor failure: 50 reads failed in a row; limit supervisor.sensor_fail_ticks = {}; ZMP outside the support: 20 ticks in a row; limit supervisor.zmp_ticks = {}",
+                c.q_limit_deg, c.qd_limit, c.sensor_fail_ticks, c.zmp_ticks
+            )
+        );
+        assert_eq!(TripCause::default().explain(&c), "no fault");
+    }
+
+    #[test]
+    fn the_way_out_says_to_stand_the_body_up_when_it_is_down() {
+        let c = SupervisorConfig::default();
+        assert_eq!(
+            TripCause::way_out(0.01, &c, true),
+            "output off; to go on: daqctl clear-fault, then daqctl arm"
+        );
+        assert!(
+            TripCause::way_out(1.57, &c, true).ends_with("lies at 90 deg: daqctl stand-up first")
+        );
+        assert!(TripCause::way_out(-1.57, &c, false).contains("stand it up by hand first"));
+    }
+}

@@ -98,6 +98,16 @@ fn effective_config(args: &Args) -> Result<Config, String> {
                 // supervisor limits do (50 ms); a file of one's own keeps 5.
                 if args.config.is_none() {
                     serial.watchdog_ms = (daq::config::BLIND_DRIVE_MAX_S * 1e3) as u16;
+                    // The mock's half second of missed deadlines is for a
+                    // simulated body; a board drives a real bridge: the
+                    // most a real rig may be set to.
+                    config.supervisor.timing_fault_ticks = config
+                        .supervisor
+                        .timing_fault_ticks
+                        .min(daq::config::ticks_within(
+                            daq::config::BLIND_DRIVE_MAX_S,
+                            config.loop_.rate_hz,
+                        ));
                 }
                 config.driver = DriverConfig::Serial(serial);
             }

@@ -359,3 +359,23 @@ fn each_session_starts_with_the_body_upright_and_held_until_the_bridge_drives() 
     }
     println!("{moved} counts after 300 ms of drive; 0 for the 2000 samples of the next session");
 }
+
+/// The emulator's operator (not a protocol rule): with the bridge open, a
+/// CLEAR_FAULT finds the body stood up and held, as at a session's start.
+#[test]
+fn the_emulators_operator_stands_the_body_up_at_a_clear_fault_with_the_bridge_open() {
+    let mut bench = driving(50);
+    for _ in 0..300 {
+        bench.command(2000, true);
+        bench.quiet_period();
+    }
+    bench.command(0, false);
+    let fallen = bench.quiet_period().encoder;
+    assert!(fallen > 100, "the body did not move: {fallen} counts");
+    bench.send(Message::ClearFault);
+    for _ in 0..500 {
+        let s = bench.quiet_period();
+        assert_eq!(s.encoder, 0, "seq {}", s.seq);
+    }
+    println!("{fallen} counts before the clear; 0 for the 500 samples after it");
+}

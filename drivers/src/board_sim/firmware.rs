@@ -454,6 +454,15 @@ impl<P: Port, F: FnMut(SimEvent)> Board<P, F> {
                 }
                 // A sensor that is still failing is reported again at once.
                 self.sensor_failed = false;
+                // The emulator's operator, asked to clear, first stands a
+                // fallen body back up (as at a session's start) and holds
+                // it until the bridge drives, so that clear-fault then arm
+                // recovers without a new emulator. Not a protocol rule: a
+                // real board has no hands.
+                if !self.enabled {
+                    let _ = self.rig.stand_up();
+                    self.held = true;
+                }
             }
             // Board-to-host kinds from a host: ignored.
             Message::BoardHello(_) | Message::Sample(_) | Message::Fault(_) => {}

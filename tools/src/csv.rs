@@ -5,12 +5,15 @@ use std::io::{self, Write};
 
 use daq::ipc::TickState;
 
-/// The header: every column's name carries its unit (`_m` metres, `_n`
-/// newtons, `_nm` newton metres, `_rad_s` rad/s, `_us` microseconds);
-/// `flags` and `faults` are the bits of docs/ipc.md (`TickState`).
-pub const HEADER: &str = "seq,t_s,state,faults,counts,q_rad,qd_rad_s,u_nm,tau_hat_nm,v_cmd_v,v_applied_v,\
-pxc_m,pxm_m,pym_m,cell0_n,cell1_n,cell2_n,cell3_n,cell0_raw,cell1_raw,cell2_raw,cell3_raw,\
-flags,wake_latency_us,true_q_rad,true_qd_rad_s,true_tau_p_nm,true_zmp_m";
+/// The header: every column's name ends in its unit, spelled so that it
+/// cannot be misread (`_s` seconds, `_rad`, `_rad_s` rad/s, `_N_m` newton
+/// metres, `_V` volts, `_m` metres, `_N` newtons, `_us` microseconds;
+/// `_raw` ADC counts); `counts` are encoder counts, `flags` and `faults`
+/// the bits of docs/ipc.md (`TickState`). README.md ("CSV columns") lists
+/// every column.
+pub const HEADER: &str = "seq,t_s,state,faults,counts,q_rad,qd_rad_s,u_N_m,tau_hat_N_m,v_cmd_V,v_applied_V,\
+pxc_m,pxm_m,pym_m,cell0_N,cell1_N,cell2_N,cell3_N,cell0_raw,cell1_raw,cell2_raw,cell3_raw,\
+flags,wake_latency_us,true_q_rad,true_qd_rad_s,true_tau_p_N_m,true_zmp_m";
 
 /// Writes the header line.
 pub fn write_header(w: &mut impl Write) -> io::Result<()> {
@@ -87,5 +90,59 @@ mod tests {
         assert_eq!(row.trim_end().split(',').count(), HEADER.split(',').count());
         assert!(row.starts_with("3,0.002000,"));
         assert!(row.contains(",,"), "NaN is an empty cell: {row}");
+    }
+
+    /// The unit suffixes a column may end in, as README.md lists them.
+    const SUFFIXES: [&str; 9] = [
+        "_s", "_rad", "_rad_s", "_N_m", "_V", "_m", "_N", "_us", "_raw",
+    ];
+
+    #[test]
+    fn every_column_ends_in_an_unmistakable_unit_or_is_a_count() {
+        let counts = ["seq", "state", "faults", "counts", "flags"];
+        for column in HEADER.split(',') {
+            assert!(
+                counts.contains(&column) || SUFFIXES.iter().any(|s| column.ends_with(s)),
+                "column `{column}` has no unit suffix of {SUFFIXES:?}"
+            );
+            assert!(
+                !column.ends_with("_nm") && !column.ends_with("_n") && !column.ends_with("_v"),
+                "column `{column}`: a lower-case unit reads as another one"
+            );
+        }
+    }
+
+    /// The columns README.md's "CSV columns" table names (`cell0_N` ...
+    /// `cell3_N` stands for the four).
+    fn readme_columns() -> Vec<String> {
+        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+            .expect("README.md beside the workspace");
+        let section = readme
+            .split("\n### CSV columns\n")
+            .nth(1)
+            .expect("README.md has a `### CSV columns` section");
+        let mut names = Vec::new();
+        for row in section.lines().take_while(|l| !l.starts_with('#')) {
+            let Some(first) = row.strip_prefix("| `") else {
+                continue;
+            };
+            let cell = first.split(" |").next().unwrap_or_default();
+            let named: Vec<&str> = cell.split('`').step_by(2).collect();
+            if cell.contains("...") {
+                let (from, to) = (named[0], named[named.len() - 1]);
+                let stem = from.trim_start_matches("cell0");
+                assert_eq!(to, format!("cell3{stem}"), "README row {row}");
+                names.extend((0..4).map(|i| format!("cell{i}{stem}")));
+            } else {
+                names.extend(named.iter().map(|n| (*n).to_owned()));
+            }
+        }
+        names
+    }
+
+    #[test]
+    fn the_readme_lists_every_column_in_order() {
+        let header: Vec<&str> = HEADER.split(',').collect();
+        assert_eq!(readme_columns(), header);
     }
 }

@@ -62,12 +62,12 @@ fn export_writes_the_rows_of_the_time_range_with_a_header() {
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
+    let header = lines.next().unwrap();
     assert!(
-        lines
-            .next()
-            .unwrap()
-            .starts_with("seq,t_s,state,faults,counts,q_rad")
+        header.starts_with("seq,t_s,state,faults,counts,q_rad,qd_rad_s,u_N_m,tau_hat_N_m,v_cmd_V,"),
+        "{header}"
     );
+    assert!(header.ends_with(",true_tau_p_N_m,true_zmp_m"), "{header}");
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 1001, "t from 1 s to 2 s inclusive");
     assert!(rows[0].starts_with("1001,1.000000,"), "{}", rows[0]);

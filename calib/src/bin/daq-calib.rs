@@ -24,7 +24,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 /// Calibrate the load cells.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(version, about = "Calibrates the four load cells against the running daqd (or a replayed record) and writes the calibration file the daemon loads", long_about = None)]
 struct Args {
     /// Where to write the calibration (TOML).
     #[arg(long, short, default_value = "calibration.toml")]

@@ -15,7 +15,7 @@ use daq::trip::TripCause;
 
 /// Send a command to the running daqd.
 #[derive(Debug, Parser)]
-#[command(version, about, allow_negative_numbers = true)]
+#[command(version, about = "Sends one command to the running daqd and prints its answer, or shows its latest state and health (daqctl status)", long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// The daemon's configuration file (for its `[ipc]` settings).
     #[arg(long, short)]

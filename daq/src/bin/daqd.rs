@@ -17,7 +17,7 @@ use daq::{Config, experiment};
 
 /// The balance rig's data-acquisition and control daemon.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None, allow_negative_numbers = true)]
+#[command(version, about = "The balance rig's 1 kHz data-acquisition and control daemon: runs the control loop on a real-time thread against the simulated or the real rig, publishes every tick and takes commands", long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// Configuration file (TOML). Without it: the embedded default (mock rig, timer pacing,
     /// joint controller with the observer, the E2 load, armed at start).

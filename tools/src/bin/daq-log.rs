@@ -15,7 +15,11 @@ use tools::cli::{ipc_config, parse_duration, parse_size, stop_flag};
 
 /// Record daqd to MCAP.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about = "Records the daemon's services to MCAP, recovers a record a crash cut short, and tells what a record holds",
+    long_about = "Records the daemon's services to MCAP, recovers a record a crash cut short, and tells what a record holds.\n\n    daq-log record run.mcap [--split-size 500M] [--split-time 10m]\n    daq-log recover crashed.mcap saved.mcap\n    daq-log info run.mcap"
+)]
 struct Args {
     #[command(subcommand)]
     what: What,

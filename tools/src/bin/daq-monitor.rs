@@ -16,7 +16,11 @@ use tools::monitor::{MonitorState, draw};
 
 /// Watch daqd live.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about = "Watches the running daemon live: a terminal dashboard of q, v, both ZMPs in the support polygon, the supervisor state, wake-up latency, overruns and gaps",
+    long_about = "Watches the running daemon live: a terminal dashboard of q, v, both ZMPs in the support polygon, the supervisor state, wake-up latency, overruns and gaps.\n\nq, Esc or Ctrl-C quit."
+)]
 struct Args {
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]

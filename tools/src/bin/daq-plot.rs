@@ -13,7 +13,11 @@ use tools::plot::{Figure, draw_file};
 
 /// Draw a recording like the paper's figures.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about = "Draws a recording like the paper's Figures 5-7, as PNG or SVG (by the output's extension)",
+    long_about = None
+)]
 struct Args {
     /// The recording (MCAP).
     file: PathBuf,

@@ -19,7 +19,11 @@ use tools::cli::{ipc_config, stop_flag};
 
 /// Replay a recording on the IPC services.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about = "Republishes a recording on the daemon's IPC services, in the daemon's place, at the recorded pace or faster",
+    long_about = "Republishes a recording on the daemon's IPC services, in the daemon's place, at the recorded pace or faster.\n\n    daq-replay run.mcap [--speed 2] [--ipc-prefix rig/]\n\nThe calibration tool, the monitor and the logger run against it as against a live daemon. With a daemon running on the same prefix it is refused (each service admits one publisher)."
+)]
 struct Args {
     /// The recording (MCAP).
     file: PathBuf,

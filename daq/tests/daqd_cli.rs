@@ -68,6 +68,7 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
     let json = std::fs::read_to_string(&summary).unwrap();
     assert!(json.contains("\"output_off\": true"), "{json}");
     assert!(json.contains("\"stopped_by\": \"signal\""), "{json}");
+    assert!(json.contains("\"cpu_latency_held\": "), "{json}");
     let _ = std::fs::remove_file(summary);
 }
 
@@ -473,6 +474,11 @@ fn with_a_loop_cpu_every_other_thread_of_daqd_runs_off_it() {
         start.join("\n")
     );
     assert!(status.success(), "{status}: {}", start.join("\n"));
+    // The latency QoS is among the requests the start reports.
+    assert!(
+        start.iter().any(|l| l.starts_with("daqd: CPU latency:  ")),
+        "{start:?}"
+    );
     let names: Vec<&str> = threads.iter().map(|(n, _)| n.as_str()).collect();
     for expected in [
         "daqd",

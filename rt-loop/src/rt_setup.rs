@@ -346,6 +346,10 @@ pub struct LatencyHold {
 }
 
 fn hold_cpu_latency(us: u32) -> (Grant, Option<LatencyHold>) {
+    hold_cpu_latency_at(CPU_DMA_LATENCY, us)
+}
+
+fn hold_cpu_latency_at(device: &str, us: u32) -> (Grant, Option<LatencyHold>) {
     // The kernel takes a binary s32; above i32::MAX it is not a request.
     let Ok(value) = i32::try_from(us) else {
         return (
@@ -353,10 +357,7 @@ fn hold_cpu_latency(us: u32) -> (Grant, Option<LatencyHold>) {
             None,
         );
     };
-    let mut file = match std::fs::OpenOptions::new()
-        .write(true)
-        .open(CPU_DMA_LATENCY)
-    {
+    let mut file = match std::fs::OpenOptions::new().write(true).open(device) {
         Ok(file) => file,
         Err(e) => {
             let hint = match e.kind() {
@@ -370,18 +371,18 @@ fn hold_cpu_latency(us: u32) -> (Grant, Option<LatencyHold>) {
                 _ => "deep idle states stay allowed",
             };
             return (
-                Grant::Refused(format!("cannot open {CPU_DMA_LATENCY}: {e} ({hint})")),
+                Grant::Refused(format!("cannot open {device}: {e} ({hint})")),
                 None,
             );
         }
     };
     match file.write_all(&value.to_ne_bytes()) {
         Ok(()) => (
-            Grant::Granted(format!("held at {us} us through {CPU_DMA_LATENCY}")),
+            Grant::Granted(format!("held at {us} us through {device}")),
             Some(LatencyHold { _file: file }),
         ),
         Err(e) => (
-            Grant::Refused(format!("writing {us} to {CPU_DMA_LATENCY} failed: {e}")),
+            Grant::Refused(format!("writing {us} to {device} failed: {e}")),
             None,
         ),
     }
@@ -508,6 +509,39 @@ mod tests {
         })
         .join()
         .unwrap();
+    }
+
+    #[test]
+    fn a_missing_qos_device_is_a_refusal_that_says_why_and_spoils_full_grant() {
+        let (grant, hold) = hold_cpu_latency_at("/nonexistent/cpu_dma_latency", 0);
+        println!("{grant}");
+        assert!(hold.is_none());
+        let Grant::Refused(why) = &grant else {
+            panic!("{grant}")
+        };
+        assert!(
+            why.starts_with("cannot open /nonexistent/cpu_dma_latency: No such file"),
+            "{why}"
+        );
+        assert!(why.contains("no PM QoS device"), "{why}");
+        let report = RtReport {
+            affinity: Grant::Granted("CPU 1".into()),
+            fifo: Grant::Granted("priority 80".into()),
+            memory_lock: Grant::Granted("current and future pages".into()),
+            cpu_dma_latency: grant,
+            stack_prefaulted: 0,
+            rt_throttling: None,
+        };
+        // What --require-rt judges.
+        assert!(!report.fully_granted());
+        assert_eq!(report.refusals().len(), 1);
+        assert!(report.refusals()[0].starts_with("CPU latency QoS: cannot open"));
+        assert!(
+            report
+                .to_string()
+                .contains("CPU latency:  REFUSED: cannot open"),
+            "{report}"
+        );
     }
 
     #[test]

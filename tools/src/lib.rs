@@ -1,6 +1,7 @@
 //! Tools around the balance-rig daemon. Each binary in `src/bin` is one
 //! tool; the modules here are what they share.
 
+pub mod annotate;
 pub mod cli;
 pub mod csv;
 pub mod monitor;

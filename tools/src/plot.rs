@@ -1,7 +1,9 @@
 //! Figures like the paper's Figures 5-7 from a recording: the angle, the
 //! voltage, the computed against the measured ZMP with the support
 //! polygon's edges, and the observer's estimate; in simulated records the
-//! ground truth beside the estimates.
+//! ground truth beside the estimates. Lines under the title and marks on
+//! the time axis (see [`crate::annotate`]) say how the run was set up and
+//! what happened in it.
 
 use std::path::Path;
 use std::sync::Once;
@@ -10,6 +12,9 @@ use daq::ipc::{TickState, flags};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use crate::annotate::{Mark, MarkKind};
 
 /// DejaVu Sans (see `assets/DejaVuSans-LICENSE.txt`): bundled so that no
 /// system font library is needed.
@@ -31,6 +36,24 @@ pub struct Figure<'a> {
     pub half_base: f64,
     /// Title over the figure.
     pub title: &'a str,
+    /// Smaller lines under the title (how the run was set up, the causes
+    /// of its faults).
+    pub notes: &'a [String],
+    /// Vertical lines on every panel's time axis, labelled on the first.
+    pub marks: &'a [Mark],
+}
+
+/// At most this many marks are labelled (all are drawn).
+const LABELLED_MARKS: usize = 40;
+
+/// A mark's colour.
+fn mark_color(kind: MarkKind) -> RGBColor {
+    match kind {
+        MarkKind::State => RGBColor(0, 110, 160),
+        MarkKind::Fault => RGBColor(200, 0, 0),
+        MarkKind::Command => RGBColor(140, 90, 0),
+        MarkKind::Stop => RGBColor(90, 90, 90),
+    }
 }
 
 /// Points of one series, thinned to about `max` for drawing.
@@ -70,6 +93,13 @@ type Area<'a, DB> = DrawingArea<DB, Shift>;
 /// One line of a panel: its legend, colour and points.
 type Trace<'a> = (&'a str, RGBColor, &'a [(f64, f64)]);
 
+/// Where a panel's marks go, and whether their labels are written there.
+#[derive(Clone, Copy)]
+struct Marks<'a> {
+    marks: &'a [Mark],
+    labelled: bool,
+}
+
 fn panel<DB: DrawingBackend>(
     area: &Area<'_, DB>,
     caption: &str,
@@ -77,10 +107,11 @@ fn panel<DB: DrawingBackend>(
     t_end: f64,
     lines: &[Trace<'_>],
     extra_y: &[f64],
+    marks: Marks<'_>,
 ) -> Result<(), String> {
     let mut all: Vec<&[(f64, f64)]> = lines.iter().map(|l| l.2).collect();
-    let marks: Vec<(f64, f64)> = extra_y.iter().map(|y| (0.0, *y)).collect();
-    all.push(&marks);
+    let extra_points: Vec<(f64, f64)> = extra_y.iter().map(|y| (0.0, *y)).collect();
+    all.push(&extra_points);
     let (lo, hi) = range(&all, 1e-6);
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 20))
@@ -116,6 +147,43 @@ fn panel<DB: DrawingBackend>(
             ))
             .map_err(|e| e.to_string())?;
     }
+    for mark in marks.marks {
+        let color = mark_color(mark.kind);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(mark.t_s, lo), (mark.t_s, hi)],
+                6,
+                4,
+                color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    if marks.labelled {
+        // Labels in four rows from the top, so that marks close together
+        // (arming, then balancing 0.2 s later) do not write over each
+        // other; a label near the right edge ends at its line.
+        let rows = 4;
+        let step = (hi - lo) / 14.0;
+        for (i, mark) in marks.marks.iter().take(LABELLED_MARKS).enumerate() {
+            let y = hi - step * (0.3 + (i % rows) as f64);
+            let anchor = if mark.t_s > 0.7 * t_end {
+                HPos::Right
+            } else {
+                HPos::Left
+            };
+            let style = ("sans-serif", 14)
+                .into_font()
+                .color(&mark_color(mark.kind))
+                .pos(Pos::new(anchor, VPos::Top));
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!(" {} ", mark.label),
+                    (mark.t_s, y),
+                    style,
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -134,9 +202,22 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     };
     let t0 = first.time_ns;
     let t_end = last.time_ns.saturating_sub(t0) as f64 * 1e-9;
-    let titled = root
+    let mut titled = root
         .titled(fig.title, ("sans-serif", 26))
         .map_err(|e| e.to_string())?;
+    for note in fig.notes {
+        titled = titled
+            .titled(note, ("sans-serif", 15))
+            .map_err(|e| e.to_string())?;
+    }
+    let labelled = Marks {
+        marks: fig.marks,
+        labelled: true,
+    };
+    let unlabelled = Marks {
+        labelled: false,
+        ..labelled
+    };
     let rows = titled.split_evenly((4, 1));
     let truth = fig.states.iter().any(|s| s.flags & flags::TRUTH_VALID != 0);
     let n = 3000;
@@ -146,7 +227,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     if truth {
         q_lines.push(("q true", RGBColor(120, 120, 120), &q_true));
     }
-    panel(&rows[0], "Angle", "q [deg]", t_end, &q_lines, &[])?;
+    panel(&rows[0], "Angle", "q [deg]", t_end, &q_lines, &[], labelled)?;
     let v = series(fig.states, t0, n, |s| s.v_applied);
     panel(
         &rows[1],
@@ -155,6 +236,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
         t_end,
         &[("v applied", RED, &v)],
         &[],
+        unlabelled,
     )?;
     let pxc = series(fig.states, t0, n, |s| s.pxc * 1e3);
     let pxm = series(fig.states, t0, n, |s| s.pxm * 1e3);
@@ -174,6 +256,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
         t_end,
         &z_lines,
         &[edge, -edge],
+        unlabelled,
     )?;
     let hat = series(fig.states, t0, n, |s| s.tau_hat * 1e3);
     let tau = series(fig.states, t0, n, |s| s.truth_tau_p * 1e3);
@@ -188,6 +271,7 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
         t_end,
         &t_lines,
         &[],
+        unlabelled,
     )?;
     root.present().map_err(|e| e.to_string())
 }

@@ -130,6 +130,8 @@ fn run(args: Args) -> anyhow::Result<bool> {
                 states: &states,
                 half_base: config.model.half_base(),
                 title: &title,
+                notes: &[tools::annotate::setup(&config)],
+                marks: &[],
             },
         )
         .map_err(anyhow::Error::msg)?;

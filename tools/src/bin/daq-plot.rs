@@ -1,5 +1,7 @@
 //! `daq-plot`: figures like the paper's Figures 5-7 from a recording, as
-//! PNG or SVG (by the output's extension).
+//! PNG or SVG (by the output's extension), titled from the record's
+//! metadata, its events marked on the time axis and the causes of its
+//! faults under the title (see `tools::annotate`).
 //!
 //!     daq-plot run.mcap -o run.png
 
@@ -8,15 +10,19 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use daq::record::read_recording;
+use tools::annotate;
 use tools::cli::half_base;
 use tools::plot::{Figure, draw_file};
+
+/// At most this many faults' causes are written under the title.
+const MAX_CAUSES: usize = 3;
 
 /// Draw a recording like the paper's figures.
 #[derive(Debug, Parser)]
 #[command(
     version,
-    about = "Draws a recording like the paper's Figures 5-7, as PNG or SVG (by the output's extension)",
-    long_about = None
+    about = "Draws a recording like the paper's Figures 5-7 (PNG or SVG), titled from its metadata, with its state changes and faults marked on the time axis",
+    long_about = "Draws a recording like the paper's Figures 5-7 (PNG or SVG), titled from its metadata, with its state changes and faults marked on the time axis.\n\n    daq-plot run.mcap -o run.png\n\nThe title names the controller, the compensation, the disturbance and the start time recorded in the file's metadata (the file name without it); every state change, fault, stop and command that changed the run is a vertical line with a label, and a fault's cause is written under the title."
 )]
 struct Args {
     /// The recording (MCAP).
@@ -24,7 +30,8 @@ struct Args {
     /// Output: .png or .svg (default: the recording's name with .png).
     #[arg(long, short)]
     output: Option<PathBuf>,
-    /// Title (default: the file name).
+    /// Title (default: the experiment's name from the metadata, or the
+    /// file name); the lines of how the run was set up stay under it.
     #[arg(long)]
     title: Option<String>,
 }
@@ -40,18 +47,25 @@ fn run(args: Args) -> Result<PathBuf, String> {
     let output = args
         .output
         .unwrap_or_else(|| args.file.with_extension("png"));
-    let title = args.title.unwrap_or_else(|| {
-        rec.metadata
-            .get("experiment")
-            .cloned()
-            .unwrap_or_else(|| args.file.display().to_string())
-    });
+    let title = annotate::title(&rec.metadata, &args.file);
+    let mut notes: Vec<String> = title.detail.into_iter().collect();
+    let causes = annotate::fault_causes(&rec.states, &rec.events, &rec.health, &rec.metadata);
+    notes.extend(causes.iter().take(MAX_CAUSES).cloned());
+    if causes.len() > MAX_CAUSES {
+        notes.push(format!(
+            "and {} more faults (marked on the time axis)",
+            causes.len() - MAX_CAUSES
+        ));
+    }
+    let marks = annotate::marks(&rec.states, &rec.events);
     draw_file(
         &output,
         &Figure {
             states: &rec.states,
             half_base: half_base(&rec.metadata),
-            title: &title,
+            title: args.title.as_deref().unwrap_or(&title.main),
+            notes: &notes,
+            marks: &marks,
         },
     )?;
     Ok(output)

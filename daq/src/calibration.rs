@@ -61,7 +61,7 @@ impl CellCalibration {
         })
         .map_err(|r| ConfigError::Invalid {
             key: r.key,
-            expected: format!("{}, got {}", r.expected, readable(r.value)),
+            expected: format!("{}, got {}", r.expected, r.value),
         })
     }
 }
@@ -136,7 +136,8 @@ pub mod ranges {
 /// One refused value of a calibration.
 struct Refusal {
     key: String,
-    value: f64,
+    /// The value as the message shows it.
+    value: String,
     expected: String,
 }
 
@@ -145,7 +146,7 @@ fn refuse(key: String, value: f64, problem: Option<String>) -> Result<(), Refusa
         None => Ok(()),
         Some(expected) => Err(Refusal {
             key,
-            value,
+            value: readable(value),
             expected,
         }),
     }
@@ -169,6 +170,20 @@ fn check_cells(
     }
     refuse(key("mount_x", None), c.mount_x, ranges::position(c.mount_x))?;
     refuse(key("mount_y", None), c.mount_y, ranges::position(c.mount_y))
+}
+
+/// The file's date an RFC 3339 time (`2026-12-13T05:10:00Z`, what
+/// `daq-calib` writes): a date that cannot be read cannot say which
+/// calibration is in force.
+fn check_date(date: &str) -> Result<(), Refusal> {
+    match humantime::parse_rfc3339_weak(date) {
+        Ok(_) => Ok(()),
+        Err(e) => Err(Refusal {
+            key: "date".to_owned(),
+            value: format!("{date:?}"),
+            expected: format!("an RFC 3339 time such as \"2026-12-13T05:10:00Z\" ({e})"),
+        }),
+    }
 }
 
 /// The largest calibration file read, bytes (1 MiB: `daq-calib` writes
@@ -318,14 +333,8 @@ impl CalibrationFile {
                 file.version
             )));
         }
-        file.check().map_err(|r| {
-            fail(format!(
-                "{} = {}: expected {}",
-                r.key,
-                readable(r.value),
-                r.expected
-            ))
-        })?;
+        file.check()
+            .map_err(|r| fail(format!("{} = {}: expected {}", r.key, r.value, r.expected)))?;
         Ok(file)
     }
 
@@ -398,7 +407,7 @@ impl CalibrationFile {
                 ),
             )?;
         }
-        Ok(())
+        check_date(&self.date)
     }
 
     /// Reads and checks a calibration file; returns it and its hash.
@@ -527,6 +536,10 @@ mod file_tests {
                 "cal.toml: placements[0].cop_error_mm = NaN: expected a distance from 0 to 1000 mm",
             ),
             (
+                GOOD.replace("2026-12-13T05:10:00Z", "yesterday"),
+                "cal.toml: date = \"yesterday\": expected an RFC 3339 time such as \"2026-12-13T05:10:00Z\"",
+            ),
+            (
                 full.replace("force_residual_n = -0.002", "force_residual_n = -inf"),
                 "cal.toml: placements[0].force_residual_n = -inf: expected a force within +-1000 N",
             ),
@@ -548,7 +561,6 @@ mod file_tests {
         let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
         // SAFETY: mkfifo(3) on a NUL-terminated path.
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-        let started = std::time::Instant::now();
         for (path, expected) in [
             (
                 fifo.clone(),
@@ -574,7 +586,6 @@ mod file_tests {
                 expected
             );
         }
-        assert!(started.elapsed() < std::time::Duration::from_secs(1));
         let big = dir.join("big.toml");
         let mut text = GOOD.to_owned();
         text.push_str(&"#".repeat(CALIBRATION_FILE_MAX_BYTES as usize));

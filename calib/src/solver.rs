@@ -85,6 +85,91 @@ pub struct Solution {
     pub residuals: Vec<Residual>,
 }
 
+/// A reading within this fraction of full scale from an ADC rail is at or
+/// near the rail: the cell may be clipping, its mean is not a measurement.
+pub const RAIL_MARGIN: f64 = 0.05;
+
+/// A plan whose predicted reading comes within this fraction of full
+/// scale from a rail is refused before it is measured: room for a true
+/// gain 10 % off the calibration in force and for the tare.
+pub const PREDICTION_MARGIN: f64 = 0.10;
+
+/// What a plan is checked against before its first sample: the plate's
+/// geometry, the calibration in force (to predict each cell's reading)
+/// and the ADC's resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// Where the cells are, and gravity.
+    pub geometry: Geometry,
+    /// The gains in force, N per count.
+    pub gain: [f64; CELLS],
+    /// The offsets in force, counts.
+    pub offset: [f64; CELLS],
+    /// The ADC's resolution, bits (signed).
+    pub adc_bits: u32,
+}
+
+/// The ADC's rails, counts: the lowest and the highest reading.
+pub fn rails(adc_bits: u32) -> (i64, i64) {
+    let half = 1i64 << (adc_bits.clamp(2, 62) - 1);
+    (-half, half - 1)
+}
+
+/// How a rigid plate on four equal cells shares a load `w` at `(x, y)`:
+/// the least-norm forces that balance the force and both moments (the
+/// mock's model too); `None` for cells on one line.
+pub fn share(geometry: &Geometry, w: f64, x: f64, y: f64) -> Option<[f64; CELLS]> {
+    let a = nalgebra::Matrix3x4::from_rows(&[
+        nalgebra::RowVector4::repeat(1.0),
+        nalgebra::RowVector4::from(geometry.x),
+        nalgebra::RowVector4::from(geometry.y),
+    ]);
+    let inverse = (a * a.transpose()).try_inverse()?;
+    let f = a.transpose() * inverse * nalgebra::Vector3::new(w, w * x, w * y);
+    Some([f[0], f[1], f[2], f[3]])
+}
+
+/// Checks a plan before anything is measured: at least two placements, not
+/// all at one point, equations that determine the four gains, and no cell
+/// predicted (from the calibration in force) to come within
+/// [`PREDICTION_MARGIN`] of a rail. `placements`' readings are ignored.
+pub fn check_plan(prediction: &Prediction, placements: &[Placement]) -> Result<(), SolveError> {
+    check_values(placements)?;
+    check_spread(placements)?;
+    let geometry = &prediction.geometry;
+    let (lo, hi) = rails(prediction.adc_bits);
+    let limit = (1.0 - PREDICTION_MARGIN) * hi as f64;
+    let mut loads = Vec::with_capacity(placements.len());
+    for (k, p) in placements.iter().enumerate() {
+        let f = share(geometry, p.mass_kg * geometry.g, p.x, p.y).ok_or_else(|| {
+            SolveError::Degenerate {
+                why: "the cells stand on one line".to_owned(),
+            }
+        })?;
+        for (i, load) in f.iter().enumerate() {
+            let counts = prediction.offset[i] + load / prediction.gain[i];
+            if counts.abs() >= limit {
+                return Err(SolveError::WouldSaturate {
+                    index: k + 1,
+                    cell: i,
+                    counts,
+                    rail: if counts < 0.0 { lo } else { hi },
+                });
+            }
+        }
+        loads.push(std::array::from_fn(|i| f[i] / prediction.gain[i]));
+    }
+    let (a, _) = equations(geometry, placements, &loads);
+    let svd = a.svd(false, false);
+    let s_max = svd.singular_values.max();
+    if s_max.is_nan() || s_max <= 0.0 || svd.singular_values.min() < 1e-9 * s_max {
+        return Err(SolveError::Degenerate {
+            why: describe_layout(placements, &loads),
+        });
+    }
+    Ok(())
+}
+
 /// Why a plan or its readings were refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SolveError {
@@ -101,6 +186,21 @@ pub enum SolveError {
         /// What is wrong with them.
         why: String,
     },
+    /// A placement would drive a cell to its rail.
+    #[error(
+        "placement {index}: cell {cell} would read about {counts:.0} counts with the calibration in force, beyond {share:.0} % of the ADC's rail {rail}: use a lighter mass or place it farther from that cell",
+        share = 100.0 * (1.0 - PREDICTION_MARGIN)
+    )]
+    WouldSaturate {
+        /// 1-based placement number.
+        index: usize,
+        /// The cell, 0 to 3.
+        cell: usize,
+        /// Its predicted reading, counts.
+        counts: f64,
+        /// The rail it approaches, counts.
+        rail: i64,
+    },
     /// A placement's values are not usable.
     #[error("placement {index}: {problem}")]
     BadPlacement {
@@ -111,7 +211,9 @@ pub enum SolveError {
     },
 }
 
-fn describe_layout(placements: &[Placement]) -> String {
+/// What is wrong with a layout whose equations are rank deficient;
+/// `loads` are each placement's cell readings above the tare.
+fn describe_layout(placements: &[Placement], loads: &[[f64; CELLS]]) -> String {
     let first = placements[0];
     let same_point = placements
         .iter()
@@ -124,15 +226,17 @@ fn describe_layout(placements: &[Placement]) -> String {
             first.y * 1e3
         );
     }
+    let most = loads.iter().flatten().fold(0.0_f64, |m, d| m.max(d.abs()));
+    for i in 0..CELLS {
+        if loads.iter().all(|d| d[i].abs() < 1e-3 * most) {
+            return format!("cell {i} carries no load in any placement");
+        }
+    }
     "their equations are rank deficient".to_owned()
 }
 
-/// Solves the gains; see the module documentation.
-pub fn solve(
-    geometry: &Geometry,
-    tare: &Tare,
-    placements: &[Placement],
-) -> Result<Solution, SolveError> {
+/// Every placement's mass, position and readings usable.
+fn check_values(placements: &[Placement]) -> Result<(), SolveError> {
     for (k, p) in placements.iter().enumerate() {
         let bad = |problem: &str| SolveError::BadPlacement {
             index: k + 1,
@@ -145,6 +249,11 @@ pub fn solve(
             return Err(bad("position and readings must be finite"));
         }
     }
+    Ok(())
+}
+
+/// At least two placements, not all at one point.
+fn check_spread(placements: &[Placement]) -> Result<(), SolveError> {
     if placements.len() < 2 {
         return Err(SolveError::TooFew(placements.len()));
     }
@@ -154,46 +263,62 @@ pub fn solve(
         .all(|p| (p.x - first.x).hypot(p.y - first.y) < 1e-6)
     {
         return Err(SolveError::Degenerate {
-            why: describe_layout(placements),
+            why: describe_layout(placements, &[]),
         });
     }
-    let rows = 3 * placements.len();
-    let mut a = DMatrix::<f64>::zeros(rows, CELLS);
-    let mut b = DVector::<f64>::zeros(rows);
-    for (k, p) in placements.iter().enumerate() {
-        let w = p.mass_kg * geometry.g;
-        for i in 0..CELLS {
-            let d = p.mean_raw[i] - tare.mean[i];
-            a[(3 * k, i)] = d;
-            a[(3 * k + 1, i)] = d * geometry.x[i];
-            a[(3 * k + 2, i)] = d * geometry.y[i];
-        }
-        b[3 * k] = w;
-        b[3 * k + 1] = w * p.x;
-        b[3 * k + 2] = w * p.y;
-    }
-    // Equal footing for the force rows (N) and the moment rows (N m):
-    // scale the moment rows by the plate's size.
+    Ok(())
+}
+
+/// The stacked equations `A g = b` for readings `loads` (above the tare),
+/// the moment rows scaled by the plate's size to the force rows' footing.
+fn equations(
+    geometry: &Geometry,
+    placements: &[Placement],
+    loads: &[[f64; CELLS]],
+) -> (DMatrix<f64>, DVector<f64>) {
     let size = geometry
         .x
         .iter()
         .chain(&geometry.y)
         .fold(0.0_f64, |m, v| m.max(v.abs()))
         .max(1e-3);
-    for k in 0..placements.len() {
-        for r in [3 * k + 1, 3 * k + 2] {
-            for i in 0..CELLS {
-                a[(r, i)] /= size;
-            }
-            b[r] /= size;
+    let rows = 3 * placements.len();
+    let mut a = DMatrix::<f64>::zeros(rows, CELLS);
+    let mut b = DVector::<f64>::zeros(rows);
+    for (k, (p, d)) in placements.iter().zip(loads).enumerate() {
+        let w = p.mass_kg * geometry.g;
+        for i in 0..CELLS {
+            a[(3 * k, i)] = d[i];
+            a[(3 * k + 1, i)] = d[i] * geometry.x[i] / size;
+            a[(3 * k + 2, i)] = d[i] * geometry.y[i] / size;
         }
+        b[3 * k] = w;
+        b[3 * k + 1] = w * p.x / size;
+        b[3 * k + 2] = w * p.y / size;
     }
+    (a, b)
+}
+
+/// Solves the gains; see the module documentation.
+pub fn solve(
+    geometry: &Geometry,
+    tare: &Tare,
+    placements: &[Placement],
+) -> Result<Solution, SolveError> {
+    check_values(placements)?;
+    check_spread(placements)?;
+    let loads: Vec<[f64; CELLS]> = placements
+        .iter()
+        .map(|p| std::array::from_fn(|i| p.mean_raw[i] - tare.mean[i]))
+        .collect();
+    let rows = 3 * placements.len();
+    let (a, b) = equations(geometry, placements, &loads);
     let svd = a.clone().svd(true, true);
     let s_max = svd.singular_values.max();
     let s_min = svd.singular_values.min();
     if s_max.is_nan() || s_max <= 0.0 || s_min < 1e-9 * s_max {
         return Err(SolveError::Degenerate {
-            why: describe_layout(placements),
+            why: describe_layout(placements, &loads),
         });
     }
     let g = svd
@@ -205,7 +330,7 @@ pub fn solve(
     let ata_inv = (a.transpose() * &a)
         .try_inverse()
         .ok_or_else(|| SolveError::Degenerate {
-            why: describe_layout(placements),
+            why: describe_layout(placements, &loads),
         })?;
     let mut gain = [0.0; CELLS];
     let mut gain_std = [0.0; CELLS];
@@ -407,5 +532,64 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(e, "placement 2: the mass must be a finite number of kg > 0");
+    }
+
+    fn planned(points: &[(f64, f64, f64)]) -> Vec<Placement> {
+        points
+            .iter()
+            .map(|&(m, x, y)| Placement {
+                mass_kg: m,
+                x,
+                y,
+                mean_raw: [0.0; CELLS],
+            })
+            .collect()
+    }
+
+    fn nominal() -> Prediction {
+        let cells = CellArray::new(CellsConfig::default());
+        Prediction {
+            geometry: geometry(&cells),
+            gain: [drivers::mock::NOMINAL_GAIN_N_PER_COUNT; CELLS],
+            offset: [0.0; CELLS],
+            adc_bits: 16,
+        }
+    }
+
+    #[test]
+    fn a_plan_is_refused_before_it_is_measured_with_the_reason() {
+        let p = nominal();
+        let good = planned(&plan());
+        check_plan(&p, &good).unwrap();
+        let e = check_plan(&p, &planned(&[(0.2, 0.03, 0.03)]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("1 placement(s): at least two"), "{e}");
+        let e = check_plan(&p, &planned(&[(0.2, 0.01, 0.0), (0.5, 0.01, 0.0)]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("all 2 placements are at one point, (10.0, 0.0) mm"),
+            "{e}"
+        );
+        // On the line x + y = -40 mm cell 0, at (+40, +40) mm, carries
+        // nothing: its gain is not determined.
+        let e = check_plan(
+            &p,
+            &planned(&[(0.2, -0.04, 0.0), (0.2, 0.0, -0.04), (0.3, -0.02, -0.02)]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("cell 0 carries no load in any placement"), "{e}");
+        // 1200 g at (30, 30) mm: cell 0 takes 62.5 % of 11.8 N, about
+        // 36 800 counts at the nominal gain, beyond the 16-bit rail.
+        let mut heavy = plan();
+        heavy[1] = (1.2, 0.03, 0.03);
+        let e = check_plan(&p, &planned(&heavy)).unwrap_err().to_string();
+        assert!(
+            e.starts_with("placement 2: cell 0 would read about 36788 counts"),
+            "{e}"
+        );
+        assert!(e.contains("the ADC's rail 32767"), "{e}");
     }
 }

@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use calib::plan::{Plan, PlannedPlacement};
 use calib::session::{Average, Session};
-use calib::solver::{Geometry, Placement, Tare, solve};
+use calib::solver::{Geometry, Placement, Prediction, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
 use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord};
@@ -146,6 +146,24 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         y: daemon.calibration.y,
         g: daemon.model.g,
     };
+    // The plan checked before anything is touched or measured.
+    let prediction = Prediction {
+        geometry,
+        gain: daemon.calibration.gain,
+        offset: daemon.calibration.offset,
+        adc_bits: plan.adc_bits,
+    };
+    let planned_kg_m: Vec<Placement> = plan
+        .placements
+        .iter()
+        .map(|p| Placement {
+            mass_kg: p.mass_g * 1e-3,
+            x: p.x_mm * 1e-3,
+            y: p.y_mm * 1e-3,
+            mean_raw: [0.0; 4],
+        })
+        .collect();
+    check_plan(&prediction, &planned_kg_m).map_err(|e| format!("plan refused: {e}"))?;
     let mut run = Run {
         session,
         plan,

@@ -1,0 +1,115 @@
+//! A daemon on the mock rig, run in the test's process, for `daq-calib` to
+//! calibrate through its services.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use daq::Config;
+use daq::config::PacingConfig;
+use daq::daemon::{RunOptions, RunSummary};
+
+/// A daemon running on its own thread.
+pub struct Daemon {
+    handle: Option<JoinHandle<Result<RunSummary, String>>>,
+    stop: Arc<AtomicBool>,
+    /// Its configuration.
+    pub config: Config,
+    dir: PathBuf,
+}
+
+/// The daemon's configuration: the mock, timer-paced at 1 kHz (the loop
+/// without real-time priority and tolerant of a loaded machine's stalls),
+/// on a prefix of its own; `armed` arms it at start (it then balances).
+pub fn config(test: &str, armed: bool) -> Config {
+    let mut c = Config::default();
+    c.loop_.pacing = PacingConfig::Timer;
+    c.loop_.priority = 0;
+    c.loop_.lock_memory = false;
+    c.supervisor.timing_fault_ticks = 50;
+    c.supervisor.arm_at_start = armed;
+    c.supervisor.ramp_s = 0.0;
+    c.ipc.prefix = format!("calib-{}-{test}/", std::process::id());
+    c.ipc.state_buffer = 4096;
+    c
+}
+
+impl Daemon {
+    /// Starts `config` for at most two minutes.
+    pub fn start(config: Config) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let options = RunOptions {
+            duration_s: Some(120.0),
+            status_lines: false,
+            wait_for_subscribers: 0,
+            stop: Some(Arc::clone(&stop)),
+            record: None,
+            calibration: None,
+        };
+        let dir = std::env::temp_dir().join(format!(
+            "daq-calib-{}-{}",
+            std::process::id(),
+            config.ipc.prefix.replace('/', "")
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let run = config.clone();
+        let handle = std::thread::spawn(move || daq::daemon::run(run, &options, |_| {}));
+        std::thread::sleep(Duration::from_millis(500));
+        Self {
+            handle: Some(handle),
+            stop,
+            config,
+            dir,
+        }
+    }
+
+    /// A path in the test's own folder.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Writes a plan: `head` then one `[[placement]]` per (g, mm, mm).
+    pub fn plan(&self, head: &str, placements: &[(f64, f64, f64)]) -> PathBuf {
+        let mut text = format!("{head}\n");
+        for (m, x, y) in placements {
+            text.push_str(&format!(
+                "[[placement]]\nmass_g = {m}\nx_mm = {x}\ny_mm = {y}\n"
+            ));
+        }
+        let path = self.path("plan.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    /// Runs `daq-calib --plan PLAN -o OUT` against it, with `extra`
+    /// arguments.
+    pub fn calib(&self, plan: &Path, out: &Path, extra: &[&str]) -> Output {
+        Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+            .arg("--plan")
+            .arg(plan)
+            .arg("-o")
+            .arg(out)
+            .args(["--ipc-prefix", &self.config.ipc.prefix])
+            .args(extra)
+            .output()
+            .unwrap()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Its standard error as text.
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}

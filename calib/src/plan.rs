@@ -5,8 +5,8 @@
 //! samples = 500          # readings averaged per step
 //! mock = true            # drive the simulated rig (lift it, place masses by command)
 //! verify = true          # step 4: the rig back on the plate, weight and mount point
-//! max_noise_counts = 400 # a tare cell noisier than this is refused
-//! adc_bits = 16          # a reading at the ADC's rails is saturated
+//! max_noise_counts = 400 # a cell noisier than this (tare or placement) is refused
+//! adc_bits = 16          # a reading at or within 5 % of the ADC's rails is saturated
 //!
 //! [[placement]]
 //! mass_g = 200
@@ -43,10 +43,12 @@ pub struct Plan {
     /// Check with the rig on the plate and store its mount point.
     #[serde(default = "yes")]
     pub verify: bool,
-    /// A tare cell noisier than this (standard deviation, counts) is refused.
+    /// A cell noisier than this (standard deviation, counts) in the tare or
+    /// a placement is refused.
     #[serde(default = "default_noise")]
     pub max_noise_counts: f64,
-    /// The ADC's resolution: a reading at its rails is saturated.
+    /// The ADC's resolution: a reading at or within 5 % of full scale from
+    /// its rails is saturated.
     #[serde(default = "default_bits")]
     pub adc_bits: u32,
     /// The placements, in order.

@@ -6,6 +6,8 @@
 use std::time::{Duration, Instant};
 
 use daq::Config;
+
+use crate::solver::{RAIL_MARGIN, rails};
 use daq::ipc::{self, Command, CommandClient, IpcConfig, TickState};
 use iceoryx2_types::{Node, StateSubscriber};
 
@@ -37,6 +39,43 @@ pub struct Average {
     pub samples: usize,
     /// The last tick averaged.
     pub last: TickState,
+}
+
+impl Average {
+    /// Whether these readings are a measurement: no cell at or within
+    /// [`RAIL_MARGIN`] of full scale from an ADC rail of `adc_bits`, none
+    /// stuck (the same reading every time, over more than 10), none
+    /// noisier than `max_noise` counts. `what` names the step in the
+    /// refusal, which also names the cell and its readings.
+    pub fn check(&self, what: &str, adc_bits: u32, max_noise: f64) -> Result<(), String> {
+        let (lo, hi) = rails(adc_bits);
+        let near = RAIL_MARGIN * hi as f64;
+        for i in 0..4 {
+            let (min, max) = (f64::from(self.min[i]), f64::from(self.max[i]));
+            if max >= hi as f64 - near || min <= lo as f64 + near {
+                return Err(format!(
+                    "{what} refused: cell {i} is saturated: it reads {} to {} counts (mean {:.0}), at or within {:.0} % of full scale from the ADC's rails {lo} and {hi}",
+                    self.min[i],
+                    self.max[i],
+                    self.mean[i],
+                    100.0 * RAIL_MARGIN
+                ));
+            }
+            if self.std[i] == 0.0 && self.samples > 10 {
+                return Err(format!(
+                    "{what} refused: cell {i} reads {} counts in every one of {} samples: stuck or disconnected?",
+                    self.min[i], self.samples
+                ));
+            }
+            if self.std[i] > max_noise {
+                return Err(format!(
+                    "{what} refused: cell {i} is too noisy: spread {:.1} counts (mean {:.0}), above max_noise_counts = {max_noise}",
+                    self.std[i], self.mean[i]
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A connection to the running daemon.
@@ -145,5 +184,62 @@ impl Session {
             samples: n,
             last,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn average(mean: f64, std: f64, min: i32, max: i32) -> Average {
+        Average {
+            mean: [120.0, mean, -40.0, 15.0],
+            std: [80.0, std, 80.0, 80.0],
+            min: [-200, min, -300, -250],
+            max: [400, max, 250, 300],
+            samples: 500,
+            last: TickState::default(),
+        }
+    }
+
+    #[test]
+    fn a_cell_at_its_rail_stuck_or_noisy_is_refused_naming_the_step_and_the_reading() {
+        let what = "placement 2 (400 g at (+30, +30) mm)";
+        average(1200.0, 80.0, 900, 1500)
+            .check(what, 16, 400.0)
+            .unwrap();
+        let e = average(32767.0, 0.0, 32767, 32767)
+            .check(what, 16, 400.0)
+            .unwrap_err();
+        assert_eq!(
+            e,
+            "placement 2 (400 g at (+30, +30) mm) refused: cell 1 is saturated: it reads 32767 to 32767 counts (mean 32767), at or within 5 % of full scale from the ADC's rails -32768 and 32767"
+        );
+        // Near the rail is refused too: 31 500 counts, 96 % of full scale.
+        let e = average(31000.0, 80.0, 30700, 31500)
+            .check(what, 16, 400.0)
+            .unwrap_err();
+        assert!(
+            e.contains("cell 1 is saturated: it reads 30700 to 31500"),
+            "{e}"
+        );
+        let e = average(-32000.0, 80.0, -32300, -31700)
+            .check(what, 16, 400.0)
+            .unwrap_err();
+        assert!(e.contains("cell 1 is saturated"), "{e}");
+        let e = average(5000.0, 0.0, 5000, 5000)
+            .check(what, 16, 400.0)
+            .unwrap_err();
+        assert_eq!(
+            e,
+            "placement 2 (400 g at (+30, +30) mm) refused: cell 1 reads 5000 counts in every one of 500 samples: stuck or disconnected?"
+        );
+        let e = average(5000.0, 950.0, 2000, 8000)
+            .check(what, 16, 400.0)
+            .unwrap_err();
+        assert_eq!(
+            e,
+            "placement 2 (400 g at (+30, +30) mm) refused: cell 1 is too noisy: spread 950.0 counts (mean 5000), above max_noise_counts = 400"
+        );
     }
 }

@@ -90,32 +90,6 @@ impl Run {
     }
 }
 
-fn check_tare(avg: &Average, plan: &Plan) -> Result<(), String> {
-    let rail_hi = (1i64 << (plan.adc_bits - 1)) - 1;
-    let rail_lo = -(1i64 << (plan.adc_bits - 1));
-    for i in 0..4 {
-        if i64::from(avg.max[i]) >= rail_hi || i64::from(avg.min[i]) <= rail_lo {
-            return Err(format!(
-                "tare refused: cell {i} is saturated (reads {} to {}, the ADC's rails are {rail_lo} and {rail_hi})",
-                avg.min[i], avg.max[i]
-            ));
-        }
-        if avg.std[i] == 0.0 && avg.samples > 10 {
-            return Err(format!(
-                "tare refused: cell {i} reads {} every time: stuck or disconnected?",
-                avg.min[i]
-            ));
-        }
-        if avg.std[i] > plan.max_noise_counts {
-            return Err(format!(
-                "tare refused: cell {i} is too noisy: spread {:.1} counts, above max_noise_counts = {}",
-                avg.std[i], plan.max_noise_counts
-            ));
-        }
-    }
-    Ok(())
-}
-
 fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
     let (plan, interactive) = match &args.plan {
         Some(path) => (Plan::load(path).map_err(|e| e.to_string())?, false),
@@ -175,7 +149,7 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
     run.mock(Command::new(command_kind::RIG_ON_PLATE, 0.0, 0.0, 0.0))?;
     run.prompt("step 1, tare: disarm (daqctl disarm), take the rig and every mass off the plate")?;
     let tare_avg = run.average("tare (plate empty)")?;
-    check_tare(&tare_avg, &run.plan)?;
+    tare_avg.check("tare", run.plan.adc_bits, run.plan.max_noise_counts)?;
     eprintln!(
         "daq-calib: tare: mean {:?} counts, spread {:.1?} counts",
         tare_avg.mean.map(|m| m.round()),
@@ -205,10 +179,13 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             p.x_mm,
             p.y_mm
         ))?;
-        let avg = run.average(&format!(
-            "{} g at ({:+}, {:+}) mm",
-            p.mass_g, p.x_mm, p.y_mm
-        ))?;
+        let what = format!("{} g at ({:+}, {:+}) mm", p.mass_g, p.x_mm, p.y_mm);
+        let avg = run.average(&what)?;
+        avg.check(
+            &format!("placement {} ({what})", k + 1),
+            run.plan.adc_bits,
+            run.plan.max_noise_counts,
+        )?;
         placements.push(Placement {
             mass_kg: p.mass_g * 1e-3,
             x: p.x_mm * 1e-3,
@@ -252,6 +229,13 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         run.mock(Command::new(command_kind::RIG_ON_PLATE, 1.0, 0.0, 0.0))?;
         run.prompt("step 4, verify: put the rig on the plate, upright and still (arm it if it must balance)")?;
         let avg = run.average("rig on the plate")?;
+        // A balancing rig's readings move with it: rails and stuck cells
+        // only.
+        avg.check(
+            "verification (rig on the plate)",
+            run.plan.adc_bits,
+            f64::INFINITY,
+        )?;
         let forces: Vec<f64> = (0..4)
             .map(|i| solution.gain[i] * (avg.mean[i] - solution.offset[i]))
             .collect();

@@ -6,11 +6,12 @@ use std::process::{Command, Output};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use daq::Config;
 use daq::config::PacingConfig;
 use daq::daemon::{RunOptions, RunSummary};
+use daq::ipc::{self, TickState};
 
 /// A daemon running on its own thread.
 pub struct Daemon {
@@ -96,6 +97,30 @@ impl Daemon {
             .args(extra)
             .output()
             .unwrap()
+    }
+
+    /// The mean of the next `n` ticks' measured ZMP (x, y) and cell
+    /// forces' total, and the last tick.
+    pub fn ticks(&self, n: usize) -> (f64, f64, f64, TickState) {
+        let node = ipc::node(&self.config.ipc, "calib_test_sub").unwrap();
+        let sub = ipc::open_state_subscriber(&node, &self.config.ipc, 1024).unwrap();
+        let (mut x, mut y, mut f, mut got) = (0.0, 0.0, 0.0, 0);
+        let mut last = TickState::default();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while got < n && Instant::now() < deadline {
+            while let Ok(Some(s)) = sub.receive() {
+                let s = *s.payload();
+                x += s.pxm;
+                y += s.pym;
+                f += s.cell_force.iter().sum::<f64>();
+                got += 1;
+                last = s;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        assert!(got >= n, "{got} ticks from the daemon");
+        let n = got as f64;
+        (x / n, y / n, f / n, last)
     }
 }
 

@@ -36,7 +36,12 @@ fn workspace_binary(name: &str) -> PathBuf {
 
 #[test]
 fn every_programs_help_opens_with_its_own_job() {
-    let programs: [(&str, PathBuf, &str); 9] = [
+    let programs: [(&str, PathBuf, &str); 10] = [
+        (
+            "daq-board-sim",
+            env!("CARGO_BIN_EXE_daq-board-sim").into(),
+            "Emulates the USB DAQ board on a pseudo-terminal",
+        ),
         (
             "daq-experiment",
             env!("CARGO_BIN_EXE_daq-experiment").into(),

@@ -22,7 +22,12 @@ use drivers::protocol::PROTOCOL_VERSION;
 
 /// The USB DAQ board, emulated on a pseudo-terminal, with the simulated rig as its plant.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None, allow_negative_numbers = true)]
+#[command(
+    version,
+    about = "Emulates the USB DAQ board on a pseudo-terminal, with the simulated rig as its plant",
+    long_about = None,
+    allow_negative_numbers = true
+)]
 struct Args {
     /// A daqd configuration: its [mock] section is the plant, its loop.rate_hz the sample clock.
     /// Without it: daqd's embedded default (the E2 load).

@@ -4,6 +4,9 @@
 //!   positions in, per-cell gains with their uncertainty out, by least
 //!   squares over the force and the two moment balances of every placement.
 //! - [`plan`]: the steps `daq-calib --plan FILE` runs without prompts.
+//! - [`safety`]: what the daemon's ticks must show before the plate is
+//!   touched (the motor not driven) and before the rig is weighed
+//!   (balancing upright, no fault), and the weight check.
 //! - [`session`]: the link to the running daemon (raw readings, its
 //!   configuration, commands).
 //!
@@ -12,5 +15,6 @@
 //! ([`daq::calibration::CalibrationFile`]) that the daemon loads.
 
 pub mod plan;
+pub mod safety;
 pub mod session;
 pub mod solver;

@@ -5,6 +5,7 @@
 //! samples = 500          # readings averaged per step
 //! mock = true            # drive the simulated rig (lift it, place masses by command)
 //! verify = true          # step 4: the rig back on the plate, weight and mount point
+//! weight_tolerance_pct = 1 # step 4: a rig weight further off fails the calibration
 //! max_noise_counts = 400 # a cell noisier than this (tare or placement) is refused
 //! adc_bits = 16          # a reading at or within 5 % of the ADC's rails is saturated
 //!
@@ -43,6 +44,10 @@ pub struct Plan {
     /// Check with the rig on the plate and store its mount point.
     #[serde(default = "yes")]
     pub verify: bool,
+    /// The verification's weight check: the rig's weight with the new gains
+    /// further than this from (m1+m2) g, %, fails the calibration.
+    #[serde(default = "default_weight_tolerance")]
+    pub weight_tolerance_pct: f64,
     /// A cell noisier than this (standard deviation, counts) in the tare or
     /// a placement is refused.
     #[serde(default = "default_noise")]
@@ -61,6 +66,9 @@ fn default_samples() -> usize {
 }
 fn yes() -> bool {
     true
+}
+fn default_weight_tolerance() -> f64 {
+    1.0
 }
 fn default_noise() -> f64 {
     400.0
@@ -110,6 +118,15 @@ impl Plan {
         }
         if !(plan.max_noise_counts.is_finite() && plan.max_noise_counts > 0.0) {
             return Err(fail("max_noise_counts: expected a number > 0".into()));
+        }
+        if !(plan.weight_tolerance_pct.is_finite()
+            && plan.weight_tolerance_pct > 0.0
+            && plan.weight_tolerance_pct <= 50.0)
+        {
+            return Err(fail(format!(
+                "weight_tolerance_pct = {}: expected more than 0 and at most 50 (%)",
+                plan.weight_tolerance_pct
+            )));
         }
         if !(8..=31).contains(&plan.adc_bits) {
             return Err(fail(format!(

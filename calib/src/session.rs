@@ -131,6 +131,45 @@ impl Session {
         }
     }
 
+    /// The newest tick, after what was buffered (waits up to 3 s for one).
+    pub fn latest(&mut self) -> Result<TickState, String> {
+        let mut last = None;
+        let deadline = Instant::now() + Duration::from_secs(3);
+        loop {
+            while let Ok(Some(sample)) = self.state.receive() {
+                last = Some(*sample.payload());
+            }
+            if let Some(s) = last {
+                return Ok(s);
+            }
+            if Instant::now() > deadline {
+                return Err("no tick state from the daemon for 3 s: is daqd running?".into());
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Waits up to `wait` for a tick in supervisor state `state`; the
+    /// refusal names the state it stayed in.
+    pub fn wait_for_state(&mut self, state: u32, wait: Duration) -> Result<TickState, String> {
+        let deadline = Instant::now() + wait;
+        loop {
+            let tick = self.latest()?;
+            if tick.state == state {
+                return Ok(tick);
+            }
+            if Instant::now() > deadline {
+                return Err(format!(
+                    "the daemon stayed {} for {} s, not {}",
+                    crate::safety::state_name(tick.state),
+                    wait.as_secs_f64(),
+                    crate::safety::state_name(state)
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
     /// Averages `n` readings of every cell, after dropping what was
     /// buffered and [`SETTLE_TICKS`] more; `progress` hears the count.
     pub fn average(

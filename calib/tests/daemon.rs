@@ -71,3 +71,98 @@ fn a_cell_saturated_in_a_placement_is_refused_naming_cell_placement_and_reading(
     let (_, _, _, last) = daemon.ticks(10);
     assert_eq!(last.calibration_hash, 0, "nothing loaded");
 }
+
+/// The true gains of the mock's cells in the tests that calibrate it:
+/// non-nominal, up to 3 % off.
+fn true_gains() -> [f64; 4] {
+    let g = drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
+    [g * 1.03, g * 0.97, g * 1.02, g * 0.985]
+}
+
+fn calibrated_mock(test: &str, armed: bool) -> daq::Config {
+    let mut c = config(test, armed);
+    c.mock.cells.gain = true_gains();
+    c.mock.cells.mount_x = 0.002;
+    c.mock.cells.mount_y = -0.001;
+    c
+}
+
+#[test]
+fn a_balancing_mock_is_disarmed_before_the_rig_is_lifted_and_verified_balancing() {
+    let daemon = Daemon::start(calibrated_mock("driving", true));
+    let (_, _, _, before) = daemon.ticks(10);
+    assert_eq!(before.state, 2, "the daemon balances at the start");
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan("samples = 300\nmock = true", &NEAR_CELL_0_FIRST);
+    let result = daemon.calib(&plan, &out, &[]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains(
+            "the daemon was driving the motor (balancing): disarmed it before lifting the rig"
+        ),
+        "{err}"
+    );
+    let (cal, _) = daq::calibration::CalibrationFile::load(&out).unwrap();
+    for (i, (g, t)) in cal.cells.gain.iter().zip(true_gains()).enumerate() {
+        assert!(((g - t) / t).abs() < 0.005, "cell {i}: {g:e} vs {t:e}");
+    }
+    // The body did not fall: the mount is the true one, not a fallen
+    // body's centre of pressure.
+    assert!(
+        (cal.mount.x - 0.002).abs() < 0.3e-3 && (cal.mount.y + 0.001).abs() < 0.3e-3,
+        "{:?}",
+        cal.mount
+    );
+    let (_, _, _, after) = daemon.ticks(10);
+    assert_eq!(
+        (after.state, after.faults),
+        (2, 0),
+        "balancing again, no fault"
+    );
+}
+
+#[test]
+fn the_plate_is_not_touched_while_a_real_rig_is_driven() {
+    let daemon = Daemon::start(config("driven", true));
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan("samples = 100\nmock = false", &NEAR_CELL_0_FIRST);
+    let result = daemon.calib(&plan, &out, &[]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("daq-calib: tare refused: the daemon drives the motor (state balancing): disarm it first"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let (_, _, _, after) = daemon.ticks(10);
+    assert_eq!(after.state, 2, "left as it was");
+}
+
+#[test]
+fn a_weight_check_outside_the_tolerance_fails_unless_the_risk_is_named() {
+    // The simulated rig is 6 % heavier than the daemon's model says.
+    let mut c = calibrated_mock("weight", false);
+    c.mock.plant.m1 *= 1.06;
+    c.mock.plant.m2 *= 1.06;
+    let daemon = Daemon::start(c);
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan("samples = 200\nmock = true", &NEAR_CELL_0_FIRST);
+    let result = daemon.calib(&plan, &out, &["--load"]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("daq-calib: weight check failed: the rig weighs"),
+        "{err}"
+    );
+    assert!(err.contains("beyond weight_tolerance_pct = 1"), "{err}");
+    assert!(err.contains("nothing written or loaded"), "{err}");
+    assert!(!out.exists());
+    let (_, _, _, last) = daemon.ticks(10);
+    assert_eq!(last.calibration_hash, 0, "nothing loaded");
+    let result = daemon.calib(&plan, &out, &["--accept-weight-error"]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(err.contains("WARNING: weight check failed"), "{err}");
+    assert!(out.exists());
+}

@@ -14,6 +14,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use calib::plan::{Plan, PlannedPlacement};
+use calib::safety::{
+    check_not_driven, check_verifiable, check_weight, drives, fault_names, state_name,
+};
 use calib::session::{Average, Session};
 use calib::solver::{Geometry, Placement, Prediction, Tare, check_plan, solve};
 use clap::Parser;
@@ -35,6 +38,11 @@ struct Args {
     /// Afterwards, tell the daemon to load the new calibration.
     #[arg(long)]
     load: bool,
+    /// Write (and with --load, load) the calibration even when the rig's
+    /// weight with the new gains is outside the plan's
+    /// weight_tolerance_pct: the gains may be wrong.
+    #[arg(long)]
+    accept_weight_error: bool,
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
@@ -98,6 +106,7 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
                 samples: 500,
                 mock: false,
                 verify: true,
+                weight_tolerance_pct: 1.0,
                 max_noise_counts: 400.0,
                 adc_bits: 16,
                 placements: Plan::default_placements(),
@@ -144,11 +153,22 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         interactive,
     };
 
-    // (1) Tare.
+    // (1) Tare, the motor not driven.
+    let start = run.session.latest()?;
+    let was_driving = drives(&start);
+    if was_driving && run.plan.mock {
+        run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
+        eprintln!(
+            "daq-calib: the daemon was driving the motor ({}): disarmed it before lifting the rig (the mock)",
+            state_name(start.state)
+        );
+    }
     run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
     run.mock(Command::new(command_kind::RIG_ON_PLATE, 0.0, 0.0, 0.0))?;
     run.prompt("step 1, tare: disarm (daqctl disarm), take the rig and every mass off the plate")?;
+    check_not_driven(&run.session.latest()?, "tare")?;
     let tare_avg = run.average("tare (plate empty)")?;
+    check_not_driven(&tare_avg.last, "tare")?;
     tare_avg.check("tare", run.plan.adc_bits, run.plan.max_noise_counts)?;
     eprintln!(
         "daq-calib: tare: mean {:?} counts, spread {:.1?} counts",
@@ -180,12 +200,11 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             p.y_mm
         ))?;
         let what = format!("{} g at ({:+}, {:+}) mm", p.mass_g, p.x_mm, p.y_mm);
+        let step = format!("placement {} ({what})", k + 1);
+        check_not_driven(&run.session.latest()?, &step)?;
         let avg = run.average(&what)?;
-        avg.check(
-            &format!("placement {} ({what})", k + 1),
-            run.plan.adc_bits,
-            run.plan.max_noise_counts,
-        )?;
+        check_not_driven(&avg.last, &step)?;
+        avg.check(&step, run.plan.adc_bits, run.plan.max_noise_counts)?;
         placements.push(Placement {
             mass_kg: p.mass_g * 1e-3,
             x: p.x_mm * 1e-3,
@@ -227,8 +246,30 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
     let mut mount = MountRecord::default();
     if run.plan.verify {
         run.mock(Command::new(command_kind::RIG_ON_PLATE, 1.0, 0.0, 0.0))?;
-        run.prompt("step 4, verify: put the rig on the plate, upright and still (arm it if it must balance)")?;
+        if run.plan.mock {
+            // A fault the simulated rig latched (a loaded host's stall
+            // trips the timing check) is cleared and said; one during the
+            // verification refuses it below.
+            let now = run.session.latest()?;
+            if now.faults != 0 {
+                run.mock(Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0))?;
+                eprintln!(
+                    "daq-calib: cleared the simulated rig's latched fault ({}) before the verification (the mock)",
+                    fault_names(now.faults)
+                );
+            }
+            run.mock(Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0))?;
+            run.mock(Command::new(command_kind::ARM, 0.0, 0.0, 0.0))?;
+            eprintln!(
+                "daq-calib: stood the simulated body up and armed it to balance for the verification"
+            );
+            run.session.wait_for_state(2, Duration::from_secs(5))?;
+        }
+        run.prompt("step 4, verify: put the rig on the plate, stand it upright and arm it so that it balances (daqctl arm)")?;
+        let window = daemon.supervisor.arm_window_deg;
+        check_verifiable(&run.session.latest()?, window)?;
         let avg = run.average("rig on the plate")?;
+        check_verifiable(&avg.last, window)?;
         // A balancing rig's readings move with it: rails and stuck cells
         // only.
         avg.check(
@@ -254,11 +295,24 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             .sum::<f64>()
             / total;
         eprintln!(
-            "daq-calib: rig weight {total:.4} N, expected (m1+m2) g = {expected:.4} N ({:+.2} %); mount point ({:+.2}, {:+.2}) mm",
+            "daq-calib: rig weight {total:.4} N, expected (m1+m2) g = {expected:.4} N ({:+.2} %, tolerance {} %); mount point ({:+.2}, {:+.2}) mm",
             100.0 * (total - expected) / expected,
+            run.plan.weight_tolerance_pct,
             mount.x * 1e3,
             mount.y * 1e3
         );
+        if run.plan.mock && !was_driving {
+            run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
+            eprintln!("daq-calib: disarmed the daemon again, as it was at the start");
+        }
+        if let Err(e) = check_weight(total, expected, run.plan.weight_tolerance_pct) {
+            if !args.accept_weight_error {
+                return Err(format!(
+                    "{e}: the gains may be wrong; nothing written or loaded (--accept-weight-error writes and loads it anyway)"
+                ));
+            }
+            eprintln!("daq-calib: WARNING: {e}: written anyway (--accept-weight-error)");
+        }
     }
     Ok(CalibrationFile {
         version: 1,

@@ -3,6 +3,7 @@
 //! commands it sends (the simulated rig's plate actions, loading the
 //! result).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use daq::Config;
@@ -23,6 +24,19 @@ mod iceoryx2_types {
 /// Ticks skipped after a change on the plate, before averaging starts (the
 /// command takes effect within a tick; the rest lets the plate settle).
 pub const SETTLE_TICKS: u64 = 50;
+
+/// Set by the tool's SIGINT/SIGTERM handler: the wait in progress ends in
+/// a refusal, so that the tool undoes what it did before it exits.
+pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// A refusal if [`INTERRUPTED`] is set.
+pub fn check_interrupted() -> Result<(), String> {
+    if INTERRUPTED.load(Ordering::Relaxed) {
+        Err("interrupted (SIGINT or SIGTERM)".to_owned())
+    } else {
+        Ok(())
+    }
+}
 
 /// The mean and spread of each cell over a run of readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,6 +150,7 @@ impl Session {
         let mut last = None;
         let deadline = Instant::now() + Duration::from_secs(3);
         loop {
+            check_interrupted()?;
             while let Ok(Some(sample)) = self.state.receive() {
                 last = Some(*sample.payload());
             }
@@ -187,6 +202,7 @@ impl Session {
         let mut last = TickState::default();
         let mut idle = Instant::now();
         while got < n {
+            check_interrupted()?;
             let Ok(Some(sample)) = self.state.receive() else {
                 if idle.elapsed() > Duration::from_secs(3) {
                     return Err("no tick state from the daemon for 3 s: is daqd running?".into());

@@ -56,6 +56,7 @@ fn a_cell_saturated_in_a_placement_is_refused_naming_cell_placement_and_reading(
     let mut c = config("saturated", false);
     c.mock.cells.gain[0] = 0.35 * drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
     let daemon = Daemon::start(c);
+    let before = plate_force(&daemon);
     let out = daemon.path("cal.toml");
     let plan = daemon.plan("samples = 200\nmock = true", &NEAR_CELL_0_FIRST);
     let result = daemon.calib(&plan, &out, &["--load"]);
@@ -70,6 +71,78 @@ fn a_cell_saturated_in_a_placement_is_refused_naming_cell_placement_and_reading(
     assert!(!out.exists(), "nothing written");
     let (_, _, _, last) = daemon.ticks(10);
     assert_eq!(last.calibration_hash, 0, "nothing loaded");
+    assert!(
+        err.contains("daq-calib: undone on the mock: masses cleared, rig back on the plate"),
+        "{err}"
+    );
+    assert_plate_as_it_was(&daemon, before);
+}
+
+/// The cells' total force with the plate as the test found it (the rig on
+/// it, no mass), N.
+fn plate_force(daemon: &Daemon) -> f64 {
+    daemon.ticks(200).2
+}
+
+/// The rig back on the plate and nothing else on it: a valid measured ZMP
+/// and the cells' total force as it was at the start (`before`), within
+/// 1 %.
+fn assert_plate_as_it_was(daemon: &Daemon, before: f64) {
+    let (x, y, force, _) = daemon.ticks(200);
+    assert!(x.is_finite() && y.is_finite(), "measured ZMP ({x}, {y})");
+    assert!(
+        ((force - before) / before).abs() < 0.01,
+        "total force {force:.3} N, {before:.3} N before"
+    );
+}
+
+#[test]
+fn an_interrupt_on_the_mock_undoes_the_plate() {
+    let daemon = Daemon::start(config("interrupt", false));
+    let before = plate_force(&daemon);
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan("samples = 3000\nmock = true", &NEAR_CELL_0_FIRST);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+        .arg("--plan")
+        .arg(&plan)
+        .arg("-o")
+        .arg(&out)
+        .args(["--ipc-prefix", &daemon.config.ipc.prefix])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(child.stderr.take().unwrap()));
+    let mut err = String::new();
+    // Interrupted while the first mass lies on the lifted plate.
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        err.push_str(&line);
+        err.push('\n');
+        if line.contains("placement 1 of 6") {
+            break;
+        }
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    for line in lines {
+        err.push_str(&line.unwrap());
+        err.push('\n');
+    }
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("daq-calib: interrupted (SIGINT or SIGTERM)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("undone on the mock: masses cleared, rig back on the plate"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    assert_plate_as_it_was(&daemon, before);
 }
 
 /// The true gains of the mock's cells in the tests that calibrate it:

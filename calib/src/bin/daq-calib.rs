@@ -17,7 +17,7 @@ use calib::plan::{Plan, PlannedPlacement};
 use calib::safety::{
     check_not_driven, check_verifiable, check_weight, drives, fault_names, state_name,
 };
-use calib::session::{Average, Session};
+use calib::session::{Average, INTERRUPTED, Session, check_interrupted};
 use calib::solver::{Geometry, Placement, Prediction, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
@@ -55,10 +55,46 @@ struct Run {
     session: Session,
     plan: Plan,
     interactive: bool,
+    /// Step 1 has begun: the plate may hold masses, the rig may be off it.
+    touched: bool,
+    /// The daemon drove the motor when the tool began.
+    was_driving: bool,
+    /// The tool armed the simulated rig (for the verification).
+    armed: bool,
 }
 
 impl Run {
+    /// After a refusal or an interrupt: on the mock, the masses cleared,
+    /// the rig back on the plate and disarmed if the tool armed it; on the
+    /// real rig, what the operator must undo.
+    fn undo(&mut self) {
+        if !self.touched {
+            return;
+        }
+        if !self.plan.mock {
+            eprintln!(
+                "daq-calib: calibration abandoned: take every test mass off the plate and put the rig back on it"
+            );
+            return;
+        }
+        let mut done = vec![];
+        let mut send = |kind, a, what: &'static str| match self
+            .session
+            .command(Command::new(kind, a, 0.0, 0.0))
+        {
+            Ok(_) => done.push(what.to_owned()),
+            Err(e) => done.push(format!("{what} FAILED ({e})")),
+        };
+        send(command_kind::CLEAR_MASSES, 0.0, "masses cleared");
+        send(command_kind::RIG_ON_PLATE, 1.0, "rig back on the plate");
+        if self.armed && !self.was_driving {
+            send(command_kind::DISARM, 0.0, "disarmed as it was at the start");
+        }
+        eprintln!("daq-calib: undone on the mock: {}", done.join(", "));
+    }
+
     fn prompt(&self, text: &str) -> Result<(), String> {
+        check_interrupted()?;
         if !self.interactive {
             eprintln!("daq-calib: {text}");
             return Ok(());
@@ -74,6 +110,7 @@ impl Run {
     }
 
     fn mock(&self, command: Command) -> Result<(), String> {
+        check_interrupted()?;
         if self.plan.mock {
             self.session
                 .command(command)
@@ -114,6 +151,9 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             true,
         ),
     };
+    if plan.mock {
+        catch_interrupts();
+    }
     let mut session = Session::connect(ipc)?;
     let daemon = session
         .daemon_config(Duration::from_secs(3))
@@ -151,11 +191,30 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         session,
         plan,
         interactive,
+        touched: false,
+        was_driving: false,
+        armed: false,
     };
+    let result = steps(&mut run, args, &daemon, geometry);
+    if result.is_err() {
+        run.undo();
+    }
+    result
+}
 
+/// The four steps; on a refusal or an interrupt [`Run::undo`] puts the
+/// plate back as it was.
+fn steps(
+    run: &mut Run,
+    args: &Args,
+    daemon: &Config,
+    geometry: Geometry,
+) -> Result<CalibrationFile, String> {
     // (1) Tare, the motor not driven.
     let start = run.session.latest()?;
     let was_driving = drives(&start);
+    run.was_driving = was_driving;
+    run.touched = true;
     if was_driving && run.plan.mock {
         run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
         eprintln!(
@@ -260,6 +319,7 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             }
             run.mock(Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0))?;
             run.mock(Command::new(command_kind::ARM, 0.0, 0.0, 0.0))?;
+            run.armed = true;
             eprintln!(
                 "daq-calib: stood the simulated body up and armed it to balance for the verification"
             );
@@ -303,6 +363,7 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         );
         if run.plan.mock && !was_driving {
             run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
+            run.armed = false;
             eprintln!("daq-calib: disarmed the daemon again, as it was at the start");
         }
         if let Err(e) = check_weight(total, expected, run.plan.weight_tolerance_pct) {
@@ -342,6 +403,27 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             })
             .collect(),
     })
+}
+
+extern "C" fn on_interrupt(_: libc::c_int) {
+    INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// On the mock, SIGINT and SIGTERM end the step in progress with a
+/// refusal, which undoes what the tool did (the masses cleared, the rig
+/// back on the plate). On the real rig they end the tool as before: the
+/// operator's hands are on the plate.
+fn catch_interrupts() {
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction with a handler that only stores to an
+        // atomic, which is async-signal-safe.
+        unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_interrupt as *const () as libc::sighandler_t;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(signal, &action, std::ptr::null_mut());
+        }
+    }
 }
 
 fn drivers_nominal() -> f64 {

@@ -12,8 +12,10 @@
 //! ```
 //!
 //! Stacked over the placements this is `A g = b`, solved by least squares
-//! (SVD). The gains' covariance is `s^2 (A^T A)^-1` with `s^2` the residual
-//! variance, so every gain comes with its standard uncertainty. A plan
+//! (SVD). The gains' covariance propagates the noise of the tare and of
+//! every placement's readings through the solution (see [`solve`]), so
+//! every gain comes with its standard uncertainty, and so does the mount
+//! point the verification measures with them ([`mount`]). A plan
 //! whose equations cannot fix all four gains (too few placements, all at
 //! one point, or any layout whose equations are rank deficient) is refused
 //! with the reason.
@@ -38,9 +40,9 @@ pub struct Geometry {
     pub g: f64,
 }
 
-/// The tare: each cell's mean reading with the plate empty, and its spread.
+/// Each cell's mean reading over a run of samples, and their spread.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tare {
+pub struct Readings {
     /// Mean raw reading, counts.
     pub mean: [f64; CELLS],
     /// Standard deviation of the readings, counts.
@@ -48,6 +50,9 @@ pub struct Tare {
     /// Samples averaged.
     pub samples: usize,
 }
+
+/// The tare: the readings with the plate empty.
+pub type Tare = Readings;
 
 /// One placement: a known mass at a known position, and the cells' mean
 /// readings while it lay there.
@@ -61,6 +66,10 @@ pub struct Placement {
     pub y: f64,
     /// Mean raw reading of each cell, counts.
     pub mean_raw: [f64; CELLS],
+    /// Standard deviation of each cell's readings, counts.
+    pub std_raw: [f64; CELLS],
+    /// Samples averaged.
+    pub samples: usize,
 }
 
 /// How well the calibration explains one placement.
@@ -81,8 +90,16 @@ pub struct Solution {
     pub gain_std: [f64; CELLS],
     /// Offset of each cell (the tare), counts.
     pub offset: [f64; CELLS],
+    /// Standard uncertainty of each offset (the tare's spread over the
+    /// square root of its samples), counts.
+    pub offset_std: [f64; CELLS],
     /// Per placement, in the plan's order.
     pub residuals: Vec<Residual>,
+    /// The gains' derivatives by every input mean (the tare's four, then
+    /// each placement's), scaled as the covariance is (see [`solve`]).
+    jacobian: DMatrix<f64>,
+    /// The variance of each input mean, counts^2.
+    variances: Vec<f64>,
 }
 
 /// A reading within this fraction of full scale from an ADC rail is at or
@@ -299,7 +316,44 @@ fn equations(
     (a, b)
 }
 
+/// The least-squares gains for the tare means `tare` and placement means
+/// `means` (with `placements`' masses and positions), and the residual
+/// `b - A g`; `None` for a rank-deficient system.
+fn least_squares(
+    geometry: &Geometry,
+    placements: &[Placement],
+    tare: &[f64; CELLS],
+    means: &[[f64; CELLS]],
+) -> Option<(DVector<f64>, DVector<f64>, DMatrix<f64>)> {
+    let loads: Vec<[f64; CELLS]> = means
+        .iter()
+        .map(|m| std::array::from_fn(|i| m[i] - tare[i]))
+        .collect();
+    let (a, b) = equations(geometry, placements, &loads);
+    let svd = a.clone().svd(true, true);
+    let s_max = svd.singular_values.max();
+    let s_min = svd.singular_values.min();
+    if s_max.is_nan() || s_max <= 0.0 || s_min < 1e-9 * s_max {
+        return None;
+    }
+    let g = svd.solve(&b, 1e-12 * s_max).ok()?;
+    let residual = &b - &a * &g;
+    Some((g, residual, a))
+}
+
+/// Step for the numerical derivatives, counts (the equations are smooth
+/// in the readings: a count is a 1e-4 change of a placement's load).
+const STEP_COUNTS: f64 = 0.5;
+
 /// Solves the gains; see the module documentation.
+///
+/// The gains' covariance propagates the noise of every mean that went into
+/// them (the tare's, shared by all placements, and each placement's: the
+/// spread over the square root of the samples) through the solution, by
+/// its derivatives; when the residuals are larger than that noise
+/// explains (a model error: a mass off its mark, a plate not rigid), it is
+/// scaled up by the ratio. Without stated spreads (one sample) the
+/// residuals alone give it, `s^2 (A^T A)^-1`.
 pub fn solve(
     geometry: &Geometry,
     tare: &Tare,
@@ -311,32 +365,60 @@ pub fn solve(
         .iter()
         .map(|p| std::array::from_fn(|i| p.mean_raw[i] - tare.mean[i]))
         .collect();
-    let rows = 3 * placements.len();
-    let (a, b) = equations(geometry, placements, &loads);
-    let svd = a.clone().svd(true, true);
-    let s_max = svd.singular_values.max();
-    let s_min = svd.singular_values.min();
-    if s_max.is_nan() || s_max <= 0.0 || s_min < 1e-9 * s_max {
-        return Err(SolveError::Degenerate {
-            why: describe_layout(placements, &loads),
-        });
+    let degenerate = || SolveError::Degenerate {
+        why: describe_layout(placements, &loads),
+    };
+    let means: Vec<[f64; CELLS]> = placements.iter().map(|p| p.mean_raw).collect();
+    let (g, residual, a) =
+        least_squares(geometry, placements, &tare.mean, &means).ok_or_else(degenerate)?;
+    // The inputs: the tare's four means, then each placement's four.
+    let inputs = CELLS * (1 + placements.len());
+    let variance = |std: f64, n: usize| std * std / n.max(1) as f64;
+    let mut variances = Vec::with_capacity(inputs);
+    variances.extend((0..CELLS).map(|i| variance(tare.std[i], tare.samples)));
+    for p in placements {
+        variances.extend((0..CELLS).map(|i| variance(p.std_raw[i], p.samples)));
     }
-    let g = svd
-        .solve(&b, 1e-12 * s_max)
-        .map_err(|e| SolveError::Degenerate { why: e.to_string() })?;
-    let residual = &b - &a * &g;
-    let dof = rows.saturating_sub(CELLS).max(1) as f64;
-    let s2 = residual.norm_squared() / dof;
-    let ata_inv = (a.transpose() * &a)
-        .try_inverse()
-        .ok_or_else(|| SolveError::Degenerate {
-            why: describe_layout(placements, &loads),
-        })?;
+    let mut jacobian = DMatrix::<f64>::zeros(CELLS, inputs);
+    let mut residual_jacobian = DMatrix::<f64>::zeros(residual.len(), inputs);
+    for j in 0..inputs {
+        let shifted = |h: f64| {
+            let mut t = tare.mean;
+            let mut m = means.clone();
+            if j < CELLS {
+                t[j] += h;
+            } else {
+                m[j / CELLS - 1][j % CELLS] += h;
+            }
+            least_squares(geometry, placements, &t, &m)
+        };
+        let (up, down) = (shifted(STEP_COUNTS), shifted(-STEP_COUNTS));
+        let (Some((g_up, r_up, _)), Some((g_down, r_down, _))) = (up, down) else {
+            return Err(degenerate());
+        };
+        jacobian.set_column(j, &((g_up - g_down) / (2.0 * STEP_COUNTS)));
+        residual_jacobian.set_column(j, &((r_up - r_down) / (2.0 * STEP_COUNTS)));
+    }
+    let expected: f64 = (0..inputs)
+        .map(|j| variances[j] * residual_jacobian.column(j).norm_squared())
+        .sum();
+    let observed = residual.norm_squared();
+    let covariance = if expected > 0.0 {
+        let scale = (observed / expected).max(1.0);
+        jacobian *= scale.sqrt();
+        let v = DMatrix::from_diagonal(&DVector::from_vec(variances.clone()));
+        &jacobian * v * jacobian.transpose()
+    } else {
+        let dof = residual.len().saturating_sub(CELLS).max(1) as f64;
+        let ata_inv = (a.transpose() * &a).try_inverse().ok_or_else(degenerate)?;
+        jacobian.fill(0.0);
+        ata_inv * (observed / dof)
+    };
     let mut gain = [0.0; CELLS];
     let mut gain_std = [0.0; CELLS];
     for i in 0..CELLS {
         gain[i] = g[i];
-        gain_std[i] = (s2 * ata_inv[(i, i)]).max(0.0).sqrt();
+        gain_std[i] = covariance[(i, i)].max(0.0).sqrt();
     }
     // Rounding in the readings can lift an exactly degenerate layout just
     // above the rank test; its gains then come with huge uncertainties.
@@ -355,22 +437,7 @@ pub fn solve(
     let residuals = placements
         .iter()
         .map(|p| {
-            let forces: Vec<f64> = (0..CELLS)
-                .map(|i| gain[i] * (p.mean_raw[i] - tare.mean[i]))
-                .collect();
-            let total: f64 = forces.iter().sum();
-            let cx = forces
-                .iter()
-                .zip(&geometry.x)
-                .map(|(f, x)| f * x)
-                .sum::<f64>()
-                / total;
-            let cy = forces
-                .iter()
-                .zip(&geometry.y)
-                .map(|(f, y)| f * y)
-                .sum::<f64>()
-                / total;
+            let (total, cx, cy) = centre_of_pressure(geometry, &gain, &tare.mean, &p.mean_raw);
             Residual {
                 force_n: total - p.mass_kg * geometry.g,
                 cop_error_mm: (cx - p.x).hypot(cy - p.y) * 1e3,
@@ -381,8 +448,110 @@ pub fn solve(
         gain,
         gain_std,
         offset: tare.mean,
+        offset_std: std::array::from_fn(|i| variances[i].sqrt()),
         residuals,
+        jacobian,
+        variances,
     })
+}
+
+/// The calibrated total force, N, and the centre of pressure (x, y), m, of
+/// `raw` with `gain` and `offset`.
+fn centre_of_pressure(
+    geometry: &Geometry,
+    gain: &[f64; CELLS],
+    offset: &[f64; CELLS],
+    raw: &[f64; CELLS],
+) -> (f64, f64, f64) {
+    let f: [f64; CELLS] = std::array::from_fn(|i| gain[i] * (raw[i] - offset[i]));
+    let total: f64 = f.iter().sum();
+    let x = (0..CELLS).map(|i| f[i] * geometry.x[i]).sum::<f64>() / total;
+    let y = (0..CELLS).map(|i| f[i] * geometry.y[i]).sum::<f64>() / total;
+    (total, x, y)
+}
+
+/// The rig on the plate, measured with a solution: its weight and where it
+/// stands, with standard uncertainties.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mount {
+    /// The calibrated total force, N.
+    pub force_n: f64,
+    /// Standard uncertainty of the force, N.
+    pub force_std_n: f64,
+    /// Centre of pressure, x, m.
+    pub x: f64,
+    /// Centre of pressure, y, m.
+    pub y: f64,
+    /// Standard uncertainty of x, m.
+    pub x_std: f64,
+    /// Standard uncertainty of y, m.
+    pub y_std: f64,
+}
+
+/// The rig's weight and mount point from the verification's readings,
+/// with uncertainties that carry the gains' (the tare and every placement,
+/// correlations included), the tare's as an offset, and the readings' own.
+pub fn mount(geometry: &Geometry, solution: &Solution, readings: &Readings) -> Mount {
+    let at = |g: &[f64; CELLS], o: &[f64; CELLS], r: &[f64; CELLS]| {
+        let (f, x, y) = centre_of_pressure(geometry, g, o, r);
+        [f, x, y]
+    };
+    let value = at(&solution.gain, &solution.offset, &readings.mean);
+    // Derivatives of (force, x, y) by the gains, the offsets, the readings.
+    let diff = |which: usize, i: usize| -> [f64; 3] {
+        let h = if which == 0 {
+            1e-6 * solution.gain[i].abs()
+        } else {
+            STEP_COUNTS
+        };
+        let eval = |sign: f64| {
+            let (mut g, mut o, mut r) = (solution.gain, solution.offset, readings.mean);
+            match which {
+                0 => g[i] += sign * h,
+                1 => o[i] += sign * h,
+                _ => r[i] += sign * h,
+            }
+            at(&g, &o, &r)
+        };
+        let (up, down) = (eval(1.0), eval(-1.0));
+        std::array::from_fn(|k| (up[k] - down[k]) / (2.0 * h))
+    };
+    let by_gain: Vec<[f64; 3]> = (0..CELLS).map(|i| diff(0, i)).collect();
+    let mut var = [0.0; 3];
+    for (j, v) in solution.variances.iter().enumerate() {
+        for (k, var) in var.iter_mut().enumerate() {
+            let mut d: f64 = (0..CELLS)
+                .map(|i| by_gain[i][k] * solution.jacobian[(i, j)])
+                .sum();
+            if j < CELLS {
+                d += diff(1, j)[k];
+            }
+            *var += d * d * v;
+        }
+    }
+    let reading_var = |i: usize| readings.std[i].powi(2) / readings.samples.max(1) as f64;
+    for i in 0..CELLS {
+        let d = diff(2, i);
+        for k in 0..3 {
+            var[k] += d[k] * d[k] * reading_var(i);
+        }
+    }
+    if solution.variances.is_empty() || solution.jacobian.iter().all(|v| *v == 0.0) {
+        // Gains known from their residuals alone: their stated spread.
+        for (i, d) in by_gain.iter().enumerate() {
+            for k in 0..3 {
+                var[k] += (d[k] * solution.gain_std[i]).powi(2);
+            }
+        }
+    }
+    Mount {
+        force_n: value[0],
+        force_std_n: var[0].sqrt(),
+        x: value[1],
+        y: value[2],
+        x_std: var[1].sqrt(),
+        y_std: var[2].sqrt(),
+    }
 }
 
 #[cfg(test)]
@@ -447,17 +616,22 @@ mod tests {
         ]
     }
 
-    fn run(cells: &CellArray, samples: usize) -> Solution {
-        let (mean, std) = readings(cells, 0.0, 0.0, 0.0, samples, 1);
+    fn run(cells: &CellArray, samples: usize, seed: u64) -> Solution {
+        let (mean, std) = readings(cells, 0.0, 0.0, 0.0, samples, seed);
         let tare = Tare { mean, std, samples };
         let placements: Vec<Placement> = plan()
             .iter()
             .enumerate()
-            .map(|(k, &(m, x, y))| Placement {
-                mass_kg: m,
-                x,
-                y,
-                mean_raw: readings(cells, m, x, y, samples, 10 + k as u64).0,
+            .map(|(k, &(m, x, y))| {
+                let (mean_raw, std_raw) = readings(cells, m, x, y, samples, seed + 10 + k as u64);
+                Placement {
+                    mass_kg: m,
+                    x,
+                    y,
+                    mean_raw,
+                    std_raw,
+                    samples,
+                }
             })
             .collect();
         solve(&geometry(cells), &tare, &placements).unwrap()
@@ -466,7 +640,7 @@ mod tests {
     #[test]
     fn exact_data_recovers_exact_gains() {
         let cells = truth(0.0);
-        let s = run(&cells, 1);
+        let s = run(&cells, 1, 1);
         for i in 0..CELLS {
             let g = cells.config().gain[i];
             // Exact but for the ADC's rounding of each reading.
@@ -485,7 +659,7 @@ mod tests {
     #[test]
     fn noisy_data_gives_gains_whose_stated_uncertainty_covers_the_truth() {
         let cells = truth(80.0);
-        let s = run(&cells, 400);
+        let s = run(&cells, 400, 1);
         for i in 0..CELLS {
             let g = cells.config().gain[i];
             let err = (s.gain[i] - g).abs();
@@ -513,6 +687,8 @@ mod tests {
             x,
             y,
             mean_raw: readings(&cells, m, x, y, 1, 2).0,
+            std_raw: [0.0; CELLS],
+            samples: 1,
         };
         let same_point = [at(0.2, 0.01, 0.0), at(0.5, 0.01, 0.0), at(0.1, 0.01, 0.0)];
         let e = solve(&geometry(&cells), &tare, &same_point)
@@ -542,6 +718,8 @@ mod tests {
                 x,
                 y,
                 mean_raw: [0.0; CELLS],
+                std_raw: [0.0; CELLS],
+                samples: 0,
             })
             .collect()
     }
@@ -591,5 +769,90 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("the ADC's rail 32767"), "{e}");
+    }
+
+    /// Over many noise seeds with known truth, the fraction of true errors
+    /// (each gain, and the mount point measured with the rig's weight on
+    /// the plate) within two stated standard uncertainties.
+    #[test]
+    fn monte_carlo_two_sigma_coverage_is_95_percent() {
+        let cells = truth(80.0);
+        let g = geometry(&cells);
+        let (samples, seeds) = (100, 300);
+        let (mut gains_in, mut gains_all) = (0, 0);
+        let (mut mount_in, mut mount_all) = (0, 0);
+        let mut worst = 0.0_f64;
+        for seed in 0..seeds {
+            let s = run(&cells, samples, 1000 * seed);
+            for i in 0..CELLS {
+                let z = (s.gain[i] - cells.config().gain[i]) / s.gain_std[i];
+                worst = worst.max(z.abs());
+                gains_all += 1;
+                gains_in += usize::from(z.abs() <= 2.0);
+            }
+            // The rig (0.28 kg) standing at the plate's centre.
+            let (mean, std) = readings(&cells, 0.28, 0.0, 0.0, samples, 1000 * seed + 7);
+            let m = mount(&g, &s, &Readings { mean, std, samples });
+            for z in [m.x / m.x_std, m.y / m.y_std] {
+                mount_all += 1;
+                mount_in += usize::from(z.abs() <= 2.0);
+            }
+        }
+        let gains = gains_in as f64 / gains_all as f64;
+        let mounts = mount_in as f64 / mount_all as f64;
+        eprintln!(
+            "2-sigma coverage: gains {:.1} % of {gains_all}, mount {:.1} % of {mount_all}; largest gain error {worst:.2} sigma",
+            100.0 * gains,
+            100.0 * mounts
+        );
+        assert!(
+            (0.92..=0.98).contains(&gains),
+            "gains: {:.1} %",
+            100.0 * gains
+        );
+        assert!(
+            (0.92..=0.98).contains(&mounts),
+            "mount: {:.1} %",
+            100.0 * mounts
+        );
+    }
+
+    #[test]
+    fn the_tare_s_uncertainty_is_carried_into_the_gains() {
+        // The same placements, a tare of one sample and of 10 000: the
+        // noisier tare gives larger gain uncertainties.
+        let cells = truth(80.0);
+        let placements: Vec<Placement> = plan()
+            .iter()
+            .enumerate()
+            .map(|(k, &(m, x, y))| {
+                let (mean_raw, std_raw) = readings(&cells, m, x, y, 400, 20 + k as u64);
+                Placement {
+                    mass_kg: m,
+                    x,
+                    y,
+                    mean_raw,
+                    std_raw,
+                    samples: 400,
+                }
+            })
+            .collect();
+        let (mean, std) = readings(&cells, 0.0, 0.0, 0.0, 400, 3);
+        let with =
+            |samples| solve(&geometry(&cells), &Tare { mean, std, samples }, &placements).unwrap();
+        let (precise, rough) = (with(10_000), with(4));
+        for i in 0..CELLS {
+            assert!(
+                rough.gain_std[i] > 2.0 * precise.gain_std[i],
+                "cell {i}: {:e} vs {:e}",
+                rough.gain_std[i],
+                precise.gain_std[i]
+            );
+        }
+        assert!(
+            (rough.offset_std[0] - 40.0).abs() < 10.0,
+            "{:?}",
+            rough.offset_std
+        );
     }
 }

@@ -177,6 +177,19 @@ fn a_balancing_mock_is_disarmed_before_the_rig_is_lifted_and_verified_balancing(
         "{err}"
     );
     let (cal, _) = daq::calibration::CalibrationFile::load(&out).unwrap();
+    eprintln!(
+        "gain errors {:.3?} %, stated {:.3?} %; mount error ({:+.3}, {:+.3}) mm, stated +-({:.3}, {:.3}) mm",
+        (0..4)
+            .map(|i| 100.0 * (cal.cells.gain[i] - true_gains()[i]) / true_gains()[i])
+            .collect::<Vec<_>>(),
+        (0..4)
+            .map(|i| 100.0 * cal.cells.gain_std[i] / cal.cells.gain[i])
+            .collect::<Vec<_>>(),
+        (cal.mount.x - 0.002) * 1e3,
+        (cal.mount.y + 0.001) * 1e3,
+        cal.mount.x_std * 1e3,
+        cal.mount.y_std * 1e3
+    );
     for (i, (g, t)) in cal.cells.gain.iter().zip(true_gains()).enumerate() {
         assert!(((g - t) / t).abs() < 0.005, "cell {i}: {g:e} vs {t:e}");
     }
@@ -187,6 +200,14 @@ fn a_balancing_mock_is_disarmed_before_the_rig_is_lifted_and_verified_balancing(
         "{:?}",
         cal.mount
     );
+    assert!(
+        cal.mount.x_std > 0.0 && cal.mount.y_std > 0.0 && cal.mount.x_std < 1e-3,
+        "the mount's uncertainty is in the file: {:?}",
+        cal.mount
+    );
+    for i in 0..4 {
+        assert!(cal.cells.gain_std[i] > 0.0 && cal.cells.offset_std[i] > 0.0);
+    }
     let (_, _, _, after) = daemon.ticks(10);
     assert_eq!(
         (after.state, after.faults),

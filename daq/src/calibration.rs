@@ -206,6 +206,8 @@ pub const CALIBRATION_FILE_MAX_BYTES: u64 = 1 << 20;
 /// [mount]
 /// x = 0.0
 /// y = 0.0
+/// x_std = 4e-5
+/// y_std = 4e-5
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -247,7 +249,8 @@ pub struct CellsRecord {
     pub offset_std: [f64; CELL_COUNT],
 }
 
-/// The rig's mount point on the plate, m.
+/// The rig's mount point on the plate, m, with its standard uncertainty
+/// (0 in a file that states none).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MountRecord {
@@ -255,6 +258,12 @@ pub struct MountRecord {
     pub x: f64,
     /// y, m.
     pub y: f64,
+    /// Standard uncertainty of x, m.
+    #[serde(default)]
+    pub x_std: f64,
+    /// Standard uncertainty of y, m.
+    #[serde(default)]
+    pub y_std: f64,
 }
 
 /// The tare's figures.
@@ -358,6 +367,21 @@ impl CalibrationFile {
                 format!("cells.offset_std[{i}]"),
                 c.offset_std[i],
                 ranges::offset(c.offset_std[i], true),
+            )?;
+        }
+        for (key, std) in [
+            ("mount.x_std", self.mount.x_std),
+            ("mount.y_std", self.mount.y_std),
+        ] {
+            refuse(
+                key.to_owned(),
+                std,
+                ranges::between(
+                    std,
+                    0.0,
+                    ranges::POSITION_MAX_M,
+                    &format!("an uncertainty from 0 to {} m", ranges::POSITION_MAX_M),
+                ),
             )?;
         }
         if let Some(tare) = &self.tare {
@@ -534,6 +558,14 @@ mod file_tests {
             (
                 full.replace("cop_error_mm = 0.3", "cop_error_mm = nan"),
                 "cal.toml: placements[0].cop_error_mm = NaN: expected a distance from 0 to 1000 mm",
+            ),
+            (
+                format!("{GOOD}[mount]\nx = 0.0\ny = 0.0\nx_std = -1e-5\n"),
+                "cal.toml: mount.x_std = -1e-5: expected an uncertainty from 0 to 0.5 m",
+            ),
+            (
+                format!("{GOOD}[mount]\nx = 0.0\ny = 0.0\ny_std = nan\n"),
+                "cal.toml: mount.y_std = NaN: expected an uncertainty from 0 to 0.5 m",
             ),
             (
                 GOOD.replace("2026-12-13T05:10:00Z", "yesterday"),

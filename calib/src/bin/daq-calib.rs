@@ -18,7 +18,7 @@ use calib::safety::{
     check_not_driven, check_verifiable, check_weight, drives, fault_names, state_name,
 };
 use calib::session::{Average, INTERRUPTED, Session, check_interrupted};
-use calib::solver::{Geometry, Placement, Prediction, Tare, check_plan, solve};
+use calib::solver::{Geometry, Placement, Prediction, Readings, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
 use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord};
@@ -184,6 +184,8 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             x: p.x_mm * 1e-3,
             y: p.y_mm * 1e-3,
             mean_raw: [0.0; 4],
+            std_raw: [0.0; 4],
+            samples: 0,
         })
         .collect();
     check_plan(&prediction, &planned_kg_m).map_err(|e| format!("plan refused: {e}"))?;
@@ -269,6 +271,8 @@ fn steps(
             x: p.x_mm * 1e-3,
             y: p.y_mm * 1e-3,
             mean_raw: avg.mean,
+            std_raw: avg.std,
+            samples: avg.samples,
         });
         run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
         if run.interactive {
@@ -337,29 +341,32 @@ fn steps(
             run.plan.adc_bits,
             f64::INFINITY,
         )?;
-        let forces: Vec<f64> = (0..4)
-            .map(|i| solution.gain[i] * (avg.mean[i] - solution.offset[i]))
-            .collect();
-        let total: f64 = forces.iter().sum();
+        let on_plate = calib::solver::mount(
+            &geometry,
+            &solution,
+            &Readings {
+                mean: avg.mean,
+                std: avg.std,
+                samples: avg.samples,
+            },
+        );
+        let total = on_plate.force_n;
         let expected = (daemon.model.m1 + daemon.model.m2) * daemon.model.g;
-        mount.x = forces
-            .iter()
-            .zip(&geometry.x)
-            .map(|(f, x)| f * x)
-            .sum::<f64>()
-            / total;
-        mount.y = forces
-            .iter()
-            .zip(&geometry.y)
-            .map(|(f, y)| f * y)
-            .sum::<f64>()
-            / total;
+        mount = MountRecord {
+            x: on_plate.x,
+            y: on_plate.y,
+            x_std: on_plate.x_std,
+            y_std: on_plate.y_std,
+        };
         eprintln!(
-            "daq-calib: rig weight {total:.4} N, expected (m1+m2) g = {expected:.4} N ({:+.2} %, tolerance {} %); mount point ({:+.2}, {:+.2}) mm",
+            "daq-calib: rig weight {total:.4} +- {:.4} N, expected (m1+m2) g = {expected:.4} N ({:+.2} %, tolerance {} %); mount point ({:+.2} +- {:.2}, {:+.2} +- {:.2}) mm",
+            on_plate.force_std_n,
             100.0 * (total - expected) / expected,
             run.plan.weight_tolerance_pct,
             mount.x * 1e3,
-            mount.y * 1e3
+            mount.x_std * 1e3,
+            mount.y * 1e3,
+            mount.y_std * 1e3
         );
         if run.plan.mock && !was_driving {
             run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
@@ -384,7 +391,7 @@ fn steps(
             gain: solution.gain,
             gain_std: solution.gain_std,
             offset: solution.offset,
-            offset_std: tare.std.map(|s| s / (tare.samples as f64).sqrt()),
+            offset_std: solution.offset_std,
         },
         mount,
         tare: Some(TareRecord {

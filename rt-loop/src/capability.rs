@@ -154,6 +154,47 @@ impl fmt::Display for Machine {
     }
 }
 
+/// Refuses a loop CPU that is not online on this machine, in one line
+/// naming the CPUs that are: from `/sys/devices/system/cpu/online`, or where
+/// that is unreadable from the calling thread's affinity
+/// (`sched_getaffinity`). Where neither can be read it is not refused (the
+/// pinning reports what the kernel says).
+///
+/// A configuration may be checked on another machine: this is the start's
+/// check (and `--check`'s), not the configuration's.
+pub fn cpu_online(cpu: usize) -> Result<(), String> {
+    cpu_online_at(Path::new("/"), cpu)
+}
+
+/// As [`cpu_online`], with `/sys` under `root`.
+pub fn cpu_online_at(root: &Path, cpu: usize) -> Result<(), String> {
+    let online = std::fs::read_to_string(root.join("sys/devices/system/cpu/online"))
+        .ok()
+        .and_then(|text| Some((parse_cpu_list(&text)?, text.trim().to_owned())))
+        .filter(|(cpus, _)| !cpus.is_empty());
+    if let Some((cpus, text)) = online {
+        return if cpus.contains(&cpu) {
+            Ok(())
+        } else {
+            Err(format!(
+                "CPU {cpu} is not online on this machine (online: {text})"
+            ))
+        };
+    }
+    let Some(set) = crate::rt_setup::thread_affinity() else {
+        return Ok(());
+    };
+    // SAFETY: CPU_ISSET only reads the set; `cpu` is checked below CPU_SETSIZE.
+    if cpu < libc::CPU_SETSIZE as usize && unsafe { libc::CPU_ISSET(cpu, &set) } {
+        Ok(())
+    } else {
+        Err(format!(
+            "CPU {cpu} is not online on this machine (online, as far as this process may run: {}; /sys/devices/system/cpu/online unreadable)",
+            crate::rt_setup::cpu_list(&set)
+        ))
+    }
+}
+
 /// Parses a Linux CPU list (`0-2,5`); `None` where it is not one.
 pub fn parse_cpu_list(text: &str) -> Option<Vec<usize>> {
     let text = text.trim();
@@ -433,6 +474,45 @@ mod tests {
         assert_eq!(parse_cpu_list("3"), Some(vec![3]));
         assert_eq!(parse_cpu_list("2-1"), None);
         assert_eq!(parse_cpu_list("x"), None);
+    }
+
+    #[test]
+    fn a_cpu_that_is_not_online_is_refused_naming_the_online_ones() {
+        let root = std::env::temp_dir().join(format!("rt-loop-online-{}", std::process::id()));
+        let online = root.join("sys/devices/system/cpu/online");
+        std::fs::create_dir_all(online.parent().unwrap()).unwrap();
+        std::fs::write(&online, "0-1\n").unwrap();
+        assert_eq!(cpu_online_at(&root, 0), Ok(()));
+        assert_eq!(cpu_online_at(&root, 1), Ok(()));
+        assert_eq!(
+            cpu_online_at(&root, 5),
+            Err("CPU 5 is not online on this machine (online: 0-1)".to_owned())
+        );
+        std::fs::write(&online, "0,2-3\n").unwrap();
+        assert!(
+            cpu_online_at(&root, 1)
+                .unwrap_err()
+                .contains("(online: 0,2-3)")
+        );
+        assert_eq!(cpu_online_at(&root, 3), Ok(()));
+        // Without the file: this process's affinity, which has at least
+        // the CPU it runs on and never CPU_SETSIZE.
+        std::fs::remove_file(&online).unwrap();
+        let beyond = libc::CPU_SETSIZE as usize;
+        let e = cpu_online_at(&root, beyond).unwrap_err();
+        assert!(
+            e.starts_with(&format!(
+                "CPU {beyond} is not online on this machine (online, as far as this process may run: "
+            )),
+            "{e}"
+        );
+        // SAFETY: sched_getcpu has no preconditions.
+        let here = unsafe { libc::sched_getcpu() };
+        assert!(here >= 0);
+        assert_eq!(cpu_online_at(&root, here as usize), Ok(()));
+        // And this machine's own file, whatever it holds, has CPU_SETSIZE out.
+        assert!(cpu_online(beyond).is_err());
+        let _ = std::fs::remove_dir_all(root);
     }
 
     #[test]

@@ -41,7 +41,10 @@ mod executor;
 mod histogram;
 mod rt_setup;
 
-pub use capability::{Fact, LatencyProbe, Machine, Verdict, measure_latency, parse_cpu_list};
+pub use capability::{
+    Fact, LatencyProbe, Machine, Verdict, cpu_online, cpu_online_at, measure_latency,
+    parse_cpu_list,
+};
 pub use clock::{monotonic_ns, sleep_until, wait_until};
 pub use executor::{
     DeviceWait, ExecutorConfig, Finished, Flow, LoopStats, Pacing, Periodic, Running, StartError,

@@ -187,7 +187,7 @@ fn pin(cpu: usize) -> Grant {
     }
 }
 
-fn thread_affinity() -> Option<libc::cpu_set_t> {
+pub(crate) fn thread_affinity() -> Option<libc::cpu_set_t> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set for the kernel to fill.
     unsafe {
         let mut set: libc::cpu_set_t = core::mem::zeroed();
@@ -202,7 +202,7 @@ fn set_thread_affinity(set: &libc::cpu_set_t) -> bool {
 }
 
 /// A CPU set as Linux writes one (`0,2-3`).
-fn cpu_list(set: &libc::cpu_set_t) -> String {
+pub(crate) fn cpu_list(set: &libc::cpu_set_t) -> String {
     let mut parts: Vec<String> = Vec::new();
     let mut cpu = 0;
     let size = libc::CPU_SETSIZE as usize;

@@ -211,18 +211,179 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
 
 #[test]
 fn a_probe_time_out_of_range_is_refused() {
-    for bad in ["-1", "nan", "1e9"] {
+    // Under a second is too few ticks to judge from: refused like a day
+    // and more, and a tiny one is named as given, not in 300 digits.
+    for (bad, named) in [
+        ("-1", "got -1.0"),
+        ("nan", "got NaN"),
+        ("1e9", "got 1000000000.0"),
+        ("0.0001", "got 0.0001"),
+        ("0.999", "got 0.999"),
+        ("1e-300", "got 1e-300"),
+    ] {
         let out = daqd()
-            .args(["--check", "--probe-seconds", bad])
+            .args(["--check", &format!("--probe-seconds={bad}")])
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{bad}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{bad}: one line: {stderr}");
         assert!(
-            stderr.contains("--probe-seconds: expected 0 (no probe) to 86400 s"),
-            "{stderr}"
+            stderr.starts_with("daqd: --probe-seconds: expected 0 (no probe) or 1 to 86400 s"),
+            "{bad}: {stderr}"
         );
+        assert!(stderr.trim_end().ends_with(named), "{bad}: {stderr}");
+        assert!(stderr.len() < 200, "{bad}: {stderr}");
+        assert!(out.stdout.is_empty(), "{bad}: no verdict");
     }
+    let out = daqd()
+        .args(["--check", "--probe-seconds", "0"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("latency probe: skipped (--probe-seconds 0)"),
+        "{text}"
+    );
+    assert!(!text.contains("verdict"), "{text}");
+}
+
+/// A CPU this machine does not have online: the first one above the
+/// online ones (or above the CPUs this process may use), and how the
+/// refusal lists them.
+fn an_offline_cpu() -> (usize, Option<String>) {
+    let online = std::fs::read_to_string("/sys/devices/system/cpu/online")
+        .ok()
+        .map(|t| t.trim().to_owned());
+    let list = online
+        .clone()
+        .unwrap_or_else(|| allowed_cpus(&std::fs::read_to_string("/proc/self/status").unwrap()));
+    let cpus = rt_loop::parse_cpu_list(&list).unwrap();
+    (cpus.iter().max().unwrap() + 1, online)
+}
+
+#[test]
+fn a_cpu_that_is_not_online_is_refused_by_check_and_start() {
+    let (cpu, online) = an_offline_cpu();
+    assert!(cpu < 1024, "a machine of 1024 CPUs: no CPU to test with");
+    let expected = match &online {
+        Some(list) => format!("loop.cpu: CPU {cpu} is not online on this machine (online: {list})"),
+        None => format!("loop.cpu: CPU {cpu} is not online on this machine (online, as far as"),
+    };
+    let cpu_arg = cpu.to_string();
+    let prefix = format!("cli-{}-offline/", std::process::id());
+    for args in [
+        vec!["--check", "--cpu", &cpu_arg, "--probe-seconds", "0"],
+        vec![
+            "--cpu",
+            &cpu_arg,
+            "--quiet",
+            "--duration",
+            "1",
+            "--ipc-prefix",
+            &prefix,
+        ],
+    ] {
+        let out = daqd().args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}{stdout}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: one line: {stderr}");
+        assert!(
+            stderr.starts_with(&format!("daqd: {expected}")),
+            "{args:?}: {stderr}"
+        );
+        assert!(!stdout.contains("configuration: valid"), "{stdout}");
+    }
+    // From the file: the file is named; the configuration itself stays
+    // valid (it may be meant for another machine).
+    let path = temp("offline.toml");
+    std::fs::write(&path, format!("[loop]\ncpu = {cpu}\n")).unwrap();
+    let out = daqd()
+        .arg("--config")
+        .arg(&path)
+        .args(["--check", "--probe-seconds", "0"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with(&format!("daqd: {}: {expected}", path.display())),
+        "{stderr}"
+    );
+    let out = daqd()
+        .arg("--config")
+        .arg(&path)
+        .arg("--print-config")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn require_rt_says_pinning_is_required_only_when_a_cpu_is_set() {
+    let out = daqd().arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    let line = help
+        .lines()
+        .skip_while(|l| !l.contains("--require-rt"))
+        .take(4)
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(!line.contains("pinning are all granted"), "{line}");
+    assert!(
+        line.contains("SCHED_FIFO, mlockall, the CPU latency QoS"),
+        "{line}"
+    );
+    assert!(
+        line.contains("the pinning only when a CPU is set"),
+        "{line}"
+    );
+}
+
+#[test]
+fn check_does_not_create_the_iceoryx2_root() {
+    let dir = temp("iceoryx2-root");
+    std::fs::create_dir_all(&dir).unwrap();
+    // Two levels missing, as /run/daqd/iceoryx2 before the unit ran.
+    let root = dir.join("daqd/iceoryx2");
+    let config = temp("iceoryx2-root.toml");
+    std::fs::write(
+        &config,
+        format!("[ipc]\nroot = {:?}\n", root.display().to_string()),
+    )
+    .unwrap();
+    let out = daqd()
+        .arg("--config")
+        .arg(&config)
+        .args(["--check", "--probe-seconds", "0"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}");
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains(&format!(
+            "iceoryx2: root {} does not exist yet: daqd creates it at start ({} exists and this user may write it); --check creates nothing",
+            root.display(),
+            dir.display()
+        )),
+        "{text}"
+    );
+    assert!(
+        !dir.join("daqd").exists(),
+        "--check created {}",
+        root.display()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&config);
 }
 
 /// Runs daqd with `args`, for at most `limit`: a run that outlives it is

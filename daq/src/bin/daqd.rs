@@ -47,10 +47,12 @@ struct Args {
     /// Run without the disturbance compensation.
     #[arg(long)]
     no_observer: bool,
-    /// Pin the loop's thread to this CPU (`[loop] cpu`).
+    /// Pin the loop's thread to this CPU (`[loop] cpu`); one that is not online here is refused.
     #[arg(long, value_name = "N")]
     cpu: Option<usize>,
-    /// Exit with an error unless SCHED_FIFO, mlockall and pinning are all granted.
+    /// Exit with an error if anything the loop asks for is refused: SCHED_FIFO, mlockall, the
+    /// CPU latency QoS, and the pinning only when a CPU is set (--cpu, `[loop] cpu`; without one
+    /// the loop runs unpinned and that is no refusal).
     #[arg(long)]
     require_rt: bool,
     /// Print the effective configuration as TOML and exit.
@@ -60,8 +62,8 @@ struct Args {
     /// (permissions, the kernel and CPU, and a measured latency probe), exit.
     #[arg(long)]
     check: bool,
-    /// `--check`: run the latency probe this long on the loop's CPU (0: skip it). An hour of it
-    /// is what the lab chooses `timing_fault_ticks` and `watchdog_ms` from.
+    /// `--check`: run the latency probe this long on the loop's CPU: 0 (skip it), or 1 s to a
+    /// day. An hour of it is what the lab chooses `timing_fault_ticks` and `watchdog_ms` from.
     #[arg(long, value_name = "SECONDS", default_value_t = 3.0)]
     probe_seconds: f64,
     /// Write the run's summary as JSON to this file at exit.
@@ -182,6 +184,35 @@ fn start_calibration(args: &Args, config: &Config) -> Result<(CellCalibration, u
 /// The longest latency probe `--probe-seconds` takes: a day.
 const PROBE_SECONDS_MAX: f64 = 86_400.0;
 
+/// The shortest: a second (a thousand ticks at 1 kHz); less is too few
+/// ticks to judge the machine or recommend a limit from.
+const PROBE_SECONDS_MIN: f64 = 1.0;
+
+/// `--probe-seconds`: 0 (no probe) or [`PROBE_SECONDS_MIN`] to
+/// [`PROBE_SECONDS_MAX`].
+fn check_probe_seconds(seconds: f64) -> Result<(), String> {
+    if seconds == 0.0 || (PROBE_SECONDS_MIN..=PROBE_SECONDS_MAX).contains(&seconds) {
+        return Ok(());
+    }
+    // `{:?}`: 1e-300 as 1e-300, not its 300 digits.
+    Err(format!(
+        "--probe-seconds: expected 0 (no probe) or {PROBE_SECONDS_MIN} to {PROBE_SECONDS_MAX} s (a second at least: fewer ticks say nothing of the machine; a day at most), got {seconds:?}"
+    ))
+}
+
+/// The loop's CPU must be online here (the configuration may have been
+/// written for, or checked on, another machine: this is the start's check,
+/// and `--check`'s, not [`Config::validate`]'s).
+fn check_loop_cpu(args: &Args, config: &Config) -> Result<(), String> {
+    let Some(cpu) = config.loop_.cpu else {
+        return Ok(());
+    };
+    rt_loop::cpu_online(cpu).map_err(|e| match (&args.config, args.cpu) {
+        (Some(path), None) => format!("{}: loop.cpu: {e}", path.display()),
+        _ => format!("loop.cpu: {e}"),
+    })
+}
+
 /// What the machine can do for the loop: its kernel and CPU, then the
 /// latency probe and the limits it recommends.
 fn check_capability(config: &Config, probe_seconds: f64) {
@@ -234,6 +265,45 @@ fn check_capability(config: &Config, probe_seconds: f64) {
     }
 }
 
+/// Whether this user could create the iceoryx2 root `root` (which does not
+/// exist): its nearest existing ancestor must be a folder this user may
+/// write. That ancestor, or why not.
+fn root_creatable(root: &std::path::Path) -> Result<PathBuf, String> {
+    use std::os::unix::fs::MetadataExt;
+    let mut parent = root;
+    let meta = loop {
+        parent = match parent.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => std::path::Path::new("."),
+        };
+        match std::fs::metadata(parent) {
+            Ok(meta) => break meta,
+            Err(e)
+                if e.kind() == std::io::ErrorKind::NotFound
+                    && parent != std::path::Path::new(".") => {}
+            Err(e) => return Err(format!("cannot read {}: {e}", parent.display())),
+        }
+    };
+    if !meta.is_dir() {
+        return Err(format!(
+            "cannot be created: {} is not a folder",
+            parent.display()
+        ));
+    }
+    let c_parent = std::ffi::CString::new(parent.as_os_str().as_encoded_bytes())
+        .map_err(|_| format!("{} holds a NUL byte", parent.display()))?;
+    // SAFETY: access(2) on a NUL-terminated path.
+    if unsafe { libc::access(c_parent.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
+        return Err(format!(
+            "does not exist and cannot be created by this user: {} (owner uid {}, mode {:o}) is not writable by it ([ipc] root)",
+            parent.display(),
+            meta.uid(),
+            meta.mode() & 0o7777
+        ));
+    }
+    Ok(parent.to_path_buf())
+}
+
 fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64) -> ExitCode {
     println!("configuration: valid");
     match &config.calibration_file {
@@ -258,18 +328,29 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
         println!("iceoryx2: {e}");
         return ExitCode::from(1);
     }
-    match daq::ipc::node(&config.ipc, "daqd_check") {
-        Ok(_) => println!(
-            "iceoryx2: node created (root {})",
-            if config.ipc.root.is_empty() {
-                "/tmp/iceoryx2"
-            } else {
-                &config.ipc.root
+    // A root that is not there yet is the start's to create, as the
+    // daemon's user (under systemd in its RuntimeDirectory): made by a
+    // check run as root it would be root's, and the daemon would refuse it.
+    let root = daq::ipc::stop::root_dir(&config.ipc);
+    if std::fs::symlink_metadata(&root).is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound) {
+        match root_creatable(&root) {
+            Ok(parent) => println!(
+                "iceoryx2: root {} does not exist yet: daqd creates it at start ({} exists and this user may write it); --check creates nothing",
+                root.display(),
+                parent.display()
+            ),
+            Err(e) => {
+                println!("iceoryx2: root {}: {e}", root.display());
+                return ExitCode::from(1);
             }
-        ),
-        Err(e) => {
-            println!("iceoryx2: {e}");
-            return ExitCode::from(1);
+        }
+    } else {
+        match daq::ipc::node(&config.ipc, "daqd_check") {
+            Ok(_) => println!("iceoryx2: node created (root {})", root.display()),
+            Err(e) => {
+                println!("iceoryx2: {e}");
+                return ExitCode::from(1);
+            }
         }
     }
     match daq::daemon::build_rig(config) {
@@ -313,6 +394,12 @@ fn main() -> ExitCode {
         print!("{}", config.to_toml());
         return ExitCode::SUCCESS;
     }
+    // A CPU that is not there: refused, by check and start alike, not
+    // started unpinned.
+    if let Err(e) = check_loop_cpu(&args, &config) {
+        eprintln!("daqd: {e}");
+        return ExitCode::from(2);
+    }
     // The calibration file is configuration too: a bad one is refused
     // here, by check and start alike, with exit code 2 and one line.
     let calibration = match start_calibration(&args, &config) {
@@ -322,12 +409,8 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if !(args.probe_seconds.is_finite() && (0.0..=PROBE_SECONDS_MAX).contains(&args.probe_seconds))
-    {
-        eprintln!(
-            "daqd: --probe-seconds: expected 0 (no probe) to {PROBE_SECONDS_MAX} s (a day), got {}",
-            args.probe_seconds
-        );
+    if let Err(e) = check_probe_seconds(args.probe_seconds) {
+        eprintln!("daqd: {e}");
         return ExitCode::from(2);
     }
     if args.check {

@@ -10,18 +10,20 @@
 //! adc_bits = 16          # a reading at or within 5 % of the ADC's rails is saturated
 //!
 //! [[placement]]
-//! mass_g = 200
-//! x_mm = 30
-//! y_mm = 30
+//! mass_g = 200           # or mass_kg = 0.2
+//! x_mm = 30              # or x_m = 0.03
+//! y_mm = 30              # or y_m = 0.03
 //! ```
 
 use std::path::Path;
 
 use serde::Deserialize;
 
-/// One placement of the plan.
+/// One placement of the plan. Each value is written with its unit in its
+/// name: `mass_g` or `mass_kg`, `x_mm` or `x_m`, `y_mm` or `y_m` (kg and
+/// m are what `daqctl place-mass` and the calibration file use).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "PlacementKeys")]
 pub struct PlannedPlacement {
     /// Mass, g.
     pub mass_g: f64,
@@ -29,6 +31,47 @@ pub struct PlannedPlacement {
     pub x_mm: f64,
     /// Position on the plate, mm.
     pub y_mm: f64,
+}
+
+/// A placement as written: each value in one of two units.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlacementKeys {
+    mass_g: Option<f64>,
+    mass_kg: Option<f64>,
+    x_mm: Option<f64>,
+    x_m: Option<f64>,
+    y_mm: Option<f64>,
+    y_m: Option<f64>,
+}
+
+/// The one value of a pair of keys in two units, in the first's unit
+/// (`scale` converts the second's).
+fn one_of(
+    (first, a): (&str, Option<f64>),
+    (second, b): (&str, Option<f64>),
+    scale: f64,
+) -> Result<f64, String> {
+    match (a, b) {
+        (Some(v), None) => Ok(v),
+        (None, Some(v)) => Ok(v * scale),
+        (None, None) => Err(format!("missing `{first}` (or `{second}`)")),
+        (Some(_), Some(_)) => Err(format!(
+            "both `{first}` and `{second}`: give the value once, in one unit"
+        )),
+    }
+}
+
+impl TryFrom<PlacementKeys> for PlannedPlacement {
+    type Error = String;
+
+    fn try_from(k: PlacementKeys) -> Result<Self, String> {
+        Ok(Self {
+            mass_g: one_of(("mass_g", k.mass_g), ("mass_kg", k.mass_kg), 1e3)?,
+            x_mm: one_of(("x_mm", k.x_mm), ("x_m", k.x_m), 1e3)?,
+            y_mm: one_of(("y_mm", k.y_mm), ("y_m", k.y_m), 1e3)?,
+        })
+    }
 }
 
 /// The plan.
@@ -195,5 +238,31 @@ mod tests {
             "{e}"
         );
         assert!(e.ends_with("(in [[placement]])"), "{e}");
+    }
+
+    #[test]
+    fn placements_take_the_units_daqctl_and_the_file_use_too() {
+        let plan = Plan::parse(
+            "p.toml",
+            "[[placement]]\nmass_kg = 0.2\nx_m = 0.03\ny_mm = -30\n",
+        )
+        .unwrap();
+        let p = plan.placements[0];
+        assert!((p.mass_g - 200.0).abs() < 1e-9 && (p.x_mm - 30.0).abs() < 1e-9);
+        assert_eq!(p.y_mm, -30.0);
+        let e = Plan::parse(
+            "p.toml",
+            "[[placement]]\nmass_kg = 0.2\nmass_g = 200\nx_m = 0.03\ny_m = 0\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("both `mass_g` and `mass_kg`: give the value once, in one unit"),
+            "{e}"
+        );
+        let e = Plan::parse("p.toml", "[[placement]]\nmass_g = 200\nx_mm = 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing `y_mm` (or `y_m`)"), "{e}");
     }
 }

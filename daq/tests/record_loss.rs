@@ -129,7 +129,7 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let log = daq_log()
+    let mut log = daq_log()
         .args(["record", "--ipc-prefix", &prefix, "--duration", "4s"])
         .arg("--report-json")
         .arg(&json)
@@ -137,6 +137,15 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    // Only once it says it records (it has subscribed: on a loaded machine
+    // that may take seconds) does a second of reading begin.
+    let mut said = String::new();
+    let mut stderr_lines = std::io::BufReader::new(log.stderr.take().unwrap());
+    while !said.contains("recording") {
+        said.clear();
+        let n = std::io::BufRead::read_line(&mut stderr_lines, &mut said).unwrap();
+        assert!(n > 0, "daq-log ended before it recorded");
+    }
     std::thread::sleep(Duration::from_millis(1000));
     // Two seconds without reading: more than its 1024-tick buffer.
     // SAFETY: kill(2) on our own child's pid.
@@ -147,8 +156,10 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
     }
     // SAFETY: as above.
     unsafe { libc::kill(log.id() as i32, libc::SIGCONT) };
-    let out = log.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr_lines, &mut rest).unwrap();
+    assert!(log.wait().unwrap().success());
+    let stderr = format!("{said}{rest}");
     eprintln!("{stderr}");
     assert!(daemon.wait().unwrap().success());
     let r = report(&json);
@@ -206,4 +217,74 @@ fn a_long_lockstep_record_keeps_every_health_report_too() {
     assert_eq!(rec.states.len(), 100_001);
     assert_eq!(rec.health.len(), 100, "one health report a second");
     let _ = std::fs::remove_file(&path);
+}
+
+/// A lockstep daemon waits for the recorder it waited for; stopped while
+/// that recorder does not read, it gives up on it after 2 s and still
+/// publishes its stop event, so the record says how many ticks came after
+/// its last (it said "0 missing" and "still running" before).
+#[test]
+fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came_after() {
+    let prefix = format!("loss-{}-held/", std::process::id());
+    let path = temp("held.mcap");
+    let json = temp("held.json");
+    let summary = temp("held-daemon.json");
+    let log = daq_log()
+        .args(["record", "--ipc-prefix", &prefix, "--report-json"])
+        .arg(&json)
+        .arg(&path)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--pacing", "lockstep", "--duration", "600", "--quiet"])
+        .args(["--wait-for-subscribers", "1", "--ipc-prefix", &prefix])
+        .arg("--summary-json")
+        .arg(&summary)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own children's pids.
+    unsafe { libc::kill(log.id() as i32, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(daemon.id() as i32, libc::SIGINT) };
+    let daemon = daemon.wait_with_output().unwrap();
+    eprintln!("daqd: {}", String::from_utf8_lossy(&daemon.stderr));
+    assert!(daemon.status.success());
+    unsafe { libc::kill(log.id() as i32, libc::SIGCONT) };
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(log.id() as i32, libc::SIGINT) };
+    let out = log.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    let r = report(&json);
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let published = d["published"].as_u64().unwrap();
+    eprintln!(
+        "judged: daemon published {published} (publish failures {}), record {} ticks, {} missing, {:?} after it left",
+        d["publish_failures"],
+        r.states,
+        r.missing,
+        r.after_leave()
+    );
+    assert_eq!(
+        r.daemon_last_seq,
+        Some(published),
+        "the stop event reached the record"
+    );
+    let after = r.after_leave().unwrap();
+    assert!(
+        after > 0,
+        "the recorder stopped reading with ticks still to come"
+    );
+    assert_eq!(r.before_join() + r.states + r.missing + after, published);
+    assert!(
+        stderr.contains(&format!("{after} after it left")),
+        "daq-log says it: {stderr}"
+    );
+    for f in [&path, &json, &summary] {
+        let _ = std::fs::remove_file(f);
+    }
 }

@@ -130,7 +130,7 @@ impl fmt::Display for Advice {
         };
         writeln!(
             f,
-            "recommended [supervisor] timing_fault_ticks = {ticks} (at most {} deadlines missed in a row here, x{MARGIN}, at least 2; configured {}{would_latch})",
+            "recommended [supervisor] timing_fault_ticks = {ticks} (at most {} deadlines missed in a row here, the larger of x{MARGIN} and +2; configured {}{would_latch})",
             self.missed_in_a_row, self.configured_ticks
         )?;
         let watchdog = if self.watchdog_ms > self.watchdog_limit_ms {

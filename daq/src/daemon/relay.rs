@@ -58,8 +58,13 @@ impl Relay {
         queued
     }
 
-    /// Queues `message`, waiting for room (lockstep) until `stop` is set;
-    /// returns false only then. Never allocates.
+    /// Queues `message`, waiting for room (lockstep) until `stop` is set.
+    /// Stopping, it makes room by dropping the oldest message queued: the
+    /// last ones (the output-off tick, the stop event that tells a
+    /// recorder how many ticks it lacks at the end) must reach the bus
+    /// once the publisher gives up on a subscriber that does not read.
+    /// Returns false when a message was lost (this one or the one it
+    /// displaced). Never allocates.
     pub fn send_waiting(&self, mut message: Outgoing, stop: &AtomicBool) -> bool {
         loop {
             match self.queue.push(message) {
@@ -71,7 +76,9 @@ impl Relay {
                     message = back;
                     self.publisher.unpark();
                     if stop.load(Ordering::Relaxed) {
-                        return false;
+                        let displaced = self.queue.force_push(message);
+                        self.publisher.unpark();
+                        return displaced.is_none();
                     }
                     thread::yield_now();
                 }
@@ -115,9 +122,14 @@ impl Publisher {
     }
 
     /// Publishes what is still queued, then ends the thread.
-    /// Waits while the thread makes progress; one that has published
-    /// nothing for [`FINISH_LIMIT`] (held by a subscriber that does not
-    /// read) is left to end with the process.
+    /// Waits while the thread makes progress. One that has published
+    /// nothing for [`FINISH_LIMIT`] (held, in lockstep, by a subscriber
+    /// that does not read) is told to give up: from then a tick that finds
+    /// a full buffer is dropped for that subscriber and counted, so the
+    /// rest (the stop event, which tells a recorder how many ticks came
+    /// after it) is still published. Should the thread still not end
+    /// within another [`FINISH_LIMIT`], it is left to end with the process
+    /// and what it did not take from the queue is counted as lost.
     pub fn finish(self) -> PublisherReport {
         self.done.store(true, Ordering::Relaxed);
         self.handle.thread().unpark();
@@ -128,13 +140,14 @@ impl Publisher {
             if now != seen {
                 (seen, since) = (now, Instant::now());
             } else if since.elapsed() > FINISH_LIMIT {
-                self.give_up.store(true, Ordering::Relaxed);
-                // The thread's own count is out of reach; what it did not
-                // take from the queue is known, and counted as lost.
-                return PublisherReport {
-                    published: seen,
-                    failed: self.queue.len() as u64,
-                };
+                if self.give_up.swap(true, Ordering::Relaxed) {
+                    return PublisherReport {
+                        published: seen,
+                        failed: self.queue.len() as u64,
+                    };
+                }
+                since = Instant::now();
+                self.handle.thread().unpark();
             }
             thread::sleep(Duration::from_millis(2));
         }
@@ -197,15 +210,15 @@ pub fn start(
     announce: Option<Box<ConfigText>>,
     lossless: bool,
 ) -> Result<(Relay, Publisher), String> {
-    let delivery = if lossless {
-        ipc::Delivery::Wait
-    } else {
-        ipc::Delivery::Discard
-    };
     let queue = Arc::new(ArrayQueue::new(RELAY_CAPACITY));
     let done = Arc::new(AtomicBool::new(false));
     let progress = Arc::new(AtomicU64::new(0));
     let give_up = Arc::new(AtomicBool::new(false));
+    let delivery = if lossless {
+        ipc::Delivery::Wait(Arc::clone(&give_up))
+    } else {
+        ipc::Delivery::Discard
+    };
     let (thread_progress, thread_give_up) = (Arc::clone(&progress), Arc::clone(&give_up));
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), String>>(1);
     let (announce_tx, announce_rx) = std::sync::mpsc::channel::<Box<ConfigText>>();

@@ -266,7 +266,7 @@ fn open_reason(c: &IpcConfig, reason: &str) -> String {
 
 /// How the state publisher delivers a tick to a subscriber whose buffer is
 /// full.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub enum Delivery {
     /// Drop the tick for that subscriber (its sequence numbers show the
     /// gap): timer and device pacing, where the loop never waits.
@@ -274,8 +274,10 @@ pub enum Delivery {
     /// Wait until the subscriber has room: lockstep, where nothing is late
     /// and so nothing may be dropped. A subscriber that stops reading holds
     /// the publisher (and so the simulation) until it reads again or the
-    /// daemon is stopped.
-    Wait,
+    /// flag is set (the daemon stops and gives up on it): from then a tick
+    /// that finds its buffer full is dropped for it, so that what follows
+    /// (the stop event above all) is still published.
+    Wait(std::sync::Arc<std::sync::atomic::AtomicBool>),
 }
 
 fn health_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Health>, IpcError> {
@@ -410,13 +412,21 @@ impl Services {
                 },
             }
         };
-        let state = state_factory
-            .publisher_builder()
-            .max_loaned_samples(LOANED)
-            .backpressure_strategy(match delivery {
-                Delivery::Discard => BackpressureStrategy::DiscardData,
-                Delivery::Wait => BackpressureStrategy::RetryUntilDelivered,
-            })
+        let builder = state_factory.publisher_builder().max_loaned_samples(LOANED);
+        let builder = match delivery {
+            Delivery::Discard => builder.backpressure_strategy(BackpressureStrategy::DiscardData),
+            Delivery::Wait(give_up) => builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                // Polled while it waits for a full subscriber's room.
+                .set_backpressure_handler(move |_: &iceoryx2::port::BackpressureInfo| {
+                    if give_up.load(std::sync::atomic::Ordering::Relaxed) {
+                        iceoryx2::port::BackpressureAction::DiscardData
+                    } else {
+                        iceoryx2::port::BackpressureAction::Retry
+                    }
+                }),
+        };
+        let state = builder
             .create()
             .map_err(|e| publisher(service_name(c, "state"))(format!("{e:?}")))?;
         let health = health_factory

@@ -61,7 +61,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
     // As fast as it goes, to subscribers it waited for: each gets every
     // tick (as from a lockstep daemon); in real time nothing waits.
     let delivery = if args.speed == 0.0 && args.wait_for_subscribers > 0 {
-        ipc::Delivery::Wait
+        ipc::Delivery::Wait(std::sync::Arc::clone(&stop))
     } else {
         ipc::Delivery::Discard
     };

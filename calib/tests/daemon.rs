@@ -260,3 +260,20 @@ fn a_weight_check_outside_the_tolerance_fails_unless_the_risk_is_named() {
     assert!(err.contains("WARNING: weight check failed"), "{err}");
     assert!(out.exists());
 }
+
+#[test]
+fn without_a_verification_the_mock_s_rig_is_put_back_on_the_plate() {
+    let daemon = Daemon::start(calibrated_mock("noverify", false));
+    let before = plate_force(&daemon);
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan(
+        "samples = 200\nmock = true\nverify = false",
+        &NEAR_CELL_0_FIRST,
+    );
+    let result = daemon.calib(&plan, &out, &[]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(err.contains("put the rig back on the plate"), "{err}");
+    assert!(out.exists());
+    assert_plate_as_it_was(&daemon, before);
+}

@@ -381,6 +381,18 @@ fn steps(
             }
             eprintln!("daq-calib: WARNING: {e}: written anyway (--accept-weight-error)");
         }
+    } else if run.plan.mock {
+        run.mock(Command::new(command_kind::RIG_ON_PLATE, 1.0, 0.0, 0.0))?;
+        eprintln!(
+            "daq-calib: put the rig back on the plate, {} (no verification)",
+            if was_driving {
+                "disarmed: stand it up and arm it to balance"
+            } else {
+                "disarmed as it was"
+            }
+        );
+    } else {
+        run.prompt("put the rig back on the plate")?;
     }
     Ok(CalibrationFile {
         version: 1,

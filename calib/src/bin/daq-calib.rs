@@ -90,6 +90,9 @@ impl Run {
         if self.armed && !self.was_driving {
             send(command_kind::DISARM, 0.0, "disarmed as it was at the start");
         }
+        if self.was_driving && !self.armed {
+            done.push("left disarmed (stand it up and arm it to balance again)".to_owned());
+        }
         eprintln!("daq-calib: undone on the mock: {}", done.join(", "));
     }
 
@@ -219,6 +222,7 @@ fn steps(
     run.touched = true;
     if was_driving && run.plan.mock {
         run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
+        run.session.wait_for_state(0, Duration::from_secs(3))?;
         eprintln!(
             "daq-calib: the daemon was driving the motor ({}): disarmed it before lifting the rig (the mock)",
             state_name(start.state)

@@ -8,6 +8,7 @@
 //! implements.
 
 pub mod calibration;
+pub mod cli;
 pub mod config;
 pub mod control;
 pub mod daemon;

@@ -445,15 +445,22 @@ impl Supervisor {
     }
 
     /// Latches `bits` and switches to fault.
-    /// A trip from outside the checks (a board fault, a failed output)
-    /// records no figures.
-    pub fn trip(&mut self, bits: u32) {
+    /// A trip from outside the checks, in the tick numbered `seq`: a
+    /// fault the board reported of itself (`board`, its classes), or a
+    /// voltage the driver could not set (`board` empty).
+    pub fn trip_external(&mut self, bits: u32, board: drivers::BoardFaults, seq: u64) {
         if self.faults == 0 {
             self.cause = TripCause {
                 bits,
+                tick_seq: seq,
+                board: board.bits(),
                 ..TripCause::default()
             };
         }
+        self.trip(bits);
+    }
+
+    fn trip(&mut self, bits: u32) {
         self.faults |= bits;
         self.state = State::Fault;
     }
@@ -484,7 +491,10 @@ impl Supervisor {
         }
         if o.consecutive_overruns > 0 {
             self.warnings |= warning::OVERRUN;
-            self.longest_stall_ns = self.longest_stall_ns.max(o.stall_ns);
+            // Missed deadlines span at least their periods (device
+            // pacing's missing samples come with no late wake).
+            let spanned = (f64::from(o.consecutive_overruns) * self.dt * 1e9) as u64;
+            self.longest_stall_ns = self.longest_stall_ns.max(o.stall_ns).max(spanned);
         } else {
             self.longest_stall_ns = 0;
         }
@@ -523,6 +533,7 @@ impl Supervisor {
                     sensor_fails: self.sensor_fails,
                     zmp_ticks: self.zmp_outside,
                     longest_stall_ns: self.longest_stall_ns,
+                    board: 0,
                 };
             }
         }
@@ -554,6 +565,23 @@ impl Supervisor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_timing_trip_records_the_time_its_missed_deadlines_span() {
+        // Device pacing: 5 samples missing, each a timeout tick woken on
+        // time; the stall is their 5 ms, not the 1.1 ms of one late wake.
+        let mut s = Supervisor::new(SupervisorConfig::default(), 0.0185, 1e-3);
+        let v = s.check(&Observation {
+            consecutive_overruns: 5,
+            stall_ns: 1_100_000,
+            seq: 42,
+            ..calm()
+        });
+        assert_eq!(v.tripped, fault::TIMING);
+        let cause = s.cause();
+        assert_eq!((cause.misses, cause.tick_seq), (5, 42));
+        assert_eq!(cause.longest_stall_ns, 5_000_000);
+    }
 
     fn calm() -> Observation {
         Observation {

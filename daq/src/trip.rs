@@ -38,6 +38,9 @@ pub struct TripCause {
     pub sensor_fails: u32,
     /// Ticks in a row with the measured ZMP outside the support.
     pub zmp_ticks: u32,
+    /// The board's own fault classes (`drivers::BoardFaults` bits) when
+    /// the board reported the fault; 0 otherwise.
+    pub board: u8,
     /// The longest stall in the run of missed deadlines (the later of a tick's wake-up latency and the previous tick's work time), ns.
     pub longest_stall_ns: u64,
 }
@@ -54,6 +57,7 @@ impl TripCause {
             sensor_fails: h.trip_sensor_fails,
             zmp_ticks: h.trip_zmp_ticks,
             longest_stall_ns: h.trip_longest_stall_ns,
+            board: h.trip_board as u8,
         }
     }
 
@@ -67,6 +71,7 @@ impl TripCause {
         h.trip_sensor_fails = self.sensor_fails;
         h.trip_zmp_ticks = self.zmp_ticks;
         h.trip_longest_stall_ns = self.longest_stall_ns;
+        h.trip_board = u32::from(self.board);
     }
 
     /// One clause per tripped bit, with the figure that tripped it and the
@@ -86,7 +91,25 @@ impl TripCause {
     }
 
     fn clause(&self, bit: u32, c: &SupervisorConfig) -> String {
+        use drivers::BoardFaults as B;
+        let board = B::from_bits(self.board);
         match bit {
+            fault::SENSOR if board.intersects(B::ENCODER.union(B::LOAD_CELLS)) => format!(
+                "sensor failure: the DAQ board reported its {} failed",
+                board.intersection(B::ENCODER.union(B::LOAD_CELLS))
+            ),
+            fault::OUTPUT if board.intersects(B::BRIDGE) => {
+                "output failure: the DAQ board's bridge opened on overcurrent (its current limit)"
+                    .to_owned()
+            }
+            fault::OUTPUT if board.intersects(B::WATCHDOG) => {
+                "output failure: the DAQ board's watchdog opened the bridge (no fresh command within driver.watchdog_ms)"
+                    .to_owned()
+            }
+            fault::BOARD => {
+                "the DAQ board reported a fault of the protocol, or a code this daemon does not know"
+                    .to_owned()
+            }
             fault::ANGLE => format!(
                 "angle limit: |q| = {:.1} deg; limit supervisor.q_limit_deg = {}",
                 self.q.abs().to_degrees(),
@@ -109,16 +132,14 @@ impl TripCause {
                 c.timing_fault_ticks
             ),
             fault::OUTPUT => {
-                "output failure: the voltage could not be set or switched off".to_owned()
+                "output failure: the driver could not set the voltage, and switched the output off"
+                    .to_owned()
             }
             fault::ZMP => format!(
                 "ZMP outside the support: {} ticks in a row; limit supervisor.zmp_ticks = {}",
                 self.zmp_ticks, c.zmp_ticks
             ),
             fault::CONTROL => "the controller refused a tick (see the events)".to_owned(),
-            fault::BOARD => {
-                "the DAQ board reported a fault (daqctl status shows its count)".to_owned()
-            }
             _ => format!("fault bit {bit:#x}"),
         }
     }
@@ -158,6 +179,7 @@ mod tests {
             sensor_fails: 3,
             zmp_ticks: 1,
             longest_stall_ns: 8_500_000,
+            board: drivers::BoardFaults::WATCHDOG.bits(),
         };
         let mut h = Health::default();
         cause.write_to(&mut h);
@@ -184,6 +206,35 @@ mod tests {
             )
         );
         assert_eq!(TripCause::default().explain(&c), "no fault");
+    }
+
+    #[test]
+    fn a_board_fault_names_the_boards_cause() {
+        use drivers::BoardFaults as B;
+        let c = SupervisorConfig::default();
+        let cause = |bits, board: B| TripCause {
+            bits,
+            board: board.bits(),
+            ..TripCause::default()
+        };
+        assert_eq!(
+            cause(fault::OUTPUT, B::BRIDGE).explain(&c),
+            "output failure: the DAQ board's bridge opened on overcurrent (its current limit)"
+        );
+        assert!(
+            cause(fault::OUTPUT, B::WATCHDOG)
+                .explain(&c)
+                .contains("the DAQ board's watchdog opened the bridge")
+        );
+        assert_eq!(
+            cause(fault::SENSOR, B::ENCODER).explain(&c),
+            "sensor failure: the DAQ board reported its encoder failed"
+        );
+        assert!(
+            cause(fault::OUTPUT, B::NONE)
+                .explain(&c)
+                .contains("the driver could not set the voltage, and switched the output off")
+        );
     }
 
     #[test]

@@ -155,5 +155,33 @@ fn a_timing_fault_explains_itself_and_the_fallen_body_stands_up_again() {
             && l.contains("-- output off; to go on: daqctl clear-fault, then daqctl arm")),
         "{stderr}"
     );
+    assert!(
+        stderr.contains("daqd: first fault at seq ")
+            && stderr.contains(" deadlines missed in a row, the longest stall "),
+        "the summary names the first fault's cause: {stderr}"
+    );
     let _ = std::fs::remove_file(&config);
+}
+
+#[test]
+fn a_timeout_beyond_an_hour_is_refused_and_a_closed_pipe_ends_quietly() {
+    let (code, text) = daqctl("none/", &["--timeout", "1e308", "status"]);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(
+        text.contains("--timeout: expected seconds above 0 and at most 3600, got 1e308"),
+        "{text}"
+    );
+    // Its output into a pipe closed at once: no panic (exit 101), as `|
+    // head -1` meets it; SIGPIPE ends it as it ends any Unix tool.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .arg("--help")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(101), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
 }

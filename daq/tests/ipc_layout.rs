@@ -24,7 +24,7 @@ fn layouts() -> Vec<Layout<&'static str>> {
             publish_failures, wake_us, work_us, wake_log2_us, faults, rt_granted, link_state, board_status, link_frames,
             link_crc_errors, link_framing_errors, link_lost_samples, link_late_samples, link_reconnects, board_faults,
             board_clock_ppm, trip_bits, trip_misses, trip_tick_seq, trip_q, trip_qd, trip_longest_stall_ns,
-            trip_sensor_fails, trip_zmp_ticks),
+            trip_sensor_fails, trip_zmp_ticks, trip_board, trip_reserved),
         layout!(Event: version, kind, seq, time_ns, tick_seq, state, faults, code, reserved),
         layout!(ConfigText: version, len, calibration_hash, daemon_version, text),
         layout!(Command: version, kind, a, b, c, text),

@@ -192,6 +192,17 @@ impl BoardFaults {
         Self(bits)
     }
 
+    /// The classes of `bits` as [`Self::bits`] gives them (bits of no
+    /// class dropped).
+    pub const fn from_bits(bits: u8) -> Self {
+        Self(bits & 0b1_1111)
+    }
+
+    /// The classes in both.
+    pub const fn intersection(self, other: Self) -> Self {
+        Self(self.0 & other.0)
+    }
+
     /// The raw bits.
     pub const fn bits(self) -> u8 {
         self.0

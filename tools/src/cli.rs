@@ -85,15 +85,7 @@ pub fn half_base(metadata: &std::collections::BTreeMap<String, String>) -> f64 {
         .map_or(Config::default().model.half_base(), |c| c.model.half_base())
 }
 
-/// A tool whose output is piped into `head` ends quietly when the pipe
-/// closes, as Unix tools do, instead of panicking on the failed print:
-/// SIGPIPE back to its default action (Rust ignores it).
-pub fn end_quietly_on_a_closed_pipe() {
-    // SAFETY: signal(2) with the default disposition, before any thread.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-}
+pub use daq::cli::end_quietly_on_a_closed_pipe;
 
 #[cfg(test)]
 mod tests {

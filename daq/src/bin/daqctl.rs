@@ -227,7 +227,14 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
             if t.faults != 0 {
                 // The limits are the daemon's own, from its announced
                 // configuration (this command's file when there is none).
-                let daemon = announced_config(&node, config).unwrap_or_else(|| config.clone());
+                let announced = announced_config(&node, config);
+                if announced.is_none() {
+                    println!(
+                        "(the daemon announced no configuration on {}: the limits below are this command's own, which may not be the daemon's)",
+                        ipc::service_name(&config.ipc, "config")
+                    );
+                }
+                let daemon = announced.unwrap_or_else(|| config.clone());
                 let cause = TripCause::from_health(&h);
                 if cause.bits != 0 {
                     println!(
@@ -264,6 +271,7 @@ fn announced_config(
 }
 
 fn main() -> ExitCode {
+    daq::cli::end_quietly_on_a_closed_pipe();
     let args = Args::parse();
     let mut config = match &args.config {
         Some(path) => match Config::load(path) {
@@ -278,8 +286,11 @@ fn main() -> ExitCode {
     if let Some(prefix) = &args.ipc_prefix {
         config.ipc.prefix = prefix.clone();
     }
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        eprintln!("daqctl: --timeout: expected seconds > 0");
+    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
+        eprintln!(
+            "daqctl: --timeout: expected seconds above 0 and at most 3600, got {}",
+            daq::config::readable(args.timeout)
+        );
         return ExitCode::from(2);
     }
     let timeout = Duration::from_secs_f64(args.timeout);

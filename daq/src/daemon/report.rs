@@ -119,6 +119,9 @@ pub struct RunSummary {
     pub faults: Vec<String>,
     /// The fault bits.
     pub fault_bits: u32,
+    /// Why the run's first fault tripped, with its figures (`None`: no
+    /// fault tripped).
+    pub first_fault: Option<String>,
     /// Supervisor state at the end.
     pub final_state: String,
     /// Whether the output was off at the end.
@@ -165,6 +168,13 @@ impl RunSummary {
                 .map(|(_, n)| (*n).to_owned())
                 .collect(),
             fault_bits: out.faults_seen,
+            first_fault: (out.first_cause.bits != 0).then(|| {
+                format!(
+                    "at seq {}: {}",
+                    out.first_cause.tick_seq,
+                    out.first_cause.explain(&config.supervisor)
+                )
+            }),
             final_state: State::from_code(out.last.state)
                 .map_or("?", State::as_str)
                 .to_owned(),
@@ -197,6 +207,10 @@ impl RunSummary {
     pub fn to_text(&self) -> String {
         let w = &self.wake_latency_us;
         let k = &self.work_us;
+        let first = self
+            .first_fault
+            .as_ref()
+            .map_or(String::new(), |f| format!("\ndaqd: first fault {f}"));
         let record = self.record.as_ref().map_or(String::new(), |r| {
             format!(
                 "\ndaqd: recorded {} ticks, {} health, {} events, {} bytes in {}\ndaqd: record lacks {} ticks: {}",
@@ -231,7 +245,7 @@ impl RunSummary {
             "daqd: {} ticks ({} pacing) in {:.1} s, {} overruns, {} skipped, {} published, {} publish failures, {} sensor errors\n\
              daqd: wake-up latency us: p50 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}\n\
              daqd: tick work us:       p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}\n\
-             daqd: faults: {}; final state {}; output {}; stopped by {}{link}{record}",
+             daqd: faults: {}; final state {}; output {}; stopped by {}{first}{link}{record}",
             self.ticks,
             self.pacing,
             self.wall_s,

@@ -132,6 +132,8 @@ pub struct TaskOutput {
     pub health: Health,
     /// Every fault bit that tripped during the run.
     pub faults_seen: u32,
+    /// Why the run's first fault tripped (bits 0: none tripped).
+    pub first_cause: crate::trip::TripCause,
     /// Whether the output was off when the loop ended.
     pub output_off: bool,
     /// The serial link's figures at the end (none on the mock rig).
@@ -160,6 +162,7 @@ pub struct RigTask {
     last_state: State,
     last_faults: u32,
     faults_seen: u32,
+    first_cause: crate::trip::TripCause,
     sensor_errors: u64,
     publish_failures: u64,
     missing_streak: u32,
@@ -217,6 +220,7 @@ impl RigTask {
             last_state: State::Disabled,
             last_faults: 0,
             faults_seen: 0,
+            first_cause: crate::trip::TripCause::default(),
             sensor_errors: 0,
             publish_failures: 0,
             missing_streak: 0,
@@ -547,7 +551,8 @@ impl Periodic for RigTask {
         // clear-fault) trips now: the output is off in this very tick.
         let board = self.rig.board_faults();
         if !board.is_empty() {
-            self.supervisor.trip(fault::from_board(board));
+            self.supervisor
+                .trip_external(fault::from_board(board), board, self.seq + 1);
         }
         let mut out = self.stack.step(&self.reading);
         if self.seq == 0 && self.config.supervisor.arm_at_start {
@@ -629,7 +634,11 @@ impl Periodic for RigTask {
                     }
                 }
                 Err(_) => {
-                    self.supervisor.trip(fault::OUTPUT);
+                    self.supervisor.trip_external(
+                        fault::OUTPUT,
+                        drivers::BoardFaults::NONE,
+                        self.seq + 1,
+                    );
                     let _ = self.rig.disable();
                     self.stack.override_applied(&mut out, None);
                 }
@@ -641,6 +650,9 @@ impl Periodic for RigTask {
         let state = self.supervisor.state();
         let faults = self.supervisor.faults();
         self.faults_seen |= faults;
+        if self.first_cause.bits == 0 {
+            self.first_cause = self.supervisor.cause();
+        }
         // Publish.
         self.seq += 1;
         let truth = self.rig.truth();
@@ -782,6 +794,7 @@ impl Periodic for RigTask {
             last: self.last,
             health: self.health,
             faults_seen: self.faults_seen,
+            first_cause: self.first_cause,
             output_off,
             link: self.rig.link(),
         }

@@ -206,6 +206,14 @@ pub struct Health {
     /// Ticks in a row with the measured ZMP outside the support.
     #[serde(default)]
     pub trip_zmp_ticks: u32,
+    /// The DAQ board's own fault classes when it reported the fault
+    /// (`drivers::BoardFaults` bits: 1 encoder, 2 load cells, 4 bridge
+    /// overcurrent, 8 board watchdog, 16 protocol or unknown); 0 otherwise.
+    #[serde(default)]
+    pub trip_board: u32,
+    /// Reserved, 0.
+    #[serde(default)]
+    pub trip_reserved: u32,
 }
 
 impl Health {
@@ -518,7 +526,7 @@ mod tests {
     #[test]
     fn sizes_are_fixed_and_padding_free() {
         assert_eq!(size_of::<TickState>(), 224);
-        assert_eq!(size_of::<Health>(), 392);
+        assert_eq!(size_of::<Health>(), 400);
         assert_eq!(size_of::<Event>(), 48);
         assert_eq!(size_of::<Command>(), 160);
         assert_eq!(size_of::<Reply>(), 112);

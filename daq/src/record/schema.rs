@@ -213,6 +213,12 @@ pub fn health() -> Vec<u8> {
                 Uint,
                 "ticks in a row with the measured ZMP outside the support",
             ),
+            (
+                "trip_board",
+                Uint,
+                "the board's fault classes when it reported the fault (1 encoder, 2 load cells, 4 overcurrent, 8 watchdog, 16 protocol)",
+            ),
+            ("trip_reserved", Uint, "reserved, 0"),
         ],
     )
 }

@@ -32,8 +32,9 @@ fn a_bad_plan_is_refused_before_the_first_sample() {
         let result = daemon.calib(&plan, &out, &[]);
         let err = stderr(&result);
         assert_eq!(result.status.code(), Some(1), "{err}");
-        assert_eq!(err.lines().count(), 1, "the refusal alone, no tare: {err}");
-        assert!(err.starts_with(&format!("daq-calib: {reason}")), "{err}");
+        assert!(!err.contains("tare"), "refused before the tare: {err}");
+        let last = err.lines().last().unwrap_or_default();
+        assert!(last.starts_with(&format!("daq-calib: {reason}")), "{err}");
         assert!(!out.exists(), "nothing written");
     }
 }

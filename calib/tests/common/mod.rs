@@ -23,14 +23,15 @@ pub struct Daemon {
 }
 
 /// The daemon's configuration: the mock, timer-paced at 1 kHz (the loop
-/// without real-time priority and tolerant of a loaded machine's stalls),
+/// without real-time priority, tolerating a loaded machine's stalls of up
+/// to half a second, as the simulated rig may),
 /// on a prefix of its own; `armed` arms it at start (it then balances).
 pub fn config(test: &str, armed: bool) -> Config {
     let mut c = Config::default();
     c.loop_.pacing = PacingConfig::Timer;
     c.loop_.priority = 0;
     c.loop_.lock_memory = false;
-    c.supervisor.timing_fault_ticks = 50;
+    c.supervisor.timing_fault_ticks = 500;
     c.supervisor.arm_at_start = armed;
     c.supervisor.ramp_s = 0.0;
     c.ipc.prefix = format!("calib-{}-{test}/", std::process::id());

@@ -51,8 +51,31 @@ pub struct Average {
     pub max: [i32; 4],
     /// Readings averaged.
     pub samples: usize,
+    /// Standard uncertainty of each mean, counts: the larger of `std`
+    /// over the square root of the samples and the spread of
+    /// [`BATCHES`] consecutive batches' means over the square root of
+    /// their number (readings that drift or move together, as a balancing
+    /// rig's do, are not independent).
+    pub mean_std: [f64; 4],
     /// The last tick averaged.
     pub last: TickState,
+}
+
+/// Batches of consecutive readings whose means estimate how well a mean is
+/// known when the readings are correlated.
+pub const BATCHES: usize = 10;
+
+/// The standard uncertainty of the mean of `n` readings of spread `std`
+/// whose batches had the means `batch_means`.
+fn mean_uncertainty(std: f64, n: usize, batch_means: &[f64]) -> f64 {
+    let independent = std / (n.max(1) as f64).sqrt();
+    let k = batch_means.len();
+    if k < 2 {
+        return independent;
+    }
+    let m = batch_means.iter().sum::<f64>() / k as f64;
+    let var = batch_means.iter().map(|b| (b - m).powi(2)).sum::<f64>() / (k - 1) as f64;
+    independent.max((var / k as f64).sqrt())
 }
 
 impl Average {
@@ -200,6 +223,9 @@ impl Session {
         let mut max = [i32::MIN; 4];
         let mut got = 0;
         let mut last = TickState::default();
+        let batch = if n >= 2 * BATCHES { n / BATCHES } else { n };
+        let mut batch_sum = [0.0; 4];
+        let mut batch_means: [Vec<f64>; 4] = Default::default();
         let mut idle = Instant::now();
         while got < n {
             check_interrupted()?;
@@ -222,9 +248,16 @@ impl Session {
                 sq[i] += f64::from(r) * f64::from(r);
                 min[i] = min[i].min(r);
                 max[i] = max[i].max(r);
+                batch_sum[i] += f64::from(r);
             }
             last = s;
             got += 1;
+            if got % batch == 0 && got / batch <= BATCHES {
+                for i in 0..4 {
+                    batch_means[i].push(batch_sum[i] / batch as f64);
+                    batch_sum[i] = 0.0;
+                }
+            }
             if got % 25 == 0 || got == n {
                 progress(got);
             }
@@ -237,6 +270,7 @@ impl Session {
             min,
             max,
             samples: n,
+            mean_std: std::array::from_fn(|i| mean_uncertainty(std[i], n, &batch_means[i])),
             last,
         })
     }
@@ -253,8 +287,20 @@ mod tests {
             min: [-200, min, -300, -250],
             max: [400, max, 250, 300],
             samples: 500,
+            mean_std: [4.0; 4],
             last: TickState::default(),
         }
+    }
+
+    #[test]
+    fn correlated_readings_make_a_mean_less_certain() {
+        // Independent: the batch means scatter as the readings do.
+        assert!((mean_uncertainty(80.0, 1000, &[0.0; 10]) - 80.0 / 1000f64.sqrt()).abs() < 1e-12);
+        // A slow swing: batch means from -30 to +30 counts.
+        let swing: Vec<f64> = (0..10).map(|k| -30.0 + 60.0 * k as f64 / 9.0).collect();
+        let u = mean_uncertainty(80.0, 1000, &swing);
+        assert!(u > 5.0 && u < 7.0, "{u}");
+        assert_eq!(mean_uncertainty(80.0, 100, &[]), 8.0);
     }
 
     #[test]

@@ -348,9 +348,11 @@ fn steps(
         let on_plate = calib::solver::mount(
             &geometry,
             &solution,
+            // A balancing rig's readings move together: the batches'
+            // uncertainty of each mean, as a spread over the samples.
             &Readings {
                 mean: avg.mean,
-                std: avg.std,
+                std: avg.mean_std.map(|u| u * (avg.samples as f64).sqrt()),
                 samples: avg.samples,
             },
         );

@@ -331,11 +331,15 @@ fn steps(
             eprintln!(
                 "daq-calib: stood the simulated body up and armed it to balance for the verification"
             );
-            run.session.wait_for_state(2, Duration::from_secs(5))?;
         }
         run.prompt("step 4, verify: put the rig on the plate, stand it upright and arm it so that it balances (daqctl arm)")?;
         let window = daemon.supervisor.arm_window_deg;
-        check_verifiable(&run.session.latest()?, window)?;
+        // An armed rig ramps its output in before it balances: up to 5 s.
+        let now = match run.session.wait_for_state(2, Duration::from_secs(5)) {
+            Ok(tick) => tick,
+            Err(_) => run.session.latest()?,
+        };
+        check_verifiable(&now, window)?;
         let avg = run.average("rig on the plate")?;
         check_verifiable(&avg.last, window)?;
         // A balancing rig's readings move with it: rails and stuck cells

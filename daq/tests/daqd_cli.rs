@@ -671,3 +671,38 @@ fn with_a_loop_cpu_every_other_thread_of_daqd_runs_off_it() {
         }
     }
 }
+
+/// A loop stalled for 1.5 s (the mock's stall fault) is said to be
+/// stalled while it is, and ticking again after.
+#[test]
+fn a_stalled_loop_is_said_to_be_stalled_while_it_is() {
+    let config = std::env::temp_dir().join(format!("daqd-stall-{}.toml", std::process::id()));
+    std::fs::write(
+        &config,
+        format!(
+            "{}\n[mock.fault]\nkind = \"stall\"\nstart_s = 1.0\nduration_ms = 1500.0\n",
+            daq::config::DEFAULT_TOML
+        ),
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "4", "--quiet", "--ipc-prefix"])
+        .arg(format!("stall-{}/", std::process::id()))
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(out.status.success());
+    let warned = stderr
+        .lines()
+        .position(|l| l.starts_with("daqd: WARNING: the loop has not ticked for "))
+        .expect("a warning while stalled");
+    let again = stderr
+        .lines()
+        .position(|l| l == "daqd: the loop ticks again")
+        .expect("a word when it ticks again");
+    assert!(warned < again);
+    let _ = std::fs::remove_file(&config);
+}

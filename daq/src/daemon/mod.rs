@@ -32,6 +32,10 @@ use commands::{Checked, Outcome, check};
 use stop::StopServer;
 use task::{RigTask, Shared, TaskParts};
 
+/// How long the loop may go without a tick before the daemon says it is
+/// stalled.
+pub const STALL_WARNING: Duration = Duration::from_secs(1);
+
 /// A calibration on its way into the loop, and its hash.
 type NewCalibration = (crate::calibration::CellCalibration, u64);
 
@@ -246,8 +250,25 @@ pub fn run(
     let mut notifier = notify::Notifier::from_env();
     // Every command is answered here within READ_LIMIT (a calibration
     // read) or a few ticks (the rest): nothing on this thread blocks.
+    // A loop that has not ticked for a second is said to be stalled, once
+    // per stall (the status lines stop with it).
+    let mut stall_reported = false;
     while !running.is_finished() {
         notifier.poll(&shared);
+        let beat = shared.heartbeat_ns.load(Ordering::Relaxed);
+        let silent_ns = rt_loop::monotonic_ns().saturating_sub(beat);
+        if beat != 0 && silent_ns > STALL_WARNING.as_nanos() as u64 {
+            if !stall_reported {
+                stall_reported = true;
+                on_event(&format!(
+                    "daqd: WARNING: the loop has not ticked for {:.1} s (stalled in a read, a write or the scheduler); when it ticks again the supervisor judges the deadlines it missed",
+                    silent_ns as f64 * 1e-9
+                ));
+            }
+        } else if stall_reported && silent_ns < STALL_WARNING.as_nanos() as u64 {
+            stall_reported = false;
+            on_event("daqd: the loop ticks again");
+        }
         while let Ok(Some(request)) = server.receive() {
             let command = *request.payload();
             let (state_now, faults_now) = shared.state_now();

@@ -85,6 +85,17 @@ fn stalled_beyond_the_watchdog(
     justified
 }
 
+/// A daemon this test started, killed however the test ends (a failed
+/// assertion before the test's own kill left it running).
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn board(config: &Config, link: &Path, wire: WireFaults) -> BoardSim {
     board_with_events(config, link, wire, |_| {})
 }
@@ -316,23 +327,25 @@ fn the_boards_watchdog_opens_the_bridge_when_the_daemon_is_killed() {
         .unwrap()
         .write_all(config.to_toml().as_bytes())
         .unwrap();
-    let mut child = Command::new(daqd())
-        .arg("--config")
-        .arg(&file)
-        .arg("--quiet")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = KillOnDrop(
+        Command::new(daqd())
+            .arg("--config")
+            .arg(&file)
+            .arg("--quiet")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     wait_for("the daemon driving", Duration::from_secs(15), || {
         sim.counters().output_enabled
     });
     std::thread::sleep(Duration::from_millis(500));
     let before = sim.counters();
     // SIGKILL: no handler runs, the daemon sends nothing more.
-    child.kill().unwrap();
+    child.0.kill().unwrap();
     let killed = Instant::now();
-    child.wait().unwrap();
+    child.0.wait().unwrap();
     if before.watchdog_trips > 0 {
         println!(
             "LOADED MACHINE: the board's watchdog tripped before the kill (the longest answer {:.1} ms, limit {watchdog_ms} ms): this run cannot time the kill's trip",

@@ -148,12 +148,8 @@ impl Session {
 
     /// The daemon's effective configuration (waits up to `wait` for it).
     pub fn daemon_config(&mut self, wait: Duration) -> Option<&Config> {
-        let deadline = Instant::now() + wait;
-        while self.config.is_none() && Instant::now() < deadline {
-            if let Ok(Some(c)) = self.config_sub.receive() {
-                self.config = Config::from_toml_str(&c.payload().toml()).ok();
-            }
-            std::thread::sleep(Duration::from_millis(5));
+        if self.config.is_none() {
+            self.config = ipc::receive_config(&self.config_sub, wait);
         }
         self.config.as_ref()
     }

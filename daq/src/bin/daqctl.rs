@@ -252,22 +252,14 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
     Ok(())
 }
 
-/// The daemon's configuration as it announced it (its history reaches a
-/// new subscriber within a tenth of a second); `None` if it does not come
-/// within half a second.
+/// The daemon's configuration as it announced it; `None` if it does not
+/// come within half a second.
 fn announced_config(
     node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
     config: &Config,
 ) -> Option<Config> {
     let subscriber = ipc::open_config_subscriber(node, &config.ipc).ok()?;
-    let deadline = std::time::Instant::now() + Duration::from_millis(500);
-    while std::time::Instant::now() < deadline {
-        if let Ok(Some(sample)) = subscriber.receive() {
-            return Config::from_toml_str(&sample.payload().toml()).ok();
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    None
+    ipc::receive_config(&subscriber, Duration::from_millis(500))
 }
 
 fn main() -> ExitCode {

@@ -25,5 +25,5 @@ pub use payload::*;
 pub use services::{
     CommandClient, Delivery, HealthSubscriber, IpcConfig, IpcError, Services, command_client,
     command_server, node, open_config_subscriber, open_events_subscriber, open_health_subscriber,
-    open_state_subscriber, request, service_name,
+    open_state_subscriber, receive_config, request, service_name,
 };

@@ -511,6 +511,28 @@ pub fn open_config_subscriber(
         .map_err(|e| fail(service_name(c, "config"))(format!("{e:?}")))
 }
 
+/// The daemon's configuration as it announced it on `subscriber` (see
+/// [`open_config_subscriber`]): the first announcement that parses,
+/// waiting up to `wait` (a new subscriber gets the latest within a tenth of
+/// a second); `None` if none comes by then.
+pub fn receive_config(
+    subscriber: &Subscriber<ipc::Service, ConfigText, ()>,
+    wait: std::time::Duration,
+) -> Option<crate::Config> {
+    let deadline = std::time::Instant::now() + wait;
+    loop {
+        if let Ok(Some(sample)) = subscriber.receive() {
+            if let Ok(config) = crate::Config::from_toml_str(&sample.payload().toml()) {
+                return Some(config);
+            }
+        } else if std::time::Instant::now() >= deadline {
+            return None;
+        } else {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+}
+
 /// The command server (the daemon's housekeeping thread holds it).
 pub fn command_server(
     node: &Node<ipc::Service>,

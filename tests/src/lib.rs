@@ -79,6 +79,24 @@ impl Daemon {
         self.handle.is_finished()
     }
 
+    /// Every sample on `subscriber` until the daemon stops (at most two
+    /// minutes), and its summary.
+    pub fn collect(self, subscriber: &ipc::StateSubscriber) -> (Vec<TickState>, RunSummary) {
+        let mut states = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(120);
+        loop {
+            let finished = self.is_finished();
+            while let Ok(Some(sample)) = subscriber.receive() {
+                states.push(*sample.payload());
+            }
+            if finished || Instant::now() > deadline {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        (states, self.join())
+    }
+
     /// Waits for it to stop.
     pub fn join(self) -> RunSummary {
         self.handle
@@ -94,20 +112,7 @@ pub fn run_and_collect(config: Config, duration_s: f64) -> (Vec<TickState>, RunS
     let node = ipc::node(&config.ipc, "test_subscriber").expect("node");
     let subscriber = ipc::open_state_subscriber(&node, &config.ipc, config.ipc.state_buffer)
         .expect("subscriber");
-    let daemon = Daemon::start(config, duration_s);
-    let mut states = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let finished = daemon.is_finished();
-        while let Ok(Some(sample)) = subscriber.receive() {
-            states.push(*sample.payload());
-        }
-        if finished || Instant::now() > deadline {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    (states, daemon.join())
+    Daemon::start(config, duration_s).collect(&subscriber)
 }
 
 /// A binary of the workspace, built beside the running test by `cargo

@@ -64,19 +64,7 @@ fn a_lockstep_subscriber_that_reads_late_still_gets_every_tick() {
     let subscriber = ipc::open_state_subscriber(&node, &config.ipc, 1024).unwrap();
     let daemon = Daemon::start(config, 3.0);
     std::thread::sleep(Duration::from_millis(1500));
-    let mut states = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let finished = daemon.is_finished();
-        while let Ok(Some(sample)) = subscriber.receive() {
-            states.push(*sample.payload());
-        }
-        if finished || Instant::now() > deadline {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let summary = daemon.join();
+    let (states, summary) = daemon.collect(&subscriber);
     assert_eq!(states.len(), 3001, "every tick and the final sample");
     assert_no_gap(&states);
     assert_eq!(summary.publish_failures, 0);

@@ -38,19 +38,7 @@ fn record_run(name: &str, seconds: f64, real_time: bool) -> (PathBuf, Vec<TickSt
     let subscriber =
         ipc::open_state_subscriber(&node, &ipc_config, ipc_config.state_buffer).unwrap();
     // In lockstep the daemon waits for one subscriber; both are there by now.
-    let daemon = Daemon::start(config, seconds);
-    let mut seen = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !daemon.is_finished() && Instant::now() < deadline {
-        while let Ok(Some(s)) = subscriber.receive() {
-            seen.push(*s.payload());
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let summary = daemon.join();
-    while let Ok(Some(s)) = subscriber.receive() {
-        seen.push(*s.payload());
-    }
+    let (seen, summary) = Daemon::start(config, seconds).collect(&subscriber);
     let report = logger.finish().unwrap();
     assert_eq!(
         report.states, summary.published,

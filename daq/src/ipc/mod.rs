@@ -23,7 +23,7 @@ pub mod stop;
 
 pub use payload::*;
 pub use services::{
-    CommandClient, Delivery, HealthSubscriber, IpcConfig, IpcError, Services, command_client,
-    command_server, node, open_config_subscriber, open_events_subscriber, open_health_subscriber,
-    open_state_subscriber, receive_config, request, service_name,
+    CommandClient, Delivery, HealthSubscriber, IpcConfig, IpcError, Services, StateSubscriber,
+    command_client, command_server, node, open_config_subscriber, open_events_subscriber,
+    open_health_subscriber, open_state_subscriber, receive_config, request, service_name,
 };

@@ -459,12 +459,15 @@ impl Services {
     }
 }
 
+/// What subscribes to the tick state.
+pub type StateSubscriber = Subscriber<ipc::Service, TickState, ()>;
+
 /// A subscriber to the tick state with a buffer of `buffer` samples.
 pub fn open_state_subscriber(
     node: &Node<ipc::Service>,
     c: &IpcConfig,
     buffer: usize,
-) -> Result<Subscriber<ipc::Service, TickState, ()>, IpcError> {
+) -> Result<StateSubscriber, IpcError> {
     state_service(node, c)?
         .subscriber_builder()
         .buffer_size(buffer.min(c.state_buffer))

@@ -311,6 +311,58 @@ fn a_disarm_gets_through_with_every_command_client_slot_held() {
 }
 
 #[test]
+fn with_every_subscriber_slot_held_status_is_refused_at_once_and_a_disarm_gets_through() {
+    let Driving {
+        prefix,
+        config,
+        node,
+        subscriber,
+        mut child,
+    } = driving_daqd("subscribers");
+    // The test's own subscriber holds one slot; hold the rest of every
+    // service's, and show that the state service is full.
+    let mut held_state = Vec::new();
+    while let Ok(s) = ipc::open_state_subscriber(&node, &config, 16) {
+        held_state.push(s);
+    }
+    assert_eq!(held_state.len() + 1, config.max_subscribers);
+    let held_health: Vec<_> = (0..config.max_subscribers)
+        .map_while(|_| ipc::open_health_subscriber(&node, &config).ok())
+        .collect();
+    let held_events: Vec<_> = (0..config.max_subscribers)
+        .map_while(|_| ipc::open_events_subscriber(&node, &config).ok())
+        .collect();
+    let held_config: Vec<_> = (0..config.max_subscribers)
+        .map_while(|_| ipc::open_config_subscriber(&node, &config).ok())
+        .collect();
+    eprintln!(
+        "held: state {} (+1), health {}, events {}, config {}",
+        held_state.len(),
+        held_health.len(),
+        held_events.len(),
+        held_config.len()
+    );
+    // A watcher is refused at once, saying which slots and what to do,
+    // instead of waiting.
+    let status = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &prefix, "status"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&status.stderr);
+    eprintln!("daqctl status: {:?}: {text}", status.status.code());
+    assert_eq!(status.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains("subscriber slots ([ipc] max_subscribers) are taken"),
+        "{text}"
+    );
+    // The operator's stop needs no slot.
+    daqctl_disarms(&prefix);
+    drop((held_state, held_health, held_events, held_config));
+    let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+}
+
+#[test]
 fn a_path_too_long_for_the_command_is_refused_not_cut() {
     let long = format!("/tmp/{}/calibration.toml", "d".repeat(150));
     let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))

@@ -256,11 +256,24 @@ fn state_service(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<PubSub<Tick
 fn open_reason(c: &IpcConfig, reason: &str) -> String {
     if reason.contains("DoesNotSupport") || reason.contains("Incompatible") {
         format!(
-            "{reason}: it exists with settings that are not this daemon's (another process, e.g. a subscriber that used open_or_create with its own settings, created it; stop it, or start daqd first; [ipc] prefix {})",
-            c.prefix
+            "{reason}: it exists with settings other than these ([ipc] prefix {}, max_subscribers {}, state_buffer {}); a tool needs the daemon's own [ipc] (give it daqd's --config), and if no daqd runs on this prefix, another process created it: stop that process, or start daqd first",
+            c.prefix, c.max_subscribers, c.state_buffer
         )
     } else {
         reason.to_owned()
+    }
+}
+
+/// iceoryx2's reason for not creating a subscriber, with what to do when
+/// every subscriber slot of the service is taken.
+fn subscriber_reason(c: &IpcConfig, reason: String) -> String {
+    if reason.contains("ExceedsMaxSupportedSubscribers") {
+        format!(
+            "{reason}: all {} subscriber slots ([ipc] max_subscribers) are taken by other subscribers (each daq-log, daq-monitor, daq-foxglove, daqctl and daqd --record holds one); stop one, or raise max_subscribers in the daemon's configuration; `daqctl disarm` needs no slot (it uses the stop socket)",
+            c.max_subscribers
+        )
+    } else {
+        reason
     }
 }
 
@@ -472,7 +485,7 @@ pub fn open_state_subscriber(
         .subscriber_builder()
         .buffer_size(buffer.min(c.state_buffer))
         .create()
-        .map_err(|e| fail(service_name(c, "state"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "state"))(subscriber_reason(c, format!("{e:?}"))))
 }
 
 /// What subscribes to the health reports.
@@ -486,7 +499,7 @@ pub fn open_health_subscriber(
     health_service(node, c)?
         .subscriber_builder()
         .create()
-        .map_err(|e| fail(service_name(c, "health"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "health"))(subscriber_reason(c, format!("{e:?}"))))
 }
 
 /// A subscriber to the events (it receives the latest few on connecting).
@@ -498,7 +511,7 @@ pub fn open_events_subscriber(
         .subscriber_builder()
         .history_request(c.events_history)
         .create()
-        .map_err(|e| fail(service_name(c, "events"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "events"))(subscriber_reason(c, format!("{e:?}"))))
 }
 
 /// A subscriber to the daemon's configuration (it receives the latest on
@@ -511,7 +524,7 @@ pub fn open_config_subscriber(
         .subscriber_builder()
         .history_request(1)
         .create()
-        .map_err(|e| fail(service_name(c, "config"))(format!("{e:?}")))
+        .map_err(|e| fail(service_name(c, "config"))(subscriber_reason(c, format!("{e:?}"))))
 }
 
 /// The daemon's configuration as it announced it on `subscriber` (see

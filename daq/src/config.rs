@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibration::{CalibrationError, CalibrationFile, CellCalibration};
 use crate::control::{ControllerMode, JointGains, OperationalGains};
 use crate::estimator::EstimatorConfig;
+use crate::excitation::ExcitationConfig;
 use crate::ipc::IpcConfig;
 use crate::model::NominalModel;
 use crate::observer::ObserverConfig;
@@ -635,6 +636,8 @@ pub struct Config {
     pub calibration: CellCalibration,
     /// Safety supervisor limits.
     pub supervisor: SupervisorConfig,
+    /// The identification excitation (command `excite`).
+    pub excitation: ExcitationConfig,
     /// IPC services.
     pub ipc: IpcConfig,
     /// Which rig to drive.
@@ -766,6 +769,7 @@ impl Config {
             .bounds
             .contain(&self.control.joint, &self.control.operational)?;
         self.observer.validate(l.rate_hz)?;
+        self.excitation.validate(l.rate_hz, self.control.v_max)?;
         self.estimator.validate(l.period())?;
         self.calibration.validate()?;
         if let DriverConfig::Serial(serial) = &self.driver {

@@ -13,6 +13,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod estimator;
+pub mod excitation;
 pub mod experiment;
 pub mod ipc;
 pub mod lockstep;

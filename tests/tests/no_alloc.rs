@@ -1,7 +1,7 @@
 //! The real-time path does not allocate: the daemon's full tick (mock read,
 //! control, supervise, write, publish, commands, health, events) runs under
 //! a counting global allocator, and after warm-up not one allocation is
-//! made on the loop's thread.
+//! made on the loop's thread (the identification excitation included).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -77,6 +77,10 @@ impl Periodic for Measured {
         // Commands arrive (state changes, faults cleared, new gains, a new
         // scenario): each publishes events and answers on the queue.
         let command = match self.ticks % 5000 {
+            // The identification excitation runs, and a disarm ends it.
+            500 => Some(Request::Excite(true)),
+            1500 => Some(Request::Excite(false)),
+            1600 => Some(Request::Excite(true)),
             1000 => Some(Request::SetGains {
                 mode: ControllerMode::Joint,
                 kp: 0.05,

@@ -52,6 +52,8 @@ pub enum Request {
     RigOnPlate(bool),
     /// Mock: stand the fallen body up.
     StandUp,
+    /// Start (true) or end (false) the identification excitation.
+    Excite(bool),
 }
 
 impl Request {
@@ -72,6 +74,7 @@ impl Request {
             Self::ClearMasses => command_kind::CLEAR_MASSES,
             Self::StandUp => command_kind::STAND_UP,
             Self::RigOnPlate(_) => command_kind::RIG_ON_PLATE,
+            Self::Excite(_) => command_kind::EXCITE,
         }
     }
 }
@@ -199,11 +202,20 @@ pub fn check(command: &Command, config: &Config) -> Result<Checked, String> {
                 ));
             }
         },
+        command_kind::EXCITE => match command.a {
+            0.0 => Request::Excite(false),
+            1.0 => Request::Excite(true),
+            other => {
+                return Err(format!(
+                    "excite must be 0 (end the excitation) or 1 (start it), got {other}"
+                ));
+            }
+        },
         other => {
             return Err(format!(
                 "unknown command kind {other}: expected 1 arm, 2 disarm, 3 clear-fault, 4 zero-encoder, \
                  5 controller, 6 compensation, 7 gains, 8 scenario, 9 calibration, 10 place mass, \
-                 11 clear masses, 12 rig on plate, 13 stand up"
+                 11 clear masses, 12 rig on plate, 13 stand up, 14 excite"
             ));
         }
     }))

@@ -13,6 +13,7 @@ use super::commands::{Outcome, Request};
 use super::relay::{Outgoing, Relay};
 use crate::config::Config;
 use crate::control::ControllerMode;
+use crate::excitation::Excitation;
 use crate::ipc::{
     Event, Health, IPC_VERSION, TickState, command_kind, event_kind, flags, stop_code,
 };
@@ -145,6 +146,7 @@ pub struct RigTask {
     rig: Box<dyn Rig>,
     stack: ControlStack,
     supervisor: Supervisor,
+    excitation: Excitation,
     relay: Relay,
     config: Config,
     shared: Arc<Shared>,
@@ -205,6 +207,7 @@ impl RigTask {
             rig: parts.rig,
             stack: ControlStack::new(&config),
             supervisor: Supervisor::new(config.supervisor, config.model.half_base(), dt),
+            excitation: Excitation::new(&config.excitation, config.loop_.rate_hz),
             relay: parts.relay,
             pacing: config.loop_.pacing.to_rt(),
             period_ns: config.loop_.period_ns().max(1),
@@ -372,6 +375,26 @@ impl RigTask {
                             "rig off the plate"
                         })
                     }
+                }
+            }
+            Request::Excite(true) => {
+                if self.supervisor.state() != State::Balancing {
+                    Outcome::Refused("the excitation runs only while the rig balances: arm first")
+                } else if self.excitation.running() {
+                    Outcome::Refused("the excitation already runs")
+                } else {
+                    self.excitation.start();
+                    Outcome::Accepted(
+                        "excitation started: the [excitation] sequence on the voltage for its duration_s",
+                    )
+                }
+            }
+            Request::Excite(false) => {
+                if self.excitation.running() {
+                    self.excitation.stop();
+                    Outcome::Accepted("excitation ended")
+                } else {
+                    Outcome::Refused("no excitation runs")
                 }
             }
             Request::StandUp => match self.rig.simulation() {
@@ -622,10 +645,23 @@ impl Periodic for RigTask {
             seq: self.seq + 1,
         };
         let verdict = self.supervisor.check(&observation);
+        // The excitation: only while balancing (a fault, a disarm, the ramp
+        // of a new arm end it, and nothing starts it again but a command or,
+        // once, `at_start`), added to Eq. 14's voltage within the limit.
+        if verdict.state == State::Balancing {
+            if self.config.excitation.at_start && !self.excitation.ever_started() {
+                self.excitation.start();
+            }
+        } else {
+            self.excitation.stop();
+        }
+        let excite = self.excitation.next();
         // Write, or keep the output off.
         let mut enabled = false;
         if verdict.state.drives() {
-            let volts = out.voltage.volts * verdict.scale;
+            let v_max = self.config.control.v_max;
+            let volts = (out.voltage.volts * verdict.scale + excite).clamp(-v_max, v_max);
+            out.voltage.saturated |= excite != 0.0 && volts.abs() == v_max;
             match self.rig.set_voltage(volts) {
                 Ok(applied) => {
                     enabled = true;
@@ -669,6 +705,7 @@ impl Periodic for RigTask {
             (flags::TRUTH_VALID, truth.is_some()),
             (flags::SENSOR_STALE, !sensors_ok),
             (flags::RECORDER_FAILED, self.recorder_failed),
+            (flags::EXCITED, enabled && excite != 0.0),
         ] {
             if on {
                 f |= bit;

@@ -32,6 +32,9 @@ pub mod flags {
     /// The daemon's own recorder (`daqd --record`) has failed and records
     /// nothing more (the `RECORDER` event says why).
     pub const RECORDER_FAILED: u32 = 1 << 7;
+    /// The identification excitation (`[excitation]`) was added to this
+    /// tick's voltage.
+    pub const EXCITED: u32 = 1 << 8;
 }
 
 /// One tick of the loop (service `<prefix>state`, every tick).
@@ -360,6 +363,9 @@ pub mod command_kind {
     /// Mock only, output off: stand the simulated body up at rest (after a
     /// fall), its disturbance started again.
     pub const STAND_UP: u32 = 13;
+    /// The identification excitation: `a` = 1 starts it (only while
+    /// balancing), 0 ends it.
+    pub const EXCITE: u32 = 14;
 }
 
 /// A request on the command service (`<prefix>command`).

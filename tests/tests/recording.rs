@@ -388,3 +388,42 @@ fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
     assert_eq!(left, vec![report.files.last().unwrap().clone()]);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn the_official_python_reader_validates_what_daq_experiment_writes() {
+    if !have_python_mcap() {
+        return;
+    }
+    let out_dir = temp("experiment");
+    let _ = std::fs::remove_dir_all(&out_dir);
+    tests::run_ok(
+        Command::new(tests::workspace_binary("daq-experiment"))
+            .arg("e1")
+            .arg("--out")
+            .arg(&out_dir),
+    );
+    let path = out_dir.join("e1.mcap");
+    let ours = read_recording(&path, false).unwrap();
+    let script = r#"
+import sys
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.records import Message
+f = sys.argv[1]
+seek = sum(1 for _, c, m in make_reader(open(f, "rb"), validate_crcs=True).iter_messages(topics=[sys.argv[2]]))
+stream = sum(isinstance(r, Message) for r in StreamReader(open(f, "rb"), validate_crcs=True).records)
+print(seek, stream >= seek)
+"#;
+    let out = tests::run_ok(
+        Command::new("python3")
+            .args(["-c", script])
+            .arg(&path)
+            .arg(STATE_TOPIC),
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        format!("{} True", ours.states.len())
+    );
+    assert!(ours.states.len() > 1000, "{} ticks", ours.states.len());
+    let _ = std::fs::remove_dir_all(out_dir);
+}

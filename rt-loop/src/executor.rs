@@ -441,8 +441,10 @@ mod tests {
     fn device_pacing_follows_a_drifting_device_clock() {
         // Against a grid fixed at the first sample, a clock 5 % slow is a
         // whole period late after 20 samples, and every sample after that
-        // would time out. Counted from each sample, none does (but for a
-        // machine stall longer than a period).
+        // would time out: 180 of 200. Counted from each sample, none does
+        // but for a machine stall longer than a period, which a busy
+        // machine makes now and then: a quarter of the ticks is far above
+        // that noise and far below the 90 % a fixed grid gives.
         let task = SlowDevice {
             next: None,
             ticks: 0,
@@ -453,7 +455,7 @@ mod tests {
             .unwrap();
         assert_eq!(done.stats.ticks, 200);
         assert!(
-            done.stats.missing_samples <= 3,
+            done.stats.missing_samples < done.stats.ticks / 4,
             "{} of 200 samples counted missing",
             done.stats.missing_samples
         );

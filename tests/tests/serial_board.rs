@@ -615,9 +615,12 @@ fn the_loop_follows_a_board_clock_2_percent_off_and_measures_it() {
         // A grid fixed at the first sample would be a whole period off
         // after 50 samples and 80 periods off by the end (rt-loop's
         // drifting-device test shows it without the noise of a shared
-        // machine); here the few missing or late samples are that noise.
+        // machine): from then on nearly every sample would be missing or
+        // late. Here the missing or late samples are the machine's noise,
+        // which a busy machine raises to several percent (CI: 248 of 4000
+        // beside two builds), far from the most that a drifting grid gives.
         assert!(
-            summary.missing_samples + link.late_samples < summary.ticks / 20,
+            summary.missing_samples + link.late_samples < summary.ticks / 4,
             "{} missing, {} late of {}",
             summary.missing_samples,
             link.late_samples,

@@ -2,6 +2,7 @@
 //! tool; the modules here are what they share.
 
 pub mod annotate;
+pub mod bridge;
 pub mod cli;
 pub mod csv;
 pub mod monitor;

@@ -20,6 +20,7 @@ mod payload;
 pub mod root;
 mod services;
 pub mod stop;
+pub mod text;
 
 pub use payload::*;
 pub use services::{

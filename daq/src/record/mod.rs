@@ -13,8 +13,6 @@ mod writer;
 
 pub use logger::{LogOptions, RecorderThread, record};
 pub use read::{ReadError, Recording, Recovered, read_recording, recover};
+pub use schema::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, STATE_TOPIC};
 pub use verify::{Damage, Part};
-pub use writer::{
-    EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, RecordError, RecordReport, Recorder,
-    STATE_TOPIC, Split,
-};
+pub use writer::{METADATA_NAME, RecordError, RecordReport, Recorder, Split};

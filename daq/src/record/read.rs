@@ -12,8 +12,9 @@ use std::path::{Path, PathBuf};
 
 use mcap::WriteOptions;
 
+use super::schema::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, STATE_TOPIC};
 use super::verify::{self, Damage, Item};
-use super::writer::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, METADATA_NAME, STATE_TOPIC};
+use super::writer::METADATA_NAME;
 use crate::ipc::{Event, Health, TickState};
 
 /// Why a recording could not be read; every message names the file.

@@ -3,7 +3,101 @@
 //! messages without any code of ours (message encoding `json`, schema
 //! encoding `jsonschema`).
 
+use serde::Serialize;
 use serde_json::{Map, Value, json};
+
+use crate::ipc::ConfigText;
+
+/// Topic of the tick state channel.
+pub const STATE_TOPIC: &str = "rig/state";
+/// Topic of the health channel.
+pub const HEALTH_TOPIC: &str = "rig/health";
+/// Topic of the events channel.
+pub const EVENTS_TOPIC: &str = "rig/events";
+/// Topic of the logger's own gap reports.
+pub const GAPS_TOPIC: &str = "daq-log/gaps";
+/// Topic of the daemon's announced configuration (served live by
+/// `daq-foxglove`; a record keeps it in its metadata instead).
+pub const CONFIG_TOPIC: &str = "rig/config";
+/// Every channel's message encoding.
+pub const MESSAGE_ENCODING: &str = "json";
+/// Every channel's schema encoding.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// A channel as the MCAP recorder writes it and `daq-foxglove` serves it:
+/// one definition for both.
+#[derive(Debug, Clone, Copy)]
+pub struct ChannelSchema {
+    /// The topic.
+    pub topic: &'static str,
+    /// The schema's name (the payload's iceoryx2 type name).
+    pub name: &'static str,
+    /// The JSON Schema of its messages.
+    pub schema: fn() -> Vec<u8>,
+}
+
+/// `rig/state`: one [`crate::ipc::TickState`] per tick.
+pub const STATE: ChannelSchema = ChannelSchema {
+    topic: STATE_TOPIC,
+    name: "rig::TickState",
+    schema: tick_state,
+};
+/// `rig/health`: one [`crate::ipc::Health`] a second.
+pub const HEALTH: ChannelSchema = ChannelSchema {
+    topic: HEALTH_TOPIC,
+    name: "rig::Health",
+    schema: health,
+};
+/// `rig/events`: every [`crate::ipc::Event`].
+pub const EVENTS: ChannelSchema = ChannelSchema {
+    topic: EVENTS_TOPIC,
+    name: "rig::Event",
+    schema: event,
+};
+/// `daq-log/gaps`: what the logger found missing.
+pub const GAPS: ChannelSchema = ChannelSchema {
+    topic: GAPS_TOPIC,
+    name: "daq_log::Gap",
+    schema: gap,
+};
+/// `rig/config`: the daemon's configuration ([`ConfigMessage`]).
+pub const CONFIG: ChannelSchema = ChannelSchema {
+    topic: CONFIG_TOPIC,
+    name: "rig::ConfigText",
+    schema: config,
+};
+
+/// Writes `value` as a channel's JSON message into `buffer` (cleared
+/// first): NaN becomes `null`, as the schemas say.
+pub fn encode<T: Serialize>(value: &T, buffer: &mut Vec<u8>) {
+    buffer.clear();
+    // Writing JSON into a Vec cannot fail for these plain structures.
+    let _ = serde_json::to_writer(buffer, value);
+}
+
+/// A [`ConfigText`] as its JSON message: the TOML as a string.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConfigMessage {
+    /// Payload layout version.
+    pub version: u32,
+    /// Hash of the calibration in force.
+    pub calibration_hash: u64,
+    /// daqd's version.
+    pub daemon_version: String,
+    /// The effective configuration, TOML.
+    pub toml: String,
+}
+
+impl From<&ConfigText> for ConfigMessage {
+    fn from(c: &ConfigText) -> Self {
+        Self {
+            version: c.version,
+            calibration_hash: c.calibration_hash,
+            daemon_version: crate::ipc::from_fixed(&c.daemon_version),
+            toml: c.toml(),
+        }
+    }
+}
 
 /// How a field appears in JSON.
 #[derive(Clone, Copy)]
@@ -255,4 +349,23 @@ pub fn gap() -> Vec<u8> {
             ("time_ns", Uint, "time of the sample after the gap, ns"),
         ],
     )
+}
+
+/// Schema of `rig/config`: the daemon's effective configuration.
+pub fn config() -> Vec<u8> {
+    let schema = json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "rig::ConfigText",
+        "description": "daqd's effective configuration, announced at start and when a calibration is loaded (docs/ipc.md).",
+        "type": "object",
+        "properties": {
+            "version": field(Kind::Uint, "payload layout version"),
+            "calibration_hash": field(Kind::Uint, "hash of the calibration in force"),
+            "daemon_version": {"type": "string", "description": "daqd's version"},
+            "toml": {"type": "string", "description": "the configuration as TOML (its [calibration] is the one in force)"},
+        },
+        "required": ["version", "calibration_hash", "daemon_version", "toml"],
+        "additionalProperties": false,
+    });
+    serde_json::to_vec_pretty(&schema).unwrap_or_default()
 }

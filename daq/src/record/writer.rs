@@ -16,14 +16,6 @@ use serde::Serialize;
 use super::schema;
 use crate::ipc::{Event, Health, TickState};
 
-/// Topic of the tick state channel.
-pub const STATE_TOPIC: &str = "rig/state";
-/// Topic of the health channel.
-pub const HEALTH_TOPIC: &str = "rig/health";
-/// Topic of the events channel.
-pub const EVENTS_TOPIC: &str = "rig/events";
-/// Topic of the logger's own gap reports.
-pub const GAPS_TOPIC: &str = "daq-log/gaps";
 /// Name of the metadata record.
 pub const METADATA_NAME: &str = "daqd";
 
@@ -240,15 +232,20 @@ impl OpenFile {
             .library(concat!("daq-log ", env!("CARGO_PKG_VERSION")));
         let mut writer = options.create(BufWriter::new(file)).map_err(mc)?;
         let none = BTreeMap::new();
-        let mut channel = |topic: &str, name: &str, data: Vec<u8>| -> Result<u16, RecordError> {
-            let schema = writer.add_schema(name, "jsonschema", &data).map_err(mc)?;
-            writer.add_channel(schema, topic, "json", &none).map_err(mc)
+        let mut channel = |c: &schema::ChannelSchema| -> Result<u16, RecordError> {
+            let data = (c.schema)();
+            let id = writer
+                .add_schema(c.name, schema::SCHEMA_ENCODING, &data)
+                .map_err(mc)?;
+            writer
+                .add_channel(id, c.topic, schema::MESSAGE_ENCODING, &none)
+                .map_err(mc)
         };
         let channels = Channels {
-            state: channel(STATE_TOPIC, "rig::TickState", schema::tick_state())?,
-            health: channel(HEALTH_TOPIC, "rig::Health", schema::health())?,
-            events: channel(EVENTS_TOPIC, "rig::Event", schema::event())?,
-            gaps: channel(GAPS_TOPIC, "daq_log::Gap", schema::gap())?,
+            state: channel(&schema::STATE)?,
+            health: channel(&schema::HEALTH)?,
+            events: channel(&schema::EVENTS)?,
+            gaps: channel(&schema::GAPS)?,
         };
         let mut open = Self {
             writer,
@@ -411,9 +408,7 @@ impl Recorder {
         time_ns: u64,
         value: &T,
     ) -> Result<(), RecordError> {
-        self.buffer.clear();
-        // Writing JSON into a Vec cannot fail for these plain structures.
-        let _ = serde_json::to_writer(&mut self.buffer, value);
+        schema::encode(value, &mut self.buffer);
         let file = self.file.as_mut().expect("a file is open while recording");
         let ch = channel(&file.channels);
         file.write(ch, time_ns, &self.buffer)

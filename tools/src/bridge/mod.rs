@@ -1,0 +1,252 @@
+//! `daq-foxglove`'s bridge: the daemon's services served over the Foxglove
+//! WebSocket protocol, by the Foxglove SDK's server.
+//!
+//!     iceoryx2 subscribers          ring (4096, drops oldest)       server side
+//!     state, health, events,  -->   never waits for the reader  --> JSON (the recorder's), log
+//!     config (this thread)                                          to the SDK's channels; the
+//!                                                                   SDK's per-client outbox
+//!                                                                   drops oldest for a slow client
+//!
+//! Neither a slow browser nor a slow server side ever stalls the
+//! subscriber: what is lost is counted where it is lost ([`BridgeStats`],
+//! published on `daq-foxglove/stats`), and a client sees its own losses as
+//! gaps in `rig/state`'s `seq`.
+
+pub mod commands;
+pub mod outlet;
+pub mod ring;
+
+use std::net::IpAddr;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use daq::Config;
+use daq::ipc::{self, ConfigText, Event, Health, IpcConfig, TickState};
+use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::{SinkId, WebSocketServer};
+
+pub use outlet::{BridgeStats, LOG_TOPIC, Outlet, STATS_TOPIC};
+use ring::Ring;
+
+/// Messages the ring holds: 4 s of ticks at 1 kHz.
+pub const RING_CAPACITY: usize = 4096;
+/// Messages each client's outbox in the SDK holds before it drops the
+/// oldest (its default is 1024, one second of ticks).
+pub const CLIENT_BACKLOG: usize = 4096;
+
+/// What the bridge serves, and where.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Where the daemon's services are.
+    pub ipc: IpcConfig,
+    /// The address to listen on.
+    pub bind: IpAddr,
+    /// The port to listen on (0: any free one, printed).
+    pub port: u16,
+    /// Ticks a second on `rig/state` (`None`: every tick).
+    pub state_rate_hz: Option<f64>,
+    /// Serve the command services and the gain parameters.
+    pub allow_commands: bool,
+    /// Stop by itself after this long.
+    pub duration: Option<Duration>,
+}
+
+/// One message from the daemon, on its way to the server side.
+enum Message {
+    State(TickState),
+    Health(Health),
+    Event(Event),
+    Config(Box<ConfigText>),
+}
+
+/// What the subscriber side counts for the server side's reports.
+#[derive(Default)]
+struct Counts {
+    received_ticks: AtomicU64,
+    missed_by_subscriber: AtomicU64,
+    clients: AtomicU64,
+    /// Subscriptions made since the server side last looked: (topic, the
+    /// client's sink), for [`Outlet::replay`].
+    joined: Mutex<Vec<(String, SinkId)>>,
+}
+
+/// Says on standard error who connects and what they subscribe to, counts
+/// the clients and notes each new subscription.
+struct Listener(Arc<Counts>);
+
+impl ServerListener for Listener {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        eprintln!(
+            "daq-foxglove: client {} subscribed to {}",
+            client.id(),
+            channel.topic()
+        );
+        if let Some(sink) = client.sink_id() {
+            let mut joined = self.0.joined.lock().unwrap_or_else(|e| e.into_inner());
+            joined.push((channel.topic().to_owned(), sink));
+        }
+    }
+
+    fn on_unsubscribe(&self, client: Client, channel: ChannelView) {
+        eprintln!(
+            "daq-foxglove: client {} unsubscribed from {}",
+            client.id(),
+            channel.topic()
+        );
+    }
+
+    fn on_client_connect(&self) {
+        let n = self.0.clients.fetch_add(1, Ordering::Relaxed) + 1;
+        eprintln!("daq-foxglove: a client connected ({n} now)");
+    }
+
+    fn on_client_disconnect(&self) {
+        let n = self
+            .0
+            .clients
+            .fetch_sub(1, Ordering::Relaxed)
+            .saturating_sub(1);
+        eprintln!("daq-foxglove: a client left ({n} now)");
+    }
+}
+
+/// The server side: takes the ring's messages to the channels until the
+/// ring is closed and empty; the counts once a second.
+fn serve(
+    ring: &Ring<Message>,
+    mut outlet: Outlet,
+    counts: &Counts,
+    gate: Option<&commands::Gate>,
+) -> BridgeStats {
+    let mut batch = Vec::with_capacity(RING_CAPACITY);
+    let mut latest_ns = None;
+    let mut reported = Instant::now();
+    while ring.drain_into(&mut batch, Duration::from_millis(100)) {
+        for message in batch.drain(..) {
+            match message {
+                Message::State(s) => {
+                    latest_ns = Some(s.time_ns);
+                    outlet.state(&s);
+                }
+                Message::Health(h) => outlet.health(&h),
+                Message::Event(e) => outlet.event(&e),
+                Message::Config(c) => {
+                    if let (Some(gate), Ok(config)) = (gate, Config::from_toml_str(&c.toml())) {
+                        gate.announce(&config);
+                    }
+                    outlet.config(&c, latest_ns.unwrap_or_default());
+                }
+            }
+        }
+        let joined = std::mem::take(&mut *counts.joined.lock().unwrap_or_else(|e| e.into_inner()));
+        for (topic, sink) in joined {
+            outlet.replay(&topic, sink);
+        }
+        outlet.counts.received_ticks = counts.received_ticks.load(Ordering::Relaxed);
+        outlet.counts.missed_by_subscriber = counts.missed_by_subscriber.load(Ordering::Relaxed);
+        outlet.counts.dropped_by_ring = ring.dropped();
+        outlet.counts.clients = counts.clients.load(Ordering::Relaxed);
+        if reported.elapsed() >= Duration::from_secs(1)
+            && let Some(t) = latest_ns
+        {
+            reported = Instant::now();
+            outlet.stats(t);
+        }
+    }
+    outlet.counts
+}
+
+/// Serves the daemon's services until `stop` is set or the duration ends;
+/// the counts when it ends. `on_listening` gets the port it listens on.
+pub fn run(
+    options: &Options,
+    stop: &AtomicBool,
+    on_listening: impl FnOnce(u16),
+) -> Result<BridgeStats, String> {
+    let c = &options.ipc;
+    let node = ipc::node(c, "daq_foxglove").map_err(|e| e.to_string())?;
+    let state = ipc::open_state_subscriber(&node, c, c.state_buffer).map_err(|e| e.to_string())?;
+    let health = ipc::open_health_subscriber(&node, c).map_err(|e| e.to_string())?;
+    let events = ipc::open_events_subscriber(&node, c).map_err(|e| e.to_string())?;
+    let config = ipc::open_config_subscriber(&node, c).map_err(|e| e.to_string())?;
+    eprintln!("{}", daq::cli::waiting_on("daq-foxglove", c));
+
+    let counts = Arc::new(Counts::default());
+    let outlet = Outlet::new(options.state_rate_hz)?;
+    let mut server = WebSocketServer::new()
+        .name("daq-foxglove")
+        .bind(options.bind.to_string(), options.port)
+        .message_backlog_size(CLIENT_BACKLOG)
+        .listener(Arc::new(Listener(Arc::clone(&counts))));
+    let gate = if options.allow_commands {
+        let gate = commands::Gate::start(c)?;
+        server = server
+            .supported_encodings(["json"])
+            .services(commands::services(&gate))
+            .parameter_handler(Arc::new(commands::GainParameters(Arc::clone(&gate))));
+        Some(gate)
+    } else {
+        None
+    };
+    let handle = server.start_blocking().map_err(|e| {
+        format!(
+            "--bind {} --port {}: cannot listen there: {e}",
+            options.bind, options.port
+        )
+    })?;
+    on_listening(handle.port());
+
+    let ring = Arc::new(Ring::new(RING_CAPACITY));
+    let server_side = {
+        let ring = Arc::clone(&ring);
+        let counts = Arc::clone(&counts);
+        let gate = gate.clone();
+        std::thread::Builder::new()
+            .name("daq-foxglove-serve".into())
+            .spawn(move || serve(&ring, outlet, &counts, gate.as_deref()))
+            .map_err(|e| format!("cannot start the server side: {e}"))?
+    };
+
+    let started = Instant::now();
+    let mut last_seq: Option<u64> = None;
+    while !stop.load(Ordering::Relaxed) && options.duration.is_none_or(|d| started.elapsed() < d) {
+        let mut idle = true;
+        while let Ok(Some(sample)) = state.receive() {
+            let s = *sample.payload();
+            drop(sample);
+            idle = false;
+            counts.received_ticks.fetch_add(1, Ordering::Relaxed);
+            if let Some(last) = last_seq
+                && s.seq > last + 1
+            {
+                counts
+                    .missed_by_subscriber
+                    .fetch_add(s.seq - last - 1, Ordering::Relaxed);
+            }
+            last_seq = Some(s.seq);
+            ring.push(Message::State(s));
+        }
+        while let Ok(Some(sample)) = events.receive() {
+            idle = false;
+            ring.push(Message::Event(*sample.payload()));
+        }
+        while let Ok(Some(sample)) = health.receive() {
+            idle = false;
+            ring.push(Message::Health(*sample.payload()));
+        }
+        while let Ok(Some(sample)) = config.receive() {
+            idle = false;
+            ring.push(Message::Config(Box::new(*sample.payload())));
+        }
+        if idle {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    ring.close();
+    let stats = server_side
+        .join()
+        .map_err(|_| "the server side panicked".to_owned())?;
+    handle.stop().wait_blocking();
+    Ok(stats)
+}

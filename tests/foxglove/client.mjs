@@ -1,0 +1,196 @@
+// An independent client of the Foxglove WebSocket protocol, the official
+// @foxglove/ws-protocol, that tests/tests/foxglove.rs and bench/foxglove.sh
+// run against daq-foxglove. It advertises nothing of its own: it reads the
+// server's channels, subscribes to each, decodes every message by the
+// schema the server advertised (JSON, or protobuf from the advertised
+// FileDescriptorSet), and prints one JSON summary on standard output.
+//
+//   node client.mjs --url ws://127.0.0.1:8765 --seconds 10 [--call SERVICE] [--request JSON] [--times]
+//
+// --seconds counts from the first rig/state message. --call then calls the
+// named service (or, when the server advertises none by that name, sends
+// the call anyway to service id 1, to see it refused) and keeps reading
+// for one more second. --times keeps every rig/state message's log time
+// (ns, as strings) in the summary.
+
+import wsProtocol from "@foxglove/ws-protocol";
+import protobuf from "protobufjs";
+import descriptor from "protobufjs/ext/descriptor/index.js";
+import WebSocket from "ws";
+
+const { FoxgloveClient } = wsProtocol;
+
+function argument(name, fallback) {
+  const i = process.argv.indexOf(`--${name}`);
+  return i >= 0 && i + 1 < process.argv.length ? process.argv[i + 1] : fallback;
+}
+
+const url = argument("url", "ws://127.0.0.1:8765");
+const seconds = Number(argument("seconds", "10"));
+const call = argument("call", undefined);
+const request = argument("request", "{}");
+const keepTimes = process.argv.includes("--times");
+
+const summary = {
+  serverInfo: null,
+  channels: [],
+  services: [],
+  topics: {},
+  state: {
+    count: 0,
+    firstSeq: null,
+    lastSeq: null,
+    missing: 0,
+    outOfOrder: 0,
+    firstTimeNs: null,
+    lastTimeNs: null,
+    latencyUs: null,
+    states: [],
+    timesNs: [],
+  },
+  log: [],
+  config: null,
+  lastStats: null,
+  call: null,
+  errors: [],
+};
+
+const decoders = new Map(); // channel id -> (bytes) => object
+const bySubscription = new Map(); // subscription id -> channel
+const latencies = []; // ns, receive time minus the tick's own time
+const textDecoder = new TextDecoder();
+
+function decoderFor(channel) {
+  if (channel.encoding === "json") {
+    JSON.parse(channel.schema); // the schema itself must be JSON
+    return (bytes) => JSON.parse(textDecoder.decode(bytes));
+  }
+  if (channel.encoding === "protobuf") {
+    const set = descriptor.FileDescriptorSet.decode(Buffer.from(channel.schema, "base64"));
+    const type = protobuf.Root.fromDescriptor(set).lookupType(channel.schemaName);
+    return (bytes) => type.toObject(type.decode(bytes), { enums: String, longs: Number });
+  }
+  throw new Error(`${channel.topic}: unknown encoding ${channel.encoding}`);
+}
+
+let stateStarted = null;
+let done = false;
+// The Foxglove SDK's server speaks foxglove.sdk.v1, the protocol of
+// foxglove.websocket.v1 under a new name; FoxgloveClient (since 0.7.5)
+// leaves the subprotocol to the WebSocket it is given.
+const client = new FoxgloveClient({
+  ws: new WebSocket(url, ["foxglove.sdk.v1"]),
+});
+
+client.on("error", (e) => summary.errors.push(String(e)));
+client.on("serverInfo", (info) => {
+  summary.serverInfo = info;
+});
+client.on("status", (s) => summary.errors.push(`status ${s.level}: ${s.message}`));
+client.on("advertiseServices", (services) => summary.services.push(...services));
+client.on("advertise", (channels) => {
+  for (const channel of channels) {
+    summary.channels.push(channel);
+    try {
+      decoders.set(channel.id, decoderFor(channel));
+    } catch (e) {
+      summary.errors.push(`${channel.topic}: schema: ${e}`);
+      continue;
+    }
+    bySubscription.set(client.subscribe(channel.id), channel);
+  }
+});
+
+client.on("message", ({ subscriptionId, timestamp, data }) => {
+  const now = process.hrtime.bigint(); // CLOCK_MONOTONIC on Linux, as the ticks' time
+  const channel = bySubscription.get(subscriptionId);
+  if (!channel) return;
+  const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
+  let message;
+  try {
+    message = decoders.get(channel.id)(bytes);
+  } catch (e) {
+    summary.errors.push(`${channel.topic}: message: ${e}`);
+    return;
+  }
+  summary.topics[channel.topic] = (summary.topics[channel.topic] ?? 0) + 1;
+  if (channel.topic === "rig/state") {
+    const s = summary.state;
+    if (s.lastSeq !== null) {
+      if (message.seq <= s.lastSeq) s.outOfOrder += 1;
+      else s.missing += message.seq - s.lastSeq - 1;
+    } else {
+      s.firstSeq = message.seq;
+      s.firstTimeNs = timestamp.toString();
+      stateStarted = Date.now();
+    }
+    s.lastSeq = message.seq;
+    s.lastTimeNs = timestamp.toString();
+    s.count += 1;
+    if (s.states.length === 0 || s.states[s.states.length - 1] !== message.state) {
+      s.states.push(message.state);
+    }
+    latencies.push(Number(now - timestamp));
+    if (keepTimes) s.timesNs.push(timestamp.toString());
+  } else if (channel.topic === "rig/log") {
+    summary.log.push({ level: message.level, message: message.message, name: message.name });
+  } else if (channel.topic === "rig/config") {
+    summary.config = message;
+  } else if (channel.topic === "daq-foxglove/stats") {
+    summary.lastStats = message;
+  }
+});
+
+client.on("serviceCallResponse", (r) => {
+  summary.call = { ok: true, serviceId: r.serviceId, response: JSON.parse(textDecoder.decode(r.data)) };
+});
+client.on("serviceCallFailure", (f) => {
+  summary.call = { ok: false, serviceId: f.serviceId, message: f.message };
+});
+
+function percentile(sorted, p) {
+  return sorted.length ? sorted[Math.min(sorted.length - 1, Math.floor(p * sorted.length))] : null;
+}
+
+function finish() {
+  if (done) return;
+  done = true;
+  const sorted = latencies.slice().sort((a, b) => a - b);
+  summary.state.latencyUs = {
+    p50: percentile(sorted, 0.5) / 1e3,
+    p99: percentile(sorted, 0.99) / 1e3,
+    max: sorted.length ? sorted[sorted.length - 1] / 1e3 : null,
+  };
+  for (const c of summary.channels) {
+    // The summary names the schema, not its whole text, but keeps the JSON
+    // ones for the test to compare with the recorder's.
+    if (c.encoding !== "json") c.schema = `(${c.schema.length} base64 characters)`;
+  }
+  process.stdout.write(JSON.stringify(summary) + "\n");
+  client.close();
+  process.exit(0);
+}
+
+function callService() {
+  const service = summary.services.find((s) => s.name === call);
+  client.sendServiceCallRequest({
+    serviceId: service ? service.id : 1,
+    callId: 1,
+    encoding: "json",
+    data: new TextEncoder().encode(request),
+  });
+  setTimeout(finish, 1500);
+}
+
+const tick = setInterval(() => {
+  if (stateStarted !== null && Date.now() - stateStarted >= seconds * 1000) {
+    clearInterval(tick);
+    if (call) callService();
+    else finish();
+  }
+}, 20);
+// Never more than a minute, whatever the server does.
+setTimeout(() => {
+  summary.errors.push("gave up after 60 s");
+  finish();
+}, 60000);

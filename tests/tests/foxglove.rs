@@ -1,0 +1,337 @@
+//! `daq-foxglove` against `daqd`, read by an independent client of the
+//! Foxglove WebSocket protocol: the official JavaScript client
+//! `@foxglove/ws-protocol` (tests/foxglove/client.mjs, installed in that
+//! folder by `npm ci --prefix tests/foxglove`). The client advertises
+//! nothing of its own; it subscribes to every channel the bridge
+//! advertises and decodes every message by the schema advertised with it.
+//!
+//! CI installs the client (`.ci/run`); there (`CI=true` or
+//! `DAQ_REQUIRE_NODE`) a missing node or package fails these tests.
+//! Elsewhere each test says what is missing and passes without running.
+//! The binaries come from the target directory (`cargo test --workspace`
+//! builds them; alone: `cargo build -p daq -p tools --bins`).
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+
+use daq::record::schema;
+use serde_json::Value;
+use tests::{unique_prefix, workspace_binary};
+
+/// Kills a child process however the test ends.
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The client's folder.
+fn client_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("foxglove")
+}
+
+/// Whether node and the client's packages are here. Missing under CI, the
+/// test fails saying what is missing; elsewhere it says it skips.
+fn client_ready() -> bool {
+    let required = std::env::var("CI").is_ok_and(|v| v == "true")
+        || std::env::var_os("DAQ_REQUIRE_NODE").is_some();
+    let modules = client_dir().join("node_modules");
+    let missing = match Command::new("node").arg("--version").output() {
+        Err(e) => Some(format!("node cannot be run ({e})")),
+        Ok(_) => ["@foxglove/ws-protocol", "ws", "protobufjs"]
+            .iter()
+            .find(|p| !modules.join(p).join("package.json").exists())
+            .map(|p| format!("{p} is not installed in {}", modules.display())),
+    };
+    match missing {
+        None => true,
+        Some(what) => {
+            assert!(
+                !required,
+                "{what}: npm ci --prefix tests/foxglove (CI requires it)"
+            );
+            eprintln!("skipped: {what} (npm ci --prefix tests/foxglove)");
+            false
+        }
+    }
+}
+
+/// `daqd` on the mock in real time (balancing from the start) on `prefix`.
+fn daemon(prefix: &str) -> KillOnDrop {
+    KillOnDrop(
+        Command::new(workspace_binary("daqd"))
+            .args(["--ipc-prefix", prefix, "--duration", "120", "--quiet"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("daqd starts"),
+    )
+}
+
+/// `daq-foxglove` on a free port with `args`, its standard error kept in
+/// `log`; returns it and the port it printed.
+fn bridge(prefix: &str, args: &[&str], log: &std::path::Path) -> (KillOnDrop, u16) {
+    let mut child = KillOnDrop(
+        Command::new(workspace_binary("daq-foxglove"))
+            .args(["--ipc-prefix", prefix, "--port", "0", "--duration", "120"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(log).expect("log file"))
+            .spawn()
+            .expect("daq-foxglove starts"),
+    );
+    let stdout = child.0.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line).expect("a line");
+    // "daq-foxglove: serving ws://127.0.0.1:PORT (commands ...)"
+    let port = line
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| {
+            panic!(
+                "no port in {line:?}: {}",
+                std::fs::read_to_string(log).unwrap_or_default()
+            )
+        });
+    (child, port)
+}
+
+/// Runs the client against `port` for `seconds` of state, then `call`; its
+/// summary.
+fn client(port: u16, seconds: u32, call: &str, extra: &[&str]) -> Value {
+    let out = Command::new("node")
+        .arg("client.mjs")
+        .args(["--url", &format!("ws://127.0.0.1:{port}")])
+        .args(["--seconds", &seconds.to_string(), "--call", call])
+        .args(extra)
+        .current_dir(client_dir())
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "client's summary: {e}: {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn number(v: &Value) -> f64 {
+    v.as_f64()
+        .or_else(|| v.as_str().and_then(|s| s.parse().ok()))
+        .expect("a number")
+}
+
+/// The state ticks' own rate as the client received them, Hz.
+fn received_rate(state: &Value) -> f64 {
+    let span_ns = number(&state["lastTimeNs"]) - number(&state["firstTimeNs"]);
+    (number(&state["count"]) - 1.0) / (span_ns * 1e-9)
+}
+
+fn channel<'a>(summary: &'a Value, topic: &str) -> &'a Value {
+    summary["channels"]
+        .as_array()
+        .and_then(|cs| cs.iter().find(|c| c["topic"] == topic))
+        .unwrap_or_else(|| panic!("{topic} is not advertised: {}", summary["channels"]))
+}
+
+#[test]
+fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_and_a_disarm() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-full");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
+    let summary = client(port, 10, "disarm", &[]);
+    let bridge_log = std::fs::read_to_string(&log).unwrap_or_default();
+    println!("bridge: {bridge_log}");
+    assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+
+    // Every channel with its schema: the recorder's own, byte for byte.
+    for c in [
+        schema::STATE,
+        schema::HEALTH,
+        schema::EVENTS,
+        schema::CONFIG,
+    ] {
+        let advertised = channel(&summary, c.topic);
+        assert_eq!(advertised["encoding"], "json", "{advertised}");
+        assert_eq!(advertised["schemaEncoding"], "jsonschema", "{advertised}");
+        assert_eq!(advertised["schemaName"], c.name, "{advertised}");
+        assert_eq!(
+            advertised["schema"].as_str().map(str::as_bytes),
+            Some((c.schema)().as_slice()),
+            "{} is not the recorder's schema",
+            c.topic
+        );
+    }
+    let log_channel = channel(&summary, "rig/log");
+    assert_eq!(log_channel["schemaName"], "foxglove.Log");
+    assert_eq!(log_channel["schemaEncoding"], "protobuf");
+    assert_eq!(channel(&summary, "daq-foxglove/stats")["encoding"], "json");
+    for topic in [
+        "rig/state",
+        "rig/health",
+        "rig/events",
+        "rig/config",
+        "rig/log",
+        "daq-foxglove/stats",
+    ] {
+        assert!(
+            summary["topics"][topic].as_u64().is_some_and(|n| n > 0),
+            "nothing received on {topic}: {}",
+            summary["topics"]
+        );
+    }
+    let toml = summary["config"]["toml"]
+        .as_str()
+        .expect("the config's TOML");
+    daq::Config::from_toml_str(toml).expect("the announced configuration parses");
+
+    // Every tick, in order, over 10 s.
+    let state = &summary["state"];
+    let span = number(&state["lastSeq"]) - number(&state["firstSeq"]) + 1.0;
+    let fraction = number(&state["count"]) / span;
+    println!(
+        "state: {} of {span} ticks ({:.3} %), {:.1} Hz, latency {}",
+        state["count"],
+        fraction * 100.0,
+        received_rate(state),
+        state["latencyUs"]
+    );
+    assert_eq!(state["outOfOrder"], 0, "{state}");
+    assert!(
+        span >= 9_000.0,
+        "10 s of state is about 10000 ticks: {state}"
+    );
+    assert!(fraction >= 0.99, "{fraction} of the ticks: {state}");
+
+    // The disarm went through: its answer, the state's, and the log's.
+    let call = &summary["call"];
+    assert_eq!(call["ok"], true, "{call}");
+    assert_eq!(call["response"]["accepted"], true, "{call}");
+    assert_eq!(call["response"]["state"], "disabled", "{call}");
+    let states = state["states"].as_array().expect("states");
+    assert_eq!(
+        states.first(),
+        Some(&Value::from(2)),
+        "balancing first: {state}"
+    );
+    assert_eq!(
+        states.last(),
+        Some(&Value::from(0)),
+        "disabled after: {state}"
+    );
+    let logged: Vec<&str> = summary["log"]
+        .as_array()
+        .expect("log")
+        .iter()
+        .filter_map(|l| l["message"].as_str())
+        .collect();
+    assert!(
+        logged.contains(&"state: balancing") && logged.contains(&"state: disabled"),
+        "{logged:?}"
+    );
+}
+
+#[test]
+fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-slow");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &["--state-rate", "200"], &log);
+    let summary = client(port, 5, "disarm", &["--times"]);
+    println!(
+        "bridge: {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+    let state = &summary["state"];
+    let times: Vec<f64> = state["timesNs"]
+        .as_array()
+        .expect("times")
+        .iter()
+        .map(number)
+        .collect();
+    // The rate while the daemon ticked: a stall of the daemon's own loop
+    // on this shared machine (no tick for more than two periods) is left
+    // out of the span, and counted.
+    let period_ns = 1e9 / 200.0;
+    let (mut span_ns, mut intervals, mut stalls) = (0.0, 0.0, 0);
+    for pair in times.windows(2) {
+        let dt = pair[1] - pair[0];
+        if dt > 2.0 * period_ns {
+            stalls += 1;
+        } else {
+            span_ns += dt;
+            intervals += 1.0;
+        }
+    }
+    let rate = intervals / (span_ns * 1e-9);
+    println!(
+        "decimated state: {} messages, {rate:.3} Hz over {:.3} s, {stalls} stalls left out, {:.3} Hz overall",
+        times.len(),
+        span_ns * 1e-9,
+        received_rate(state)
+    );
+    assert!(times.len() >= 900, "5 s at 200 Hz: {}", times.len());
+    assert!(
+        f64::from(stalls) <= intervals * 0.02,
+        "{stalls} stalls in {intervals} intervals"
+    );
+    assert!((rate - 200.0).abs() <= 2.0, "asked 200 Hz, got {rate}");
+
+    // No services, no parameters: a call is refused and nothing changed.
+    let capabilities = summary["serverInfo"]["capabilities"]
+        .as_array()
+        .expect("capabilities");
+    assert!(capabilities.is_empty(), "{capabilities:?}");
+    assert_eq!(summary["services"], Value::Array(vec![]));
+    let call = &summary["call"];
+    assert_eq!(call["ok"], false, "{call}");
+    assert!(
+        call["message"].as_str().is_some_and(|m| !m.is_empty()),
+        "{call}"
+    );
+    assert_eq!(
+        state["states"],
+        Value::Array(vec![Value::from(2)]),
+        "still balancing: {state}"
+    );
+}
+
+#[test]
+fn bad_arguments_are_refused_with_one_line_naming_the_flag() {
+    for (args, flag) in [
+        (&["--state-rate", "0"][..], "--state-rate"),
+        (&["--state-rate", "nan"][..], "--state-rate"),
+        (&["--duration", "0"][..], "--duration"),
+        (&["--bind", "localhost:80"][..], "--bind"),
+        (&["--port", "70000"][..], "--port"),
+    ] {
+        let out = Command::new(workspace_binary("daq-foxglove"))
+            .args(args)
+            .output()
+            .expect("daq-foxglove runs");
+        let text = String::from_utf8_lossy(&out.stderr);
+        println!("{args:?}: {text}");
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {text}");
+        assert!(text.contains(flag), "{args:?}: {text}");
+        assert!(!text.contains("panicked"), "{args:?}: {text}");
+    }
+}

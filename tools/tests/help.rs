@@ -36,7 +36,7 @@ fn workspace_binary(name: &str) -> PathBuf {
 
 #[test]
 fn every_programs_help_opens_with_its_own_job() {
-    let programs: [(&str, PathBuf, &str); 10] = [
+    let programs: [(&str, PathBuf, &str); 11] = [
         (
             "daq-board-sim",
             env!("CARGO_BIN_EXE_daq-board-sim").into(),
@@ -51,6 +51,11 @@ fn every_programs_help_opens_with_its_own_job() {
             "daq-export",
             env!("CARGO_BIN_EXE_daq-export").into(),
             "Exports a recording's ticks as CSV",
+        ),
+        (
+            "daq-foxglove",
+            env!("CARGO_BIN_EXE_daq-foxglove").into(),
+            "Serves the running daemon live to Foxglove",
         ),
         (
             "daq-log",

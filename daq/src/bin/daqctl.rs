@@ -1,7 +1,15 @@
 //! `daqctl`: sends one command to a running `daqd` and prints its answer,
-//! or shows the daemon's latest state.
+//! or shows the daemon's latest state, or follows its services live as the
+//! ROS 2 command line does its topics (`echo`, `hz`, `events`, `watch`).
 //!
 //! Exit code: 0 accepted, 1 refused, 2 bad usage or no daemon.
+
+#[path = "daqctl/follow.rs"]
+mod follow;
+#[path = "daqctl/hz.rs"]
+mod hz;
+#[path = "daqctl/watch.rs"]
+mod watch;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +23,7 @@ use daq::trip::TripCause;
 
 /// Send a command to the running daqd.
 #[derive(Debug, Parser)]
-#[command(version, about = "Sends one command to the running daqd and prints its answer, or shows its latest state and health (daqctl status)", long_about = None, allow_negative_numbers = true)]
+#[command(version, about = "Sends one command to the running daqd and prints its answer, or shows its latest state and health (daqctl status), or follows it live (echo, hz, events, watch)", long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// The daemon's configuration file (for its `[ipc]` settings).
     #[arg(long, short)]
@@ -95,6 +103,120 @@ enum What {
     StandUp,
     /// Print the daemon's latest tick state and health.
     Status,
+    /// Print a service's messages as JSON lines (the MCAP recorder's encoding).
+    Echo {
+        /// The service.
+        #[arg(value_enum)]
+        service: follow::Topic,
+        /// Stop after this many messages.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+    },
+    /// Measure a service's rate and gaps, once a second (like ros2 topic hz).
+    Hz {
+        /// The service.
+        #[arg(value_enum)]
+        service: follow::Topic,
+        /// Intervals the rate is taken over (the latest ones).
+        #[arg(long, default_value_t = 1000, value_name = "N")]
+        window: usize,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+    },
+    /// Follow the state changes, faults, commands and the stop, in words (the latest ones first).
+    Events {
+        /// Stop after this many events.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+    },
+    /// Show chosen fields of the tick state live, one line each (e.g. `watch q qd v_applied state`).
+    Watch {
+        /// The fields, as the state's JSON names them (q, qd, pxc, pxm, faults, ...).
+        #[arg(required = true, value_name = "FIELD")]
+        fields: Vec<String>,
+        /// Refreshes a second.
+        #[arg(long, default_value_t = 10.0, value_name = "HZ")]
+        rate: f64,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+    },
+}
+
+/// A `--duration` in seconds: above 0, at most a year.
+fn duration(seconds: Option<f64>) -> Result<Option<Duration>, String> {
+    match seconds {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 && s <= 31_536_000.0 => {
+            Ok(Some(Duration::from_secs_f64(s)))
+        }
+        Some(s) => Err(format!(
+            "--duration: expected seconds above 0 and at most a year, got {}",
+            daq::config::readable(s)
+        )),
+    }
+}
+
+/// Runs `echo`, `hz`, `events` or `watch`; `None` for the other commands.
+fn live(config: &Config, what: &What) -> Option<Result<(), String>> {
+    let run = || -> Result<(), String> {
+        match what {
+            What::Echo {
+                service,
+                count,
+                duration: s,
+            } => follow::echo(
+                &follow::Follow::open(config, *service, duration(*s)?)?,
+                *count,
+            ),
+            What::Hz {
+                service,
+                window,
+                duration: s,
+            } => {
+                if *window == 0 {
+                    return Err("--window: expected at least 1 interval, got 0".into());
+                }
+                hz::hz(
+                    &follow::Follow::open(config, *service, duration(*s)?)?,
+                    *window,
+                );
+            }
+            What::Events { count, duration: s } => follow::events(
+                &follow::Follow::open(config, follow::Topic::Events, duration(*s)?)?,
+                *count,
+            ),
+            What::Watch {
+                fields,
+                rate,
+                duration: s,
+            } => {
+                watch::check_fields(fields)?;
+                if !(rate.is_finite() && *rate > 0.0 && *rate <= 1000.0) {
+                    return Err(format!(
+                        "--rate: expected refreshes a second above 0 and at most 1000, got {}",
+                        daq::config::readable(*rate)
+                    ));
+                }
+                let follow = follow::Follow::open(config, follow::Topic::State, duration(*s)?)?;
+                watch::watch(&follow, fields, *rate);
+            }
+            _ => unreachable!("only the live commands come here"),
+        }
+        Ok(())
+    };
+    matches!(
+        what,
+        What::Echo { .. } | What::Hz { .. } | What::Events { .. } | What::Watch { .. }
+    )
+    .then(run)
 }
 
 /// The command for `what` (`Ok(None)` for status, which sends none); a
@@ -135,7 +257,11 @@ fn command(what: &What) -> Result<Option<Command>, String> {
             0.0,
         ),
         What::StandUp => Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0),
-        What::Status => return Ok(None),
+        What::Status
+        | What::Echo { .. }
+        | What::Hz { .. }
+        | What::Events { .. }
+        | What::Watch { .. } => return Ok(None),
     }))
 }
 
@@ -164,6 +290,7 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
     let node = ipc::node(&config.ipc, "daqctl").map_err(|e| e.to_string())?;
     let state = ipc::open_state_subscriber(&node, &config.ipc, 1).map_err(|e| e.to_string())?;
     let health = ipc::open_health_subscriber(&node, &config.ipc).map_err(|e| e.to_string())?;
+    eprintln!("{}", daq::cli::waiting_on("daqctl", &config.ipc));
     let deadline = std::time::Instant::now() + timeout;
     let mut last = None;
     while last.is_none() {
@@ -288,6 +415,15 @@ fn main() -> ExitCode {
     let timeout = Duration::from_secs_f64(args.timeout);
     if matches!(args.what, What::Disarm) {
         return disarm(&config, timeout);
+    }
+    if let Some(result) = live(&config, &args.what) {
+        return match result {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("daqctl: {e}");
+                ExitCode::from(2)
+            }
+        };
     }
     let cmd = match command(&args.what) {
         Ok(cmd) => cmd,

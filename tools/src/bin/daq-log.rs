@@ -93,6 +93,7 @@ fn run(args: Args) -> Result<(), String> {
                 duration,
             };
             let report = record(&ipc, &options, &stop, || {
+                eprintln!("{}", daq::cli::waiting_on("daq-log", &ipc));
                 eprintln!(
                     "daq-log: recording {} to {}",
                     ipc.prefix,

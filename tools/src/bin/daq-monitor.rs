@@ -43,6 +43,8 @@ fn run(args: Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let health = ipc::open_health_subscriber(&node, &ipc_config).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, &ipc_config).map_err(|e| e.to_string())?;
+    // Above the dashboard, on the terminal's main screen: seen after it.
+    eprintln!("{}", daq::cli::waiting_on("daq-monitor", &ipc_config));
     let mut model = MonitorState::new(Config::default().model.half_base());
     let mut terminal = ratatui::init();
     let started = Instant::now();

@@ -1,0 +1,182 @@
+//! `daqctl echo`, `hz`, `events` and `watch` against a running daemon (the
+//! mock in real time, balancing from the start), each on its own prefix.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+
+use serde_json::Value;
+
+/// Kills a child process however the test ends.
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn daemon(prefix: &str) -> KillOnDrop {
+    KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_daqd"))
+            .args(["--duration", "120", "--quiet", "--ipc-prefix", prefix])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("daqd starts"),
+    )
+}
+
+fn daqctl(prefix: &str, args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", prefix])
+        .args(args)
+        .output()
+        .expect("daqctl runs");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    );
+    eprintln!("daqctl {args:?}: {:?}\n{stdout}{stderr}", out.status.code());
+    (out.status.code(), stdout, stderr)
+}
+
+fn prefix(test: &str) -> String {
+    format!("ctl-live-{}-{test}/", std::process::id())
+}
+
+#[test]
+fn echo_prints_every_tick_as_the_recorders_json_lines() {
+    let p = prefix("echo");
+    let _daemon = daemon(&p);
+    let (code, out, err) = daqctl(&p, &["echo", "state", "--count", "200"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.contains(&format!("waiting for daqd on prefix {p} (iceoryx2 root ")),
+        "{err}"
+    );
+    let ticks: Vec<Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(ticks.len(), 200);
+    // The recorder's schema names every field a line has, and only those.
+    let schema: Value = serde_json::from_slice(&daq::record::schema::tick_state()).unwrap();
+    let required = schema["required"].as_array().unwrap();
+    for t in &ticks {
+        let keys = t.as_object().unwrap();
+        assert_eq!(keys.len(), required.len(), "{t}");
+        assert!(
+            required
+                .iter()
+                .all(|k| keys.contains_key(k.as_str().unwrap()))
+        );
+    }
+    let seqs: Vec<u64> = ticks.iter().map(|t| t["seq"].as_u64().unwrap()).collect();
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "consecutive ticks: {seqs:?}"
+    );
+    let (code, out, _) = daqctl(&p, &["echo", "config", "--count", "1"]);
+    assert_eq!(code, Some(0));
+    let config: Value = serde_json::from_str(out.trim()).unwrap();
+    daq::Config::from_toml_str(config["toml"].as_str().unwrap()).expect("the TOML parses");
+}
+
+#[test]
+fn hz_measures_the_loops_rate_over_its_window_and_counts_gaps() {
+    let p = prefix("hz");
+    let _daemon = daemon(&p);
+    let (code, out, err) = daqctl(&p, &["hz", "state", "--duration", "3"]);
+    assert_eq!(code, Some(0), "{err}");
+    let last = out
+        .lines()
+        .filter(|l| l.starts_with("average rate: "))
+        .last()
+        .unwrap_or_else(|| panic!("no rate line: {out}"));
+    let field = |name: &str| -> f64 {
+        last.split(name)
+            .nth(1)
+            .and_then(|rest| rest.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {name} in {last}"))
+    };
+    let rate = field("average rate: ");
+    // The daemon's loop runs at 1 kHz; a loaded machine skips a few ticks.
+    assert!((rate - 1000.0).abs() <= 50.0, "{last}");
+    assert!(field("window: ") >= 100.0, "{last}");
+    assert!(field("missing: ").is_finite(), "{last}");
+    let (code, _, err) = daqctl(&p, &["hz", "state", "--window", "0"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("--window"), "{err}");
+}
+
+#[test]
+fn events_follow_a_disarm_from_the_command_to_the_state_change() {
+    let p = prefix("events");
+    let _daemon = daemon(&p);
+    let mut events = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_daqctl"))
+            .args(["--ipc-prefix", &p, "events", "--duration", "30"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("daqctl events starts"),
+    );
+    let mut lines = BufReader::new(events.0.stdout.take().unwrap()).lines();
+    let mut seen = Vec::new();
+    // The latest events first: the daemon armed itself and balances.
+    while !seen
+        .iter()
+        .any(|l: &String| l.ends_with("state: balancing"))
+    {
+        seen.push(lines.next().expect("an event line").unwrap());
+    }
+    let (code, _, _) = daqctl(&p, &["disarm"]);
+    assert_eq!(code, Some(0));
+    while !seen.iter().any(|l| l.ends_with("state: disabled")) {
+        seen.push(lines.next().expect("an event line").unwrap());
+    }
+    let at = |text: &str| seen.iter().position(|l| l.ends_with(text)).unwrap();
+    assert!(
+        at("state: balancing") < at("command applied: disarm")
+            && at("command applied: disarm") < at("state: disabled"),
+        "{seen:#?}"
+    );
+    assert!(seen.iter().all(|l| l.starts_with("event ")), "{seen:#?}");
+}
+
+#[test]
+fn watch_shows_each_chosen_field_on_its_line_and_refuses_one_the_state_lacks() {
+    let p = prefix("watch");
+    let _daemon = daemon(&p);
+    let (code, out, err) = daqctl(&p, &["watch", "seq", "q", "state", "--duration", "1.5"]);
+    assert_eq!(code, Some(0), "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert!(lines.len() >= 6, "at least two refreshes: {out}");
+    assert_eq!(lines.len() % 3, 0, "three lines a refresh: {out}");
+    let mut seqs = Vec::new();
+    for refresh in lines.chunks(3) {
+        assert!(refresh[0].starts_with("seq "), "{refresh:?}");
+        assert!(refresh[1].starts_with("q "), "{refresh:?}");
+        assert!(
+            ["state  1", "state  2"].contains(&refresh[2]),
+            "armed or balancing: {refresh:?}"
+        );
+        seqs.push(refresh[0][3..].trim().parse::<u64>().unwrap());
+        refresh[1][1..]
+            .trim()
+            .parse::<f64>()
+            .expect("q is a number");
+    }
+    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "live: {seqs:?}");
+    let (code, _, err) = daqctl(&p, &["watch", "angle"]);
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("no field `angle`") && err.contains("qd"),
+        "{err}"
+    );
+    let (code, _, err) = daqctl(&p, &["watch", "q", "--rate", "0"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("--rate"), "{err}");
+}

@@ -91,8 +91,7 @@ fn hz_measures_the_loops_rate_over_its_window_and_counts_gaps() {
     assert_eq!(code, Some(0), "{err}");
     let last = out
         .lines()
-        .filter(|l| l.starts_with("average rate: "))
-        .last()
+        .rfind(|l| l.starts_with("average rate: "))
         .unwrap_or_else(|| panic!("no rate line: {out}"));
     let field = |name: &str| -> f64 {
         last.split(name)

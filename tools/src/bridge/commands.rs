@@ -173,11 +173,14 @@ fn answer(reply: Result<Reply, String>) -> Result<Vec<u8>, String> {
     }
 }
 
+/// Reads the command a request asks for.
+type Parse = fn(&Value) -> Result<Command, String>;
+
 /// One service of the daemon's commands.
 struct CommandService {
     gate: Arc<Gate>,
     /// The command a request asks for.
-    parse: fn(&Value) -> Result<Command, String>,
+    parse: Parse,
 }
 
 /// A request's JSON: an empty payload is an empty object.
@@ -307,7 +310,7 @@ pub fn services(gate: &Arc<Gate>) -> Vec<Service> {
         )
     };
     let empty = |name: &str| schema_of(&format!("daq_foxglove::{name}"), json!({}), &[]);
-    let table: [(&str, Schema, fn(&Value) -> Result<Command, String>); 6] = [
+    let table: [(&str, Schema, Parse); 6] = [
         ("arm", empty("Arm"), parse_arm),
         ("disarm", empty("Disarm"), parse_disarm),
         ("clear-fault", empty("ClearFault"), parse_clear_fault),

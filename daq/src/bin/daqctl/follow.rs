@@ -167,7 +167,9 @@ pub fn echo(follow: &Follow, count: Option<u64>) {
     let mut buffer = Vec::with_capacity(2048);
     let mut printed = 0;
     while count.is_none_or(|n| printed < n) {
-        let Some(message) = follow.next_message() else { break };
+        let Some(message) = follow.next_message() else {
+            break;
+        };
         message.json(&mut buffer);
         println!("{}", String::from_utf8_lossy(&buffer));
         printed += 1;

@@ -11,7 +11,9 @@
 // named service (or, when the server advertises none by that name, sends
 // the call anyway to service id 1, to see it refused) and keeps reading
 // for one more second. --times keeps every rig/state message's log time
-// (ns, as strings) in the summary.
+// (ns, as strings) in the summary. --set NAME=VALUE[,NAME=VALUE...] then
+// reads the parameters and sets each in turn, keeping the values the
+// server answers and the status messages it sends.
 
 import wsProtocol from "@foxglove/ws-protocol";
 import protobuf from "protobufjs";
@@ -30,6 +32,9 @@ const seconds = Number(argument("seconds", "10"));
 const call = argument("call", undefined);
 const request = argument("request", "{}");
 const keepTimes = process.argv.includes("--times");
+// --set joint.kp=0.05,joint.kp=5: after the call, set each in turn (each
+// awaits its answer).
+const sets = (argument("set", "") || "").split(",").filter((x) => x);
 
 const summary = {
   serverInfo: null,
@@ -52,6 +57,9 @@ const summary = {
   config: null,
   lastStats: null,
   call: null,
+  parameters: null,
+  sets: [],
+  statuses: [],
   errors: [],
 };
 
@@ -86,7 +94,35 @@ client.on("error", (e) => summary.errors.push(String(e)));
 client.on("serverInfo", (info) => {
   summary.serverInfo = info;
 });
-client.on("status", (s) => summary.errors.push(`status ${s.level}: ${s.message}`));
+client.on("status", (s) => summary.statuses.push({ level: s.level, message: s.message }));
+const answers = new Map(); // request id -> resolve
+client.on("parameterValues", (v) => {
+  const resolve = answers.get(v.id);
+  if (resolve) {
+    answers.delete(v.id);
+    resolve(v.parameters);
+  }
+});
+function parameters(id, send) {
+  return new Promise((resolve) => {
+    answers.set(id, resolve);
+    send();
+    setTimeout(() => resolve(null), 5000);
+  });
+}
+async function setParameters() {
+  summary.parameters = await parameters("get", () => client.getParameters([], "get"));
+  for (const [i, set] of sets.entries()) {
+    const [name, value] = set.split("=");
+    const statusesBefore = summary.statuses.length;
+    const answer = await parameters(`set-${i}`, () =>
+      client.setParameters([{ name, value: Number(value) }], `set-${i}`),
+    );
+    // A refusal's status may follow the answer: give it a moment.
+    await new Promise((r) => setTimeout(r, 200));
+    summary.sets.push({ name, value: Number(value), answer, statuses: summary.statuses.slice(statusesBefore) });
+  }
+}
 client.on("advertiseServices", (services) => summary.services.push(...services));
 client.on("advertise", (channels) => {
   for (const channel of channels) {
@@ -179,7 +215,7 @@ function callService() {
     encoding: "json",
     data: new TextEncoder().encode(request),
   });
-  setTimeout(finish, 1500);
+  setTimeout(() => (sets.length ? setParameters().then(finish) : finish()), 1500);
 }
 
 const tick = setInterval(() => {

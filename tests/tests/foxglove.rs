@@ -146,7 +146,7 @@ fn channel<'a>(summary: &'a Value, topic: &str) -> &'a Value {
 }
 
 #[test]
-fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_and_a_disarm() {
+fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_the_gains() {
     if !client_ready() {
         return;
     }
@@ -154,7 +154,7 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_and_a_disarm(
     let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
-    let summary = client(port, 10, "disarm", &[]);
+    let summary = client(port, 10, "disarm", &["--set", "joint.kp=0.05,joint.kp=5"]);
     let bridge_log = std::fs::read_to_string(&log).unwrap_or_default();
     println!("bridge: {bridge_log}");
     assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
@@ -243,6 +243,38 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_and_a_disarm(
     assert!(
         logged.contains(&"state: balancing") && logged.contains(&"state: disabled"),
         "{logged:?}"
+    );
+    check_parameters(&summary);
+}
+
+/// The gains as parameters: the announced ones, a set within
+/// `[control.bounds]` applied, one beyond them refused by the daemon (its
+/// reason in an error status) and the value left as it was.
+fn check_parameters(summary: &Value) {
+    let names: Vec<&str> = summary["parameters"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no parameters: {summary}"))
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert_eq!(
+        names,
+        ["joint.kp", "joint.kv", "operational.kp", "operational.kv"]
+    );
+    let sets = summary["sets"].as_array().expect("sets");
+    assert_eq!(sets.len(), 2, "{sets:?}");
+    let value = |set: &Value| set["answer"][0]["value"].as_f64();
+    assert_eq!(value(&sets[0]), Some(0.05), "{}", sets[0]);
+    assert_eq!(sets[0]["statuses"], Value::Array(vec![]), "{}", sets[0]);
+    assert_eq!(value(&sets[1]), Some(0.05), "unchanged: {}", sets[1]);
+    let refusal = &sets[1]["statuses"][0];
+    assert_eq!(refusal["level"], 2, "an error: {}", sets[1]);
+    assert!(
+        refusal["message"]
+            .as_str()
+            .is_some_and(|m| m.starts_with("refused by daqd: ")),
+        "{}",
+        sets[1]
     );
 }
 

@@ -10,10 +10,14 @@
 //! - [`session`]: the link to the running daemon (raw readings, its
 //!   configuration, commands).
 //!
+//! - [`ident`]: identification of the rig's own model (Eq. 12) from an
+//!   excitation record, and the `daq-ident` tool's `[model]` fragment.
+//!
 //! The `daq-calib` binary runs the steps (tare, placements, solve, verify
 //! with the rig on the plate) and writes the calibration file
 //! ([`daq::calibration::CalibrationFile`]) that the daemon loads.
 
+pub mod ident;
 pub mod plan;
 pub mod safety;
 pub mod session;

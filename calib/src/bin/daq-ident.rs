@@ -1,0 +1,114 @@
+//! `daq-ident`: identifies the rig's own model (Eq. 12) from a record of an
+//! excitation run and writes the `[model]` the controllers use.
+//!
+//!     daq-ident run.mcap                 # prints the fit, writes model.toml
+//!     daq-ident run.mcap -o rig-model.toml
+//!     daq-ident --compare                # Table 1 against the identified model on an off-nominal mock
+//!
+//! docs/identification.md: the experiments, what each determines, the
+//! method and its uncertainties.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use calib::ident::fit::KEEP_NAMES;
+use calib::ident::lumped::NAMES;
+use calib::ident::{compare, fragment, identify};
+use clap::Parser;
+
+/// Identify the rig's model.
+#[derive(Debug, Parser)]
+#[command(version, about = "Identifies the rig's own model (Eq. 12: motor, friction and body) from a record of an excitation run and writes the [model] daqd loads", long_about = None)]
+struct Args {
+    /// The record (MCAP from daqd --record or daq-log) of an excitation run.
+    #[arg(required_unless_present = "compare")]
+    record: Option<PathBuf>,
+    /// Where to write the [model] fragment (never over an existing file).
+    #[arg(long, short, default_value = "model.toml")]
+    output: PathBuf,
+    /// Hold this combination at the configured model's value instead of
+    /// fitting it (inertia, gravity, coulomb or damping; repeatable): for
+    /// one the excitation does not determine, as the back EMF's damping on
+    /// this rig (docs/identification.md).
+    #[arg(long, value_name = "COMBINATION", value_parser = clap::builder::PossibleValuesParser::new(KEEP_NAMES))]
+    keep: Vec<String>,
+    /// Instead: record an excitation run of a mock whose truth is off Table
+    /// 1, identify it, and print E1-E3 with Table 1's, the identified and
+    /// the true model as markdown tables.
+    #[arg(long, conflicts_with = "record")]
+    compare: bool,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("daq-ident: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    if args.compare {
+        print!("{}", compare::compare(&std::env::temp_dir())?);
+        return Ok(());
+    }
+    let Some(record) = &args.record else {
+        return Err("no record named".into());
+    };
+    if args.output.exists() {
+        return Err(format!(
+            "{}: exists: the model is never written over a file (name another)",
+            args.output.display()
+        ));
+    }
+    let kept = std::array::from_fn(|i| args.keep.iter().any(|k| k == KEEP_NAMES[i]));
+    let id = identify(record, kept).map_err(|e| e.to_string())?;
+    let fit = &id.fit;
+    println!(
+        "{}: {} excited ticks in {} stretches, {} segments of {} s; {} iterations",
+        record.display(),
+        id.data.ticks(),
+        id.data.stretches.len(),
+        fit.segments,
+        calib::ident::fit::SEGMENT_S,
+        fit.iterations
+    );
+    println!(
+        "residual: RMS {:.3e} rad ({:.2} encoder counts)",
+        fit.rms_rad,
+        fit.rms_rad / id.data.count_rad
+    );
+    println!("identified (standard uncertainty, and where the fit started):");
+    for (i, (name, unit)) in NAMES.iter().enumerate() {
+        let value = fit.lumped.to_array()[i];
+        if fit.kept[i] {
+            println!("  {name:<14} {value:>12.6e} {unit:<10} kept as configured (--keep)");
+        } else {
+            println!(
+                "  {name:<14} {value:>12.6e} +- {:.2e} {unit:<10} ({:.3} %; start {:.6e})",
+                fit.sigma[i],
+                100.0 * fit.sigma[i] / value.abs(),
+                fit.start.to_array()[i]
+            );
+        }
+    }
+    println!("[model] from them, m1, m2, l, height, a, b, c, g and ra kept as configured:");
+    for d in &id.identified.derived {
+        println!(
+            "  {:<4} {:>12.6e} +- {:.2e} {}",
+            d.key, d.value, d.sigma, d.unit
+        );
+    }
+    let text = fragment::fragment(&record.display().to_string(), fit, &id.identified);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&args.output)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
+        .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
+    println!("wrote {}", args.output.display());
+    Ok(())
+}

@@ -1,0 +1,103 @@
+//! Identification of the rig's own model (Eq. 12) from a record of an
+//! excitation run: `daq-ident RECORD.mcap`.
+//!
+//! - [`data`]: the excited ticks of a record, checked whole.
+//! - [`lumped`]: the four combinations of Eq. 12 a record of `v` and `q`
+//!   determines.
+//! - [`filter`]: the zero-phase filter and derivatives.
+//! - [`simulate`]: Eq. 12 simulated under the recorded voltage.
+//! - [`fit`]: the output-error fit with its uncertainties and refusals.
+//! - [`fragment`]: the `[model]` that reproduces the fit, as TOML.
+//! - [`run`]: an excitation run on the mock, recorded by the daemon itself.
+//! - [`compare`]: the controllers with the identified model against Table
+//!   1's on a mock whose truth is neither.
+//!
+//! docs/identification.md says which experiment determines what, and why.
+
+pub mod compare;
+pub mod data;
+pub mod filter;
+pub mod fit;
+pub mod fragment;
+pub mod lumped;
+pub mod run;
+pub mod simulate;
+
+use std::path::Path;
+
+use daq::record::read_recording;
+
+/// Why a record was not identified from; the message says why.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentError {
+    /// The record could not be read (it names the file).
+    #[error(transparent)]
+    Read(#[from] daq::record::ReadError),
+    /// The record lacks what the fit needs.
+    #[error("{path}: {error}")]
+    Data {
+        /// The file.
+        path: String,
+        /// What it lacks.
+        error: data::DataError,
+    },
+    /// The fit was refused.
+    #[error("{path}: {error}")]
+    Fit {
+        /// The file.
+        path: String,
+        /// Why.
+        error: fit::FitError,
+    },
+    /// The fit makes no `[model]`.
+    #[error("{path}: {error}")]
+    Model {
+        /// The file.
+        path: String,
+        /// Why.
+        error: fragment::ModelError,
+    },
+}
+
+/// Everything one identification gives.
+#[derive(Debug, Clone)]
+pub struct Identification {
+    /// The record's data.
+    pub data: data::Excited,
+    /// The fit.
+    pub fit: fit::Fit,
+    /// The `[model]` from it.
+    pub identified: fragment::Identified,
+}
+
+/// Reads `path` and identifies Eq. 12 from its excited ticks, the `kept`
+/// combinations held at the configured model's values.
+pub fn identify(path: &Path, kept: fit::Kept) -> Result<Identification, IdentError> {
+    let recording = read_recording(path, false)?;
+    let name = path.display().to_string();
+    let data = data::excited_stretches(&recording, fit::SEGMENT_S).map_err(|error| {
+        IdentError::Data {
+            path: name.clone(),
+            error,
+        }
+    })?;
+    let base = data.config.model;
+    // The configured model's combinations, with Table 1's Coulomb friction
+    // (`[model]` has none) and its viscous friction in kb: the start, and
+    // what a kept combination is held at.
+    let configured = lumped::Lumped::of_model(&base, drivers::mock::PlantParams::default().fc, 0.0);
+    let fit = fit::fit(&data, configured, kept).map_err(|error| IdentError::Fit {
+        path: name.clone(),
+        error,
+    })?;
+    let identified =
+        fragment::identified_model(&base, &fit).map_err(|error| IdentError::Model {
+            path: name,
+            error,
+        })?;
+    Ok(Identification {
+        data,
+        fit,
+        identified,
+    })
+}

@@ -26,6 +26,56 @@ fn daq_log() -> Command {
     Command::new(log)
 }
 
+/// `daq-log record` on `prefix` into `path`, its report to `json`, with
+/// `extra` options; its standard error piped.
+fn spawn_logger(prefix: &str, extra: &[&str], json: &Path, path: &Path) -> Logger {
+    Logger(Some(
+        daq_log()
+            .args(["record", "--ipc-prefix", prefix])
+            .args(extra)
+            .arg("--report-json")
+            .arg(json)
+            .arg(path)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ))
+}
+
+/// A running daq-log, killed if the test ends before it did (a failed
+/// assertion would otherwise leave it running, holding the test's output
+/// open).
+struct Logger(Option<std::process::Child>);
+
+impl Logger {
+    /// Waits for its end and takes what it wrote.
+    fn finish(mut self) -> std::process::Output {
+        self.0.take().unwrap().wait_with_output().unwrap()
+    }
+}
+
+impl std::ops::Deref for Logger {
+    type Target = std::process::Child;
+    fn deref(&self) -> &Self::Target {
+        self.0.as_ref().unwrap()
+    }
+}
+
+impl std::ops::DerefMut for Logger {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        self.0.as_mut().unwrap()
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        if let Some(child) = &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 /// Every sequence number from 1 to `last`, once, in order.
 fn assert_every_tick(path: &Path, last: u64) {
     let rec = read_recording(path, false).unwrap();
@@ -91,20 +141,14 @@ fn daq_log_waited_for_by_a_lockstep_daemon_holds_every_sample() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let log = daq_log()
-        .args(["record", "--ipc-prefix", &prefix, "--report-json"])
-        .arg(&json)
-        .arg(&path)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let log = spawn_logger(&prefix, &[], &json, &path);
     let daemon = daemon.wait_with_output().unwrap();
     eprintln!("daqd: {}", String::from_utf8_lossy(&daemon.stderr));
     assert!(daemon.status.success());
     // The daemon is done: stop the logger as an operator would.
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(log.id() as i32, libc::SIGINT) };
-    let out = log.wait_with_output().unwrap();
+    let out = log.finish();
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{stderr}");
     assert!(out.status.success());
@@ -129,14 +173,7 @@ fn a_recorder_stopped_for_two_seconds_reports_the_ticks_it_lost() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let mut log = daq_log()
-        .args(["record", "--ipc-prefix", &prefix, "--duration", "4s"])
-        .arg("--report-json")
-        .arg(&json)
-        .arg(&path)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut log = spawn_logger(&prefix, &["--duration", "4s"], &json, &path);
     // Only once it says it records (it has subscribed: on a loaded machine
     // that may take seconds) does a second of reading begin.
     let mut said = String::new();
@@ -229,13 +266,7 @@ fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came
     let path = temp("held.mcap");
     let json = temp("held.json");
     let summary = temp("held-daemon.json");
-    let log = daq_log()
-        .args(["record", "--ipc-prefix", &prefix, "--report-json"])
-        .arg(&json)
-        .arg(&path)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let log = spawn_logger(&prefix, &[], &json, &path);
     let daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
         .args(["--pacing", "lockstep", "--duration", "600", "--quiet"])
         .args(["--wait-for-subscribers", "1", "--ipc-prefix", &prefix])
@@ -255,7 +286,7 @@ fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came
     unsafe { libc::kill(log.id() as i32, libc::SIGCONT) };
     std::thread::sleep(Duration::from_millis(500));
     unsafe { libc::kill(log.id() as i32, libc::SIGINT) };
-    let out = log.wait_with_output().unwrap();
+    let out = log.finish();
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{stderr}");
     let r = report(&json);

@@ -6,6 +6,7 @@ use std::collections::VecDeque;
 
 use daq::ipc::{Health, TickState, flags};
 use daq::supervisor::{State, fault};
+use daq::trip::TripCause;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Style};
@@ -13,7 +14,7 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Line as CanvasLine, Points, Rectangle};
 use ratatui::widgets::{
-    Axis, Bar, BarChart, BarGroup, Block, Borders, Chart, Dataset, GraphType, Paragraph,
+    Axis, Bar, BarChart, BarGroup, Block, Borders, Chart, Dataset, GraphType, Paragraph, Wrap,
 };
 
 /// Seconds of history the charts show.
@@ -32,6 +33,9 @@ pub struct MonitorState {
     pub received: u64,
     /// Sequence numbers missed (as this monitor saw them).
     pub gaps: u64,
+    /// The daemon's configuration as it announced it (its limits explain a
+    /// fault); `None` until it comes, when the defaults' are shown.
+    pub daemon: Option<daq::Config>,
     history: VecDeque<(f64, f64, f64, f64, f64)>,
     t0: Option<u64>,
 }
@@ -45,6 +49,7 @@ impl MonitorState {
             health: None,
             received: 0,
             gaps: 0,
+            daemon: None,
             history: VecDeque::with_capacity(1024),
             t0: None,
         }
@@ -112,15 +117,29 @@ fn bounds(points: &[(f64, f64)], floor: f64) -> [f64; 2] {
 
 /// Draws the dashboard.
 pub fn draw(frame: &mut Frame<'_>, m: &MonitorState) {
+    let status = status_lines(m);
+    // As tall as the status wraps to within the borders, up to a third of
+    // the screen.
+    let inner = frame.area().width.saturating_sub(2).max(1) as usize;
+    let wrapped: usize = status
+        .iter()
+        .map(|l| l.width().div_ceil(inner).max(1))
+        .sum();
+    let height = (wrapped as u16 + 2).min(frame.area().height / 3).max(4);
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
-            Constraint::Length(4),
+            Constraint::Length(height),
             Constraint::Min(8),
             Constraint::Length(9),
         ])
         .split(frame.area());
-    draw_status(frame, rows[0], m);
+    frame.render_widget(
+        Paragraph::new(status)
+            .wrap(Wrap { trim: false })
+            .block(Block::default().borders(Borders::ALL).title("daqd")),
+        rows[0],
+    );
     let middle = Layout::default()
         .direction(Direction::Horizontal)
         .constraints([Constraint::Percentage(60), Constraint::Percentage(40)])
@@ -145,9 +164,11 @@ pub fn draw(frame: &mut Frame<'_>, m: &MonitorState) {
     draw_latency(frame, rows[2], m);
 }
 
-fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
-    let line = match &m.last {
-        None => Line::from("waiting for daqd's tick state ... (q quits)"),
+/// The status box's lines: the state, the fault, the serial link.
+fn status_lines(m: &MonitorState) -> Vec<Line<'static>> {
+    let mut lines = Vec::new();
+    match &m.last {
+        None => lines.push(Line::from("waiting for daqd's tick state ... (q quits)")),
         Some(s) => {
             let state = State::from_code(s.state).unwrap_or(State::Fault);
             let color = match state {
@@ -162,34 +183,53 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
             } else {
                 "off"
             };
-            Line::from(vec![
+            lines.push(Line::from(vec![
                 Span::styled(
                     format!(" {} ", state.as_str()),
                     Style::default().fg(Color::Black).bg(color),
                 ),
                 Span::raw(format!(
-                    "  faults: {}  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V  (q quits)",
-                    fault::describe(s.faults),
+                    "  output {out}  seq {}  gaps {}  overruns {overruns}  q {:+.2} deg  v {:+.2} V  (q quits)",
                     s.seq,
                     m.gaps,
                     s.q.to_degrees(),
                     s.v_applied
                 )),
-            ])
+            ]));
+            // The fault on lines of its own, wrapped, so that its cause
+            // and the way out are never cut by the terminal's width.
+            lines.push(Line::from(format!(" {}", fault_text(s, m))));
         }
-    };
-    // The second line: the serial link, when the rig is behind one.
+    }
+    // The serial link, when the rig is behind one.
     let link = match m.health {
         None => String::new(),
         Some(h) => h
             .link_text()
             .unwrap_or_else(|| "no serial link (simulated rig)".to_owned()),
     };
-    frame.render_widget(
-        Paragraph::new(vec![line, Line::from(format!(" {link}"))])
-            .block(Block::default().borders(Borders::ALL).title("daqd")),
-        area,
-    );
+    lines.push(Line::from(format!(" {link}")));
+    lines
+}
+
+/// `faults: none`, or the fault's cause (with the daemon's limits, from its
+/// health report) and what the operator does next.
+fn fault_text(s: &TickState, m: &MonitorState) -> String {
+    if s.faults == 0 {
+        return "faults: none".to_owned();
+    }
+    let default = daq::Config::default();
+    let daemon = m.daemon.as_ref().unwrap_or(&default);
+    let cause = m.health.map(|h| TripCause::from_health(&h));
+    let why = match cause {
+        Some(c) if c.bits != 0 => c.explain(&daemon.supervisor),
+        _ => fault::describe(s.faults),
+    };
+    let simulated = matches!(daemon.driver, daq::config::DriverConfig::Mock);
+    format!(
+        "fault: {why} -- {}",
+        TripCause::way_out(s.q, &daemon.supervisor, simulated)
+    )
 }
 
 fn draw_zmp(frame: &mut Frame<'_>, area: Rect, m: &MonitorState) {
@@ -305,5 +345,54 @@ mod tests {
         assert!(screen.contains("overruns 2"));
         assert!(screen.contains("p99 40"));
         assert!(screen.contains("link: crc=4 framing=0 lost=5"), "{screen}");
+    }
+
+    #[test]
+    fn a_fault_shows_its_whole_cause_and_the_way_out_on_a_narrow_terminal() {
+        let mut m = MonitorState::new(0.0185);
+        m.tick(&TickState {
+            seq: 9,
+            state: State::Fault as u32,
+            faults: fault::TIMING,
+            q: 1.5,
+            ..TickState::default()
+        });
+        let mut health = Health::default();
+        daq::trip::TripCause {
+            bits: fault::TIMING,
+            misses: 300,
+            longest_stall_ns: 300_200_000,
+            ..daq::trip::TripCause::default()
+        }
+        .write_to(&mut health);
+        m.health(&health);
+        let mut terminal = Terminal::new(TestBackend::new(80, 40)).unwrap();
+        terminal.draw(|f| draw(f, &m)).unwrap();
+        let buffer = terminal.backend().buffer();
+        // The screen's rows joined without their borders: wrapped text reads
+        // on.
+        let text: String = (0..10)
+            .map(|y| {
+                (1..79)
+                    .map(|x| buffer[(x, y)].symbol())
+                    .collect::<String>()
+                    .trim()
+                    .to_owned()
+            })
+            .collect::<Vec<_>>()
+            .join(" ");
+        let limit = format!(
+            "limit supervisor.timing_fault_ticks = {}",
+            daq::Config::default().supervisor.timing_fault_ticks
+        );
+        for want in [
+            "300 deadlines missed in a row",
+            &limit,
+            "daqctl clear-fault",
+            "daqctl stand-up first",
+            "no serial link",
+        ] {
+            assert!(text.contains(want), "{want:?} not in {text:?}");
+        }
     }
 }

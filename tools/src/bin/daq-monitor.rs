@@ -53,6 +53,7 @@ fn run(args: Args) -> Result<(), String> {
             && let Ok(cfg) = Config::from_toml_str(&c.payload().toml())
         {
             model.half_base = cfg.model.half_base();
+            model.daemon = Some(cfg);
         }
         while let Ok(Some(s)) = state.receive() {
             model.tick(s.payload());

@@ -11,7 +11,8 @@
 // named service (or, when the server advertises none by that name, sends
 // the call anyway to service id 1, to see it refused) and keeps reading
 // for one more second. --times keeps every rig/state message's log time
-// (ns, as strings) in the summary. --set NAME=VALUE[,NAME=VALUE...] then
+// (ns, as strings) in the summary. --dump FILE writes what rig/state,
+// rig/health and rig/log brought, for a figure of it. --set NAME=VALUE[,NAME=VALUE...] then
 // reads the parameters and sets each in turn, keeping the values the
 // server answers and the status messages it sends.
 
@@ -19,6 +20,7 @@ import wsProtocol from "@foxglove/ws-protocol";
 import protobuf from "protobufjs";
 import descriptor from "protobufjs/ext/descriptor/index.js";
 import WebSocket from "ws";
+import fs from "node:fs";
 
 const { FoxgloveClient } = wsProtocol;
 
@@ -32,6 +34,9 @@ const seconds = Number(argument("seconds", "10"));
 const call = argument("call", undefined);
 const request = argument("request", "{}");
 const keepTimes = process.argv.includes("--times");
+// --dump FILE: what was received, for a figure (bench/live_view_plot.py).
+const dumpFile = argument("dump", undefined);
+const dump = { state: [], health: [], log: [] };
 // --set joint.kp=0.05,joint.kp=5: after the call, set each in turn (each
 // awaits its answer).
 const sets = (argument("set", "") || "").split(",").filter((x) => x);
@@ -168,8 +173,15 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
     }
     latencies.push(Number(now - timestamp));
     if (keepTimes) s.timesNs.push(timestamp.toString());
+    if (dumpFile) {
+      const { seq, state, q, v_cmd, v_applied, pxc, pxm, pym, wake_latency_ns } = message;
+      dump.state.push({ t: timestamp.toString(), seq, state, q, v_cmd, v_applied, pxc, pxm, pym, wake_latency_ns });
+    }
   } else if (channel.topic === "rig/log") {
     summary.log.push({ level: message.level, message: message.message, name: message.name });
+    if (dumpFile) dump.log.push({ t: timestamp.toString(), level: message.level, message: message.message });
+  } else if (channel.topic === "rig/health") {
+    if (dumpFile) dump.health.push({ t: timestamp.toString(), wake_us: message.wake_us });
   } else if (channel.topic === "rig/config") {
     summary.config = message;
   } else if (channel.topic === "daq-foxglove/stats") {
@@ -202,6 +214,7 @@ function finish() {
     // ones for the test to compare with the recorder's.
     if (c.encoding !== "json") c.schema = `(${c.schema.length} base64 characters)`;
   }
+  if (dumpFile) fs.writeFileSync(dumpFile, JSON.stringify(dump));
   process.stdout.write(JSON.stringify(summary) + "\n");
   client.close();
   process.exit(0);

@@ -367,3 +367,44 @@ fn bad_arguments_are_refused_with_one_line_naming_the_flag() {
         assert!(!text.contains("panicked"), "{args:?}: {text}");
     }
 }
+
+#[test]
+fn the_layout_shows_only_fields_and_topics_the_bridge_serves() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove-layout.json");
+    let layout: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let schemas = [
+        (schema::STATE.topic, schema::tick_state()),
+        (schema::HEALTH.topic, schema::health()),
+    ];
+    let panels = layout["configById"].as_object().expect("panels");
+    let mut checked = 0;
+    for (id, panel) in panels {
+        if let Some(topic) = panel["topicToRender"].as_str() {
+            assert_eq!(topic, "rig/log", "{id}");
+        }
+        let paths = panel["paths"].as_array().into_iter().flatten();
+        for value in paths
+            .chain(std::iter::once(&panel["xAxisPath"]))
+            .filter_map(|p| p["value"].as_str())
+        {
+            // "rig/state".field
+            let (topic, field) = value
+                .strip_prefix('"')
+                .and_then(|v| v.split_once("\"."))
+                .unwrap_or_else(|| panic!("{id}: {value}"));
+            let field = field.split('[').next().unwrap_or(field);
+            let (_, schema) = schemas
+                .iter()
+                .find(|(t, _)| *t == topic)
+                .unwrap_or_else(|| panic!("{id}: the bridge serves no {topic}"));
+            let schema: Value = serde_json::from_slice(schema).unwrap();
+            assert!(
+                schema["properties"].get(field).is_some(),
+                "{id}: {topic} has no {field}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 7, "{checked} paths");
+}

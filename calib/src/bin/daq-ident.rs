@@ -85,12 +85,17 @@ fn run(args: &Args) -> Result<(), String> {
     for (i, (name, unit)) in NAMES.iter().enumerate() {
         let value = fit.lumped.to_array()[i];
         if fit.kept[i] {
-            println!("  {name:<14} {value:>12.6e} {unit:<10} kept as configured (--keep)");
+            println!(
+                "  {name:<14} {value:>12.6e} +- {:.2e} {unit:<10} kept as configured (--keep), taken as known to {:.0} %",
+                fit.sigma_with_kept[i],
+                100.0 * calib::ident::fit::KEPT_RELATIVE_SIGMA
+            );
         } else {
             println!(
-                "  {name:<14} {value:>12.6e} +- {:.2e} {unit:<10} ({:.3} %; start {:.6e})",
+                "  {name:<14} {value:>12.6e} +- {:.2e} {unit:<10} ({:.3} % from the data, {:.3} % with what is kept; start {:.6e})",
                 fit.sigma[i],
                 100.0 * fit.sigma[i] / value.abs(),
+                100.0 * fit.sigma_with_kept[i] / value.abs(),
                 fit.start.to_array()[i]
             );
         }

@@ -133,16 +133,22 @@ pub fn compare(dir: &Path) -> Result<String, String> {
     let _ = writeln!(
         out,
         "Identified from one 20 s excitation record (3 V PRBS, 20 ms bits) of the mock with the truth of `off_nominal_plant()`:\n\n\
-         | combination | Table 1 | identified | standard uncertainty | truth | error | error / sigma |\n\
+         | combination | Table 1 | identified | standard uncertainty: data / with the kept damping's 30 % | truth | error | error / sigma (with kept) |\n\
          |---|---:|---:|---:|---:|---:|---:|"
     );
     for (i, (name, unit)) in NAMES.iter().enumerate() {
         let (a, b, c) = (t1.to_array()[i], id.fit.lumped.to_array()[i], tl.to_array()[i]);
-        let s = id.fit.sigma[i];
+        let (s, total) = (id.fit.sigma[i], id.fit.sigma_with_kept[i]);
         let (sigma, z) = if id.fit.kept[i] {
-            ("kept (Table 1)".to_owned(), "-".to_owned())
+            (
+                format!("kept (Table 1's), {total:.1e} assumed"),
+                format!("{:+.1}", (b - c) / total),
+            )
         } else {
-            (format!("{s:.2e}"), format!("{:+.1}", (b - c) / s))
+            (
+                format!("{s:.2e} / {total:.2e}"),
+                format!("{:+.1}", (b - c) / total),
+            )
         };
         let _ = writeln!(
             out,

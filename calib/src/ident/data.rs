@@ -191,3 +191,82 @@ pub fn excited_stretches(
     }
     Ok(data)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(n: u64, excited_from: u64) -> Recording {
+        let mut r = Recording::default();
+        r.metadata
+            .insert("config".into(), Config::default().to_toml());
+        r.states = (1..=n)
+            .map(|seq| TickState {
+                seq,
+                tick: seq - 1,
+                q: 1e-3 * (seq as f64 * 0.01).sin(),
+                v_applied: 1.0,
+                flags: flags::OUTPUT_ENABLED
+                    | if seq >= excited_from { flags::EXCITED } else { 0 },
+                ..TickState::default()
+            })
+            .collect();
+        r
+    }
+
+    fn refusal(r: &Recording) -> String {
+        excited_stretches(r, 0.25).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_whole_excited_stretch_is_taken_at_the_middle_of_its_counts() {
+        let data = excited_stretches(&record(8000, 1001), 0.25).unwrap();
+        assert_eq!(data.stretches.len(), 1);
+        let s = &data.stretches[0];
+        assert_eq!((s.first_seq, s.q.len()), (1001, 7000));
+        let half = 0.5 * std::f64::consts::TAU / 4000.0;
+        assert!((s.q[0] - (1e-3 * 10.01f64.sin() + half)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn missing_channels_gaps_skips_non_numbers_and_short_runs_are_refused_by_name() {
+        assert!(refusal(&Recording::default()).starts_with("no tick on rig/state"));
+        let mut r = record(8000, 1001);
+        r.metadata.clear();
+        assert!(refusal(&r).starts_with("no `daqd` metadata record"));
+        let mut r = record(8000, 1001);
+        r.metadata.insert("config".into(), "[model]\nra = -1\n".into());
+        assert!(
+            refusal(&r).starts_with(
+                "the configuration in its `daqd` metadata is refused: model.ra: expected"
+            ),
+            "{}",
+            refusal(&r)
+        );
+        assert!(refusal(&record(8000, 9000)).starts_with("no excited tick (TickState flag 256"));
+        let mut r = record(8000, 1001);
+        r.states.remove(4000);
+        assert_eq!(
+            refusal(&r),
+            "a gap in the record at the excited ticks: seq 4000 is followed by seq 4002 (1 ticks missing); the angle cannot be simulated through ticks whose voltage is unknown (record in lockstep, or with daq-log on an idle machine)"
+        );
+        let mut r = record(8000, 1001);
+        for t in &mut r.states[5000..] {
+            t.tick += 3;
+        }
+        assert!(
+            refusal(&r).starts_with(
+                "a skipped deadline inside the excited ticks at seq 5000: the loop's tick 4999 is followed by tick 5003"
+            ),
+            "{}",
+            refusal(&r)
+        );
+        let mut r = record(8000, 1001);
+        r.states[3000].v_applied = f64::NAN;
+        assert_eq!(refusal(&r), "tick seq 3001: v_applied is not a finite number");
+        assert_eq!(
+            refusal(&record(8000, 4001)),
+            "too short: 4000 usable excited ticks (4.00 s), at least 5 s are needed (raise [excitation] duration_s)"
+        );
+    }
+}

@@ -91,13 +91,14 @@ mod tests {
             .map(|(k, s)| s + if k % 2 == 0 { 0.1 } else { -0.1 })
             .collect();
         let y = f.zero_phase(&noisy);
-        let worst = y
+        let worst = y[100..3900]
             .iter()
-            .zip(&slow)
+            .zip(&slow[100..3900])
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         // 2 Hz through a 20 Hz zero-phase Butterworth: no lag, gain
-        // 1 - 1e-4; the 500 Hz square noise is gone.
+        // 1 - 1e-4; the 500 Hz square noise is gone (away from the ends,
+        // where the reflected padding carries it in).
         assert!(worst < 2e-3, "worst {worst}");
         let d = derivative(&y, 1.0 / rate);
         let expected = std::f64::consts::TAU * 2.0;

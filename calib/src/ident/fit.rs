@@ -83,10 +83,16 @@ pub enum FitError {
 pub struct Fit {
     /// The estimate.
     pub lumped: Lumped,
-    /// Covariance of [`Lumped::to_array`] (cluster-robust).
+    /// Covariance of [`Lumped::to_array`] (cluster-robust), a kept
+    /// combination's assumed uncertainty ([`KEPT_RELATIVE_SIGMA`]) and what
+    /// it moves the others by included.
     pub covariance: Matrix4<f64>,
-    /// Standard uncertainties, in the order of [`NAMES`].
+    /// Standard uncertainties from the data alone (a kept combination
+    /// taken as exact; 0 for it), in the order of [`NAMES`].
     pub sigma: [f64; 4],
+    /// Standard uncertainties from [`Self::covariance`]: a kept
+    /// combination's assumed uncertainty included.
+    pub sigma_with_kept: [f64; 4],
     /// The same from `sigma^2 (J^T J)^-1` alone (independent residuals).
     pub sigma_independent: [f64; 4],
     /// Where the fit started.
@@ -293,6 +299,10 @@ fn reduced(
 /// starting value instead of fitted.
 pub type Kept = [bool; 4];
 
+/// How well a kept combination is taken to be known, relative: a
+/// datasheet's back-EMF constant, or a model from an earlier rig, to 30 %.
+pub const KEPT_RELATIVE_SIGMA: f64 = 0.3;
+
 /// Each combination's name for `daq-ident --keep`, in the order of
 /// [`NAMES`].
 pub const KEEP_NAMES: [&str; 4] = ["inertia", "gravity", "coulomb", "damping"];
@@ -448,13 +458,33 @@ pub fn fit_from(data: &Excited, start: Lumped, kept: Kept) -> Result<Fit, FitErr
         0.0,
         1.0,
     );
-    let mut covariance = map * si * meat * si * map.transpose();
-    independent = map * independent * map.transpose();
+    let mut statistical = si * meat * si;
+    // A kept combination is known only to KEPT_RELATIVE_SIGMA: what that
+    // moves the others by (through the full normal matrix, d theta_free /
+    // d theta_kept = -S_ff^-1 S_fk) joins their covariance.
+    let mut with_kept = statistical;
+    if kept.iter().any(|k| *k) {
+        let (full, _, _) = reduced(&nm, 0.0, [false; 4]).ok_or(FitError::Singular)?;
+        for k in (0..4).filter(|k| kept[*k]) {
+            let mut column = full.column(k).into_owned();
+            for j in (0..4).filter(|j| kept[*j]) {
+                column[j] = 0.0;
+            }
+            let mut shift = -(si * column);
+            shift[k] = 1.0;
+            let prior = KEPT_RELATIVE_SIGMA * rates[k].abs();
+            with_kept += shift * shift.transpose() * (prior * prior);
+        }
+    }
     for (j, _) in kept.iter().enumerate().filter(|(_, k)| **k) {
-        covariance[(j, j)] = 0.0;
+        statistical[(j, j)] = 0.0;
         independent[(j, j)] = 0.0;
     }
-    let sigma = std::array::from_fn(|i| covariance[(i, i)].max(0.0).sqrt());
+    let covariance = map * with_kept * map.transpose();
+    let statistical = map * statistical * map.transpose();
+    independent = map * independent * map.transpose();
+    let sigma = std::array::from_fn(|i| statistical[(i, i)].max(0.0).sqrt());
+    let sigma_with_kept = std::array::from_fn(|i| covariance[(i, i)].max(0.0).sqrt());
     let sigma_independent = std::array::from_fn(|i| independent[(i, i)].max(0.0).sqrt());
     let values = p.to_array();
     for i in (0..4).filter(|i| !kept[*i]) {
@@ -472,6 +502,7 @@ pub fn fit_from(data: &Excited, start: Lumped, kept: Kept) -> Result<Fit, FitErr
         lumped: p,
         covariance,
         sigma,
+        sigma_with_kept,
         sigma_independent,
         start,
         kept,

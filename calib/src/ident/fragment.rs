@@ -44,7 +44,8 @@ pub enum ModelError {
 }
 
 /// A parameter of the identified `[model]` with its standard uncertainty
-/// (given the configured values it is derived with).
+/// (given the configured values it is derived with; a kept combination's
+/// assumed uncertainty included).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Derived {
     /// The `[model]` key (`ka`), or a name (`fc`).
@@ -144,11 +145,15 @@ pub fn fragment(source: &str, fit: &Fit, id: &Identified) -> String {
     for (i, (name, unit)) in NAMES.iter().enumerate() {
         let value = fit.lumped.to_array()[i];
         out += &if fit.kept[i] {
-            format!("#   {name:<14} = {value:.6e} {unit} (kept as configured: --keep)\n")
+            format!(
+                "#   {name:<14} = {value:.6e} +- {:.2e} {unit} (kept as configured: --keep; taken as known to {:.0} %)\n",
+                fit.sigma_with_kept[i],
+                100.0 * super::fit::KEPT_RELATIVE_SIGMA
+            )
         } else {
             format!(
-                "#   {name:<14} = {value:.6e} +- {:.2e} {unit}\n",
-                fit.sigma[i]
+                "#   {name:<14} = {value:.6e} +- {:.2e} {unit} (+- {:.2e} with what is kept)\n",
+                fit.sigma[i], fit.sigma_with_kept[i]
             )
         };
     }

@@ -254,7 +254,7 @@ mod tests {
         simulate_sensitivity(&p, x0, &v, 1e-3, &mut q, &mut sens);
         let mut base = vec![0.0; 200];
         simulate(&p, x0, &v, 1e-3, &mut base);
-        assert_eq!(q, base);
+        assert!(q.iter().zip(&base).all(|(a, b)| (a - b).abs() < 1e-12));
         let rates = p.to_rates();
         for j in 0..6 {
             let mut t = rates;

@@ -1,0 +1,155 @@
+//! daq-ident against the simulated rig with a truth that is neither Table
+//! 1's nor any one multiple of it: the identified combinations within
+//! their tolerance, their stated uncertainties consistent with the errors
+//! over several excitation seeds, the written `[model]` loaded as daqd
+//! loads its configuration, and the refusals (no excitation, too short).
+//!
+//! Each run is the daemon itself in lockstep (`daqd --pacing lockstep
+//! --record`), so the record is the one an operator's run gives.
+
+use std::path::PathBuf;
+
+use calib::ident::compare::DAMPING_KEPT;
+use calib::ident::lumped::{Lumped, NAMES};
+use calib::ident::run::{excitation_config, record_run};
+use calib::ident::{fragment, identify};
+use drivers::mock::PlantParams;
+
+/// The test's truth: every parameter of Eq. 12 moved, none by the same
+/// factor (m2 -13 %, Izz +21 %, l +13 %, Ra -18 %, ka +17 %, kb -24 %,
+/// fc +26 %, fv +30 %, m1 +10 %).
+fn truth() -> PlantParams {
+    let t = PlantParams::default();
+    PlantParams {
+        m1: t.m1 * 1.10,
+        m2: t.m2 * 0.87,
+        izz: t.izz * 1.21,
+        l: t.l * 1.13,
+        ra: t.ra * 0.82,
+        ka: t.ka * 1.17,
+        kb: t.kb * 0.76,
+        fc: t.fc * 1.26,
+        fv: t.fv * 1.30,
+        ..t
+    }
+}
+
+fn temp(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("daq-ident-{}-{name}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+fn prefix(name: &str) -> String {
+    format!("ident-{}-{name}/", std::process::id())
+}
+
+/// The tolerance on each identified combination, relative: the fit's
+/// residual is the encoder's quantisation (0.45 mrad RMS, a count over
+/// root 12), which over 20 s of the default excitation leaves a standard
+/// uncertainty of 0.05-0.2 % on each (stated by the fit, checked against
+/// the errors below); holding the back EMF's damping, which the
+/// excitation does not determine, at a value 30 % off moves the Coulomb
+/// friction's by about 0.5 %. 2 % is four times that, and within the 5 %
+/// the lumped parameters are expected to.
+const TOLERANCE: f64 = 0.02;
+
+/// Identifies an excitation record of `truth` with seed `seed`, the
+/// configured model Table 1's but for its `kb` (what the damping is kept
+/// at); returns each combination's error and its two stated
+/// uncertainties, relative.
+fn identified(truth: PlantParams, seed: u64, kb: f64) -> Vec<(f64, f64, f64)> {
+    let name = format!("seed{seed}-{kb}");
+    let path = temp(&name);
+    let mut config = excitation_config(truth, seed, &prefix(&name));
+    config.model.kb = kb;
+    record_run(config, &path).unwrap();
+    let id = identify(&path, DAMPING_KEPT).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let (got, expected) = (id.fit.lumped.to_array(), Lumped::of_plant(&truth).to_array());
+    // The fragment is a configuration daqd loads, and its model gives back
+    // the identified combinations (the damping as kept).
+    let text = fragment::fragment("test", &id.fit, &id.identified);
+    let loaded = daq::Config::from_toml_str(&text).unwrap().model;
+    assert_eq!(loaded, id.identified.model);
+    let again = Lumped::of_model(&loaded, id.identified.derived[3].value, 0.0).to_array();
+    for i in 0..4 {
+        assert!(
+            (again[i] - got[i]).abs() < 1e-9 * got[i].abs(),
+            "{}: {} against {}",
+            NAMES[i].0,
+            again[i],
+            got[i]
+        );
+    }
+    (0..3)
+        .map(|i| {
+            let e = (got[i] - expected[i]) / expected[i];
+            let (s, t) = (id.fit.sigma[i] / expected[i], id.fit.sigma_with_kept[i] / expected[i]);
+            println!(
+                "seed {seed}, kb kept at {kb}: {:<14} {:+.3} % (stated sigma {:.3} % from the data, {:.3} % with the kept damping's 30 %)",
+                NAMES[i].0,
+                100.0 * e,
+                100.0 * s,
+                100.0 * t
+            );
+            assert!(
+                e.abs() < TOLERANCE,
+                "seed {seed}: {} off by {:.2} %",
+                NAMES[i].0,
+                100.0 * e
+            );
+            (e, s, t)
+        })
+        .collect()
+}
+
+#[test]
+fn an_off_nominal_rig_is_identified_within_tolerance_and_its_uncertainties_hold_over_seeds() {
+    let truth = truth();
+    // The damping kept at its true value: the data's own uncertainty is
+    // what the errors must show.
+    let exact = Lumped::of_plant(&truth).damping;
+    let mut z = Vec::new();
+    for seed in 1..=4 {
+        z.extend(identified(truth, seed, exact).iter().map(|(e, s, _)| e / s));
+    }
+    let rms = (z.iter().map(|z| z * z).sum::<f64>() / z.len() as f64).sqrt();
+    let worst = z.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    println!("errors/sigma over {} draws: RMS {rms:.2}, worst {worst:.2}", z.len());
+    // Stated uncertainties that describe the errors: their root mean
+    // square near 1 (0.5 to 2 over 12 draws), none beyond 3.5 sigma.
+    assert!((0.5..2.0).contains(&rms), "RMS of errors/sigma {rms}");
+    assert!(worst < 3.5, "worst {worst} sigma");
+    // Kept at Table 1's kb (24 % above the truth's): the errors grow, and
+    // the uncertainty with the kept damping's 30 % covers them.
+    for (e, _, t) in identified(truth, 5, daq::model::NominalModel::default().kb) {
+        assert!(e.abs() < 2.0 * t, "{:.3} % against {:.3} %", 100.0 * e, 100.0 * t);
+    }
+}
+
+#[test]
+fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
+    let truth = truth();
+    let path = temp("none");
+    let mut config = excitation_config(truth, 1, &prefix("none"));
+    config.excitation.at_start = false;
+    config.excitation.duration_s = 2.0;
+    record_run(config, &path).unwrap();
+    let e = identify(&path, DAMPING_KEPT).unwrap_err().to_string();
+    assert!(
+        e.starts_with(&format!("{}: no excited tick (TickState flag 256", path.display())),
+        "{e}"
+    );
+    let _ = std::fs::remove_file(&path);
+    let short = temp("short");
+    let mut config = excitation_config(truth, 1, &prefix("short"));
+    config.excitation.duration_s = 3.0;
+    record_run(config, &short).unwrap();
+    let e = identify(&short, DAMPING_KEPT).unwrap_err().to_string();
+    assert!(
+        e.starts_with(&format!("{}: too short: 3000 usable excited ticks (3.00 s)", short.display())),
+        "{e}"
+    );
+    let _ = std::fs::remove_file(&short);
+}

@@ -660,7 +660,7 @@ impl Config {
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let config: Config =
             toml::from_str(text).map_err(|e| ConfigError::Syntax(describe_toml_error(text, &e)))?;
-        config.validate()?;
+        config.validate().map_err(|e| default_named(text, e))?;
         Ok(config)
     }
 
@@ -795,6 +795,29 @@ impl Config {
     }
 }
 
+/// A refusal of a key that `text` does not set says so: the value is its
+/// default, which the file's other settings (a rate, say) do not fit.
+fn default_named(text: &str, error: ConfigError) -> ConfigError {
+    let ConfigError::Invalid { key, expected } = error else {
+        return error;
+    };
+    let table: toml::Table = toml::from_str(text).unwrap_or_default();
+    let mut parts = key.split('.');
+    let set = parts
+        .next()
+        .and_then(|first| table.get(first))
+        .and_then(|v| parts.try_fold(v, |v, part| v.get(part)))
+        .is_some();
+    let expected = if set {
+        expected
+    } else {
+        format!(
+            "{expected} (its default: the file does not set it; write {key} for these settings)"
+        )
+    };
+    ConfigError::Invalid { key, expected }
+}
+
 /// One line from a TOML error: `line L, column C: message (in [table])`.
 /// Every TOML file of the project (configuration, calibration, plan)
 /// reports its errors this way.
@@ -819,6 +842,19 @@ pub fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_default_that_the_files_settings_do_not_fit_is_named_as_the_default() {
+        let e = refusal("[loop]\nrate_hz = 10\n");
+        assert!(
+            e.starts_with("supervisor.sensor_fail_ticks: expected 1 to 1 ticks")
+                && e.ends_with("got 5 (its default: the file does not set it; write supervisor.sensor_fail_ticks for these settings)"),
+            "{e}"
+        );
+        // A value the file sets is refused as it was.
+        let e = refusal("[loop]\nrate_hz = 10\n[supervisor]\nsensor_fail_ticks = 5\n");
+        assert!(e.ends_with("got 5"), "{e}");
+    }
 
     #[test]
     fn defaults_are_the_papers() {
@@ -892,7 +928,7 @@ mod tests {
         let e = Config::from_toml_str(serial).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "loop.pacing: expected \"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop)"
+            "loop.pacing: expected \"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop) (its default: the file does not set it; write loop.pacing for these settings)"
         );
         let c = Config::from_toml_str(&format!("[loop]\npacing = \"device\"\n{serial}")).unwrap();
         let DriverConfig::Serial(s) = &c.driver else {

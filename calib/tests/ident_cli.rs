@@ -1,0 +1,142 @@
+//! `daq-ident` on the command line: its help opens with its own job, and
+//! bad input (no such file, not a record, a record without excitation, an
+//! output that exists, an unknown combination to keep) is refused with one
+//! line naming it and a non-zero exit.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use calib::ident::compare::off_nominal_plant;
+use calib::ident::run::{excitation_config, record_run};
+
+fn ident(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_daq-ident"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("daq-ident-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+fn one_line_refusal(out: &Output, code: i32) -> String {
+    assert_eq!(out.status.code(), Some(code));
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    err
+}
+
+#[test]
+fn its_help_opens_with_its_own_job() {
+    let out = ident(&["--help".as_ref()]);
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        help.starts_with("Identifies the rig's own model (Eq. 12: motor, friction and body)"),
+        "{help}"
+    );
+}
+
+#[test]
+fn bad_input_is_refused_by_name() {
+    let missing = temp("missing.mcap");
+    let err = one_line_refusal(&ident(&[missing.as_os_str()]), 1);
+    assert!(
+        err.starts_with(&format!("daq-ident: {}: cannot read", missing.display())),
+        "{err}"
+    );
+    let text = temp("text.mcap");
+    std::fs::write(&text, "not a record\n").unwrap();
+    let err = one_line_refusal(&ident(&[text.as_os_str()]), 1);
+    assert!(
+        err.contains(&format!("{}: not an MCAP file", text.display())),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&text);
+    // A record of the rig balancing without the excitation.
+    let record = temp("still.mcap");
+    let mut config = excitation_config(
+        off_nominal_plant(),
+        1,
+        &format!("ident-cli-{}/", std::process::id()),
+    );
+    config.excitation.at_start = false;
+    config.excitation.duration_s = 2.0;
+    record_run(config, &record).unwrap();
+    let model = temp("model.toml");
+    let out = ident(&[record.as_os_str(), "-o".as_ref(), model.as_os_str()]);
+    let err = one_line_refusal(&out, 1);
+    assert!(
+        err.starts_with(&format!(
+            "daq-ident: {}: no excited tick (TickState flag 256, EXCITED)",
+            record.display()
+        )),
+        "{err}"
+    );
+    assert!(!model.exists(), "nothing written after a refusal");
+    std::fs::write(&model, "# mine\n").unwrap();
+    let err = one_line_refusal(
+        &ident(&[record.as_os_str(), "-o".as_ref(), model.as_os_str()]),
+        1,
+    );
+    assert_eq!(
+        err.trim_end(),
+        format!(
+            "daq-ident: {}: exists: the model is never written over a file (name another)",
+            model.display()
+        )
+    );
+    assert_eq!(std::fs::read_to_string(&model).unwrap(), "# mine\n");
+    let out = ident(&[record.as_os_str(), "--keep".as_ref(), "mass".as_ref()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'mass' for '--keep"));
+    for p in [record, model] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is_refused() {
+    let record = temp("excited.mcap");
+    let mut config = excitation_config(
+        off_nominal_plant(),
+        2,
+        &format!("ident-cli-ok-{}/", std::process::id()),
+    );
+    config.excitation.duration_s = 8.0;
+    record_run(config, &record).unwrap();
+    let model = temp("excited-model.toml");
+    // The back EMF's damping moves the body less than a count per segment:
+    // not determined, refused with the way out.
+    let err = one_line_refusal(
+        &ident(&[record.as_os_str(), "-o".as_ref(), model.as_os_str()]),
+        1,
+    );
+    assert!(
+        err.starts_with(&format!(
+            "daq-ident: {}: the excitation does not determine kb + fv Ra/ka",
+            record.display()
+        )) && err.trim_end().ends_with("--keep damping"),
+        "{err}"
+    );
+    assert!(!model.exists());
+    let out = ident(&[
+        record.as_os_str(),
+        "-o".as_ref(),
+        model.as_os_str(),
+        "--keep".as_ref(),
+        "damping".as_ref(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("kept as configured (--keep)"), "{stdout}");
+    let text = std::fs::read_to_string(&model).unwrap();
+    let loaded = daq::Config::from_toml_str(&text).unwrap().model;
+    assert_ne!(loaded, daq::model::NominalModel::default());
+    for p in [record, model] {
+        let _ = std::fs::remove_file(p);
+    }
+}

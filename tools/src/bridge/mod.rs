@@ -1,11 +1,13 @@
 //! `daq-foxglove`'s bridge: the daemon's services served over the Foxglove
 //! WebSocket protocol, by the Foxglove SDK's server.
 //!
-//!     iceoryx2 subscribers          ring (4096, drops oldest)       server side
-//!     state, health, events,  -->   never waits for the reader  --> JSON (the recorder's), log
-//!     config (this thread)                                          to the SDK's channels; the
-//!                                                                   SDK's per-client outbox
-//!                                                                   drops oldest for a slow client
+//! ```text
+//! iceoryx2 subscribers          ring (4096, drops oldest)       server side
+//! state, health, events,  -->   never waits for the reader  --> JSON (the recorder's), log
+//! config (this thread)                                          to the SDK's channels; the
+//!                                                               SDK's per-client outbox
+//!                                                               drops oldest for a slow client
+//! ```
 //!
 //! Neither a slow browser nor a slow server side ever stalls the
 //! subscriber: what is lost is counted where it is lost ([`BridgeStats`],

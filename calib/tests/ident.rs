@@ -66,7 +66,10 @@ fn identified(truth: PlantParams, seed: u64, kb: f64) -> Vec<(f64, f64, f64)> {
     record_run(config, &path).unwrap();
     let id = identify(&path, DAMPING_KEPT).unwrap();
     let _ = std::fs::remove_file(&path);
-    let (got, expected) = (id.fit.lumped.to_array(), Lumped::of_plant(&truth).to_array());
+    let (got, expected) = (
+        id.fit.lumped.to_array(),
+        Lumped::of_plant(&truth).to_array(),
+    );
     // The fragment is a configuration daqd loads, and its model gives back
     // the identified combinations (the damping as kept).
     let text = fragment::fragment("test", &id.fit, &id.identified);
@@ -116,7 +119,10 @@ fn an_off_nominal_rig_is_identified_within_tolerance_and_its_uncertainties_hold_
     }
     let rms = (z.iter().map(|z| z * z).sum::<f64>() / z.len() as f64).sqrt();
     let worst = z.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    println!("errors/sigma over {} draws: RMS {rms:.2}, worst {worst:.2}", z.len());
+    println!(
+        "errors/sigma over {} draws: RMS {rms:.2}, worst {worst:.2}",
+        z.len()
+    );
     // Stated uncertainties that describe the errors: their root mean
     // square near 1 (0.5 to 2 over 12 draws), none beyond 3.5 sigma.
     assert!((0.5..2.0).contains(&rms), "RMS of errors/sigma {rms}");
@@ -124,7 +130,12 @@ fn an_off_nominal_rig_is_identified_within_tolerance_and_its_uncertainties_hold_
     // Kept at Table 1's kb (24 % above the truth's): the errors grow, and
     // the uncertainty with the kept damping's 30 % covers them.
     for (e, _, t) in identified(truth, 5, daq::model::NominalModel::default().kb) {
-        assert!(e.abs() < 2.0 * t, "{:.3} % against {:.3} %", 100.0 * e, 100.0 * t);
+        assert!(
+            e.abs() < 2.0 * t,
+            "{:.3} % against {:.3} %",
+            100.0 * e,
+            100.0 * t
+        );
     }
 }
 
@@ -138,7 +149,10 @@ fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
     record_run(config, &path).unwrap();
     let e = identify(&path, DAMPING_KEPT).unwrap_err().to_string();
     assert!(
-        e.starts_with(&format!("{}: no excited tick (TickState flag 256", path.display())),
+        e.starts_with(&format!(
+            "{}: no excited tick (TickState flag 256",
+            path.display()
+        )),
         "{e}"
     );
     let _ = std::fs::remove_file(&path);
@@ -148,7 +162,10 @@ fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
     record_run(config, &short).unwrap();
     let e = identify(&short, DAMPING_KEPT).unwrap_err().to_string();
     assert!(
-        e.starts_with(&format!("{}: too short: 3000 usable excited ticks (3.00 s)", short.display())),
+        e.starts_with(&format!(
+            "{}: too short: 3000 usable excited ticks (3.00 s)",
+            short.display()
+        )),
         "{e}"
     );
     let _ = std::fs::remove_file(&short);

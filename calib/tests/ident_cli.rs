@@ -130,7 +130,11 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
         "--keep".as_ref(),
         "damping".as_ref(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("kept as configured (--keep)"), "{stdout}");
     let text = std::fs::read_to_string(&model).unwrap();

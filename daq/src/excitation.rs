@@ -14,9 +14,9 @@
 //!
 //! let config = ExcitationConfig::default();
 //! let mut e = Excitation::new(&config, 1000.0);
-//! assert_eq!(e.next(), 0.0); // not started
+//! assert_eq!(e.volts(), 0.0); // not started
 //! e.start();
-//! assert_eq!(e.next().abs(), config.amplitude_v);
+//! assert_eq!(e.volts().abs(), config.amplitude_v);
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -171,7 +171,7 @@ impl Excitation {
 
     /// This tick's voltage, V (0 when not running); moves the sequence on
     /// by one tick and ends it after its duration.
-    pub fn next(&mut self) -> f64 {
+    pub fn volts(&mut self) -> f64 {
         if self.left == 0 {
             return 0.0;
         }
@@ -197,7 +197,7 @@ mod tests {
     fn sequence(config: &ExcitationConfig, ticks: usize) -> Vec<f64> {
         let mut e = Excitation::new(config, 1000.0);
         e.start();
-        (0..ticks).map(|_| e.next()).collect()
+        (0..ticks).map(|_| e.volts()).collect()
     }
 
     #[test]
@@ -205,13 +205,7 @@ mod tests {
         let config = ExcitationConfig::default();
         let a = sequence(&config, 20_000);
         assert_eq!(a, sequence(&config, 20_000), "same seed, same sequence");
-        let other = sequence(
-            &ExcitationConfig {
-                seed: 2,
-                ..config
-            },
-            20_000,
-        );
+        let other = sequence(&ExcitationConfig { seed: 2, ..config }, 20_000);
         assert_ne!(a, other);
         // Held for bit_ticks, +-amplitude, about as often up as down.
         assert!(a.chunks(20).all(|bit| bit.iter().all(|v| *v == bit[0])));
@@ -229,13 +223,13 @@ mod tests {
         let mut e = Excitation::new(&config, 1000.0);
         assert!(!e.ever_started());
         e.start();
-        let driven = (0..3000).filter(|_| e.next() != 0.0).count();
+        let driven = (0..3000).filter(|_| e.volts() != 0.0).count();
         assert_eq!(driven, 2000);
         assert!(!e.running());
         e.start();
-        e.next();
+        e.volts();
         e.stop();
-        assert_eq!(e.next(), 0.0);
+        assert_eq!(e.volts(), 0.0);
         assert!(e.ever_started());
     }
 

@@ -11,8 +11,12 @@ use daq::ipc::{self, Command, Reply, command_kind, flags};
 use tests::{Daemon, daemon_config};
 
 fn ask(client: &ipc::CommandClient, kind: u32, a: f64) -> Reply {
-    ipc::request(client, Command::new(kind, a, 0.0, 0.0), Duration::from_secs(2))
-        .expect("the daemon answers")
+    ipc::request(
+        client,
+        Command::new(kind, a, 0.0, 0.0),
+        Duration::from_secs(2),
+    )
+    .expect("the daemon answers")
 }
 
 #[test]
@@ -96,7 +100,11 @@ fn the_excitation_runs_only_while_balancing_flagged_and_a_disarm_ends_it() {
         assert_ne!(t.flags & flags::OUTPUT_ENABLED, 0);
         if t.flags & flags::SATURATED == 0 {
             let added = (t.v_applied - t.v_cmd).abs();
-            assert!((added - amplitude).abs() < 1e-9, "seq {}: {added} V added", t.seq);
+            assert!(
+                (added - amplitude).abs() < 1e-9,
+                "seq {}: {added} V added",
+                t.seq
+            );
         }
     }
     // Elsewhere the voltage is Eq. 14's own, and nothing restarted the

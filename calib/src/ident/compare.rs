@@ -77,7 +77,11 @@ pub struct Row {
 }
 
 /// Runs `name` (e1, e2, e3) on `truth` with `model`.
-pub fn run_experiment(name: &str, truth: &PlantParams, model: &NominalModel) -> Result<Row, String> {
+pub fn run_experiment(
+    name: &str,
+    truth: &PlantParams,
+    model: &NominalModel,
+) -> Result<Row, String> {
     let experiment = experiments()
         .into_iter()
         .find(|e| e.name == name)
@@ -137,7 +141,11 @@ pub fn compare(dir: &Path) -> Result<String, String> {
          |---|---:|---:|---:|---:|---:|---:|"
     );
     for (i, (name, unit)) in NAMES.iter().enumerate() {
-        let (a, b, c) = (t1.to_array()[i], id.fit.lumped.to_array()[i], tl.to_array()[i]);
+        let (a, b, c) = (
+            t1.to_array()[i],
+            id.fit.lumped.to_array()[i],
+            tl.to_array()[i],
+        );
         let (s, total) = (id.fit.sigma[i], id.fit.sigma_with_kept[i]);
         let (sigma, z) = if id.fit.kept[i] {
             (

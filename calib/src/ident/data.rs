@@ -114,10 +114,7 @@ fn excited(t: &TickState) -> bool {
 
 /// The excited stretches of `recording`, each at least `min_stretch_s`
 /// long (shorter ones cannot fill a segment of the fit and are left out).
-pub fn excited_stretches(
-    recording: &Recording,
-    min_stretch_s: f64,
-) -> Result<Excited, DataError> {
+pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Excited, DataError> {
     let states = &recording.states;
     if states.is_empty() {
         return Err(DataError::NoStates);
@@ -207,7 +204,11 @@ mod tests {
                 q: 1e-3 * (seq as f64 * 0.01).sin(),
                 v_applied: 1.0,
                 flags: flags::OUTPUT_ENABLED
-                    | if seq >= excited_from { flags::EXCITED } else { 0 },
+                    | if seq >= excited_from {
+                        flags::EXCITED
+                    } else {
+                        0
+                    },
                 ..TickState::default()
             })
             .collect();
@@ -235,7 +236,8 @@ mod tests {
         r.metadata.clear();
         assert!(refusal(&r).starts_with("no `daqd` metadata record"));
         let mut r = record(8000, 1001);
-        r.metadata.insert("config".into(), "[model]\nra = -1\n".into());
+        r.metadata
+            .insert("config".into(), "[model]\nra = -1\n".into());
         assert!(
             refusal(&r).starts_with(
                 "the configuration in its `daqd` metadata is refused: model.ra: expected"
@@ -263,7 +265,10 @@ mod tests {
         );
         let mut r = record(8000, 1001);
         r.states[3000].v_applied = f64::NAN;
-        assert_eq!(refusal(&r), "tick seq 3001: v_applied is not a finite number");
+        assert_eq!(
+            refusal(&r),
+            "tick seq 3001: v_applied is not a finite number"
+        );
         assert_eq!(
             refusal(&record(8000, 4001)),
             "too short: 4000 usable excited ticks (4.00 s), at least 5 s are needed (raise [excitation] duration_s)"

@@ -34,7 +34,8 @@ impl LowPass {
         let (mut x1, mut x2) = (x[0], x[0]);
         let (mut y1, mut y2) = (x[0], x[0]);
         for &x0 in x {
-            let y0 = self.b[0] * x0 + self.b[1] * x1 + self.b[2] * x2 - self.a[0] * y1 - self.a[1] * y2;
+            let y0 =
+                self.b[0] * x0 + self.b[1] * x1 + self.b[2] * x2 - self.a[0] * y1 - self.a[1] * y2;
             (x2, x1, y2, y1) = (x1, x0, y1, y0);
             y.push(y0);
         }
@@ -84,7 +85,10 @@ mod tests {
         let rate = 1000.0;
         let f = LowPass::new(20.0, rate);
         let t: Vec<f64> = (0..4000).map(|k| k as f64 / rate).collect();
-        let slow: Vec<f64> = t.iter().map(|t| (std::f64::consts::TAU * 2.0 * t).sin()).collect();
+        let slow: Vec<f64> = t
+            .iter()
+            .map(|t| (std::f64::consts::TAU * 2.0 * t).sin())
+            .collect();
         let noisy: Vec<f64> = slow
             .iter()
             .enumerate()

@@ -266,14 +266,13 @@ fn normal(problem: &Problem, p: &Lumped, x0: &[[f64; 2]], r: &[f64]) -> Normal {
     out
 }
 
+/// The reduced system, its right-hand side and each segment's `A^-1`.
+type Reduced = (Matrix4<f64>, Vector4<f64>, Vec<Matrix2<f64>>);
+
 /// The reduced (Schur) system for the four parameters with damping
 /// `lambda`, and each segment's `A^-1` (damped alike); a kept parameter's
 /// row and column are the identity's, so that it does not move.
-fn reduced(
-    nm: &Normal,
-    lambda: f64,
-    kept: Kept,
-) -> Option<(Matrix4<f64>, Vector4<f64>, Vec<Matrix2<f64>>)> {
+fn reduced(nm: &Normal, lambda: f64, kept: Kept) -> Option<Reduced> {
     let mut s = Matrix4::zeros();
     let mut rhs = Vector4::zeros();
     let mut inverses = Vec::with_capacity(nm.a.len());
@@ -403,11 +402,7 @@ pub fn fit_from(data: &Excited, start: Lumped, kept: Kept) -> Result<Fit, FitErr
     let mut last = None;
     for segment_s in CONTINUATION_S {
         let (segments, x0, n) = segments(data, segment_s);
-        let problem = Problem {
-            data,
-            segments,
-            n,
-        };
+        let problem = Problem { data, segments, n };
         let (fitted, x0, r, cost, its) = minimise(&problem, p, x0, kept);
         p = fitted;
         iterations += its;
@@ -430,8 +425,8 @@ pub fn fit_from(data: &Excited, start: Lumped, kept: Kept) -> Result<Fit, FitErr
     let mut independent = si * variance;
     let groups = problem.segments.len();
     let mut meat = Matrix4::zeros();
-    for i in 0..groups {
-        let mut g = nm.gg[i] - nm.b[i].transpose() * inverses[i] * nm.gl[i];
+    for (i, inverse) in inverses.iter().enumerate() {
+        let mut g = nm.gg[i] - nm.b[i].transpose() * inverse * nm.gl[i];
         for (j, _) in kept.iter().enumerate().filter(|(_, k)| **k) {
             g[j] = 0.0;
         }

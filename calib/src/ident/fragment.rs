@@ -175,4 +175,3 @@ pub fn fragment(source: &str, fit: &Fit, id: &Identified) -> String {
     );
     out
 }
-

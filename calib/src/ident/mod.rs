@@ -75,12 +75,11 @@ pub struct Identification {
 pub fn identify(path: &Path, kept: fit::Kept) -> Result<Identification, IdentError> {
     let recording = read_recording(path, false)?;
     let name = path.display().to_string();
-    let data = data::excited_stretches(&recording, fit::SEGMENT_S).map_err(|error| {
-        IdentError::Data {
+    let data =
+        data::excited_stretches(&recording, fit::SEGMENT_S).map_err(|error| IdentError::Data {
             path: name.clone(),
             error,
-        }
-    })?;
+        })?;
     let base = data.config.model;
     // The configured model's combinations, with Table 1's Coulomb friction
     // (`[model]` has none) and its viscous friction in kb: the start, and
@@ -90,11 +89,8 @@ pub fn identify(path: &Path, kept: fit::Kept) -> Result<Identification, IdentErr
         path: name.clone(),
         error,
     })?;
-    let identified =
-        fragment::identified_model(&base, &fit).map_err(|error| IdentError::Model {
-            path: name,
-            error,
-        })?;
+    let identified = fragment::identified_model(&base, &fit)
+        .map_err(|error| IdentError::Model { path: name, error })?;
     Ok(Identification {
         data,
         fit,

@@ -44,7 +44,11 @@ fn step(p: &Lumped, v: f64, x: (f64, f64), h: f64) -> (f64, f64) {
     if next.1 * direction >= 0.0 {
         return next;
     }
-    let alpha = if x.1 == 0.0 { 0.0 } else { x.1 / (x.1 - next.1) };
+    let alpha = if x.1 == 0.0 {
+        0.0
+    } else {
+        x.1 / (x.1 - next.1)
+    };
     let turn = (rk4(p, v, x, alpha * h, direction).0, 0.0);
     match breakaway(p, v, turn.0) {
         Some(d) if d * direction < 0.0 => rk4(p, v, turn, (1.0 - alpha) * h, d),
@@ -141,10 +145,7 @@ impl Augmented {
             q: self.q + c * d.q,
             qd: self.qd + c * d.qd,
             s: std::array::from_fn(|j| {
-                [
-                    self.s[j][0] + c * d.s[j][0],
-                    self.s[j][1] + c * d.s[j][1],
-                ]
+                [self.s[j][0] + c * d.s[j][0], self.s[j][1] + c * d.s[j][1]]
             }),
         }
     }

@@ -655,7 +655,7 @@ impl Periodic for RigTask {
         } else {
             self.excitation.stop();
         }
-        let excite = self.excitation.next();
+        let excite = self.excitation.volts();
         // Write, or keep the output off.
         let mut enabled = false;
         if verdict.state.drives() {

@@ -15,6 +15,7 @@
 //! gaps in `rig/state`'s `seq`.
 
 pub mod commands;
+pub mod nodelay;
 pub mod outlet;
 pub mod ring;
 
@@ -197,6 +198,11 @@ pub fn run(
             options.bind, options.port
         )
     })?;
+    if nodelay::set_on_listener(handle.port()) == 0 {
+        eprintln!(
+            "daq-foxglove: could not set TCP_NODELAY on the server's socket: ticks may reach a client tens of ms late"
+        );
+    }
     on_listening(handle.port());
 
     let ring = Arc::new(Ring::new(RING_CAPACITY));

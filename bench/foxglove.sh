@@ -4,7 +4,8 @@
 # (mock rig, timer pacing, 1 kHz, loop on CPU 1) with daq-foxglove serving
 # it at full rate, the second with the official JavaScript client
 # (tests/foxglove/client.mjs, @foxglove/ws-protocol) subscribed to every
-# channel. The bridge and the client run on CPU 0.
+# channel. The bridge and the client run on CPU 0. A third run feeds the
+# bridge as fast as daqd runs in lockstep, for its capacity.
 #
 #   bench/foxglove.sh [SECONDS=30] [--debug]
 #
@@ -60,6 +61,26 @@ run alone
 echo "== daqd ${seconds} s with daq-foxglove and a client on every channel"
 run client
 
+# Capacity: daqd in lockstep, as fast as it runs (no subscriber waited for,
+# docs/ipc.md D4), the client reading 10 s of it.
+echo "== capacity: daqd in lockstep (flat out), a client for 10 s"
+prefix="fgbench-$$-capacity/"
+taskset -c 0 "$bin/daq-foxglove" --ipc-prefix "$prefix" --port 0 --duration 60 \
+    >"$out/bridge-capacity.out" 2>"$out/bridge-capacity.txt" &
+bridge=$!
+pids+=("$bridge")
+until port=$(grep -o 'ws://127.0.0.1:[0-9]*' "$out/bridge-capacity.out" 2>/dev/null | cut -d: -f3) && [ -n "$port" ]; do
+    sleep 0.1
+done
+(cd tests/foxglove && taskset -c 0 node client.mjs --url "ws://127.0.0.1:$port" --seconds 10) >"$out/capacity.json" &
+client=$!
+sleep 1
+"$bin/daqd" --quiet --pacing lockstep --duration 36000 --cpu 1 --ipc-prefix "$prefix" 2>"$out/daqd-capacity.txt" &
+daqd=$!
+pids+=("$daqd")
+wait "$client"
+kill -INT "$daqd" "$bridge" 2>/dev/null || true
+
 python3 - "$out" "$seconds" "$profile" <<'PY'
 import json, sys
 out, seconds, profile = sys.argv[1:4]
@@ -73,6 +94,13 @@ print(f"  sustained rate      {(s['count'] - 1) / span_s:.1f} ticks/s received (
 print(f"  tick-to-client      p50 {lat['p50'] / 1e3:.2f} ms  p99 {lat['p99'] / 1e3:.2f} ms  max {lat['max'] / 1e3:.2f} ms")
 print(f"  bridge's own counts {c['lastStats']}")
 print(f"  errors              {c['errors'] or 'none'}")
+k = json.load(open(f"{out}/capacity.json"))
+ks = k["state"]
+wall_s = (int(ks["wallLastNs"]) - int(ks["wallFirstNs"])) * 1e-9
+published = ks["lastSeq"] - ks["firstSeq"] + 1
+print(f"\ncapacity (daqd in lockstep, flat out, {wall_s:.1f} s):")
+print(f"  daqd published      {published / wall_s:.0f} ticks/s")
+print(f"  client received     {ks['count'] / wall_s:.0f} ticks/s in order ({ks['outOfOrder']} out of order); the rest counted: {k['lastStats']}")
 print("\ndaqd wake-up latency, us (loop on CPU 1, the bridge and the client on CPU 0):")
 for name, what in [("alone", "bridge, no client"), ("client", "bridge and a client")]:
     d = json.load(open(f"{out}/daqd-{name}.json"))

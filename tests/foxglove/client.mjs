@@ -57,6 +57,8 @@ const summary = {
     latencyUs: null,
     states: [],
     timesNs: [],
+    wallFirstNs: null,
+    wallLastNs: null,
   },
   log: [],
   config: null,
@@ -166,6 +168,8 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
       stateStarted = Date.now();
     }
     s.lastSeq = message.seq;
+    s.wallFirstNs ??= now.toString();
+    s.wallLastNs = now.toString();
     s.lastTimeNs = timestamp.toString();
     s.count += 1;
     if (s.states.length === 0 || s.states[s.states.length - 1] !== message.state) {

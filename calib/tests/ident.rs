@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use calib::ident::compare::DAMPING_KEPT;
 use calib::ident::lumped::{Lumped, NAMES};
 use calib::ident::run::{excitation_config, record_run};
-use calib::ident::{fragment, identify};
+use calib::ident::{TorqueScale, fragment, identify};
 use drivers::mock::PlantParams;
 
 /// The test's truth: every parameter of Eq. 12 moved, none by the same
@@ -44,10 +44,14 @@ fn prefix(name: &str) -> String {
     format!("ident-{}-{name}/", std::process::id())
 }
 
+/// Each run's excitation, s (the default 20 s takes twice as long and
+/// gives uncertainties 1.3 times smaller).
+const EXCITATION_S: f64 = 12.0;
+
 /// The tolerance on each identified combination, relative: the fit's
 /// residual is the encoder's quantisation (0.45 mrad RMS, a count over
-/// root 12), which over 20 s of the default excitation leaves a standard
-/// uncertainty of 0.05-0.2 % on each (stated by the fit, checked against
+/// root 12), which over 12 s of the default excitation leaves a standard
+/// uncertainty of 0.06-0.3 % on each (stated by the fit, checked against
 /// the errors below); holding the back EMF's damping, which the
 /// excitation does not determine, at a value 30 % off moves the Coulomb
 /// friction's by about 0.5 %. 2 % is four times that, and within the 5 %
@@ -63,12 +67,26 @@ fn identified(truth: PlantParams, seed: u64, kb: f64) -> Vec<(f64, f64, f64)> {
     let path = temp(&name);
     let mut config = excitation_config(truth, seed, &prefix(&name));
     config.model.kb = kb;
+    config.excitation.duration_s = EXCITATION_S;
     record_run(config, &path).unwrap();
-    let id = identify(&path, DAMPING_KEPT).unwrap();
+    let id = identify(&path, DAMPING_KEPT, TorqueScale::Cells).unwrap();
     let _ = std::fs::remove_file(&path);
     let (got, expected) = (
         id.fit.lumped.to_array(),
         Lumped::of_plant(&truth).to_array(),
+    );
+    // The torque scale from the cells: as good as their calibration (the
+    // configuration's nominal gains, the mock's true ones 0.6-1.2 % off).
+    let scale = id.identified.scale.expect("the cells' scale").gain;
+    let scale_error = scale / (truth.ka / truth.ra) - 1.0;
+    println!(
+        "seed {seed}: ka/Ra from the cells {:+.3} %",
+        100.0 * scale_error
+    );
+    assert!(
+        scale_error.abs() < TOLERANCE,
+        "ka/Ra off by {:.2} %",
+        100.0 * scale_error
     );
     // The fragment is a configuration daqd loads, and its model gives back
     // the identified combinations (the damping as kept).
@@ -147,7 +165,9 @@ fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
     config.excitation.at_start = false;
     config.excitation.duration_s = 2.0;
     record_run(config, &path).unwrap();
-    let e = identify(&path, DAMPING_KEPT).unwrap_err().to_string();
+    let e = identify(&path, DAMPING_KEPT, TorqueScale::Cells)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with(&format!(
             "{}: no excited tick (TickState flag 256",
@@ -160,7 +180,9 @@ fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
     let mut config = excitation_config(truth, 1, &prefix("short"));
     config.excitation.duration_s = 3.0;
     record_run(config, &short).unwrap();
-    let e = identify(&short, DAMPING_KEPT).unwrap_err().to_string();
+    let e = identify(&short, DAMPING_KEPT, TorqueScale::Cells)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with(&format!(
             "{}: too short: 3000 usable excited ticks (3.00 s)",

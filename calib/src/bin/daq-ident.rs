@@ -13,7 +13,7 @@ use std::process::ExitCode;
 
 use calib::ident::fit::KEEP_NAMES;
 use calib::ident::lumped::NAMES;
-use calib::ident::{compare, fragment, identify};
+use calib::ident::{TorqueScale, compare, fragment, identify};
 use clap::Parser;
 
 /// Identify the rig's model.
@@ -32,6 +32,11 @@ struct Args {
     /// this rig (docs/identification.md).
     #[arg(long, value_name = "COMBINATION", value_parser = clap::builder::PossibleValuesParser::new(KEEP_NAMES))]
     keep: Vec<String>,
+    /// Where the torque scale ka/Ra comes from, which v and q do not
+    /// determine: the load cells' moment (m1, m2, izz, ka identified), or
+    /// the configured m2 and l (kept).
+    #[arg(long, value_enum, default_value = "cells")]
+    scale: TorqueScale,
     /// Instead: record an excitation run of a mock whose truth is off Table
     /// 1, identify it, and print E1-E3 with Table 1's, the identified and
     /// the true model as markdown tables.
@@ -65,14 +70,14 @@ fn run(args: &Args) -> Result<(), String> {
         ));
     }
     let kept = std::array::from_fn(|i| args.keep.iter().any(|k| k == KEEP_NAMES[i]));
-    let id = identify(record, kept).map_err(|e| e.to_string())?;
+    let id = identify(record, kept, args.scale).map_err(|e| e.to_string())?;
     let fit = &id.fit;
     println!(
         "{}: {} excited ticks in {} stretches, {} segments of {} s; {} iterations",
         record.display(),
         id.data.ticks(),
         id.data.stretches.len(),
-        fit.segments,
+        fit.segments.len(),
         calib::ident::fit::SEGMENT_S,
         fit.iterations
     );
@@ -100,7 +105,15 @@ fn run(args: &Args) -> Result<(), String> {
             );
         }
     }
-    println!("[model] from them, m1, m2, l, height, a, b, c, g and ra kept as configured:");
+    match &id.identified.scale {
+        Some(s) => println!(
+            "torque scale ka/Ra = {:.6e} +- {:.2e} N m/V from the load cells' moment over {} ticks (residual {:.2e} N m RMS); [model] from it, l, height, a, b, c, g and ra kept as configured:",
+            s.gain, s.sigma, s.ticks, s.rms
+        ),
+        None => println!(
+            "[model] with the torque scale from the configured m2 and l; m1, m2, l, height, a, b, c, g and ra kept as configured:"
+        ),
+    }
     for d in &id.identified.derived {
         println!(
             "  {:<4} {:>12.6e} +- {:.2e} {}",

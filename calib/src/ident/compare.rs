@@ -14,7 +14,7 @@ use drivers::mock::PlantParams;
 
 use super::lumped::{Lumped, NAMES};
 use super::run::{excitation_config, record_run};
-use super::{IdentError, Identification, identify};
+use super::{IdentError, Identification, TorqueScale, identify};
 
 /// The comparison's truth: every parameter of Eq. 12 off Table 1, none by
 /// the same factor (m2 +15 %, Izz +25 %, l +10 %, Ra +18 %, ka -15 %,
@@ -116,12 +116,12 @@ pub fn run_experiment(
 
 /// Records an excitation run of the off-nominal mock in `dir` and
 /// identifies it.
-pub fn identify_off_nominal(dir: &Path) -> Result<Identification, String> {
+pub fn identify_off_nominal(dir: &Path, scale: TorqueScale) -> Result<Identification, String> {
     let path = dir.join(format!("daq-ident-compare-{}.mcap", std::process::id()));
     let _ = std::fs::remove_file(&path);
     let prefix = format!("daq-ident-compare-{}/", std::process::id());
     record_run(excitation_config(off_nominal_plant(), 1, &prefix), &path)?;
-    let id = identify(&path, DAMPING_KEPT).map_err(|e: IdentError| e.to_string());
+    let id = identify(&path, DAMPING_KEPT, scale).map_err(|e: IdentError| e.to_string());
     let _ = std::fs::remove_file(&path);
     id
 }
@@ -129,7 +129,10 @@ pub fn identify_off_nominal(dir: &Path) -> Result<Identification, String> {
 /// The comparison's tables, in markdown.
 pub fn compare(dir: &Path) -> Result<String, String> {
     let truth = off_nominal_plant();
-    let id = identify_off_nominal(dir)?;
+    let id = identify_off_nominal(dir, TorqueScale::Cells)?;
+    let by_m2_l = super::fragment::identified_model(&id.data.config.model, &id.fit, None)
+        .map_err(|e| e.to_string())?
+        .model;
     let table1 = NominalModel::default();
     let mut out = String::new();
     let t1 = Lumped::of_model(&table1, PlantParams::default().fc, 0.0);
@@ -166,6 +169,64 @@ pub fn compare(dir: &Path) -> Result<String, String> {
     }
     let _ = writeln!(
         out,
+        "\nThe `[model]` written (torque scale from the load cells, calibrated as configured; l, height, a, b, c, g, Ra kept):\n\n\
+         | key | Table 1 | identified | standard uncertainty | truth | error |\n\
+         |---|---:|---:|---:|---:|---:|"
+    );
+    let true_values = true_model(&truth);
+    for d in &id.identified.derived {
+        let (t1, tv) = match d.key {
+            "ka" => (table1.ka, true_values.ka),
+            "izz" => (table1.izz, true_values.izz),
+            "kb" => (table1.kb, true_values.kb),
+            "fc" => (PlantParams::default().fc, truth.fc),
+            "m2" => (table1.m2, true_values.m2),
+            _ => (table1.m1, true_values.m1),
+        };
+        let _ = writeln!(
+            out,
+            "| {} ({}) | {t1:.4e} | {:.4e} | {:.1e} | {tv:.4e} | {:+.2} % |",
+            d.key,
+            d.unit,
+            d.value,
+            d.sigma,
+            100.0 * (d.value - tv) / tv
+        );
+    }
+    // The products the record determines, beside the keys (which carry the
+    // kept l and Ra's own errors).
+    let m = &id.identified.model;
+    for (name, unit, t1, got, tv) in [
+        (
+            "ka/Ra",
+            "N m/V",
+            table1.ka / table1.ra,
+            m.ka / m.ra,
+            truth.ka / truth.ra,
+        ),
+        (
+            "m2 l",
+            "kg m",
+            table1.m2 * table1.l,
+            m.m2 * m.l,
+            truth.m2 * truth.l,
+        ),
+        (
+            "I = izz + m2 l^2",
+            "kg m^2",
+            table1.inertia(),
+            m.inertia(),
+            truth.inertia(),
+        ),
+    ] {
+        let _ = writeln!(
+            out,
+            "| {name} ({unit}) | {t1:.4e} | {got:.4e} | | {tv:.4e} | {:+.2} % |",
+            100.0 * (got - tv) / tv
+        );
+    }
+    let _ = writeln!(
+        out,
         "\nE1-E3 on that mock with each `[model]` (lockstep, `daq-ident --compare`):\n\n\
          | scenario | model | max abs(q) deg | steady q deg | RMS(tau_hat - tau_fp) mN m | mean abs(pxc - pxm) mm | max abs(pxc - pxm) mm | max abs(pxc) mm | max abs(pxm) mm |\n\
          |---|---|---:|---:|---:|---:|---:|---:|---:|"
@@ -173,7 +234,8 @@ pub fn compare(dir: &Path) -> Result<String, String> {
     for name in ["e1", "e2", "e3"] {
         for (label, model) in [
             ("Table 1", table1),
-            ("identified", id.identified.model),
+            ("identified, scale from the cells", id.identified.model),
+            ("identified, scale from Table 1's m2 l", by_m2_l),
             ("truth", true_model(&truth)),
         ] {
             let r = run_experiment(name, &truth, &model)?;

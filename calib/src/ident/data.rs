@@ -86,6 +86,12 @@ pub struct Stretch {
     pub q: Vec<f64>,
     /// The voltage applied from each tick to the next, V.
     pub v: Vec<f64>,
+    /// The load cells' moment about the rig's axis on the ground,
+    /// `p_xm` times the total force, N m (NaN where the measured ZMP is not
+    /// valid).
+    pub moment: Vec<f64>,
+    /// The load cells' total force, N (NaN where not valid).
+    pub weight: Vec<f64>,
 }
 
 /// What a record gives the fit.
@@ -165,9 +171,16 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
             first_seq: t.seq,
             q: Vec::new(),
             v: Vec::new(),
+            moment: Vec::new(),
+            weight: Vec::new(),
         });
         s.q.push(t.q + 0.5 * count_rad);
         s.v.push(t.v_applied);
+        let weight: f64 = t.cell_force.iter().sum();
+        let valid =
+            t.flags & flags::ZMP_MEASURED_VALID != 0 && t.pxm.is_finite() && weight.is_finite();
+        s.moment.push(if valid { t.pxm * weight } else { f64::NAN });
+        s.weight.push(if valid { weight } else { f64::NAN });
     }
     stretches.extend(current);
     let min_ticks = (min_stretch_s / dt).round() as usize;

@@ -103,18 +103,24 @@ pub struct Fit {
     pub rms_rad: f64,
     /// Residuals used.
     pub residuals: usize,
-    /// Segments.
-    pub segments: usize,
+    /// The segments, each with its fitted first state.
+    pub segments: Vec<Segment>,
     /// Levenberg-Marquardt iterations.
     pub iterations: usize,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Segment {
-    stretch: usize,
-    start: usize,
-    len: usize,
+/// One segment of the fit: where it lies and its first state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Its stretch, an index into [`Excited::stretches`].
+    pub stretch: usize,
+    /// Its first tick within the stretch.
+    pub start: usize,
+    /// Its ticks.
+    pub len: usize,
     offset: usize,
+    /// The fitted angle (rad) and rate (rad/s) at its first tick.
+    pub x0: [f64; 2],
 }
 
 struct Problem<'a> {
@@ -159,6 +165,7 @@ fn segments(data: &Excited, segment_s: f64) -> (Vec<Segment>, Vec<[f64; 2]>, usi
                 start,
                 len,
                 offset,
+                x0: [q[start], qd[start]],
             });
             x0.push([q[start], qd[start]]);
             offset += len;
@@ -503,7 +510,12 @@ pub fn fit_from(data: &Excited, start: Lumped, kept: Kept) -> Result<Fit, FitErr
         kept,
         rms_rad: (cost / n as f64).sqrt(),
         residuals: n,
-        segments: groups,
+        segments: problem
+            .segments
+            .iter()
+            .zip(&x0)
+            .map(|(s, x)| Segment { x0: *x, ..*s })
+            .collect(),
         iterations,
     })
 }

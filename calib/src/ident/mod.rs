@@ -7,6 +7,7 @@
 //! - [`filter`]: the zero-phase filter and derivatives.
 //! - [`simulate`]: Eq. 12 simulated under the recorded voltage.
 //! - [`fit`]: the output-error fit with its uncertainties and refusals.
+//! - [`scale`]: the torque scale from the load cells.
 //! - [`fragment`]: the `[model]` that reproduces the fit, as TOML.
 //! - [`run`]: an excitation run on the mock, recorded by the daemon itself.
 //! - [`compare`]: the controllers with the identified model against Table
@@ -21,6 +22,7 @@ pub mod fit;
 pub mod fragment;
 pub mod lumped;
 pub mod run;
+pub mod scale;
 pub mod simulate;
 
 use std::path::Path;
@@ -49,6 +51,14 @@ pub enum IdentError {
         /// Why.
         error: fit::FitError,
     },
+    /// The cells give no torque scale.
+    #[error("{path}: {error}")]
+    Scale {
+        /// The file.
+        path: String,
+        /// Why.
+        error: scale::ScaleError,
+    },
     /// The fit makes no `[model]`.
     #[error("{path}: {error}")]
     Model {
@@ -70,9 +80,24 @@ pub struct Identification {
     pub identified: fragment::Identified,
 }
 
+/// Where the torque scale (`ka/Ra`, which a record of `v` and `q` does not
+/// determine) comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TorqueScale {
+    /// The load cells' moment ([`scale`]): m1, m2, izz and ka identified.
+    Cells,
+    /// The configured m2 and l: m1 and m2 kept.
+    Configured,
+}
+
 /// Reads `path` and identifies Eq. 12 from its excited ticks, the `kept`
-/// combinations held at the configured model's values.
-pub fn identify(path: &Path, kept: fit::Kept) -> Result<Identification, IdentError> {
+/// combinations held at the configured model's values, the torque scale
+/// from `scale`.
+pub fn identify(
+    path: &Path,
+    kept: fit::Kept,
+    scale: TorqueScale,
+) -> Result<Identification, IdentError> {
     let recording = read_recording(path, false)?;
     let name = path.display().to_string();
     let data =
@@ -89,7 +114,18 @@ pub fn identify(path: &Path, kept: fit::Kept) -> Result<Identification, IdentErr
         path: name.clone(),
         error,
     })?;
-    let identified = fragment::identified_model(&base, &fit)
+    let scale = match scale {
+        TorqueScale::Cells => {
+            Some(
+                scale::torque_scale(&data, &fit, &base).map_err(|error| IdentError::Scale {
+                    path: name.clone(),
+                    error,
+                })?,
+            )
+        }
+        TorqueScale::Configured => None,
+    };
+    let identified = fragment::identified_model(&base, &fit, scale)
         .map_err(|error| IdentError::Model { path: name, error })?;
     Ok(Identification {
         data,

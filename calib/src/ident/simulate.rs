@@ -59,17 +59,46 @@ fn step(p: &Lumped, v: f64, x: (f64, f64), h: f64) -> (f64, f64) {
 /// The angle at each of `out.len()` ticks from the state `x0` at the
 /// first, tick `k`'s voltage `v[k]` held until tick `k + 1`.
 pub fn simulate(p: &Lumped, x0: [f64; 2], v: &[f64], dt: f64, out: &mut [f64]) {
+    run(p, x0, v, dt, out.len(), |k, x| out[k] = x.0);
+}
+
+/// As [`simulate`], the angle and the rate.
+pub fn simulate_states(p: &Lumped, x0: [f64; 2], v: &[f64], dt: f64, out: &mut [(f64, f64)]) {
+    run(p, x0, v, dt, out.len(), |k, x| out[k] = x);
+}
+
+fn run(
+    p: &Lumped,
+    x0: [f64; 2],
+    v: &[f64],
+    dt: f64,
+    n: usize,
+    mut at: impl FnMut(usize, (f64, f64)),
+) {
     let h = dt / SUBSTEPS as f64;
     let mut x = (x0[0], x0[1]);
-    let n = out.len();
-    for (k, slot) in out.iter_mut().enumerate() {
-        *slot = x.0;
+    for (k, &volts) in v.iter().enumerate().take(n) {
+        at(k, x);
         if k + 1 < n {
             for _ in 0..SUBSTEPS {
-                x = step(p, v[k], x, h);
+                x = step(p, volts, x, h);
             }
         }
     }
+}
+
+/// The angular acceleration at (`q`, `qd`) under `v`, rad/s^2: zero while
+/// static friction holds the joint.
+pub fn acceleration_at(p: &Lumped, v: f64, (q, qd): (f64, f64)) -> f64 {
+    let direction = if qd != 0.0 {
+        qd.signum()
+    } else {
+        match breakaway(p, v, q) {
+            Some(d) => d,
+            None => return 0.0,
+        }
+    };
+    p.acceleration(v, q, qd, direction)
 }
 
 /// The angle at each tick as [`simulate`] gives it, and its derivatives

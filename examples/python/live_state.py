@@ -104,7 +104,8 @@ def main() -> int:
                 print(f"cannot open {prefix}state: {e}", file=sys.stderr)
                 return 1
             if waited == 0.0:
-                print(f"waiting for daqd on {prefix}state ...", file=sys.stderr, flush=True)
+                root = args.root.rstrip("/") if args.root else "/tmp/iceoryx2"
+                print(f"waiting for daqd on {prefix}state (iceoryx2 root {root}) ...", file=sys.stderr, flush=True)
             if waited > args.timeout:
                 print(f"no {prefix}state within {args.timeout} s: is daqd running?", file=sys.stderr)
                 return 1

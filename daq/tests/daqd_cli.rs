@@ -478,6 +478,17 @@ fn a_gain_a_command_would_refuse_is_refused_by_check_and_start() {
 }
 
 #[test]
+fn a_root_too_long_for_the_stop_socket_is_refused_by_check_and_start() {
+    refused_by_check_and_start(
+        "longroot.toml",
+        &format!("[ipc]\nroot = \"/tmp/{}/\"\n", "r".repeat(100)),
+        &[
+            "ipc.root: expected a root and prefix short enough for the stop socket's path, at most 107 bytes",
+        ],
+    );
+}
+
+#[test]
 fn tick_counts_and_ipc_buffers_are_bounded() {
     refused_by_check_and_start(
         "ticks.toml",

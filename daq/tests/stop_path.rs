@@ -465,6 +465,96 @@ fn idle_and_dribbling_connections_to_the_stop_socket_do_not_delay_a_disarm() {
 }
 
 #[test]
+fn a_flood_of_connections_to_the_stop_socket_does_not_put_a_disarm_out() {
+    use std::os::unix::net::UnixStream;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let Driving {
+        prefix,
+        config,
+        node: _node,
+        subscriber,
+        mut child,
+    } = driving_daqd("flood");
+    let path = ipc::stop::socket_path(&config);
+    // A client that connects as fast as it can and holds up to 900
+    // connections (closing the oldest 300 when it has them all), as the
+    // outside tester's did: a daemon that accepts every pending
+    // connection before reading any puts out the disarm that waits among
+    // them.
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flooding = {
+        let stop = std::sync::Arc::clone(&stop);
+        let path = path.clone();
+        std::thread::spawn(move || {
+            let mut held = std::collections::VecDeque::new();
+            let mut made = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok(c) = UnixStream::connect(&path) {
+                    held.push_back(c);
+                    made += 1;
+                }
+                if held.len() >= 900 {
+                    held.drain(..300);
+                }
+            }
+            made
+        })
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let mut answers = Vec::new();
+    for _ in 0..10 {
+        let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+            .args(["--ipc-prefix", &prefix, "disarm"])
+            .output()
+            .unwrap();
+        answers.push(format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let made = flooding.join().unwrap();
+    let accepted = answers
+        .iter()
+        .filter(|a| a.starts_with("accepted: disarmed"))
+        .count();
+    eprintln!("{made} flooding connections; {accepted} of 10 disarms accepted: {answers:?}");
+    assert!(made > 1000, "the flood made only {made} connections");
+    assert_eq!(accepted, 10, "{answers:?}");
+    let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+}
+
+#[test]
+fn a_second_daqd_whose_prefix_maps_to_the_same_stop_socket_is_refused() {
+    let Driving {
+        prefix,
+        config,
+        node: _node,
+        subscriber,
+        mut child,
+    } = driving_daqd("shared/x");
+    // `stop-<pid>-shared/x/` and `stop-<pid>-shared_x/` are two prefixes
+    // with one stop socket path.
+    let twin = prefix.replace("shared/x/", "shared_x/");
+    assert_ne!(twin, prefix);
+    assert_eq!(
+        ipc::stop::socket_path(&ipc_config(&twin)),
+        ipc::stop::socket_path(&config)
+    );
+    let out = daqd(&twin, true).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("the twin: {:?}: {err}", out.status.code());
+    assert!(!out.status.success());
+    assert!(err.contains("another daqd serves it"), "{err}");
+    // The first daemon's socket is still its own: a disarm reaches it.
+    daqctl_disarms(&prefix);
+    let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
+    assert!(exited);
+}
+
+#[test]
 fn a_closed_terminal_sighup_stops_daqd_cleanly_with_the_output_off() {
     let Driving {
         prefix: _prefix,

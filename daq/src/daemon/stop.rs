@@ -20,7 +20,9 @@ use std::time::{Duration, Instant};
 
 use super::task::Shared;
 use crate::ipc::IpcConfig;
-use crate::ipc::stop::{DISARM_REQUEST, SOCKET_PATH_MAX, accepted_line, socket_path};
+use crate::ipc::stop::{
+    DISARM_REQUEST, SOCKET_PATH_MAX, TOO_MANY_CONNECTIONS, accepted_line, socket_path,
+};
 use crate::supervisor::State;
 
 /// How long a client may take to send its request.
@@ -40,8 +42,11 @@ pub struct StopServer {
 
 impl StopServer {
     /// Binds the stop socket of `config` and serves it. A socket file left
-    /// by a daemon that was killed is replaced (the caller has already
-    /// claimed the prefix's iceoryx2 services, which admit one daemon).
+    /// by a daemon that was killed (nothing answers a connection) is
+    /// replaced; one that another daemon serves is refused: two prefixes
+    /// that differ only in `/` and `_` (`lab/a/` and `lab_a/`) map to the
+    /// same path, and replacing it would send this daemon's disarms to the
+    /// other one.
     pub fn start(config: &IpcConfig, shared: Arc<Shared>) -> Result<Self, String> {
         let path = socket_path(config);
         let shown = path.display().to_string();
@@ -51,8 +56,16 @@ impl StopServer {
             ));
         }
         match std::fs::symlink_metadata(&path) {
-            Ok(m) if m.file_type().is_socket() => std::fs::remove_file(&path)
-                .map_err(|e| format!("stop socket {shown}: cannot replace the stale one: {e}"))?,
+            Ok(m) if m.file_type().is_socket() => {
+                if UnixStream::connect(&path).is_ok() {
+                    return Err(format!(
+                        "stop socket {shown}: another daqd serves it (its [ipc] prefix maps to the same path: prefixes that differ only in / and _ share a stop socket); choose another [ipc] prefix"
+                    ));
+                }
+                std::fs::remove_file(&path).map_err(|e| {
+                    format!("stop socket {shown}: cannot replace the stale one: {e}")
+                })?
+            }
             Ok(_) => {
                 return Err(format!(
                     "stop socket {shown}: exists and is not a socket (remove it, or change [ipc] prefix)"
@@ -97,9 +110,12 @@ impl Drop for StopServer {
     }
 }
 
-/// Connections held at once; beyond that the oldest is refused to make
-/// room (a newcomer with a request is never the one put out).
+/// Connections held at once; beyond that the oldest idle one is refused to
+/// make room (one that has sent its request is never put out).
 const MAX_CLIENTS: usize = 256;
+/// Connections accepted between two reads of those held: a flood of
+/// connections cannot put out a client before its request is read.
+const ACCEPTS_PER_ROUND: usize = 16;
 /// The longest request line read.
 const LINE_MAX: usize = 64;
 
@@ -146,7 +162,14 @@ fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
         };
         // SAFETY: poll(2) on an array of valid pollfd of the given length.
         unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
-        while let Ok((stream, _)) = listener.accept() {
+        // Those held are read first, each new one right after the round
+        // that accepted it: a request already sent is read before a flood
+        // of connections could put its client out.
+        clients.retain_mut(|c| step(c, shared));
+        for _ in 0..ACCEPTS_PER_ROUND {
+            let Ok((stream, _)) = listener.accept() else {
+                break;
+            };
             if stream.set_nonblocking(true).is_err() {
                 continue;
             }
@@ -154,16 +177,18 @@ fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
                 && let Some(oldest) = clients.iter().position(|c| c.asked.is_none())
             {
                 let old = clients.remove(oldest);
-                reply(&old.stream, "refused too many connections held open\n");
+                reply(&old.stream, &format!("refused {TOO_MANY_CONNECTIONS}\n"));
             }
-            clients.push(Client {
+            let mut client = Client {
                 stream,
                 since: Instant::now(),
                 line: Vec::new(),
                 asked: None,
-            });
+            };
+            if step(&mut client, shared) {
+                clients.push(client);
+            }
         }
-        clients.retain_mut(|c| step(c, shared));
     }
 }
 

@@ -41,6 +41,7 @@ fn refuse(dir: &Path, why: String) -> String {
 pub fn trust(config: &IpcConfig) -> Result<(), String> {
     let root = root_dir(config);
     let me = euid();
+    ancestors_hold(&root, me)?;
     for dir in [root.clone(), root.join("services"), root.join("nodes")] {
         let meta = match std::fs::symlink_metadata(&dir) {
             Ok(m) => m,
@@ -84,6 +85,42 @@ pub fn trust(config: &IpcConfig) -> Result<(), String> {
                 ));
             }
         }
+    }
+    Ok(())
+}
+
+/// Refuses a root that another user could replace: a folder above it
+/// that belongs to another user (root aside), or that others may write
+/// without the sticky bit (which `/tmp` has: there only a file's owner may
+/// rename or remove it). Whoever can rename the root can put a folder of
+/// their own in its place, with a stop socket of their own that answers a
+/// disarm "accepted" while the daemon goes on driving.
+fn ancestors_hold(root: &Path, me: u32) -> Result<(), String> {
+    for dir in root.ancestors().skip(1) {
+        let Ok(meta) = std::fs::metadata(dir) else {
+            continue;
+        };
+        let sticky = meta.mode() & 0o1000 != 0;
+        let why = if meta.uid() != 0 && meta.uid() != me {
+            format!(
+                "belongs to uid {}, neither this daemon's uid {me} nor root's",
+                meta.uid()
+            )
+        } else if meta.mode() & 0o022 != 0 && !sticky {
+            format!(
+                "mode {:o} lets others write it without the sticky bit",
+                meta.mode() & 0o7777
+            )
+        } else {
+            continue;
+        };
+        return Err(refuse(
+            root,
+            format!(
+                "the folder above it, {}, {why}: another user could rename the root and put one of theirs in its place",
+                dir.display()
+            ),
+        ));
     }
     Ok(())
 }
@@ -137,5 +174,30 @@ mod tests {
         let e = trust(&config).unwrap_err();
         assert!(e.contains("services: mode 770"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_root_under_a_folder_others_may_write_without_the_sticky_bit_is_refused() {
+        let parent = std::env::temp_dir().join(format!("daq-root-parent-{}", std::process::id()));
+        let root = parent.join("r");
+        std::fs::create_dir_all(&root).unwrap();
+        std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o750)).unwrap();
+        let config = IpcConfig {
+            root: root.display().to_string(),
+            ..IpcConfig::default()
+        };
+        std::fs::set_permissions(&parent, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = trust(&config).unwrap_err();
+        assert!(
+            e.contains(&format!(
+                "the folder above it, {}, mode 777 lets others write it without the sticky bit",
+                parent.display()
+            )),
+            "{e}"
+        );
+        // With the sticky bit (as /tmp has it) no other user may rename it.
+        std::fs::set_permissions(&parent, std::fs::Permissions::from_mode(0o1777)).unwrap();
+        assert_eq!(trust(&config), Ok(()));
+        let _ = std::fs::remove_dir_all(&parent);
     }
 }

@@ -75,6 +75,17 @@ impl IpcConfig {
             self.root.is_empty() || self.root.starts_with('/'),
             "an absolute folder, or empty for iceoryx2's default",
         )?;
+        let socket = super::stop::socket_path(self);
+        ConfigError::require(
+            "ipc.root",
+            socket.as_os_str().len() <= super::stop::SOCKET_PATH_MAX,
+            &format!(
+                "a root and prefix short enough for the stop socket's path, at most {} bytes (a Unix socket's limit); {} is {}",
+                super::stop::SOCKET_PATH_MAX,
+                socket.display(),
+                socket.as_os_str().len()
+            ),
+        )?;
         ConfigError::range(
             "ipc.state_buffer",
             (1..=STATE_BUFFER_MAX).contains(&self.state_buffer),

@@ -65,11 +65,34 @@ pub enum StopAnswer {
     Refused(String),
 }
 
+/// The reason of the refusal a connection gets when the daemon puts it out
+/// to make room for newer ones (it had sent no request yet).
+pub const TOO_MANY_CONNECTIONS: &str = "too many connections held open";
+
 /// Asks the daemon of `config` to disarm through its stop socket and
-/// waits up to `timeout` for its answer. The error says why it could not
-/// be asked (no daemon, no permission, no answer).
+/// waits up to `timeout` for its answer. A connection that the daemon put
+/// out to make room for others (a flood of connections) asks again, within
+/// the same `timeout`. The error says why it could not be asked (no
+/// daemon, no permission, no answer).
 pub fn disarm(config: &IpcConfig, timeout: Duration) -> Result<StopAnswer, String> {
     let path = socket_path(config);
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        let answer = ask_once(&path, left.max(Duration::from_millis(10)))?;
+        match &answer {
+            StopAnswer::Refused(reason)
+                if reason == TOO_MANY_CONNECTIONS && std::time::Instant::now() < deadline =>
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            _ => return Ok(answer),
+        }
+    }
+}
+
+/// One connection: the request and its answer, within `timeout`.
+fn ask_once(path: &std::path::Path, timeout: Duration) -> Result<StopAnswer, String> {
     let mut stream = UnixStream::connect(&path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused => format!(
             "no daqd serves {}: is it running with this [ipc] root and prefix?",

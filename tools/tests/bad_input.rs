@@ -80,6 +80,22 @@ fn a_truncated_recording_is_refused_by_name() {
     let cut = temp("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     assert_refused(&cut, "truncated");
+    // `daq-log info` tells what the complete chunks hold, and that the
+    // record is not whole: a non-zero exit, recover named.
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-log"))
+        .arg("info")
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(text.contains("TRUNCATED"), "{text}");
+    assert_eq!(out.status.code(), Some(1), "{text}{err}");
+    assert!(
+        err.starts_with(&format!("daq-log: {}: truncated: ", cut.display()))
+            && err.contains("daq-log recover"),
+        "{err}"
+    );
     for p in [path, cut] {
         let _ = std::fs::remove_file(p);
     }

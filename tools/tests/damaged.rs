@@ -301,10 +301,15 @@ fn recover_skips_a_zeroed_chunk_and_keeps_every_other() {
         "{text}"
     );
     assert!(text.contains(&format!("{lost} messages")), "{text}");
-    // What was kept is the very data of the intact chunks.
+    // What was kept is the very data of the intact chunks; the metadata,
+    // which only the data section's CRC (failed) covers, is left out.
     let whole = daq::record::read_recording(&path, false).unwrap();
     let saved = daq::record::read_recording(&output, false).unwrap();
-    assert_eq!(saved.metadata, whole.metadata);
+    assert!(saved.metadata.is_empty(), "{:?}", saved.metadata);
+    assert!(
+        text.contains("not copied: 1 metadata record(s)") && text.contains("unverifiable"),
+        "{text}"
+    );
     let seqs: Vec<u64> = saved.states.iter().map(|s| s.seq).collect();
     let expected: Vec<u64> = whole
         .states
@@ -433,4 +438,112 @@ fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
     }
     let _ = std::fs::remove_file(fifo);
     let _ = std::fs::remove_dir(folder);
+}
+
+#[test]
+fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for() {
+    let path = record("meta.mcap");
+    let mut bytes = std::fs::read(&path).unwrap();
+    // The metadata's daemon_version "test" becomes "tesT": no chunk CRC
+    // covers it, only the data section's.
+    let at = bytes
+        .windows(8)
+        .position(|w| w == b"\x04\0\0\0test")
+        .expect("the metadata value")
+        + 7;
+    bytes[at] = b'T';
+    let input = temp("meta-in.mcap");
+    let output = temp("meta-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &bytes).unwrap();
+    let out = daq_log(&[os("info"), input.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(text.contains("DAMAGED: data section"), "{text}");
+    assert!(
+        text.contains("NOT READ: 1 metadata record(s)") && !text.contains("tesT"),
+        "info shows no metadata it cannot verify: {text}"
+    );
+    let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("not copied: 1 metadata record(s)") && text.contains("unverifiable"),
+        "{text}"
+    );
+    let saved = daq::record::read_recording(&output, false).unwrap();
+    assert_eq!(saved.states.len(), 60_000, "every chunk is intact");
+    assert!(
+        saved.metadata.is_empty(),
+        "the damaged metadata was copied under a fresh CRC: {:?}",
+        saved.metadata
+    );
+    for p in [path, input, output] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// A tmpfs of `size` mounted at a new folder, or `None` where that cannot
+/// be done (not root, no mount): the caller skips its test.
+fn small_disk(name: &str, size: &str) -> Option<PathBuf> {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a small tmpfs needs root");
+        return None;
+    }
+    let dir = temp(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(&dir)
+        .status();
+    if !mounted.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        let _ = std::fs::remove_dir(&dir);
+        return None;
+    }
+    Some(dir)
+}
+
+fn unmount(dir: &Path) {
+    let _ = Command::new("umount").arg(dir).status();
+    let _ = std::fs::remove_dir(dir);
+}
+
+#[test]
+fn recover_and_plot_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
+    let path = record("full.mcap");
+    let Some(dir) = small_disk("full-disk", "64k") else {
+        let _ = std::fs::remove_file(path);
+        return;
+    };
+    let saved = dir.join("saved.mcap");
+    let out = daq_log(&[os("recover"), path.as_os_str(), saved.as_os_str()]);
+    let recovered = saved.exists();
+    let png = dir.join("run.png");
+    let plot = run(
+        env!("CARGO_BIN_EXE_daq-plot"),
+        &[path.as_os_str(), os("-o"), png.as_os_str()],
+    );
+    let plotted = png.exists();
+    unmount(&dir);
+    let _ = std::fs::remove_file(&path);
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{}{err}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with(&format!("daq-log: {}: cannot write: ", saved.display())),
+        "{err}"
+    );
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!recovered, "recover left its partial output");
+    let err = String::from_utf8_lossy(&plot.stderr);
+    eprintln!("{err}");
+    assert_eq!(plot.status.code(), Some(1), "{err}");
+    assert!(err.contains(&png.display().to_string()), "{err}");
+    assert!(!plotted, "daq-plot left its partial output");
 }

@@ -115,6 +115,9 @@ pub struct Recording {
     /// What is damaged (only a lenient read returns a damaged recording:
     /// what it holds is the intact part).
     pub damage: Vec<Damage>,
+    /// What outside the chunks was not read, unverifiable (the metadata of
+    /// a record whose data section's CRC fails).
+    pub left_out: Option<String>,
 }
 
 /// Reads `path`, verifying it. A truncated or damaged file is an error
@@ -161,6 +164,7 @@ pub fn read_recording(path: &Path, lenient: bool) -> Result<Recording, ReadError
     rec.unverified_chunks = scanned.unverified;
     rec.truncated = scanned.truncated;
     rec.damage = scanned.damage;
+    rec.left_out = scanned.left_out;
     if !lenient {
         if !rec.damage.is_empty() {
             return Err(ReadError::Damaged {
@@ -191,12 +195,18 @@ pub struct Recovered {
     pub truncated: Option<String>,
     /// What was skipped: damaged chunks and bytes, dropped whole.
     pub skipped: Vec<Damage>,
+    /// What outside the chunks was not copied, unverifiable (metadata and
+    /// attachments without a CRC, when the data section's CRC fails).
+    pub left_out: Option<String>,
 }
 
 /// Copies every message of `input`'s intact chunks, and its metadata and
 /// attachments, into a new, whole MCAP file `output`. A damaged chunk is
 /// skipped whole (never copied, so never given a fresh CRC), and the walk
-/// goes on at the next chunk that verifies.
+/// goes on at the next chunk that verifies. When the data section's CRC
+/// fails, the metadata and the attachments without a CRC of their own are
+/// left out too: nothing verifies them. When writing fails (a full disk),
+/// the partial output is removed.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
     let bytes = verify::open(input)?;
     let fail = |reason: String| ReadError::Write {
@@ -204,26 +214,63 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         reason,
     };
     let file = super::writer::create_record_file(output).map_err(|e| fail(e.to_string()))?;
+    let copied = copy(&bytes, file).map_err(|e| {
+        let _ = std::fs::remove_file(output);
+        match e {
+            Copy::Write(e) => fail(format!(
+                "{e}{}; the partial copy was removed",
+                super::writer::os_reason(&e)
+            )),
+            Copy::Read(e) => e,
+        }
+    })?;
+    Ok(copied)
+}
+
+/// Why [`copy`] stopped.
+enum Copy {
+    /// Reading the input.
+    Read(ReadError),
+    /// Writing the output.
+    Write(mcap::McapError),
+}
+
+impl From<ReadError> for Copy {
+    fn from(e: ReadError) -> Self {
+        Copy::Read(e)
+    }
+}
+
+/// [`recover`]'s copy of what verifies in `bytes` into `file`.
+fn copy(bytes: &[u8], file: std::fs::File) -> Result<Recovered, Copy> {
     let mut writer = WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .library(concat!("daq-log recover ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
-        .map_err(|e| fail(e.to_string()))?;
-    let scanned = verify::scan(&bytes, |item| {
+        .map_err(Copy::Write)?;
+    let scanned = verify::scan(bytes, |item| {
         match item {
             Item::Metadata(m) => writer.write_metadata(&m),
             Item::Message(m) => writer.write(&m),
             Item::Attachment(a) => writer.attach(&a),
         }
-        .map_err(|e| fail(e.to_string()))
+        .map_err(Copy::Write)
     })?;
-    writer.finish().map_err(|e| fail(e.to_string()))?;
-    drop(writer);
+    writer.finish().map_err(Copy::Write)?;
+    // The buffer's last bytes reach the file as the writer drops: flushed
+    // here, so that a full disk is an error, not lost silently.
+    writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| Copy::Write(mcap::McapError::Io(e.into_error())))?
+        .sync_all()
+        .map_err(|e| Copy::Write(mcap::McapError::Io(e)))?;
     Ok(Recovered {
         messages: scanned.messages,
         chunks: scanned.chunks,
         was_truncated: scanned.truncated.is_some(),
         truncated: scanned.truncated,
         skipped: scanned.damage,
+        left_out: scanned.left_out,
     })
 }

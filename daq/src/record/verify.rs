@@ -236,6 +236,9 @@ pub(crate) struct Scanned {
     pub damage: Vec<Damage>,
     /// Set when the file ends before its footer: a recording cut short.
     pub truncated: Option<String>,
+    /// What outside the chunks was not handed over, unverifiable: the data
+    /// section's CRC fails and nothing else verifies it.
+    pub left_out: Option<String>,
 }
 
 /// Walks `bytes` (a whole record, starting with the magic), handing every
@@ -257,6 +260,7 @@ pub(crate) fn scan<'a, E>(
         index: BTreeMap::new(),
         data_ok: None,
         loose_dropped: 0,
+        left_out: [0; 2],
         visit,
     };
     // The data section's CRC before the walk: it decides whether messages
@@ -289,6 +293,13 @@ pub(crate) fn scan<'a, E>(
         });
     }
     scanner.out.damage.extend(summary_damage);
+    if let [metadata, attachments] = scanner.left_out
+        && metadata + attachments > 0
+    {
+        scanner.out.left_out = Some(format!(
+            "{metadata} metadata record(s) and {attachments} attachment(s) without a CRC outside the chunks: unverifiable (the data section's CRC fails and nothing else verifies them)"
+        ));
+    }
     Ok(scanner.out)
 }
 
@@ -352,11 +363,15 @@ struct Scanner<'a, V> {
     /// length and message count when its own fields are unreadable.
     index: BTreeMap<u64, records::ChunkIndex>,
     /// Whether the data section's CRC matches (`None`: none stored, or no
-    /// data end found). Messages outside the chunks have no CRC of their
-    /// own: they are read only when this is not `Some(false)`.
+    /// data end found). Messages, metadata and attachments without a CRC
+    /// of their own outside the chunks: read only when this is not
+    /// `Some(false)`.
     data_ok: Option<bool>,
     /// Messages outside the chunks not read for that.
     loose_dropped: u64,
+    /// Metadata records and attachments outside the chunks not read for
+    /// that.
+    left_out: [u64; 2],
     visit: V,
 }
 
@@ -452,8 +467,7 @@ impl<'a, E, V: FnMut(Item<'a>) -> Result<(), E>> Scanner<'a, V> {
     }
 
     /// Reports the data section's CRC failing: as the damage when nothing
-    /// else was found, or for the messages outside the chunks it left
-    /// unread.
+    /// else was found, or for what outside the chunks it left unread.
     fn data_crc(&mut self, mismatch: Option<(u32, u32)>, data_end_at: usize) {
         let Some((saved, calculated)) = mismatch else {
             return;
@@ -559,6 +573,9 @@ impl<'a, E, V: FnMut(Item<'a>) -> Result<(), E>> Scanner<'a, V> {
                 }
                 op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => {
                     match parse(opcode, body) {
+                        Some(Record::Metadata(_)) if self.data_ok == Some(false) => {
+                            self.left_out[0] += 1;
+                        }
                         Some(Record::Metadata(m)) => (self.visit)(Item::Metadata(m))?,
                         Some(Record::Message { .. }) if self.data_ok == Some(false) => {
                             self.loose_dropped += 1;
@@ -575,7 +592,11 @@ impl<'a, E, V: FnMut(Item<'a>) -> Result<(), E>> Scanner<'a, V> {
                         ),
                     }
                 }
+                // An attachment's own CRC vouches for it, where one is stored.
                 op::ATTACHMENT => match attachment(body) {
+                    Ok(_) if self.data_ok == Some(false) && body.ends_with(&[0; 4]) => {
+                        self.left_out[1] += 1;
+                    }
                     Ok(a) => (self.visit)(Item::Attachment(a))?,
                     Err(reason) => self.damage(Part::Attachment, pos, end - pos, reason),
                 },

@@ -67,7 +67,7 @@ pub fn create_record_file(path: &Path) -> std::io::Result<File> {
 }
 
 /// ": <the OS's reason>" for an MCAP error that is an I/O error.
-fn os_reason(error: &mcap::McapError) -> String {
+pub(crate) fn os_reason(error: &mcap::McapError) -> String {
     match error {
         mcap::McapError::Io(io) => format!(": {io}"),
         _ => String::new(),
@@ -309,11 +309,16 @@ impl OpenFile {
             path: self.path.clone(),
             source,
         })?;
-        drop(self.writer);
         let io = |source| RecordError::Io {
             path: self.path.clone(),
             source,
         };
+        // The buffer's last bytes (the summary, the footer): flushed here,
+        // so that a full disk is an error, not a footer lost silently.
+        self.writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| io(e.into_error()))?;
         self.sync.sync_all().map_err(io)?;
         Ok(self.sync.metadata().map_err(io)?.len())
     }

@@ -145,6 +145,9 @@ fn run(args: Args) -> Result<(), String> {
             for d in &r.skipped {
                 println!("  skipped {d}");
             }
+            if let Some(what) = &r.left_out {
+                println!("  not copied: {what}");
+            }
             match &r.truncated {
                 Some(why) => println!("  the input was cut short: {why}"),
                 None if r.skipped.is_empty() => println!("  the input was whole"),
@@ -213,6 +216,9 @@ fn run(args: Args) -> Result<(), String> {
             for d in &rec.damage {
                 println!("  DAMAGED: {d}");
             }
+            if let Some(what) = &rec.left_out {
+                println!("  NOT READ: {what}");
+            }
             for key in [
                 "daemon_version",
                 "logger_version",
@@ -228,6 +234,12 @@ fn run(args: Args) -> Result<(), String> {
                     "{}: damaged: {} part(s) fail their checks ({damaged_chunks} chunk(s)); the counts above are of the intact part; `daq-log recover` saves it",
                     file.display(),
                     rec.damage.len()
+                ));
+            }
+            if let Some(why) = &rec.truncated {
+                return Err(format!(
+                    "{}: truncated: {why}; the counts above are of its complete chunks; `daq-log recover` makes a whole copy",
+                    file.display()
                 ));
             }
             Ok(())

@@ -58,6 +58,8 @@ fn run(args: Args) -> Result<PathBuf, String> {
         ));
     }
     let marks = annotate::marks(&rec.states, &rec.events);
+    // A figure half drawn (a full disk) is removed, not left to be taken
+    // for the run.
     draw_file(
         &output,
         &Figure {
@@ -67,7 +69,10 @@ fn run(args: Args) -> Result<PathBuf, String> {
             notes: &notes,
             marks: &marks,
         },
-    )?;
+    )
+    .inspect_err(|_| {
+        let _ = std::fs::remove_file(&output);
+    })?;
     Ok(output)
 }
 

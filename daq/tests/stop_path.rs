@@ -555,6 +555,33 @@ fn a_second_daqd_whose_prefix_maps_to_the_same_stop_socket_is_refused() {
 }
 
 #[test]
+fn every_signal_that_would_end_daqd_stops_it_cleanly_with_the_output_off() {
+    // Their default action ends the process without the output off (the
+    // outside tester's SIGUSR1 did: exit 138, no last sample).
+    for (name, signal) in [
+        ("usr1", libc::SIGUSR1),
+        ("quit", libc::SIGQUIT),
+        ("xcpu", libc::SIGXCPU),
+    ] {
+        let Driving {
+            subscriber,
+            mut child,
+            ..
+        } = driving_daqd(&format!("signal-{name}"));
+        let (driven_after, exited, ticks_after) = signal_and_count(signal, &mut child, &subscriber);
+        assert!(exited, "SIG{name}: daqd did not exit 0");
+        assert!(
+            driven_after <= 2,
+            "{driven_after} ticks drove after SIG{name}"
+        );
+        assert!(
+            ticks_after > driven_after as u64,
+            "SIG{name}: no last sample with the output off"
+        );
+    }
+}
+
+#[test]
 fn a_closed_terminal_sighup_stops_daqd_cleanly_with_the_output_off() {
     let Driving {
         prefix: _prefix,

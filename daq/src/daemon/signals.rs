@@ -1,5 +1,11 @@
-//! SIGINT, SIGTERM and SIGHUP reach the real-time loop itself (a closed
-//! terminal or ssh session stops daqd cleanly, as Ctrl-C does).
+//! The stop signals reach the real-time loop itself: SIGINT, SIGTERM and
+//! SIGHUP (a closed terminal or ssh session stops daqd cleanly, as Ctrl-C
+//! does), and every other signal whose default action would end the
+//! process without switching the output off and that a process may catch:
+//! SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGXCPU (the kernel's
+//! answer to an exceeded CPU or RLIMIT_RTTIME limit) and SIGXFSZ (a file
+//! size limit). SIGKILL cannot be caught: with the serial board its
+//! watchdog opens the bridge.
 //!
 //! The handler only stores `true` into the loop's stop flag (an atomic
 //! store, async-signal-safe), and the signals are blocked in every thread
@@ -12,9 +18,20 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-const STOP_SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+const STOP_SIGNALS: [libc::c_int; 10] = [
+    libc::SIGINT,
+    libc::SIGTERM,
+    libc::SIGHUP,
+    libc::SIGQUIT,
+    libc::SIGUSR1,
+    libc::SIGUSR2,
+    libc::SIGALRM,
+    libc::SIGVTALRM,
+    libc::SIGXCPU,
+    libc::SIGXFSZ,
+];
 
-/// Makes SIGINT, SIGTERM and SIGHUP set `flag`.
+/// Makes every stop signal set `flag`.
 pub fn stop_on_signals(flag: &Arc<AtomicBool>) -> Result<(), String> {
     for signal in STOP_SIGNALS {
         signal_hook::flag::register(signal, Arc::clone(flag))

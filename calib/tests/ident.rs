@@ -145,7 +145,7 @@ fn an_off_nominal_rig_is_identified_within_tolerance_and_its_uncertainties_hold_
     // square near 1 (0.5 to 2 over 12 draws), none beyond 3.5 sigma.
     assert!((0.5..2.0).contains(&rms), "RMS of errors/sigma {rms}");
     assert!(worst < 3.5, "worst {worst} sigma");
-    // Kept at Table 1's kb (24 % above the truth's): the errors grow, and
+    // Kept at Table 1's kb (30 % above the truth's kb + fv Ra/ka): the errors grow, and
     // the uncertainty with the kept damping's 30 % covers them.
     for (e, _, t) in identified(truth, 5, daq::model::NominalModel::default().kb) {
         assert!(

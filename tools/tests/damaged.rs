@@ -547,3 +547,77 @@ fn recover_and_plot_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
     assert!(err.contains(&png.display().to_string()), "{err}");
     assert!(!plotted, "daq-plot left its partial output");
 }
+
+#[test]
+fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
+    let path = record("shrink.mcap");
+    let copy = temp("shrinking.mcap");
+    let csv = temp("shrinking.csv");
+    let name = copy.display().to_string();
+    let tools = [
+        ("daq-log", env!("CARGO_BIN_EXE_daq-log")),
+        ("daq-export", env!("CARGO_BIN_EXE_daq-export")),
+    ];
+    for (tool, exe) in tools {
+        // The file is cut while the reader has it mapped (it is stopped
+        // meanwhile); a reader that had already read it all finishes, so
+        // a few tries.
+        let mut caught = 0;
+        for _ in 0..10 {
+            let _ = std::fs::remove_file(&copy);
+            std::fs::copy(&path, &copy).unwrap();
+            let mut cmd = Command::new(exe);
+            match tool {
+                "daq-log" => cmd.arg("info").arg(&copy),
+                _ => cmd.arg(&copy).arg("-o").arg(&csv),
+            };
+            let mut child = cmd
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            let pid = child.id() as i32;
+            let maps = format!("/proc/{pid}/maps");
+            let mapped = loop {
+                if std::fs::read_to_string(&maps).is_ok_and(|m| m.contains(&name)) {
+                    break true;
+                }
+                if child.try_wait().unwrap().is_some() {
+                    break false;
+                }
+                std::thread::yield_now();
+            };
+            if mapped {
+                // SAFETY: kill(2) on our own child, not yet waited for.
+                unsafe { libc::kill(pid, libc::SIGSTOP) };
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&copy)
+                    .unwrap()
+                    .set_len(4096)
+                    .unwrap();
+                // SAFETY: as above.
+                unsafe { libc::kill(pid, libc::SIGCONT) };
+            }
+            let out = child.wait_with_output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            if out.status.success() {
+                continue;
+            }
+            eprintln!("{tool}: {:?}: {err}", out.status);
+            assert_eq!(out.status.code(), Some(1), "{tool}: {err}");
+            assert_eq!(
+                err,
+                format!(
+                    "{tool}: {name}: it shrank while being read (another process truncated or rewrote it); read it again once nothing writes it\n"
+                )
+            );
+            caught += 1;
+            break;
+        }
+        assert_eq!(caught, 1, "{tool} never caught reading the file as it shrank");
+    }
+    for p in [path, copy, csv] {
+        let _ = std::fs::remove_file(p);
+    }
+}

@@ -8,6 +8,7 @@
 mod logger;
 mod read;
 pub mod schema;
+mod shrink;
 mod verify;
 mod writer;
 

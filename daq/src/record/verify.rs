@@ -4,7 +4,8 @@
 //! it is opened (opening a FIFO could block, a device could be endless or
 //! act on the open), it is opened non-blocking and checked again on the
 //! descriptor, then memory-mapped: nothing is read whole into memory, and
-//! no read waits.
+//! no read waits. A file that shrinks while mapped is named, not a bus
+//! error (see [`super::shrink`]).
 //!
 //! [`scan`] walks the file record by record, with the offset of each:
 //!
@@ -55,7 +56,8 @@ const CHUNK_FIXED: usize = 8 + 8 + 8 + 4 + 4 + 8;
 /// A record's bytes: its regular file mapped (or, where the file system
 /// cannot map, read, at most as many bytes as the file had when opened).
 pub(crate) enum Bytes {
-    Mapped(memmap2::Mmap),
+    /// The map, registered with the SIGBUS handler.
+    Mapped(super::shrink::Guarded),
     Read(Vec<u8>),
 }
 
@@ -121,12 +123,12 @@ pub(crate) fn open(path: &Path) -> Result<Bytes, ReadError> {
     // SAFETY: the map is read only, of a regular file. Records are created
     // new and only ever appended to (never truncated or rewritten in place),
     // so the mapped bytes stay there while the map lives; a file cut by
-    // someone else meanwhile would end the process with SIGBUS, not show
-    // wrong data.
+    // someone else meanwhile raises SIGBUS, never shows wrong data, and
+    // the handler `shrink` registers the map with says so by name.
     let bytes = match unsafe { memmap2::Mmap::map(&file) } {
         Ok(map) => {
             let _ = map.advise(memmap2::Advice::Sequential);
-            Bytes::Mapped(map)
+            Bytes::Mapped(super::shrink::guard(map, path))
         }
         Err(_) => {
             let len = usize::try_from(meta.len()).map_err(|_| {

@@ -12,7 +12,8 @@
 // the call anyway to service id 1, to see it refused) and keeps reading
 // for one more second. --times keeps every rig/state message's log time
 // (ns, as strings) in the summary. --dump FILE writes what rig/state,
-// rig/health and rig/log brought, for a figure of it. --set NAME=VALUE[,NAME=VALUE...] then
+// rig/health and rig/log brought, for a figure of it. --stall S stops
+// reading for S s one second in. --set NAME=VALUE[,NAME=VALUE...] then
 // reads the parameters and sets each in turn, keeping the values the
 // server answers and the status messages it sends.
 
@@ -36,6 +37,9 @@ const request = argument("request", "{}");
 const keepTimes = process.argv.includes("--times");
 // --dump FILE: what was received, for a figure (bench/live_view_plot.py).
 const dumpFile = argument("dump", undefined);
+// --stall S: stop reading the socket 1 s after the first tick, for S s
+// (a client that falls behind), then read again.
+const stall = Number(argument("stall", "0"));
 const dump = { state: [], health: [], log: [] };
 // --set joint.kp=0.05,joint.kp=5: after the call, set each in turn (each
 // awaits its answer).
@@ -93,9 +97,8 @@ let done = false;
 // The Foxglove SDK's server speaks foxglove.sdk.v1, the protocol of
 // foxglove.websocket.v1 under a new name; FoxgloveClient (since 0.7.5)
 // leaves the subprotocol to the WebSocket it is given.
-const client = new FoxgloveClient({
-  ws: new WebSocket(url, ["foxglove.sdk.v1"]),
-});
+const socket = new WebSocket(url, ["foxglove.sdk.v1"]);
+const client = new FoxgloveClient({ ws: socket });
 
 client.on("error", (e) => summary.errors.push(String(e)));
 client.on("serverInfo", (info) => {
@@ -166,6 +169,10 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
       s.firstSeq = message.seq;
       s.firstTimeNs = timestamp.toString();
       stateStarted = Date.now();
+      if (stall > 0) {
+        setTimeout(() => socket.pause(), 1000);
+        setTimeout(() => socket.resume(), 1000 + stall * 1000);
+      }
     }
     s.lastSeq = message.seq;
     s.wallFirstNs ??= now.toString();

@@ -102,13 +102,14 @@ fn bridge(prefix: &str, args: &[&str], log: &std::path::Path) -> (KillOnDrop, u1
     (child, port)
 }
 
-/// Runs the client against `port` for `seconds` of state, then `call`; its
-/// summary.
-fn client(port: u16, seconds: u32, call: &str, extra: &[&str]) -> Value {
+/// Runs the client against `port` for `seconds` of state, then `call` (if
+/// any) and `extra`'s requests; its summary.
+fn client(port: u16, seconds: u32, call: Option<&str>, extra: &[&str]) -> Value {
     let out = Command::new("node")
         .arg("client.mjs")
         .args(["--url", &format!("ws://127.0.0.1:{port}")])
-        .args(["--seconds", &seconds.to_string(), "--call", call])
+        .args(["--seconds", &seconds.to_string()])
+        .args(call.into_iter().flat_map(|c| ["--call", c]))
         .args(extra)
         .current_dir(client_dir())
         .output()
@@ -154,7 +155,12 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_
     let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
-    let summary = client(port, 10, "disarm", &["--set", "joint.kp=0.05,joint.kp=5"]);
+    let summary = client(
+        port,
+        10,
+        Some("disarm"),
+        &["--set", "joint.kp=0.05,joint.kp=5"],
+    );
     let bridge_log = std::fs::read_to_string(&log).unwrap_or_default();
     println!("bridge: {bridge_log}");
     assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
@@ -287,7 +293,7 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
     let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--state-rate", "200"], &log);
-    let summary = client(port, 5, "disarm", &["--times"]);
+    let summary = client(port, 5, Some("disarm"), &["--times"]);
     println!(
         "bridge: {}",
         std::fs::read_to_string(&log).unwrap_or_default()
@@ -344,6 +350,39 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
         state["states"],
         Value::Array(vec![Value::from(2)]),
         "still balancing: {state}"
+    );
+}
+
+#[test]
+fn a_client_that_stops_reading_costs_the_bridge_and_the_other_clients_nothing() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-stall");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &[], &log);
+    // One client stops reading from 1 s to 7 s; the other reads throughout.
+    let stalled = std::thread::spawn(move || client(port, 10, None, &["--stall", "6"]));
+    let reader = client(port, 10, None, &[]);
+    let stalled = stalled.join().expect("the stalled client");
+    let state = &reader["state"];
+    let span = number(&state["lastSeq"]) - number(&state["firstSeq"]) + 1.0;
+    let fraction = number(&state["count"]) / span;
+    let s = &stalled["state"];
+    println!(
+        "reader: {fraction:.4} of {span} ticks; stalled client: {} received, {} missed (it counts them from seq); bridge: {}",
+        s["count"], s["missing"], reader["lastStats"]
+    );
+    assert_eq!(state["outOfOrder"], 0, "{state}");
+    assert!(fraction >= 0.99, "the reader got {fraction}: {state}");
+    assert_eq!(s["outOfOrder"], 0, "{s}");
+    // Nothing was lost before the server's per-client outboxes.
+    let stats = &reader["lastStats"];
+    assert_eq!(stats["dropped_by_ring"], 0, "{stats}");
+    assert!(
+        number(&stats["missed_by_subscriber"]) <= 0.01 * number(&stats["received_ticks"]),
+        "{stats}"
     );
 }
 

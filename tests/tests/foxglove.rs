@@ -218,10 +218,8 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_
         state["latencyUs"]
     );
     assert_eq!(state["outOfOrder"], 0, "{state}");
-    assert!(
-        span >= 9_000.0,
-        "10 s of state is about 10000 ticks: {state}"
-    );
+    let seconds = (number(&state["lastTimeNs"]) - number(&state["firstTimeNs"])) * 1e-9;
+    assert!(seconds >= 9.9, "10 s of the ticks' time: {state}");
     assert!(fraction >= 0.99, "{fraction} of the ticks: {state}");
 
     // The disarm went through: its answer, the state's, and the log's.

@@ -346,7 +346,16 @@ print(seek, stream, data_end)
 #[test]
 fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
     let dir = temp("folder");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
+    // Older than anything recorded: a crashed record awaiting recovery and
+    // a colleague's run, which --keep-total never deletes, and an earlier
+    // run's split file, which it does.
+    let foreign = [dir.join("crashed.mcap"), dir.join("rig-colleague-0000.mcap")];
+    let earlier = dir.join("rig-20200101T000000Z-0000.mcap");
+    for f in foreign.iter().chain([&earlier]) {
+        std::fs::write(f, vec![0; 1 << 20]).unwrap();
+    }
     let split = Split {
         size: Some(1),
         time: None,
@@ -379,13 +388,19 @@ fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
             "{name}"
         );
     }
-    // Everything but the last file went over the total and was deleted.
-    let left: Vec<_> = std::fs::read_dir(&dir)
+    // Every split file but the last went over the total and was deleted;
+    // the files the recorder did not name are all there.
+    let mut left: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .filter_map(Result::ok)
         .map(|e| e.path())
         .collect();
-    assert_eq!(left, vec![report.files.last().unwrap().clone()]);
+    left.sort();
+    let mut expected = foreign.to_vec();
+    expected.push(report.files.last().unwrap().clone());
+    expected.sort();
+    assert_eq!(left, expected);
+    assert!(!earlier.exists());
     let _ = std::fs::remove_dir_all(dir);
 }
 

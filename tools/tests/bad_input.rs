@@ -1,5 +1,6 @@
 //! Bad recordings given to `daq-export`, `daq-plot` and `daq-replay`: one
-//! line naming the file and the problem, a non-zero exit, no panic.
+//! line naming the file and the problem, a non-zero exit, no panic. And an
+//! existing record in the way of `daq-experiment`: refused, kept.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -158,4 +159,31 @@ fn a_closed_pipe_ends_daq_log_info_quietly() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     let _ = std::fs::remove_file(&path);
     assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn daq_experiment_refuses_to_replace_an_existing_record() {
+    let dir = temp("experiments");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let precious = dir.join("e1.mcap");
+    std::fs::write(&precious, "precious\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-experiment"))
+        .arg("e1")
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(
+        err,
+        format!(
+            "daq-experiment: {}: exists: a record is never overwritten (--overwrite replaces it, or name another --out)\n",
+            precious.display()
+        )
+    );
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "precious\n");
+    assert!(!dir.join("e1.csv").exists(), "nothing run");
+    let _ = std::fs::remove_dir_all(dir);
 }

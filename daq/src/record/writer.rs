@@ -95,8 +95,9 @@ pub struct Split {
     pub size: Option<u64>,
     /// After the file has covered this long (wall time).
     pub time: Option<Duration>,
-    /// Delete the oldest files of this recording's folder once they
-    /// together exceed this many bytes (the file being written is kept).
+    /// Delete the oldest split files of this recording's folder once they
+    /// together exceed this many bytes (the file being written is kept, and
+    /// so is every file whose name the split naming does not produce).
     pub keep_total: Option<u64>,
 }
 
@@ -327,6 +328,9 @@ impl OpenFile {
 /// A recording in progress: one file, or a series of split files.
 pub struct Recorder {
     base: PathBuf,
+    /// Whether the files are named after the start time (a folder was
+    /// given): `--keep-total` then counts every run's split files.
+    by_time: bool,
     split: Split,
     index: u32,
     file: Option<OpenFile>,
@@ -342,7 +346,8 @@ impl Recorder {
     /// after the wall-clock start, `rig-20261213T045200Z-0000.mcap`, ..., so
     /// that a restarted logger never overwrites a recording.
     pub fn create(path: &Path, split: Split) -> Result<Self, RecordError> {
-        let (base, split) = if path.is_dir() {
+        let by_time = path.is_dir();
+        let (base, split) = if by_time {
             let stamp: String = humantime::format_rfc3339_seconds(std::time::SystemTime::now())
                 .to_string()
                 .chars()
@@ -358,6 +363,7 @@ impl Recorder {
         };
         let mut recorder = Self {
             base,
+            by_time,
             split,
             index: 0,
             file: None,
@@ -468,8 +474,42 @@ impl Recorder {
         Ok(())
     }
 
-    /// Deletes the oldest `*.mcap` files of the recording's folder while
-    /// they exceed `keep_total` (never the file being written).
+    /// Whether `name` is one [`Self::next_path`] produces: `stem-0000.ext`,
+    /// ...; in a folder, any run's `rig-20261213T045200Z-0000.mcap`, ...
+    fn is_split_name(&self, name: &str) -> bool {
+        let numbered = |rest: &str, ext: &str| {
+            rest.strip_suffix(ext)
+                .and_then(|n| n.strip_suffix('.'))
+                .is_some_and(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit()))
+        };
+        if self.by_time {
+            // rig-, the stamp (8 digits, T, 6 digits, Z), -, the number.
+            let Some(rest) = name.strip_prefix("rig-") else {
+                return false;
+            };
+            let stamp = rest.as_bytes();
+            return stamp.len() > 17
+                && stamp[..8].iter().all(u8::is_ascii_digit)
+                && stamp[8] == b'T'
+                && stamp[9..15].iter().all(u8::is_ascii_digit)
+                && &stamp[15..17] == b"Z-"
+                && numbered(&rest[17..], "mcap");
+        }
+        let (Some(stem), Some(ext)) = (
+            self.base.file_stem().and_then(|s| s.to_str()),
+            self.base.extension().and_then(|s| s.to_str()),
+        ) else {
+            return false;
+        };
+        name.strip_prefix(stem)
+            .and_then(|r| r.strip_prefix('-'))
+            .is_some_and(|r| numbered(r, ext))
+    }
+
+    /// Deletes the oldest split files of the recording's folder while they
+    /// exceed `keep_total` (never the file being written, nor a file the
+    /// split naming does not produce: a crashed record awaiting recovery,
+    /// a colleague's run), naming each on standard error.
     fn prune(&mut self) -> Result<(), RecordError> {
         let Some(limit) = self.split.keep_total else {
             return Ok(());
@@ -487,7 +527,7 @@ impl Recorder {
         let mut files: Vec<(std::time::SystemTime, u64, PathBuf)> = std::fs::read_dir(folder)
             .map_err(io)?
             .filter_map(Result::ok)
-            .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+            .filter(|e| e.file_name().to_str().is_some_and(|n| self.is_split_name(n)))
             .filter_map(|e| {
                 let m = e.metadata().ok()?;
                 Some((m.modified().ok()?, m.len(), e.path()))
@@ -506,6 +546,10 @@ impl Recorder {
                 path: path.clone(),
                 source,
             })?;
+            eprintln!(
+                "daq-log: --keep-total: deleted {} ({len} bytes): the split files were over {limit} bytes",
+                path.display()
+            );
             total -= len;
         }
         Ok(())

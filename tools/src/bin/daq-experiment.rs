@@ -35,6 +35,10 @@ struct Args {
     /// Base configuration (defaults: the paper's values).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Replace the scenarios' records (e1.mcap, ...) left in the folder by
+    /// an earlier run; without it an existing record is refused.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 fn main() -> ExitCode {
@@ -67,6 +71,18 @@ fn run(args: Args) -> anyhow::Result<bool> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the folder", args.out.display()))?;
+    // A record is never replaced unasked, not even a simulation's: the
+    // file could be anything (the CSV, figure and summaries are derived,
+    // made again on every run).
+    for e in &chosen {
+        let mcap_path = args.out.join(format!("{}.mcap", e.name));
+        if mcap_path.exists() && !args.overwrite {
+            bail!(
+                "{}: exists: a record is never overwritten (--overwrite replaces it, or name another --out)",
+                mcap_path.display()
+            );
+        }
+    }
     let mut runs = Vec::new();
     for e in chosen {
         let csv_path = args.out.join(format!("{}.csv", e.name));
@@ -77,9 +93,7 @@ fn run(args: Args) -> anyhow::Result<bool> {
                 .with_context(|| format!("{}: cannot create", csv_path.display()))?,
         );
         csv::write_header(&mut out)?;
-        // A simulation's record is this tool's own product, made again on
-        // every run: it replaces the last one (records of the rig are
-        // never overwritten).
+        // Asked for with --overwrite (checked above).
         if mcap_path.exists() {
             std::fs::remove_file(&mcap_path)
                 .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;

@@ -1,14 +1,14 @@
 //! The real-time path does not allocate: the daemon's full tick (mock read,
 //! control, supervise, write, publish, commands, health, events) runs under
 //! a counting global allocator, and after warm-up not one allocation is
-//! made on the loop's thread (the identification excitation included).
+//! made on the loop's thread (the identification excitation's too).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::Arc;
 
 use daq::control::ControllerMode;
-use daq::daemon::commands::Request;
+use daq::daemon::commands::{Outcome, Request};
 use daq::daemon::task::{RigTask, Shared, TaskParts};
 use daq::daemon::{build_rig, executor_config};
 use daq::ipc;
@@ -65,41 +65,61 @@ struct Measured {
     shared: Arc<Shared>,
     warmup: u64,
     ticks: u64,
+    /// The commands, by tick.
+    schedule: fn(u64) -> Option<Request>,
+    /// Excitation starts the loop accepted after the warm-up.
+    excitations: u64,
+}
+
+/// Commands as they arrive (state changes, faults cleared, new gains, a
+/// new scenario): each publishes events and answers on the queue.
+fn storm(tick: u64) -> Option<Request> {
+    match tick % 5000 {
+        1000 => Some(Request::SetGains {
+            mode: ControllerMode::Joint,
+            kp: 0.05,
+            kv: 0.003,
+        }),
+        2000 => Some(Request::Disarm),
+        2100 => Some(Request::Arm),
+        2500 => Some(Request::ClearFault),
+        2600 => Some(Request::Arm),
+        3000 => Some(Request::SetController(ControllerMode::Operational)),
+        3500 => Some(Request::SetCompensation(false)),
+        4000 => Some(Request::SetController(ControllerMode::Joint)),
+        4500 => Some(Request::SetCompensation(true)),
+        _ => None,
+    }
+}
+
+/// The identification excitation started, ended, started again, ended by
+/// a disarm, and asked for once more on the disarmed rig (refused).
+fn identification(tick: u64) -> Option<Request> {
+    match tick {
+        2500 | 4500 | 6500 => Some(Request::Excite(true)),
+        4000 => Some(Request::Excite(false)),
+        6000 => Some(Request::Disarm),
+        _ => None,
+    }
 }
 
 impl Periodic for Measured {
-    type Output = u64;
+    type Output = (u64, u64);
 
     fn tick(&mut self, info: &TickInfo, stats: &LoopStats) -> Flow {
         if self.ticks == self.warmup {
             COUNTING.set(true);
         }
-        // Commands arrive (state changes, faults cleared, new gains, a new
-        // scenario): each publishes events and answers on the queue.
-        let command = match self.ticks % 5000 {
-            // The identification excitation runs, and a disarm ends it.
-            500 => Some(Request::Excite(true)),
-            1500 => Some(Request::Excite(false)),
-            1600 => Some(Request::Excite(true)),
-            1000 => Some(Request::SetGains {
-                mode: ControllerMode::Joint,
-                kp: 0.05,
-                kv: 0.003,
-            }),
-            2000 => Some(Request::Disarm),
-            2100 => Some(Request::Arm),
-            2500 => Some(Request::ClearFault),
-            2600 => Some(Request::Arm),
-            3000 => Some(Request::SetController(ControllerMode::Operational)),
-            3500 => Some(Request::SetCompensation(false)),
-            4000 => Some(Request::SetController(ControllerMode::Joint)),
-            4500 => Some(Request::SetCompensation(true)),
-            _ => None,
-        };
-        if let Some(c) = command {
+        if let Some(c) = (self.schedule)(self.ticks) {
             let _ = self.shared.commands.push((self.ticks, c));
         }
-        while self.shared.outcomes.pop().is_some() {}
+        while let Some((token, outcome, _, _)) = self.shared.outcomes.pop() {
+            let accepted = matches!(outcome, Outcome::Accepted(_));
+            let start = matches!((self.schedule)(token), Some(Request::Excite(true)));
+            if start && accepted && token >= self.warmup {
+                self.excitations += 1;
+            }
+        }
         while self.shared.status.pop().is_some() {}
         self.ticks += 1;
         self.task.tick(info, stats)
@@ -109,9 +129,9 @@ impl Periodic for Measured {
         self.task.wait_for_sample(timeout_ns)
     }
 
-    fn finish(self, _: &LoopStats) -> u64 {
+    fn finish(self, _: &LoopStats) -> (u64, u64) {
         COUNTING.set(false);
-        self.ticks
+        (self.ticks, self.excitations)
     }
 }
 
@@ -122,6 +142,8 @@ struct Run {
     published: u64,
     failed: u64,
     received: usize,
+    /// Excitation starts the loop accepted while it counted.
+    excitations: u64,
     /// The latest health report.
     health: Option<ipc::Health>,
     events: bool,
@@ -130,7 +152,12 @@ struct Run {
 /// Runs the daemon's task on `config`'s rig for `seconds` with live
 /// subscribers on every service, counting allocations on the loop's thread
 /// after `warmup` ticks.
-fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
+fn measure(
+    config: &daq::Config,
+    seconds: f64,
+    warmup: u64,
+    schedule: fn(u64) -> Option<Request>,
+) -> Run {
     let shared = Arc::new(Shared::new());
     // No subscriber waited for: the publisher drops for a full buffer
     // (these subscribers are read only at the end).
@@ -155,6 +182,8 @@ fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
         shared,
         warmup,
         ticks: 0,
+        schedule,
+        excitations: 0,
     };
     ALLOCATIONS.set(0);
     let done = rt_loop::run(&executor_config(config), measured);
@@ -165,11 +194,12 @@ fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
         received += 1;
     }
     Run {
-        ticks: done.output,
+        ticks: done.output.0,
         allocations,
         published: report.published,
         failed: report.failed,
         received,
+        excitations: done.output.1,
         health: std::iter::from_fn(|| health_sub.receive().unwrap().map(|h| *h.payload())).last(),
         events: events_sub.receive().unwrap().is_some(),
     }
@@ -179,7 +209,7 @@ fn measure(config: &daq::Config, seconds: f64, warmup: u64) -> Run {
 fn the_daemon_tick_does_not_allocate_after_warm_up() {
     let mut config = tests::daemon_config("noalloc");
     config.mock.disturbance = DisturbanceConfig::E2;
-    let run = measure(&config, 30.0, 2000);
+    let run = measure(&config, 30.0, 2000, storm);
     assert_eq!(run.ticks, 30_000);
     assert_eq!(run.failed, 0);
     assert!(run.published >= 30_000, "{}", run.published);
@@ -199,6 +229,17 @@ fn the_daemon_tick_does_not_allocate_after_warm_up() {
     assert!(ALLOCATIONS.get() >= 1);
     // The subscribers did receive: the publishing was real.
     assert!(run.received > 0 && run.health.is_some() && run.events);
+}
+
+#[test]
+fn the_identification_excitation_does_not_allocate() {
+    let config = tests::daemon_config("noalloc-excite");
+    let run = measure(&config, 8.0, 2000, identification);
+    assert_eq!(run.ticks, 8000);
+    assert_eq!(run.allocations, 0, "{} allocations", run.allocations);
+    // The two starts on the balancing rig ran while counted; the one on the
+    // disarmed rig was refused.
+    assert_eq!(run.excitations, 2);
 }
 
 #[test]
@@ -247,7 +288,7 @@ fn the_serial_drivers_tick_does_not_allocate_on_a_bad_wire_nor_across_a_reconnec
         std::thread::sleep(std::time::Duration::from_secs(6));
         second
     });
-    let run = measure(&config, 9.0, 1000);
+    let run = measure(&config, 9.0, 1000, storm);
     let second = script.join().unwrap();
     assert!(
         second.counters().sessions >= 1,

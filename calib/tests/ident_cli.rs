@@ -1,13 +1,16 @@
 //! `daq-ident` on the command line: its help opens with its own job, and
 //! bad input (no such file, not a record, a record without excitation, an
-//! output that exists, an unknown combination to keep) is refused with one
-//! line naming it and a non-zero exit.
+//! output that exists, an unknown combination to keep, an undetermined
+//! combination) is refused with one line naming it and a non-zero exit; a
+//! record without valid cells gives no torque scale.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use calib::ident::compare::off_nominal_plant;
+use calib::ident::lumped::Lumped;
 use calib::ident::run::{excitation_config, record_run};
+use calib::ident::{data, fit, scale};
 
 fn ident(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_daq-ident"))
@@ -140,6 +143,22 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
     let text = std::fs::read_to_string(&model).unwrap();
     let loaded = daq::Config::from_toml_str(&text).unwrap().model;
     assert_ne!(loaded, daq::model::NominalModel::default());
+    // The same record with the rig off the plate (no valid measured ZMP):
+    // the cells give no torque scale, and say so.
+    let mut recording = daq::record::read_recording(&record, false).unwrap();
+    for t in &mut recording.states {
+        t.flags &= !daq::ipc::flags::ZMP_MEASURED_VALID;
+    }
+    let data = data::excited_stretches(&recording, fit::SEGMENT_S).unwrap();
+    let configured = Lumped::of_model(&data.config.model, 0.0024, 0.0);
+    let fitted = fit::fit(&data, configured, [false, false, false, true]).unwrap();
+    let e = scale::torque_scale(&data, &fitted, &data.config.model)
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "the measured ZMP is valid on only 0 of the 8000 excited ticks (the rig off the plate, or the cells unwired): the torque scale cannot come from the cells; --scale configured keeps model.m2 and model.l"
+    );
     for p in [record, model] {
         let _ = std::fs::remove_file(p);
     }

@@ -109,7 +109,7 @@ pub mod fault {
         if board.intersects(B::BRIDGE.union(B::WATCHDOG)) {
             bits |= OUTPUT;
         }
-        if board.intersects(B::PROTOCOL) {
+        if board.intersects(B::PROTOCOL.union(B::SAMPLING)) {
             bits |= BOARD;
         }
         bits

@@ -106,6 +106,10 @@ impl TripCause {
                 "output failure: the DAQ board's watchdog opened the bridge (no fresh command within driver.watchdog_ms)"
                     .to_owned()
             }
+            fault::BOARD if board.intersects(B::SAMPLING) && !board.intersects(B::PROTOCOL) => {
+                "the DAQ board's samples broke the protocol: their seq went back without a hello (a board reset?), jumped further than the board's clock allows, or came faster than its hello's sample rate (docs/protocol.md, Samples)"
+                    .to_owned()
+            }
             fault::BOARD => {
                 "the DAQ board reported a fault of the protocol, or a code this daemon does not know"
                     .to_owned()

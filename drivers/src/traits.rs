@@ -154,14 +154,20 @@ impl BoardFaults {
     /// A report that fits no other class: the protocol version refused
     /// (FAULT 5) in session, or a code this driver does not know.
     pub const PROTOCOL: Self = Self(1 << 4);
+    /// The sample stream broke the protocol's rules (found by the host, not
+    /// reported by the board): `seq` went back without a hello (a reset),
+    /// jumped further than the board's clock allows, or came faster than
+    /// the announced rate.
+    pub const SAMPLING: Self = Self(1 << 5);
 
     /// Every class with its name.
-    pub const NAMES: [(BoardFaults, &'static str); 5] = [
+    pub const NAMES: [(BoardFaults, &'static str); 6] = [
         (Self::ENCODER, "encoder"),
         (Self::LOAD_CELLS, "load cells"),
         (Self::BRIDGE, "bridge overcurrent"),
         (Self::WATCHDOG, "board watchdog"),
         (Self::PROTOCOL, "protocol or unknown"),
+        (Self::SAMPLING, "sample stream"),
     ];
 
     /// The class of a FAULT report's code (docs/protocol.md); an unknown
@@ -195,7 +201,7 @@ impl BoardFaults {
     /// The classes of `bits` as [`Self::bits`] gives them (bits of no
     /// class dropped).
     pub const fn from_bits(bits: u8) -> Self {
-        Self(bits & 0b1_1111)
+        Self(bits & 0b11_1111)
     }
 
     /// The classes in both.

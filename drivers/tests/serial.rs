@@ -639,3 +639,34 @@ fn every_fault_report_and_trip_bit_latches_its_class_until_clear_fault() {
     assert_eq!(rig.board_faults(), BoardFaults::NONE);
     assert!(board.counters().output_enabled);
 }
+
+#[test]
+fn a_board_that_renumbers_its_samples_without_a_hello_latches_a_sample_stream_fault() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // A reset (seq back to 0) and a jump of 2e9 (the outside tester's
+    // board: 1 999 998 500 samples counted lost, no fault).
+    for (name, next) in [("reset", None), ("jump", Some(2_000_000_000u32))] {
+        let path = link(&format!("renumber-{name}"));
+        let board = sim(&path, WireFaults::default());
+        let mut rig = SerialRig::open(serial_config(path.clone())).unwrap();
+        assert!(run(&mut rig, 300) > 0);
+        assert_eq!(rig.board_faults(), BoardFaults::NONE, "{name}: before");
+        let before = rig.link().unwrap().lost_samples;
+        board.renumber(next.unwrap_or(0));
+        run(&mut rig, 300);
+        let stats = rig.link().unwrap();
+        eprintln!(
+            "{name}: faults {:?}, lost samples {} -> {}",
+            rig.board_faults(),
+            before,
+            stats.lost_samples
+        );
+        assert!(
+            rig.board_faults().intersects(BoardFaults::SAMPLING),
+            "{name}: {:?}",
+            rig.board_faults()
+        );
+        // The broken step is not counted as lost samples.
+        assert!(stats.lost_samples - before < 1000, "{name}: {stats:?}");
+    }
+}

@@ -70,6 +70,9 @@ pub struct SimCounters {
 pub(super) struct Shared {
     pub(super) hang_up: AtomicBool,
     pub(super) stall_samples: AtomicU64,
+    /// The `seq` the next sample takes (a board reset without a hello, or
+    /// a jump), `u64::MAX` for none.
+    pub(super) renumber: AtomicU64,
     pub(super) sessions: AtomicU64,
     pub(super) samples_sent: AtomicU64,
     pub(super) samples_lost: AtomicU64,
@@ -172,6 +175,7 @@ impl Default for Shared {
         Self {
             hang_up: AtomicBool::new(false),
             stall_samples: AtomicU64::new(0),
+            renumber: AtomicU64::new(u64::MAX),
             sessions: AtomicU64::new(0),
             samples_sent: AtomicU64::new(0),
             samples_lost: AtomicU64::new(0),

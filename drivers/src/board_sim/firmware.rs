@@ -516,6 +516,10 @@ impl<P: Port, F: FnMut(SimEvent)> Board<P, F> {
             }
         }
         bits |= std::mem::take(&mut self.pulse_status);
+        let renumber = self.shared.renumber.swap(u64::MAX, Ordering::Relaxed);
+        if let Ok(seq) = u32::try_from(renumber) {
+            self.seq = seq;
+        }
         let sample = Sample {
             seq: self.seq,
             timestamp_us: self.timestamp_us(),

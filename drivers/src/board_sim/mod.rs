@@ -234,6 +234,15 @@ impl BoardSim {
         self.shared.stall_samples.store(samples, Ordering::Relaxed);
     }
 
+    /// Numbers the next sample `seq` and counts on from there, without a
+    /// hello: a board that reset (`seq` 0) or whose counter jumped, which
+    /// breaks docs/protocol.md B4 (the host latches a fault, H9).
+    pub fn renumber(&self, seq: u32) {
+        self.shared
+            .renumber
+            .store(u64::from(seq), Ordering::Relaxed);
+    }
+
     /// Makes the board report a fault of its own at its next sample
     /// period (as its firmware would, or only part of it: see
     /// [`InjectedFault`]). It goes on reading commands and sampling.

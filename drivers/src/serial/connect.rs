@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 use crossbeam::queue::ArrayQueue;
 use serialport::TTYPort;
 
+use super::stream_check::StreamCheck;
 use super::{SerialConfig, SerialError};
 use crate::BoardFaults;
 use crate::fdio::{self, FrameWriter, Io};
@@ -45,6 +46,8 @@ pub(crate) struct Session {
     pub(crate) latest: Option<Sample>,
     /// What the frames told since the driver last drained it.
     pub(crate) tally: Tally,
+    /// Whether the sample stream keeps the protocol's rules.
+    pub(crate) stream: StreamCheck,
     /// The session the driver opened at start (not a reconnection).
     pub(crate) initial: bool,
 }
@@ -95,7 +98,11 @@ impl Session {
                                 // The same sample again: not news.
                                 continue;
                             }
-                            if gap < u32::MAX / 2 {
+                            let elapsed = s.timestamp_us.wrapping_sub(prev.timestamp_us);
+                            let period_us = 1e6 / f64::from(self.hello.sample_rate_hz.max(1));
+                            if self.stream.step(gap, elapsed, period_us).is_err() {
+                                self.tally.faults |= BoardFaults::SAMPLING;
+                            } else {
                                 self.tally.lost_samples += u64::from(gap - 1);
                             }
                         }
@@ -233,6 +240,7 @@ pub(crate) fn open_session(config: &SerialConfig) -> Result<Session, SerialError
                         hello: h,
                         latest: None,
                         tally: Tally::default(),
+                        stream: StreamCheck::default(),
                         initial: false,
                     });
                 }

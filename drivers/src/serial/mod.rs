@@ -26,6 +26,7 @@
 mod clock;
 mod connect;
 mod error;
+mod stream_check;
 
 pub use error::SerialError;
 

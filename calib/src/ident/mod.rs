@@ -84,7 +84,7 @@ pub struct Identification {
 /// determine) comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TorqueScale {
-    /// The load cells' moment ([`scale`]): m1, m2, izz and ka identified.
+    /// The load cells' moment: m1, m2, izz and ka identified.
     Cells,
     /// The configured m2 and l: m1 and m2 kept.
     Configured,

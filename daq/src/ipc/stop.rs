@@ -93,7 +93,7 @@ pub fn disarm(config: &IpcConfig, timeout: Duration) -> Result<StopAnswer, Strin
 
 /// One connection: the request and its answer, within `timeout`.
 fn ask_once(path: &std::path::Path, timeout: Duration) -> Result<StopAnswer, String> {
-    let mut stream = UnixStream::connect(&path).map_err(|e| match e.kind() {
+    let mut stream = UnixStream::connect(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused => format!(
             "no daqd serves {}: is it running with this [ipc] root and prefix?",
             path.display()

@@ -185,3 +185,52 @@ fn a_timeout_beyond_an_hour_is_refused_and_a_closed_pipe_ends_quietly() {
     assert_ne!(out.status.code(), Some(101), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn a_calibration_path_keeps_its_symbolic_link_and_a_non_utf8_one_is_refused_by_name() {
+    use std::os::unix::ffi::OsStrExt;
+    let prefix = format!("ctl-link-{}/", std::process::id());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "60", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // A file at the end of a path longer than a command's text, and a
+    // short link to it: the link is what daqctl sends (its refusal had
+    // advised the link, then resolved it back to the long path).
+    let base = std::env::temp_dir().join(format!("ctl-link-{}", std::process::id()));
+    let deep = base.join("d".repeat(100)).join("e".repeat(40));
+    std::fs::create_dir_all(&deep).unwrap();
+    let file = deep.join("calibration.toml");
+    std::fs::write(&file, "not a calibration\n").unwrap();
+    assert!(file.as_os_str().len() > 127);
+    let link = base.join("cal.toml");
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&file, &link).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let text = loop {
+        let (code, text) = daqctl(&prefix, &["load-calibration", link.to_str().unwrap()]);
+        if code != Some(2) || Instant::now() > deadline {
+            break text;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(!text.contains("bytes long"), "{text}");
+    assert!(text.contains(&link.display().to_string()), "{text}");
+    // A name that is not UTF-8 is refused by daqctl, not changed into
+    // another file's.
+    let odd = base.join(std::ffi::OsStr::from_bytes(b"\xff.toml"));
+    std::fs::write(&odd, "x").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &prefix, "load-calibration"])
+        .arg(&odd)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("the path is not UTF-8"), "{err}");
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+    let _ = std::fs::remove_dir_all(&base);
+}

@@ -241,11 +241,18 @@ fn command(what: &What) -> Result<Option<Command>, String> {
         What::Scenario { name } => Command::with_text(command_kind::START_SCENARIO, name)
             .map_err(|e| format!("scenario name: {e}"))?,
         What::LoadCalibration { file } => {
-            let path = std::fs::canonicalize(file)
-                .map_err(|e| format!("{}: {e}", file.display()))?
-                .display()
-                .to_string();
-            Command::with_text(command_kind::LOAD_CALIBRATION, &path)
+            // Absolute (the daemon has its own working folder), with its
+            // symbolic links kept: a short link to a long path must stay
+            // short.
+            let absolute =
+                std::path::absolute(file).map_err(|e| format!("{}: {e}", file.display()))?;
+            let path = absolute.to_str().ok_or_else(|| {
+                format!(
+                    "{}: the path is not UTF-8, and a command carries UTF-8 text (rename the file, or give a symbolic link with a UTF-8 name)",
+                    absolute.display()
+                )
+            })?;
+            Command::with_text(command_kind::LOAD_CALIBRATION, path)
                 .map_err(|e| format!("{path}: {e}"))?
         }
         What::PlaceMass { kg, x, y } => Command::new(command_kind::PLACE_MASS, *kg, *x, *y),

@@ -155,7 +155,8 @@ fn effective_config(args: &Args) -> Result<Config, String> {
         && !(d.is_finite() && d > 0.0 && d <= DURATION_MAX_S)
     {
         return Err(format!(
-            "--duration: expected a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped), got {d}"
+            "--duration: expected a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped), got {}",
+            daq::config::readable(d)
         ));
     }
     if args.wait_for_subscribers > config.ipc.max_subscribers {
@@ -470,7 +471,12 @@ fn main() -> ExitCode {
     };
     let summary_written = match (&result, &args.summary_json) {
         (Ok(summary), Some(path)) => std::fs::write(path, summary.to_json())
-            .map_err(|e| format!("daqd: {}: cannot write the summary: {e}", path.display())),
+            .map_err(|e| {
+                format!(
+                    "daqd: {}: cannot write the summary: {e}; the file is left empty or cut short: it holds no summary",
+                    path.display()
+                )
+            }),
         _ => Ok(()),
     };
     if let Err(e) = &summary_written {

@@ -94,10 +94,83 @@ fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summ
             .any(|l| l.starts_with("t=") && l.ends_with(" RECORDING FAILED")),
         "no status line says so"
     );
+    // What the record holds and lacks, the ticks after the failure
+    // counted: the daemon knows its own last tick.
+    assert!(stderr[summary_at..].contains("daqd: recorded "), "{stderr}");
+    let lacks = stderr[summary_at..]
+        .lines()
+        .find(|l| l.starts_with("daqd: record lacks "))
+        .expect("what the record lacks");
+    assert!(
+        lacks.contains(" after it failed: ") && lacks.contains("No space left on device"),
+        "{lacks}"
+    );
     let json = std::fs::read_to_string(&summary).expect("the summary JSON, written anyway");
     let _ = std::fs::remove_file(&summary);
     assert!(json.contains("os error 28"), "{json}");
     assert!(json.contains("\"output_off\": true"), "{json}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let record = &v["record"];
+    assert!(
+        record["failed"]
+            .as_str()
+            .is_some_and(|f| f.contains("os error 28")),
+        "{json}"
+    );
+    let (published, last) = (v["published"].as_u64(), record["last_seq"].as_u64());
+    assert_eq!(record["daemon_last_seq"].as_u64(), published, "{json}");
+    assert!(
+        published > last.or(Some(0)),
+        "the ticks after the failure are lacking: {json}"
+    );
+}
+
+#[test]
+fn a_summary_json_on_a_full_disk_is_named_with_enospc_and_the_run_fails() {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a small tmpfs needs root");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("guard-{}-fullsum", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=4k", "tmpfs"])
+        .arg(&dir)
+        .status();
+    if !mounted.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    // The disk's one block taken: the summary file can be created, not
+    // written.
+    let filler = std::fs::write(dir.join("filler"), vec![0; 64 << 10]);
+    let summary = dir.join("s.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "0.5", "--quiet", "--ipc-prefix"])
+        .arg(format!("guard-{}-fullsum/", std::process::id()))
+        .arg("--summary-json")
+        .arg(&summary)
+        .output()
+        .unwrap();
+    let left = std::fs::metadata(&summary).map(|m| m.len());
+    let _ = Command::new("umount").arg(&dir).status();
+    let _ = std::fs::remove_dir(&dir);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{filler:?}; {stderr}");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("cannot write the summary"))
+        .expect("the summary's failure said");
+    assert_eq!(
+        line,
+        format!(
+            "daqd: {}: cannot write the summary: No space left on device (os error 28); the file is left empty or cut short: it holds no summary",
+            summary.display()
+        )
+    );
+    eprintln!("left: {left:?} bytes");
 }
 
 #[test]

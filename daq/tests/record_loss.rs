@@ -319,3 +319,122 @@ fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came
         let _ = std::fs::remove_file(f);
     }
 }
+
+#[test]
+fn daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a small tmpfs needs root");
+        return;
+    }
+    let dir = temp("full");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&dir)
+        .status();
+    if !mounted.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    let prefix = format!("loss-{}-full/", std::process::id());
+    let json = temp("full.json");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "30", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The report on a disk with room, the record on the full one: it
+    // fails at its first sync, a second in.
+    let log = spawn_logger(&prefix, &[], &json, &dir.join("r.mcap")).finish();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
+    let _ = daemon.wait();
+    let _ = Command::new("umount").arg(&dir).status();
+    let _ = std::fs::remove_dir(&dir);
+    let stderr = String::from_utf8_lossy(&log.stderr);
+    eprintln!("{stderr}");
+    assert_eq!(log.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(" ticks, "), "the counts: {stderr}");
+    let lacks = stderr
+        .lines()
+        .find(|l| l.starts_with("daq-log: record lacks "))
+        .expect("what the record lacks");
+    assert!(
+        lacks.contains("the daemon was still running when it failed")
+            && lacks.contains("No space left on device"),
+        "{lacks}"
+    );
+    assert!(
+        stderr
+            .lines()
+            .last()
+            .is_some_and(|l| l.starts_with("daq-log: RECORDING FAILED: ")
+                && l.contains("No space left on device (os error 28)")
+                && l.contains("daq-log recover")),
+        "{stderr}"
+    );
+    let text = std::fs::read_to_string(&json).expect("--report-json, written anyway");
+    let _ = std::fs::remove_file(&json);
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(
+        v["failed"]
+            .as_str()
+            .is_some_and(|f| f.contains("os error 28")),
+        "{text}"
+    );
+}
+
+#[test]
+fn daq_log_with_no_daemon_says_so_exits_1_and_leaves_no_file() {
+    let path = temp("nobody.mcap");
+    let _ = std::fs::remove_file(&path);
+    let prefix = format!("loss-{}-nobody/", std::process::id());
+    let out = daq_log()
+        .args(["record", "--ipc-prefix", &prefix, "--duration", "1s"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.lines().last().is_some_and(|l| l
+            == format!(
+                "daq-log: no tick recorded: no daemon published on `{prefix}` while daq-log ran; the empty record was removed"
+            )),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("record lacks 0 ticks"), "{stderr}");
+    assert!(!path.exists(), "an empty record blocks its name");
+}
+
+#[test]
+fn daq_log_refused_a_subscriber_slot_leaves_no_file() {
+    let path = temp("no-slot.mcap");
+    let _ = std::fs::remove_file(&path);
+    let config = daq::ipc::IpcConfig {
+        prefix: format!("loss-{}-slots/", std::process::id()),
+        ..daq::ipc::IpcConfig::default()
+    };
+    let node = daq::ipc::node(&config, "test_holder").unwrap();
+    let mut held = Vec::new();
+    while let Ok(s) = daq::ipc::open_state_subscriber(&node, &config, 16) {
+        held.push(s);
+    }
+    assert_eq!(held.len(), config.max_subscribers);
+    let out = daq_log()
+        .args(["record", "--ipc-prefix", &config.prefix, "--duration", "1s"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    drop(held);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("subscriber slots ([ipc] max_subscribers) are taken"),
+        "{stderr}"
+    );
+    assert!(!path.exists(), "a refused recorder left {}", path.display());
+}

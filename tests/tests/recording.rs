@@ -351,7 +351,10 @@ fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
     // Older than anything recorded: a crashed record awaiting recovery and
     // a colleague's run, which --keep-total never deletes, and an earlier
     // run's split file, which it does.
-    let foreign = [dir.join("crashed.mcap"), dir.join("rig-colleague-0000.mcap")];
+    let foreign = [
+        dir.join("crashed.mcap"),
+        dir.join("rig-colleague-0000.mcap"),
+    ];
     let earlier = dir.join("rig-20200101T000000Z-0000.mcap");
     for f in foreign.iter().chain([&earlier]) {
         std::fs::write(f, vec![0; 1 << 20]).unwrap();

@@ -615,7 +615,10 @@ fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
             caught += 1;
             break;
         }
-        assert_eq!(caught, 1, "{tool} never caught reading the file as it shrank");
+        assert_eq!(
+            caught, 1,
+            "{tool} never caught reading the file as it shrank"
+        );
     }
     for p in [path, copy, csv] {
         let _ = std::fs::remove_file(p);

@@ -395,6 +395,8 @@ pub fn run(
         Some(Ok(mut report)) => {
             // The daemon knows its own last tick, stop event or not.
             report.daemon_last_seq = Some(finished.output.last.seq);
+            // A file that failed (a full disk) still says what it holds.
+            summary.record_error.clone_from(&report.failed);
             summary.record = Some(report);
         }
         // The summary is written whatever happened to the record.

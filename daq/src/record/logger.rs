@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
-use super::writer::{RecordReport, Recorder, Split};
+use super::writer::{RecordError, RecordReport, Recorder, Split};
 use crate::config::Config;
 use crate::ipc::{self, IpcConfig};
 
@@ -77,7 +77,10 @@ pub fn record(
 
 /// [`record`], and on a failure of the file (disk full, say) also stores
 /// the OS error number into `failure` at once (-1 when it is not the
-/// OS's), so that the daemon can say so while it runs.
+/// OS's), so that the daemon can say so while it runs. A file that fails
+/// while recording ends the recording with a report all the same: what the
+/// file held at its last sync, and the failure ([`RecordReport::failed`]);
+/// `Err` is a recording that could not start.
 pub fn record_reporting(
     ipc_config: &IpcConfig,
     options: &LogOptions,
@@ -85,65 +88,87 @@ pub fn record_reporting(
     on_start: impl FnOnce(),
     failure: &AtomicI32,
 ) -> Result<RecordReport, String> {
-    let failed = |e: super::writer::RecordError| {
-        failure.store(e.os_error().unwrap_or(-1), Ordering::Relaxed);
-        e.to_string()
-    };
+    let failed = |e: &RecordError| failure.store(e.os_error().unwrap_or(-1), Ordering::Relaxed);
     let node = ipc::node(ipc_config, "daq_log").map_err(|e| e.to_string())?;
     let health = ipc::open_health_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let events = ipc::open_events_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
-    let mut recorder = Recorder::create(&options.path, options.split).map_err(failed)?;
+    let mut recorder = Recorder::create(&options.path, options.split).map_err(|e| {
+        failed(&e);
+        e.to_string()
+    })?;
     // The state port last, just before the loop's first receive: a
     // lockstep daemon starts on it, and ticks reach it only once that
-    // receive has attached it (docs/ipc.md).
-    let state =
-        ipc::open_state_subscriber(&node, ipc_config, options.buffer).map_err(|e| e.to_string())?;
+    // receive has attached it (docs/ipc.md). Refused (every subscriber
+    // slot taken), the file just made is removed: it would only block the
+    // name.
+    let state = match ipc::open_state_subscriber(&node, ipc_config, options.buffer) {
+        Ok(state) => state,
+        Err(e) => {
+            recorder.discard();
+            return Err(e.to_string());
+        }
+    };
     on_start();
     let started = Instant::now();
-    loop {
-        let stopping = stop.load(Ordering::Relaxed)
-            || options.duration.is_some_and(|d| started.elapsed() >= d);
-        let mut busy = false;
-        // The configuration at start, and again whenever it changes (a
-        // calibration loaded): each is a metadata record; the last wins.
-        while let Ok(Some(c)) = config.receive() {
-            let c = c.payload();
-            let m = metadata(
-                &c.toml(),
-                &ipc::from_fixed(&c.daemon_version),
-                c.calibration_hash,
-            );
-            recorder.set_metadata(m).map_err(failed)?;
-        }
-        // At most a batch of ticks before health and events get their
-        // turn: a lockstep daemon that waits for this recorder never lets
-        // the state buffer run dry, and health (a 64-report buffer) and
-        // events must not overflow meanwhile.
-        for _ in 0..STATE_BATCH {
-            let Ok(Some(sample)) = state.receive() else {
+    let mut run = || -> Result<(), RecordError> {
+        loop {
+            let stopping = stop.load(Ordering::Relaxed)
+                || options.duration.is_some_and(|d| started.elapsed() >= d);
+            let mut busy = false;
+            // The configuration at start, and again whenever it changes (a
+            // calibration loaded): each is a metadata record; the last wins.
+            while let Ok(Some(c)) = config.receive() {
+                let c = c.payload();
+                let m = metadata(
+                    &c.toml(),
+                    &ipc::from_fixed(&c.daemon_version),
+                    c.calibration_hash,
+                );
+                recorder.set_metadata(m)?;
+            }
+            // At most a batch of ticks before health and events get their
+            // turn: a lockstep daemon that waits for this recorder never lets
+            // the state buffer run dry, and health (a 64-report buffer) and
+            // events must not overflow meanwhile.
+            for _ in 0..STATE_BATCH {
+                let Ok(Some(sample)) = state.receive() else {
+                    break;
+                };
+                recorder.state(sample.payload())?;
+                busy = true;
+            }
+            while let Ok(Some(sample)) = health.receive() {
+                recorder.health(sample.payload())?;
+                busy = true;
+            }
+            while let Ok(Some(sample)) = events.receive() {
+                recorder.event(sample.payload())?;
+                busy = true;
+            }
+            recorder.maintain()?;
+            if stopping && !busy {
                 break;
-            };
-            recorder.state(sample.payload()).map_err(failed)?;
-            busy = true;
+            }
+            if !busy {
+                std::thread::sleep(Duration::from_millis(1));
+            }
         }
-        while let Ok(Some(sample)) = health.receive() {
-            recorder.health(sample.payload()).map_err(failed)?;
-            busy = true;
+        Ok(())
+    };
+    match run() {
+        Ok(()) => {
+            let at_last_sync = recorder.synced().clone();
+            recorder.finish().or_else(|e| {
+                failed(&e);
+                Ok(at_last_sync.failed_by(&e))
+            })
         }
-        while let Ok(Some(sample)) = events.receive() {
-            recorder.event(sample.payload()).map_err(failed)?;
-            busy = true;
-        }
-        recorder.maintain().map_err(failed)?;
-        if stopping && !busy {
-            break;
-        }
-        if !busy {
-            std::thread::sleep(Duration::from_millis(1));
+        Err(e) => {
+            failed(&e);
+            Ok(recorder.synced().clone().failed_by(&e))
         }
     }
-    recorder.finish().map_err(failed)
 }
 
 /// A recorder running on its own thread.

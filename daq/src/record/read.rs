@@ -218,8 +218,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         let _ = std::fs::remove_file(output);
         match e {
             Copy::Write(e) => fail(format!(
-                "{e}{}; the partial copy was removed",
-                super::writer::os_reason(&e)
+                "{}; the partial copy was removed",
+                super::writer::reason(&e)
             )),
             Copy::Read(e) => e,
         }

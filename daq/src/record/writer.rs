@@ -30,8 +30,8 @@ pub enum RecordError {
         /// The reason.
         source: std::io::Error,
     },
-    /// The MCAP writer failed (an I/O failure names the OS's reason).
-    #[error("{}: {source}{}", path.display(), os_reason(source))]
+    /// The MCAP writer failed (an I/O failure says the OS's reason alone).
+    #[error("{}: {}", path.display(), reason(source))]
     Mcap {
         /// The file.
         path: PathBuf,
@@ -66,11 +66,12 @@ pub fn create_record_file(path: &Path) -> std::io::Result<File> {
         })
 }
 
-/// ": <the OS's reason>" for an MCAP error that is an I/O error.
-pub(crate) fn os_reason(error: &mcap::McapError) -> String {
+/// What went wrong: for an MCAP error that is an I/O error, the OS's
+/// reason ("No space left on device (os error 28)").
+pub(crate) fn reason(error: &mcap::McapError) -> String {
     match error {
-        mcap::McapError::Io(io) => format!(": {io}"),
-        _ => String::new(),
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
     }
 }
 
@@ -133,6 +134,10 @@ pub struct RecordReport {
     pub last_seq: Option<u64>,
     /// The daemon's last tick, when its stop event was recorded.
     pub daemon_last_seq: Option<u64>,
+    /// Why the file failed while recording (a full disk), naming it. The
+    /// counts are then of what the file held at its last sync, and every
+    /// tick after that is lacking.
+    pub failed: Option<String>,
 }
 
 impl RecordReport {
@@ -174,17 +179,30 @@ impl RecordReport {
         self.daemon_last_seq.map(|end| end.saturating_sub(last))
     }
 
+    /// This report, of a file that failed with `error`.
+    pub fn failed_by(self, error: &RecordError) -> Self {
+        Self {
+            failed: Some(error.to_string()),
+            ..self
+        }
+    }
+
     /// Every tick the record lacks, start and end included.
     pub fn lost(&self) -> u64 {
         self.before_join() + self.missing + self.after_leave().unwrap_or(0)
     }
 
     /// "N ticks before the recorder joined, N missing in M gaps, N after it
-    /// left", as a person reads it.
+    /// left" (or "... after it failed: why"), as a person reads it.
     pub fn coverage_text(&self) -> String {
-        let after = match self.after_leave() {
-            Some(n) => format!("{n} after it left"),
-            None => "the daemon was still running when it left".to_owned(),
+        let after = match (self.after_leave(), &self.failed) {
+            (Some(n), None) => format!("{n} after it left"),
+            (None, None) => "the daemon was still running when it left".to_owned(),
+            (Some(n), Some(why)) => format!("{n} after it failed: {why}"),
+            (None, Some(why)) => format!(
+                "every tick after seq {} (the daemon was still running when it failed: {why})",
+                self.last_seq.unwrap_or(0)
+            ),
         };
         format!(
             "{} ticks before the recorder joined, {} missing in {} gaps, {after}",
@@ -337,6 +355,8 @@ pub struct Recorder {
     metadata: Option<BTreeMap<String, String>>,
     last_sync: Instant,
     report: RecordReport,
+    /// The report at the last sync: what the files surely hold.
+    synced: RecordReport,
     buffer: Vec<u8>,
 }
 
@@ -370,9 +390,11 @@ impl Recorder {
             metadata: None,
             last_sync: Instant::now(),
             report: RecordReport::default(),
+            synced: RecordReport::default(),
             buffer: Vec::with_capacity(2048),
         };
         recorder.open_next()?;
+        recorder.synced = recorder.report.clone();
         Ok(recorder)
     }
 
@@ -464,13 +486,17 @@ impl Recorder {
             .split
             .time
             .is_some_and(|limit| opened.elapsed() >= limit);
+        let mut synced = self.report.clone();
+        synced.bytes += bytes;
         if by_size || by_time {
             if let Some(file) = self.file.take() {
                 self.report.bytes += file.finish()?;
             }
             self.open_next()?;
             self.prune()?;
+            synced = self.report.clone();
         }
+        self.synced = synced;
         Ok(())
     }
 
@@ -527,7 +553,11 @@ impl Recorder {
         let mut files: Vec<(std::time::SystemTime, u64, PathBuf)> = std::fs::read_dir(folder)
             .map_err(io)?
             .filter_map(Result::ok)
-            .filter(|e| e.file_name().to_str().is_some_and(|n| self.is_split_name(n)))
+            .filter(|e| {
+                e.file_name()
+                    .to_str()
+                    .is_some_and(|n| self.is_split_name(n))
+            })
             .filter_map(|e| {
                 let m = e.metadata().ok()?;
                 Some((m.modified().ok()?, m.len(), e.path()))
@@ -558,6 +588,20 @@ impl Recorder {
     /// What has been recorded so far.
     pub fn report(&self) -> &RecordReport {
         &self.report
+    }
+
+    /// What the files held at the last sync: all that a file which failed
+    /// since surely holds.
+    pub fn synced(&self) -> &RecordReport {
+        &self.synced
+    }
+
+    /// Removes the files of a recording that recorded nothing.
+    pub fn discard(mut self) {
+        drop(self.file.take());
+        for file in &self.report.files {
+            let _ = std::fs::remove_file(file);
+        }
     }
 
     /// Finishes the last file (summary, index, footer) and reports.

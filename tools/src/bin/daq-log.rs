@@ -116,11 +116,18 @@ fn run(args: Args) -> Result<(), String> {
                     ""
                 }
             );
-            eprintln!(
-                "daq-log: record lacks {} ticks: {}",
-                report.lost(),
-                report.coverage_text()
-            );
+            if report.states > 0 || report.failed.is_some() {
+                eprintln!(
+                    "daq-log: record lacks {}{} ticks: {}",
+                    if report.failed.is_some() && report.after_leave().is_none() {
+                        "at least "
+                    } else {
+                        ""
+                    },
+                    report.lost(),
+                    report.coverage_text()
+                );
+            }
             if report.gaps > 0 {
                 eprintln!(
                     "daq-log: WARNING: samples were lost: the gaps are in the file on daq-log/gaps"
@@ -130,6 +137,40 @@ fn run(args: Args) -> Result<(), String> {
                 let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
                 std::fs::write(&path, json)
                     .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            }
+            if let Some(why) = &report.failed {
+                return Err(format!(
+                    "RECORDING FAILED: {why}; the counts above are of what the file held at its last sync; `daq-log recover` saves it into a whole file"
+                ));
+            }
+            if report.states == 0 {
+                // Not what was asked for; an empty file would only block
+                // the name (records are never overwritten).
+                let empty = report.health + report.events == 0;
+                if empty {
+                    for file in &report.files {
+                        let _ = std::fs::remove_file(file);
+                    }
+                }
+                return Err(format!(
+                    "no tick recorded: no daemon published on `{}` while daq-log ran; {}",
+                    ipc.prefix,
+                    if empty {
+                        "the empty record was removed".to_owned()
+                    } else {
+                        format!(
+                            "{} kept for its {} health and {} events",
+                            report
+                                .files
+                                .iter()
+                                .map(|p| p.display().to_string())
+                                .collect::<Vec<_>>()
+                                .join(", "),
+                            report.health,
+                            report.events
+                        )
+                    }
+                ));
             }
             Ok(())
         }

@@ -788,7 +788,7 @@ impl Config {
         self.mock.validate().map_err(|e| match e {
             drivers::mock::MockConfigError::Invalid { key, expected } => ConfigError::Invalid {
                 key: format!("mock.{key}"),
-                expected: expected.to_owned(),
+                expected,
             },
             other => ConfigError::Syntax(other.to_string()),
         })

@@ -61,31 +61,66 @@ impl Default for CellsConfig {
 }
 
 impl CellsConfig {
-    /// Checks every value's range; names the first bad key.
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
-        if self.gain.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
-            return Err(("gain", "four finite numbers > 0 (N per count)"));
-        }
-        if self
-            .offset
+    /// Checks every value's range; names the first bad key and says what
+    /// it expected and what it got. The plate is a lab's: cells and the
+    /// rig's mount within half a metre of its centre, gains within a
+    /// factor 100 of the nominal one, offsets and noise within the ADC's
+    /// range.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let (lo, hi) = (
+            NOMINAL_GAIN_N_PER_COUNT / 100.0,
+            NOMINAL_GAIN_N_PER_COUNT * 100.0,
+        );
+        if let Some(g) = self
+            .gain
             .iter()
-            .chain(&self.x)
-            .chain(&self.y)
-            .any(|v| !v.is_finite())
+            .find(|g| !(g.is_finite() && (lo..=hi).contains(*g)))
         {
-            return Err(("offset/x/y", "finite numbers"));
-        }
-        if !(self.noise.is_finite() && self.noise >= 0.0) {
-            return Err(("noise", "a finite number >= 0 (counts)"));
+            return Err((
+                "gain",
+                format!(
+                    "four gains from {lo:.3e} to {hi:.3e} N per count (a factor 100 of the nominal), got {g:e}"
+                ),
+            ));
         }
         if !(8..=31).contains(&self.adc_bits) {
-            return Err(("adc_bits", "a whole number from 8 to 31"));
+            return Err((
+                "adc_bits",
+                format!("a whole number from 8 to 31, got {}", self.adc_bits),
+            ));
         }
-        if !self.mount_x.is_finite() || !self.mount_y.is_finite() {
-            return Err(("mount_x/mount_y", "finite numbers (m)"));
+        let rail = f64::from(1u32 << (self.adc_bits - 1));
+        if let Some(o) = self
+            .offset
+            .iter()
+            .find(|o| !(o.is_finite() && o.abs() < rail))
+        {
+            return Err((
+                "offset",
+                format!("four offsets inside the ADC's +-{rail} counts, got {o:e}"),
+            ));
+        }
+        if !(self.noise.is_finite() && self.noise >= 0.0 && self.noise < rail) {
+            return Err((
+                "noise",
+                format!("0 to {rail} counts (the ADC's range), got {:e}", self.noise),
+            ));
+        }
+        let on_plate = |v: &f64| v.is_finite() && v.abs() <= 0.5;
+        if let Some(v) = self.x.iter().chain(&self.y).find(|v| !on_plate(v)) {
+            return Err((
+                "x/y",
+                format!("cell positions within 0.5 m of the plate's centre, got {v:e}"),
+            ));
+        }
+        if let Some(v) = [self.mount_x, self.mount_y].iter().find(|v| !on_plate(v)) {
+            return Err((
+                "mount_x/mount_y",
+                format!("the rig's mount within 0.5 m of the plate's centre, got {v:e}"),
+            ));
         }
         if spread_matrix(&self.x, &self.y).is_none() {
-            return Err(("x/y", "cells not all on one line"));
+            return Err(("x/y", "cells not all on one line".to_owned()));
         }
         Ok(())
     }
@@ -205,6 +240,9 @@ mod tests {
             y: [0.0; CELL_COUNT],
             ..CellsConfig::default()
         };
-        assert_eq!(config.validate(), Err(("x/y", "cells not all on one line")));
+        assert_eq!(
+            config.validate(),
+            Err(("x/y", "cells not all on one line".to_owned()))
+        );
     }
 }

@@ -80,8 +80,8 @@ pub enum MockConfigError {
     Invalid {
         /// The key, relative to `[mock]`.
         key: String,
-        /// What was expected.
-        expected: &'static str,
+        /// What was expected, and what was got.
+        expected: String,
     },
     /// The disturbance could not be set up.
     #[error(transparent)]
@@ -101,20 +101,33 @@ impl MockConfig {
         self.cells
             .validate()
             .map_err(|(k, e)| invalid(format!("cells.{k}"), e))?;
-        if !self.q0_deg.is_finite() || self.q0_deg.abs() >= self.plant.end_stop_deg {
+        if !self.q0_deg.is_finite() || self.q0_deg.abs() >= self.plant.end_stop_deg.min(180.0) {
             return Err(invalid(
                 "q0_deg".into(),
-                "a finite angle inside the end stops (degrees)",
+                format!(
+                    "an angle inside the end stops (|q0| below {} degrees), got {:e}",
+                    self.plant.end_stop_deg.min(180.0),
+                    self.q0_deg
+                ),
             ));
         }
         if !(1..=1_000_000).contains(&self.encoder_lines) {
             return Err(invalid(
                 "encoder_lines".into(),
-                "a whole number from 1 to 1000000",
+                format!(
+                    "a whole number from 1 to 1000000, got {}",
+                    self.encoder_lines
+                ),
             ));
         }
-        if !(self.supply_v > 0.0 && self.supply_v.is_finite()) {
-            return Err(invalid("supply_v".into(), "a finite voltage > 0 (V)"));
+        if !(self.supply_v > 0.0 && self.supply_v <= 48.0) {
+            return Err(invalid(
+                "supply_v".into(),
+                format!(
+                    "a voltage above 0 and at most 48 V (the motor is a 24 V one), got {:e}",
+                    self.supply_v
+                ),
+            ));
         }
         Disturbance::from_config(&self.disturbance)?;
         self.fault.validate()?;
@@ -595,12 +608,58 @@ mod tests {
     }
 
     #[test]
+    fn every_value_has_an_upper_bound_too() {
+        // The outside tester's values: each had passed and run.
+        type Set = fn(&mut MockConfig);
+        let cases: [(Set, &str); 10] = [
+            (
+                |c| c.supply_v = 1e300,
+                "mock.supply_v: expected a voltage above 0 and at most 48 V",
+            ),
+            (|c| c.plant.m1 = 1e300, "mock.plant.m1: expected"),
+            (|c| c.plant.izz = 1e-300, "mock.plant.izz: expected"),
+            (|c| c.plant.fc = 1e300, "mock.plant.fc: expected 0.000e0 to"),
+            (|c| c.plant.g = 1e300, "mock.plant.g: expected 9.7 to 9.9"),
+            (
+                |c| c.plant.contact_height = 1e300,
+                "mock.plant.contact_height: expected",
+            ),
+            (
+                |c| c.plant.end_stop_deg = 1e300,
+                "mock.plant.end_stop_deg: expected",
+            ),
+            (
+                |c| c.cells.noise = 1e300,
+                "mock.cells.noise: expected 0 to 32768 counts",
+            ),
+            (
+                |c| c.cells.offset = [1e300; 4],
+                "mock.cells.offset: expected",
+            ),
+            (
+                |c| c.cells.mount_x = 1e9,
+                "mock.cells.mount_x/mount_y: expected",
+            ),
+        ];
+        for (set, want) in cases {
+            let mut config = MockConfig::default();
+            set(&mut config);
+            let e = config.validate().unwrap_err().to_string();
+            assert!(e.starts_with(want) && e.contains(", got "), "{e}");
+        }
+        let mut config = MockConfig::default();
+        config.plant.end_stop_deg = 720.0;
+        config.q0_deg = 700.0;
+        assert!(config.validate().is_err());
+    }
+
+    #[test]
     fn bad_values_name_their_key() {
         let mut config = MockConfig::default();
         config.plant.ra = -1.0;
         assert_eq!(
             config.validate().unwrap_err().to_string(),
-            "mock.plant.ra: expected a finite number > 0"
+            "mock.plant.ra: expected 1.470e-1 to 1.470e3 ohm (within a factor 100 of Table 1's 1.47e1 ohm; further off is a slip of units), got -1e0"
         );
         config.plant.ra = f64::INFINITY;
         assert!(config.validate().is_err());

@@ -82,43 +82,70 @@ impl PlantParams {
         0.5 * self.inertia() * state.qd * state.qd + self.m2 * self.g * self.l * state.q.cos()
     }
 
-    /// Checks every parameter's range; names the first bad key.
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
-        let positive = [
-            ("m1", self.m1),
-            ("m2", self.m2),
-            ("izz", self.izz),
-            ("g", self.g),
-            ("l", self.l),
-            ("ra", self.ra),
-            ("ka", self.ka),
-            ("contact_height", self.contact_height),
-            ("end_stop_deg", self.end_stop_deg),
-            ("step_s", self.step_s),
+    /// Checks every parameter's range; names the first bad key and says
+    /// what it expected and what it got. The rig's own parameters lie
+    /// within a factor 100 of Table 1's (further off is a slip of units, mm
+    /// for m or g for kg, as the nominal model's check says); friction,
+    /// `kb` and the offsets `a` and `b` may also be 0; gravity is the
+    /// Earth's; the end stops lie within half a turn (or nowhere: `inf`).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let table = Self::default();
+        let scaled = [
+            ("m1", self.m1, table.m1, "kg", false),
+            ("m2", self.m2, table.m2, "kg", false),
+            ("izz", self.izz, table.izz, "kg m^2", false),
+            ("l", self.l, table.l, "m", false),
+            ("ra", self.ra, table.ra, "ohm", false),
+            ("ka", self.ka, table.ka, "N m/A", false),
+            (
+                "contact_height",
+                self.contact_height,
+                table.contact_height,
+                "m",
+                false,
+            ),
+            ("a", self.a, table.a, "m", true),
+            ("b", self.b, table.b, "m", true),
+            ("kb", self.kb, table.kb, "V s/rad", true),
+            ("fc", self.fc, table.fc, "N m", true),
+            ("fv", self.fv, table.fv, "N m s/rad", true),
         ];
-        for (key, value) in positive {
-            // An end stop may be infinitely far (none); nothing else may be.
-            let finite = value.is_finite() || key == "end_stop_deg" && value.is_infinite();
-            if !finite || value <= 0.0 {
-                return Err((key, "a finite number > 0"));
+        for (key, value, paper, unit, zero_ok) in scaled {
+            let (lo, hi) = (paper / 100.0, paper * 100.0);
+            let ok = value.is_finite() && value <= hi && (value >= lo || zero_ok && value >= 0.0);
+            if !ok {
+                let from = if zero_ok { 0.0 } else { lo };
+                return Err((
+                    key,
+                    format!(
+                        "{from:.3e} to {hi:.3e} {unit} (within a factor 100 of Table 1's {paper:e} {unit}; further off is a slip of units), got {value:e}"
+                    ),
+                ));
             }
         }
-        let non_negative = [
-            ("a", self.a),
-            ("b", self.b),
-            ("kb", self.kb),
-            ("fc", self.fc),
-            ("fv", self.fv),
-        ];
-        for (key, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err((key, "a finite number >= 0"));
-            }
+        if !(9.7..=9.9).contains(&self.g) {
+            return Err((
+                "g",
+                format!(
+                    "9.7 to 9.9 m/s^2 (gravity on the Earth's surface), got {:e}",
+                    self.g
+                ),
+            ));
+        }
+        let stop = self.end_stop_deg;
+        if !(stop == f64::INFINITY || stop > 0.0 && stop <= 180.0) {
+            return Err((
+                "end_stop_deg",
+                format!("an angle above 0 and at most 180 degrees, or inf for none, got {stop:e}"),
+            ));
         }
         if !(1e-6..=1e-3).contains(&self.step_s) {
             return Err((
                 "step_s",
-                "1e-6 to 0.001 s (finer than the 1 ms tick; at 1 us already 1000 RK4 steps a tick, finer only burns the loop's CPU)",
+                format!(
+                    "1e-6 to 0.001 s (finer than the 1 ms tick; at 1 us already 1000 RK4 steps a tick, finer only burns the loop's CPU), got {:e}",
+                    self.step_s
+                ),
             ));
         }
         Ok(())

@@ -717,3 +717,55 @@ fn a_stalled_loop_is_said_to_be_stalled_while_it_is() {
     assert!(warned < again);
     let _ = std::fs::remove_file(&config);
 }
+
+#[test]
+fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
+    let path = temp("existing.mcap");
+    std::fs::write(&path, "a colleague's record").unwrap();
+    let record = ["--record".as_ref(), path.as_os_str()];
+    for extra in [&["--check"][..], &["--duration", "1", "--quiet"][..]] {
+        let args: Vec<&std::ffi::OsStr> = record
+            .iter()
+            .copied()
+            .chain(extra.iter().map(|a| a.as_ref()))
+            .collect();
+        let (code, err) = daqd_within(&args, Duration::from_secs(20));
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("exists: a record is never overwritten"),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(&path).unwrap(),
+        "a colleague's record"
+    );
+    let _ = std::fs::remove_file(&path);
+    // A daemon running on the prefix: --check says the start would be
+    // refused.
+    let prefix = format!("cli-{}-busy/", std::process::id());
+    let mut running = daqd()
+        .args(["--duration", "60", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let socket = daq::ipc::stop::socket_path(&daq::ipc::IpcConfig {
+        prefix: prefix.clone(),
+        ..daq::ipc::IpcConfig::default()
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
+        assert!(Instant::now() < deadline, "the first daqd never served");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = daqd()
+        .args(["--check", "--probe-seconds", "0", "--ipc-prefix", &prefix])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(text.contains("another daqd serves"), "{text}");
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(running.id() as i32, libc::SIGTERM) };
+    assert!(running.wait().unwrap().success());
+}

@@ -329,6 +329,18 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
         println!("iceoryx2: {e}");
         return ExitCode::from(1);
     }
+    // Another daemon on this prefix (or on one that shares its stop
+    // socket's path) answers on the stop socket: the start would be
+    // refused.
+    let socket = daq::ipc::stop::socket_path(&config.ipc);
+    if std::os::unix::net::UnixStream::connect(&socket).is_ok() {
+        println!(
+            "iceoryx2: another daqd serves {} ([ipc] prefix {}): the start would be refused; stop it, or choose another prefix",
+            socket.display(),
+            config.ipc.prefix
+        );
+        return ExitCode::from(1);
+    }
     // A root that is not there yet is the start's to create, as the
     // daemon's user (under systemd in its RuntimeDirectory): made by a
     // check run as root it would be root's, and the daemon would refuse it.
@@ -412,6 +424,17 @@ fn main() -> ExitCode {
     };
     if let Err(e) = check_probe_seconds(args.probe_seconds) {
         eprintln!("daqd: {e}");
+        return ExitCode::from(2);
+    }
+    // A record is evidence: an existing file is refused here, by check and
+    // start alike (the recorder refuses it again when it creates the file).
+    if let Some(path) = &args.record
+        && std::fs::symlink_metadata(path).is_ok()
+    {
+        eprintln!(
+            "daqd: --record {}: exists: a record is never overwritten (remove it yourself, or name another file)",
+            path.display()
+        );
         return ExitCode::from(2);
     }
     if args.check {

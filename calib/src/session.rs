@@ -137,6 +137,7 @@ impl Session {
         let client = ipc::command_client(&node, ipc_config).map_err(|e| e.to_string())?;
         let config_sub =
             ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
+        eprintln!("{}", daq::cli::waiting_on("daq-calib", ipc_config));
         Ok(Self {
             _node: node,
             state,

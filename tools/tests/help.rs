@@ -2,8 +2,8 @@
 //! (clap takes `about` from the crate's description unless the program
 //! names its own).
 //!
-//! The tools are built for this test; `daqd`, `daqctl` and `daq-calib`
-//! belong to other crates and are looked for beside it, in the target
+//! The tools are built for this test; `daqd`, `daqctl`, `daq-calib` and
+//! `daq-ident` belong to other crates and are looked for beside it, in the target
 //! directory (`cargo test --workspace` builds them; alone:
 //! `cargo build -p daq -p calib --bins`).
 
@@ -36,7 +36,7 @@ fn workspace_binary(name: &str) -> PathBuf {
 
 #[test]
 fn every_programs_help_opens_with_its_own_job() {
-    let programs: [(&str, PathBuf, &str); 11] = [
+    let programs: [(&str, PathBuf, &str); 12] = [
         (
             "daq-board-sim",
             env!("CARGO_BIN_EXE_daq-board-sim").into(),
@@ -81,6 +81,11 @@ fn every_programs_help_opens_with_its_own_job() {
             "daq-calib",
             workspace_binary("daq-calib"),
             "Calibrates the four load cells",
+        ),
+        (
+            "daq-ident",
+            workspace_binary("daq-ident"),
+            "Identifies the rig's own model",
         ),
         (
             "daqd",

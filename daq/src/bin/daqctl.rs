@@ -101,6 +101,12 @@ enum What {
     },
     /// Mock only, output off: stand the simulated body up after a fall.
     StandUp,
+    /// The identification excitation ([excitation]): start it on the balancing rig, or stop it.
+    Excite {
+        /// start or stop.
+        #[arg(value_parser = ["start", "stop"])]
+        action: String,
+    },
     /// Print the daemon's latest tick state and health.
     Status,
     /// Print a service's messages as JSON lines (the MCAP recorder's encoding).
@@ -264,6 +270,12 @@ fn command(what: &What) -> Result<Option<Command>, String> {
             0.0,
         ),
         What::StandUp => Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0),
+        What::Excite { action } => Command::new(
+            command_kind::EXCITE,
+            if action == "start" { 1.0 } else { 0.0 },
+            0.0,
+            0.0,
+        ),
         What::Status
         | What::Echo { .. }
         | What::Hz { .. }

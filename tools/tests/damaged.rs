@@ -515,7 +515,7 @@ fn unmount(dir: &Path) {
 }
 
 #[test]
-fn recover_and_plot_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
+fn recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
     let path = record("full.mcap");
     let Some(dir) = small_disk("full-disk", "64k") else {
         let _ = std::fs::remove_file(path);
@@ -530,6 +530,12 @@ fn recover_and_plot_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
         &[path.as_os_str(), os("-o"), png.as_os_str()],
     );
     let plotted = png.exists();
+    let csv = dir.join("run.csv");
+    let export = run(
+        env!("CARGO_BIN_EXE_daq-export"),
+        &[path.as_os_str(), os("-o"), csv.as_os_str()],
+    );
+    let exported = csv.exists();
     unmount(&dir);
     let _ = std::fs::remove_file(&path);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -546,6 +552,15 @@ fn recover_and_plot_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
     assert_eq!(plot.status.code(), Some(1), "{err}");
     assert!(err.contains(&png.display().to_string()), "{err}");
     assert!(!plotted, "daq-plot left its partial output");
+    let err = String::from_utf8_lossy(&export.stderr);
+    eprintln!("{err}");
+    assert_eq!(export.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with(&format!("daq-export: {}: cannot write: ", csv.display()))
+            && err.contains("No space left on device"),
+        "{err}"
+    );
+    assert!(!exported, "daq-export left its partial output");
 }
 
 #[test]

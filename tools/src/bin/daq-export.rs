@@ -70,18 +70,27 @@ fn run(args: Args) -> Result<usize, String> {
             "standard output".into(),
         ),
     };
-    let fail = |e: std::io::Error| format!("{name}: cannot write: {e}");
-    csv::write_header(&mut out).map_err(fail)?;
-    let mut rows = 0;
-    for s in &rec.states {
-        let t = s.time_ns.saturating_sub(t0) as f64 * 1e-9;
-        if t >= from && t <= to {
-            csv::write_row(&mut out, s, t0).map_err(fail)?;
-            rows += 1;
+    let mut write = || -> std::io::Result<usize> {
+        csv::write_header(&mut out)?;
+        let mut rows = 0;
+        for s in &rec.states {
+            let t = s.time_ns.saturating_sub(t0) as f64 * 1e-9;
+            if t >= from && t <= to {
+                csv::write_row(&mut out, s, t0)?;
+                rows += 1;
+            }
         }
-    }
-    out.flush().map_err(fail)?;
-    Ok(rows)
+        out.flush()?;
+        Ok(rows)
+    };
+    write().map_err(|e| {
+        // A CSV cut short (a full disk) is removed, not left to be taken
+        // for the record's.
+        if let Some(p) = output {
+            let _ = std::fs::remove_file(p);
+        }
+        format!("{name}: cannot write: {e}")
+    })
 }
 
 fn main() -> ExitCode {

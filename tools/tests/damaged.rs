@@ -568,22 +568,27 @@ fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
     let path = record("shrink.mcap");
     let copy = temp("shrinking.mcap");
     let csv = temp("shrinking.csv");
+    let saved = temp("shrinking-saved.mcap");
     let name = copy.display().to_string();
     let tools = [
-        ("daq-log", env!("CARGO_BIN_EXE_daq-log")),
-        ("daq-export", env!("CARGO_BIN_EXE_daq-export")),
+        ("daq-log", "info", env!("CARGO_BIN_EXE_daq-log")),
+        ("daq-log", "recover", env!("CARGO_BIN_EXE_daq-log")),
+        ("daq-export", "", env!("CARGO_BIN_EXE_daq-export")),
     ];
-    for (tool, exe) in tools {
+    for (tool, what, exe) in tools {
         // The file is cut while the reader has it mapped (it is stopped
         // meanwhile); a reader that had already read it all finishes, so
         // a few tries.
         let mut caught = 0;
         for _ in 0..10 {
-            let _ = std::fs::remove_file(&copy);
+            for p in [&copy, &saved] {
+                let _ = std::fs::remove_file(p);
+            }
             std::fs::copy(&path, &copy).unwrap();
             let mut cmd = Command::new(exe);
-            match tool {
-                "daq-log" => cmd.arg("info").arg(&copy),
+            match what {
+                "info" => cmd.arg("info").arg(&copy),
+                "recover" => cmd.arg("recover").arg(&copy).arg(&saved),
                 _ => cmd.arg(&copy).arg("-o").arg(&csv),
             };
             let mut child = cmd
@@ -619,23 +624,24 @@ fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
             if out.status.success() {
                 continue;
             }
-            eprintln!("{tool}: {:?}: {err}", out.status);
-            assert_eq!(out.status.code(), Some(1), "{tool}: {err}");
+            eprintln!("{tool} {what}: {:?}: {err}", out.status);
+            assert_eq!(out.status.code(), Some(1), "{tool} {what}: {err}");
             assert_eq!(
                 err,
                 format!(
                     "{tool}: {name}: it shrank while being read (another process truncated or rewrote it); read it again once nothing writes it\n"
                 )
             );
+            assert!(!saved.exists(), "recover left its partial output");
             caught += 1;
             break;
         }
         assert_eq!(
             caught, 1,
-            "{tool} never caught reading the file as it shrank"
+            "{tool} {what} never caught reading the file as it shrank"
         );
     }
-    for p in [path, copy, csv] {
+    for p in [path, copy, csv, saved] {
         let _ = std::fs::remove_file(p);
     }
 }

@@ -206,7 +206,7 @@ pub struct Recovered {
 /// goes on at the next chunk that verifies. When the data section's CRC
 /// fails, the metadata and the attachments without a CRC of their own are
 /// left out too: nothing verifies them. When writing fails (a full disk),
-/// the partial output is removed.
+/// or the input shrinks while it is read, the partial output is removed.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
     let bytes = verify::open(input)?;
     let fail = |reason: String| ReadError::Write {
@@ -214,6 +214,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         reason,
     };
     let file = super::writer::create_record_file(output).map_err(|e| fail(e.to_string()))?;
+    let _partial = super::shrink::remove_if_shrunk(output);
     let copied = copy(&bytes, file).map_err(|e| {
         let _ = std::fs::remove_file(output);
         match e {

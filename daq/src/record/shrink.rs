@@ -3,9 +3,11 @@
 //! end the reader with "Bus error" and nothing else. While a record is
 //! mapped, its range and a message naming it are registered here; a SIGBUS
 //! inside a registered range writes that message and ends the process with
-//! exit status 1 (write(2) and _exit(2) only: async-signal-safe). A SIGBUS
-//! anywhere else goes to the handler there was before (Rust's own stack
-//! guard), or to the default action.
+//! exit status 1 (write(2) and _exit(2) only: async-signal-safe), after
+//! removing the output half written from it, if one is registered
+//! (unlink(2), async-signal-safe too). A SIGBUS anywhere else goes to the
+//! handler there was before (Rust's own stack guard), or to the default
+//! action.
 //!
 //! Why a handler and not reads into bounded buffers: the scanner hands out
 //! messages that borrow the mapped bytes, so a record of gigabytes is read
@@ -40,6 +42,37 @@ static REGISTERED: [Slot; SLOTS] = [const {
 
 /// The SIGBUS action before ours.
 static PREVIOUS: OnceLock<libc::sigaction> = OnceLock::new();
+
+/// A file that a shrink would leave half written (recover's output), as a
+/// NUL-terminated path, or null: the handler removes it before it exits.
+static PARTIAL: AtomicPtr<libc::c_char> = AtomicPtr::new(std::ptr::null_mut());
+
+/// While it lives, a shrink of a registered record also removes `path`.
+pub(crate) struct Partial;
+
+/// Has the handler remove `path` too (the output being written from a
+/// record), until the returned [`Partial`] drops.
+pub(crate) fn remove_if_shrunk(path: &std::path::Path) -> Partial {
+    use std::os::unix::ffi::OsStrExt;
+    if let Ok(c) = std::ffi::CString::new(path.as_os_str().as_bytes()) {
+        free(PARTIAL.swap(c.into_raw(), Ordering::AcqRel));
+    }
+    Partial
+}
+
+impl Drop for Partial {
+    fn drop(&mut self) {
+        free(PARTIAL.swap(std::ptr::null_mut(), Ordering::AcqRel));
+    }
+}
+
+fn free(path: *mut libc::c_char) {
+    if !path.is_null() {
+        // SAFETY: every pointer stored in PARTIAL came from
+        // CString::into_raw, and was swapped out here once.
+        drop(unsafe { std::ffi::CString::from_raw(path) });
+    }
+}
 
 /// A record's map, registered: dropping it ends the registration, then
 /// unmaps.
@@ -135,9 +168,14 @@ extern "C" fn on_sigbus(
         let start = s.start.load(Ordering::Acquire);
         if start != 0 && address >= start && address < s.end.load(Ordering::Acquire) {
             let message = s.message.load(Ordering::Acquire);
-            // SAFETY: write(2) and _exit(2) are async-signal-safe; the
-            // message lives while its range is registered.
+            let partial = PARTIAL.load(Ordering::Acquire);
+            // SAFETY: unlink(2), write(2) and _exit(2) are
+            // async-signal-safe; the message lives while its range is
+            // registered, the path while it is in PARTIAL.
             unsafe {
+                if !partial.is_null() {
+                    libc::unlink(partial);
+                }
                 if !message.is_null() {
                     libc::write(2, message.cast(), s.message_len.load(Ordering::Acquire));
                 }

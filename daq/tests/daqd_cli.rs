@@ -769,3 +769,33 @@ fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
     unsafe { libc::kill(running.id() as i32, libc::SIGTERM) };
     assert!(running.wait().unwrap().success());
 }
+
+#[test]
+fn check_into_a_closed_pipe_ends_quietly_and_a_running_daqd_outlives_its_closed_pipe() {
+    // `daqd --check | head -1`: no panic (exit 101).
+    let mut child = daqd()
+        .args(["--check", "--probe-seconds", "0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(101), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // A running daemon whose status lines go into a pipe nobody reads any
+    // more must not die of SIGPIPE (it would end with the output on): it
+    // runs to its end and exits 0.
+    let prefix = format!("cli-{}-pipe/", std::process::id());
+    let mut child = daqd()
+        .args(["--duration", "2", "--ipc-prefix", &prefix])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status}");
+}

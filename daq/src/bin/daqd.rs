@@ -388,6 +388,14 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // `daqd --check | head -1` and `--print-config | head` end quietly, as
+    // any Unix tool does. Only these, which drive nothing: a running daemon
+    // must never die of SIGPIPE (a closed pipe on its status lines), which
+    // would end it without switching the output off; it ignores it, and
+    // its console drops what it cannot write.
+    if args.check || args.print_config {
+        daq::cli::end_quietly_on_a_closed_pipe();
+    }
     // What the helper threads report (the serial link's reconnections, and
     // why one failed) goes to stderr, the journal under systemd. The loop's
     // thread never logs.

@@ -23,6 +23,9 @@ pub struct Rate {
     pub missing: u64,
     /// Messages received.
     pub received: u64,
+    /// How often the sequence numbers went back: a daemon that restarted
+    /// (or a replay that began again). Intervals are then counted afresh.
+    pub restarts: u64,
 }
 
 impl Rate {
@@ -37,10 +40,15 @@ impl Rate {
     /// A message with this sequence number at this time.
     pub fn add(&mut self, seq: Option<u64>, time_ns: u64) {
         self.received += 1;
-        if let (Some(seq), Some(last)) = (seq, self.last_seq)
-            && seq > last + 1
-        {
-            self.missing += seq - last - 1;
+        if let (Some(seq), Some(last)) = (seq, self.last_seq) {
+            if seq > last + 1 {
+                self.missing += seq - last - 1;
+            } else if seq <= last {
+                // A new run: its first interval is not the loop's.
+                self.restarts += 1;
+                self.intervals_ns.clear();
+                self.last_ns = None;
+            }
         }
         if seq.is_some() {
             self.last_seq = seq;
@@ -75,8 +83,12 @@ impl Rate {
             .map(|d| (d - mean).powi(2))
             .sum::<f64>()
             / n as f64;
+        let restarts = match self.restarts {
+            0 => String::new(),
+            n => format!("  restarts: {n} (seq went back: the figures are the latest run's)"),
+        };
         Some(format!(
-            "average rate: {:.3} Hz  min: {:.3} ms  max: {:.3} ms  std dev: {:.3} ms  window: {n}  missing: {}",
+            "average rate: {:.3} Hz  min: {:.3} ms  max: {:.3} ms  std dev: {:.3} ms  window: {n}  missing: {}{restarts}",
             1e9 / mean,
             min * 1e-6,
             max * 1e-6,
@@ -118,6 +130,28 @@ pub fn hz(follow: &Follow, window: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restarted_daemon_is_counted_and_its_gap_is_no_interval() {
+        let mut r = Rate::new(10);
+        // A run to seq 3, then the daemon restarts 4.9 s later at seq 1.
+        for (seq, t) in [
+            (1, 0),
+            (2, 1_000_000),
+            (3, 2_000_000),
+            (1, 4_902_000_000),
+            (2, 4_903_000_000),
+        ] {
+            r.add(Some(seq), t);
+        }
+        assert_eq!((r.missing, r.restarts), (0, 1));
+        let line = r.line().unwrap();
+        assert!(
+            line.starts_with("average rate: 1000.000 Hz") && line.contains("max: 1.000 ms"),
+            "{line}"
+        );
+        assert!(line.contains("restarts: 1"), "{line}");
+    }
 
     #[test]
     fn the_rate_is_over_the_window_and_gaps_are_counted() {

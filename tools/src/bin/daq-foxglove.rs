@@ -90,7 +90,8 @@ fn main() -> ExitCode {
     let bind = options.bind;
     let listening = |port: u16| {
         println!(
-            "daq-foxglove: serving ws://{bind}:{port} (commands {})",
+            "daq-foxglove: serving {} (commands {})",
+            bridge::url(bind, port),
             if options.allow_commands {
                 "allowed"
             } else {

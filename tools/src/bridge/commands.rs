@@ -10,6 +10,7 @@
 //! each request becomes a job for one command thread, which holds the
 //! iceoryx2 client, and answers the responder when the daemon replies.
 
+use std::collections::HashMap;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -27,6 +28,27 @@ use serde_json::{Value, json};
 
 /// How long a command waits for the daemon's reply (docs/ipc.md, C2).
 const REPLY_WAIT: Duration = Duration::from_secs(2);
+
+/// Calls other than disarm one client may have in flight in the bridge;
+/// beyond them a call is answered at once with an error. The SDK refuses
+/// ("Too many requests") a client's call when 32 of its calls hold its
+/// permits: the bridge holds at most these, so a disarm always finds one.
+pub const MAX_CALLS_IN_FLIGHT: usize = 8;
+
+/// Encodings a disarm is accepted in (its body is never read); the
+/// server lists them as its supported encodings, which the SDK checks a
+/// call without a declared request encoding against.
+pub const DISARM_ENCODINGS: [&str; 9] = [
+    "json",
+    "protobuf",
+    "flatbuffer",
+    "ros1",
+    "cdr",
+    "cbor",
+    "msgpack",
+    "text",
+    "binary",
+];
 
 /// Sends one command and returns the daemon's reply.
 type SendFn<'a> = dyn FnMut(Command) -> Result<Reply, String> + 'a;
@@ -78,6 +100,8 @@ pub struct Gate {
     jobs: Mutex<mpsc::Sender<Job>>,
     ipc: IpcConfig,
     gains: Mutex<Option<Gains>>,
+    /// Calls other than disarm in flight, by client.
+    in_flight: Mutex<HashMap<u32, usize>>,
 }
 
 impl Gate {
@@ -94,6 +118,7 @@ impl Gate {
             jobs: Mutex::new(tx),
             ipc: ipc.clone(),
             gains: Mutex::new(None),
+            in_flight: Mutex::new(HashMap::new()),
         }))
     }
 
@@ -111,6 +136,30 @@ impl Gate {
             joint: [c.joint.kp, c.joint.kv],
             operational: [c.operational.kp, c.operational.kv],
         });
+    }
+
+    /// Takes one of `client`'s call slots, or says why not.
+    fn take_slot(&self, client: u32) -> Result<(), String> {
+        let mut in_flight = self.in_flight.lock().unwrap_or_else(|e| e.into_inner());
+        let n = in_flight.entry(client).or_insert(0);
+        if *n >= MAX_CALLS_IN_FLIGHT {
+            return Err(format!(
+                "busy: {n} calls of this client in flight; disarm is never refused"
+            ));
+        }
+        *n += 1;
+        Ok(())
+    }
+
+    /// Gives back one of `client`'s call slots.
+    fn free_slot(&self, client: u32) {
+        let mut in_flight = self.in_flight.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(n) = in_flight.get_mut(&client) {
+            *n = n.saturating_sub(1);
+            if *n == 0 {
+                in_flight.remove(&client);
+            }
+        }
     }
 
     fn gains(&self) -> Option<Gains> {
@@ -181,6 +230,8 @@ struct CommandService {
     gate: Arc<Gate>,
     /// The command a request asks for.
     parse: Parse,
+    /// Whether this is disarm (its request is never read).
+    disarm: bool,
 }
 
 /// A request's JSON: an empty payload is an empty object.
@@ -193,38 +244,47 @@ fn request_json(request: &Request) -> Result<Value, String> {
         .map_err(|e| format!("{}: the request is not JSON: {e}", request.service_name()))
 }
 
+/// Disarms through the daemon's stop socket, on a thread of its own:
+/// never behind another command, never refused for want of a slot.
+fn disarm(ipc: IpcConfig, responder: Responder) {
+    std::thread::spawn(move || {
+        let answer = match ipc::stop::disarm(&ipc, REPLY_WAIT) {
+            Ok(ipc::stop::StopAnswer::Accepted { state, faults }) => Ok(json!({
+                "accepted": true,
+                "state": state,
+                "faults": fault::describe(faults),
+                "reason": "disarmed: output off",
+            })
+            .to_string()
+            .into_bytes()),
+            Ok(ipc::stop::StopAnswer::Refused(reason)) => Err(format!("refused by daqd: {reason}")),
+            Err(e) => Err(e),
+        };
+        responder.respond(answer);
+    });
+}
+
 impl Handler for CommandService {
     fn call(&self, request: Request, responder: Responder) {
+        // A disarm, whatever its body or encoding says.
+        if self.disarm {
+            return disarm(self.gate.ipc.clone(), responder);
+        }
         let command = request_json(&request).and_then(|v| (self.parse)(&v));
         let command = match command {
             Ok(c) => c,
             Err(e) => return responder.respond(Err::<Vec<u8>, _>(e)),
         };
-        if command.kind == command_kind::DISARM {
-            // The stop socket, on a thread of its own: never behind
-            // another command, never refused for want of a client slot.
-            let ipc = self.gate.ipc.clone();
-            std::thread::spawn(move || {
-                let answer = match ipc::stop::disarm(&ipc, REPLY_WAIT) {
-                    Ok(ipc::stop::StopAnswer::Accepted { state, faults }) => Ok(json!({
-                        "accepted": true,
-                        "state": state,
-                        "faults": fault::describe(faults),
-                        "reason": "disarmed: output off",
-                    })
-                    .to_string()
-                    .into_bytes()),
-                    Ok(ipc::stop::StopAnswer::Refused(reason)) => {
-                        Err(format!("refused by daqd: {reason}"))
-                    }
-                    Err(e) => Err(e),
-                };
-                responder.respond(answer);
-            });
-            return;
+        let client = request.client_id().into();
+        if let Err(e) = self.gate.take_slot(client) {
+            // Answered now: the SDK's permit is free again.
+            return responder.respond(Err::<Vec<u8>, _>(e));
         }
+        let gate = Arc::clone(&self.gate);
         self.gate.submit(Box::new(move |send: &mut SendFn<'_>| {
-            responder.respond(answer(send(command)));
+            let reply = send(command);
+            gate.free_slot(client);
+            responder.respond(answer(reply));
         }));
     }
 }
@@ -337,13 +397,22 @@ pub fn services(gate: &Arc<Gate>) -> Vec<Service> {
     table
         .into_iter()
         .map(|(name, request, parse)| {
-            let schema = ServiceSchema::new(format!("daq_foxglove::{name}"))
-                .with_request("json", request)
-                .with_response("json", response());
-            Service::builder(name, schema).handler(CommandService {
-                gate: Arc::clone(gate),
-                parse,
-            })
+            let disarm = name == "disarm";
+            let schema = ServiceSchema::new(format!("daq_foxglove::{name}"));
+            // Disarm declares no request encoding: the SDK then takes any
+            // of the server's (DISARM_ENCODINGS), and its body is not read.
+            let schema = if disarm {
+                schema
+            } else {
+                schema.with_request("json", request)
+            };
+            Service::builder(name, schema.with_response("json", response())).handler(
+                CommandService {
+                    gate: Arc::clone(gate),
+                    parse,
+                    disarm,
+                },
+            )
         })
         .collect()
 }

@@ -19,7 +19,7 @@ pub mod nodelay;
 pub mod outlet;
 pub mod ring;
 
-use std::net::IpAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -64,7 +64,6 @@ enum Message {
 }
 
 /// What the subscriber side counts for the server side's reports.
-#[derive(Default)]
 struct Counts {
     received_ticks: AtomicU64,
     missed_by_subscriber: AtomicU64,
@@ -72,19 +71,104 @@ struct Counts {
     /// Subscriptions made since the server side last looked: (topic, the
     /// client's sink), for [`Outlet::replay`].
     joined: Mutex<Vec<(String, SinkId)>>,
+    subscribed: Summary,
+    unsubscribed: Summary,
+    connected: Summary,
+    left: Summary,
 }
 
-/// Says on standard error who connects and what they subscribe to, counts
-/// the clients and notes each new subscription.
+impl Default for Counts {
+    fn default() -> Self {
+        Self {
+            received_ticks: AtomicU64::default(),
+            missed_by_subscriber: AtomicU64::default(),
+            clients: AtomicU64::default(),
+            joined: Mutex::default(),
+            subscribed: Summary::new("subscriptions"),
+            unsubscribed: Summary::new("unsubscriptions"),
+            connected: Summary::new("connections"),
+            left: Summary::new("departures"),
+        }
+    }
+}
+
+/// Lines of one kind on standard error, at most one a second: the first
+/// at once, then how many came since, the latest named.
+#[derive(Debug)]
+pub struct Summary {
+    kind: &'static str,
+    inner: Mutex<SummaryState>,
+}
+
+#[derive(Debug)]
+struct SummaryState {
+    printed: Option<Instant>,
+    pending: u64,
+    latest: String,
+}
+
+impl Summary {
+    /// Lines of `kind` ("subscriptions", ...).
+    pub fn new(kind: &'static str) -> Self {
+        Self {
+            kind,
+            inner: Mutex::new(SummaryState {
+                printed: None,
+                pending: 0,
+                latest: String::new(),
+            }),
+        }
+    }
+
+    /// One more at `now`: the line to print now, if any.
+    pub fn note(&self, now: Instant, line: String) -> Option<String> {
+        let mut s = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        s.pending += 1;
+        s.latest = line;
+        Self::due(self.kind, &mut s, now)
+    }
+
+    /// What is left to say at `now`, if a second has passed since the last line.
+    pub fn flush(&self, now: Instant) -> Option<String> {
+        let mut s = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        Self::due(self.kind, &mut s, now)
+    }
+
+    fn due(kind: &str, s: &mut SummaryState, now: Instant) -> Option<String> {
+        if s.pending == 0
+            || s.printed
+                .is_some_and(|t| now.duration_since(t) < Duration::from_secs(1))
+        {
+            return None;
+        }
+        let line = if s.pending == 1 {
+            std::mem::take(&mut s.latest)
+        } else {
+            format!("{} {kind} (the latest: {})", s.pending, s.latest)
+        };
+        s.pending = 0;
+        s.printed = Some(now);
+        Some(line)
+    }
+}
+
+fn say(line: Option<String>) {
+    if let Some(line) = line {
+        eprintln!("daq-foxglove: {line}");
+    }
+}
+
+/// Says on standard error who connects and what they subscribe to (at
+/// most a line a second of each kind: any client could flood the log),
+/// counts the clients and notes each new subscription.
 struct Listener(Arc<Counts>);
 
 impl ServerListener for Listener {
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
-        eprintln!(
-            "daq-foxglove: client {} subscribed to {}",
-            client.id(),
-            channel.topic()
-        );
+        say(self.0.subscribed.note(
+            Instant::now(),
+            format!("client {} subscribed to {}", client.id(), channel.topic()),
+        ));
         if let Some(sink) = client.sink_id() {
             let mut joined = self.0.joined.lock().unwrap_or_else(|e| e.into_inner());
             joined.push((channel.topic().to_owned(), sink));
@@ -92,16 +176,22 @@ impl ServerListener for Listener {
     }
 
     fn on_unsubscribe(&self, client: Client, channel: ChannelView) {
-        eprintln!(
-            "daq-foxglove: client {} unsubscribed from {}",
-            client.id(),
-            channel.topic()
-        );
+        say(self.0.unsubscribed.note(
+            Instant::now(),
+            format!(
+                "client {} unsubscribed from {}",
+                client.id(),
+                channel.topic()
+            ),
+        ));
     }
 
     fn on_client_connect(&self) {
         let n = self.0.clients.fetch_add(1, Ordering::Relaxed) + 1;
-        eprintln!("daq-foxglove: a client connected ({n} now)");
+        say(self
+            .0
+            .connected
+            .note(Instant::now(), format!("a client connected ({n} now)")));
     }
 
     fn on_client_disconnect(&self) {
@@ -110,7 +200,10 @@ impl ServerListener for Listener {
             .clients
             .fetch_sub(1, Ordering::Relaxed)
             .saturating_sub(1);
-        eprintln!("daq-foxglove: a client left ({n} now)");
+        say(self
+            .0
+            .left
+            .note(Instant::now(), format!("a client left ({n} now)")));
     }
 }
 
@@ -155,9 +248,22 @@ fn serve(
         {
             reported = Instant::now();
             outlet.stats(t);
+            for summary in [
+                &counts.subscribed,
+                &counts.unsubscribed,
+                &counts.connected,
+                &counts.left,
+            ] {
+                say(summary.flush(reported));
+            }
         }
     }
     outlet.counts
+}
+
+/// The URL a client opens: `ws://127.0.0.1:8765`, `ws://[::1]:8765`.
+pub fn url(bind: IpAddr, port: u16) -> String {
+    format!("ws://{}", SocketAddr::new(bind, port))
 }
 
 /// Serves the daemon's services until `stop` is set or the duration ends;
@@ -185,7 +291,7 @@ pub fn run(
     let gate = if options.allow_commands {
         let gate = commands::Gate::start(c)?;
         server = server
-            .supported_encodings(["json"])
+            .supported_encodings(commands::DISARM_ENCODINGS)
             .services(commands::services(&gate))
             .parameter_handler(Arc::new(commands::GainParameters(Arc::clone(&gate))));
         Some(gate)
@@ -220,6 +326,12 @@ pub fn run(
     let mut last_seq: Option<u64> = None;
     while !stop.load(Ordering::Relaxed) && options.duration.is_none_or(|d| started.elapsed() < d) {
         let mut idle = true;
+        // The configuration first: its loop rate decides what
+        // `--state-rate` lets through.
+        while let Ok(Some(sample)) = config.receive() {
+            idle = false;
+            ring.push(Message::Config(Box::new(*sample.payload())));
+        }
         while let Ok(Some(sample)) = state.receive() {
             let s = *sample.payload();
             drop(sample);
@@ -243,10 +355,6 @@ pub fn run(
             idle = false;
             ring.push(Message::Health(*sample.payload()));
         }
-        while let Ok(Some(sample)) = config.receive() {
-            idle = false;
-            ring.push(Message::Config(Box::new(*sample.payload())));
-        }
         if idle {
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -257,4 +365,38 @@ pub fn run(
         .map_err(|_| "the server side panicked".to_owned())?;
     handle.stop().wait_blocking();
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_ipv6_address_is_bracketed_in_the_url() {
+        assert_eq!(url("::1".parse().unwrap(), 18772), "ws://[::1]:18772");
+        assert_eq!(
+            url("127.0.0.1".parse().unwrap(), 8765),
+            "ws://127.0.0.1:8765"
+        );
+    }
+
+    #[test]
+    fn a_flood_of_subscriptions_is_a_line_a_second() {
+        let s = Summary::new("subscriptions");
+        let t0 = Instant::now();
+        let mut lines = Vec::new();
+        for i in 0..20_000u64 {
+            let now = t0 + Duration::from_micros(i * 20); // 0.4 s of them
+            lines.extend(s.note(now, format!("client {i} subscribed to rig/state")));
+        }
+        assert_eq!(lines, ["client 0 subscribed to rig/state"]);
+        assert_eq!(s.flush(t0 + Duration::from_millis(500)), None);
+        assert_eq!(
+            s.flush(t0 + Duration::from_secs(1)).as_deref(),
+            Some("19999 subscriptions (the latest: client 19999 subscribed to rig/state)")
+        );
+        assert_eq!(s.flush(t0 + Duration::from_secs(5)), None);
+        // Quiet for a while: the next one at once.
+        assert!(s.note(t0 + Duration::from_secs(6), "x".into()).is_some());
+    }
 }

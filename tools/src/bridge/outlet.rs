@@ -80,12 +80,15 @@ fn recorded(c: &ChannelSchema) -> Result<Arc<RawChannel>, String> {
     json_channel(c.topic, c.name, (c.schema)())
 }
 
-/// Which ticks `--state-rate` lets through: the first at or after each
-/// period of the ticks' own clock.
+/// Which ticks `--state-rate` lets through: one in each period of the
+/// ticks' own clock, a tick counting as in its slot from half a period
+/// before it (the loop's jitter never drops one); a rate at or above the
+/// daemon's loop rate lets every tick through.
 #[derive(Debug, Clone, Copy)]
 pub struct Decimation {
     period_ns: u64,
     next_ns: Option<u64>,
+    every: bool,
 }
 
 impl Decimation {
@@ -94,21 +97,32 @@ impl Decimation {
         Self {
             period_ns: hz.map_or(0, |hz| (1e9 / hz).round() as u64),
             next_ns: None,
+            every: hz.is_none(),
         }
+    }
+
+    /// The daemon's loop runs at `loop_hz`: a rate at or above it passes
+    /// every tick. True when that is new.
+    pub fn loop_rate(&mut self, loop_hz: f64) -> bool {
+        let every = self.period_ns == 0 || (1e9 / self.period_ns as f64) >= loop_hz - 1e-6;
+        let new = every && !self.every;
+        self.every = every;
+        new
     }
 
     /// Whether the tick at `time_ns` goes out.
     pub fn admit(&mut self, time_ns: u64) -> bool {
-        if self.period_ns == 0 {
+        if self.every || self.period_ns == 0 {
             return true;
         }
+        let early = time_ns + self.period_ns / 2;
         let next = self.next_ns.unwrap_or(time_ns);
-        if time_ns < next {
+        if early < next {
             return false;
         }
-        // The next slot after this tick: a stall skips slots, never
+        // The next slot after this tick's: a stall skips slots, never
         // bursts to catch up.
-        let behind = (time_ns - next) / self.period_ns;
+        let behind = (early - next) / self.period_ns;
         self.next_ns = Some(next + (behind + 1) * self.period_ns);
         true
     }
@@ -236,6 +250,13 @@ impl Outlet {
     /// at `time_ns` (the latest tick's: the announcement carries no time).
     pub fn config(&mut self, c: &ConfigText, time_ns: u64) {
         if let Ok(config) = Config::from_toml_str(&c.toml()) {
+            let hz = config.loop_.rate_hz;
+            if self.decimation.loop_rate(hz) {
+                eprintln!(
+                    "daq-foxglove: --state-rate is at or above the daemon's loop rate ({} Hz): every tick goes out",
+                    daq::config::readable(hz)
+                );
+            }
             self.daemon = config;
         }
         let message = ConfigMessage::from(c);
@@ -293,14 +314,60 @@ mod tests {
         assert!((0..10).all(|i| every.admit(i)));
     }
 
+    /// 1 kHz ticks whose times jitter by up to ±`jitter_ns`.
+    fn jittery(n: u64, jitter_ns: u64) -> impl Iterator<Item = u64> {
+        let mut x = 12345u64;
+        (0..n).map(move |i| {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let j = (x >> 33) % (2 * jitter_ns + 1);
+            1_000_000_000 + i * 1_000_000 + j - jitter_ns
+        })
+    }
+
+    #[test]
+    fn at_the_loop_rate_or_above_every_tick_goes_out() {
+        for hz in [1000.0, 2000.0] {
+            let mut d = Decimation::new(Some(hz));
+            assert!(d.loop_rate(1000.0), "said once");
+            assert!(!d.loop_rate(1000.0), "said once");
+            let n = 7032;
+            assert_eq!(
+                jittery(n, 400_000).filter(|&t| d.admit(t)).count() as u64,
+                n
+            );
+        }
+        // Below it, not.
+        let mut d = Decimation::new(Some(999.0));
+        assert!(!d.loop_rate(1000.0));
+    }
+
+    #[test]
+    fn a_jittery_loop_loses_no_slot() {
+        // 10 s of 1 kHz ticks jittering by ±0.4 ms, at 200 Hz: 2000 (1 %).
+        let mut d = Decimation::new(Some(200.0));
+        d.loop_rate(1000.0);
+        let admitted = jittery(10_000, 400_000).filter(|&t| d.admit(t)).count();
+        assert!((1980..=2020).contains(&admitted), "{admitted}");
+        // At 500 Hz, every other tick: 5000 of 10 000.
+        let mut d = Decimation::new(Some(500.0));
+        d.loop_rate(1000.0);
+        let admitted = jittery(10_000, 400_000).filter(|&t| d.admit(t)).count();
+        assert!((4950..=5050).contains(&admitted), "{admitted}");
+    }
+
     #[test]
     fn a_stall_skips_slots_rather_than_bursting() {
         let mut d = Decimation::new(Some(100.0));
         assert!(d.admit(0));
-        // 50 ms without ticks, then 1 kHz again: one at once, then every 10 ms.
+        // 50 ms without ticks, then 1 kHz again: one at once, then one in each 10 ms slot.
         assert!(d.admit(50_000_000));
         assert!(!d.admit(51_000_000));
-        assert!(!d.admit(59_000_000));
-        assert!(d.admit(60_000_000));
+        assert!(!d.admit(54_000_000));
+        // Half a slot early counts as in the 60 ms slot; the next is at 70 ms.
+        assert!(d.admit(55_000_000));
+        assert!(!d.admit(64_000_000));
+        assert!(d.admit(65_000_000));
     }
 }

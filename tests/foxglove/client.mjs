@@ -15,7 +15,10 @@
 // rig/health and rig/log brought, for a figure of it. --stall S stops
 // reading for S s one second in. --set NAME=VALUE[,NAME=VALUE...] then
 // reads the parameters and sets each in turn, keeping the values the
-// server answers and the status messages it sends.
+// server answers and the status messages it sends. --encoding E sends the
+// call's request in encoding E (default json). --flood N sends N calls of
+// the controller service ({"mode":"joint"}) back to back just before the
+// call, on the same connection, and counts how they were answered.
 
 import wsProtocol from "@foxglove/ws-protocol";
 import protobuf from "protobufjs";
@@ -44,6 +47,8 @@ const dump = { state: [], health: [], log: [] };
 // --set joint.kp=0.05,joint.kp=5: after the call, set each in turn (each
 // awaits its answer).
 const sets = (argument("set", "") || "").split(",").filter((x) => x);
+const encoding = argument("encoding", "json");
+const flood = Number(argument("flood", "0"));
 
 const summary = {
   serverInfo: null,
@@ -68,6 +73,7 @@ const summary = {
   config: null,
   lastStats: null,
   call: null,
+  flood: { sent: 0, answered: 0, failed: 0, failures: {} },
   parameters: null,
   sets: [],
   statuses: [],
@@ -200,10 +206,20 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   }
 });
 
+// The flood's calls have ids from 1000; the call's is 1.
 client.on("serviceCallResponse", (r) => {
+  if (r.callId >= 1000) {
+    summary.flood.answered += 1;
+    return;
+  }
   summary.call = { ok: true, serviceId: r.serviceId, response: JSON.parse(textDecoder.decode(r.data)) };
 });
 client.on("serviceCallFailure", (f) => {
+  if (f.callId >= 1000) {
+    summary.flood.failed += 1;
+    summary.flood.failures[f.message] = (summary.flood.failures[f.message] ?? 0) + 1;
+    return;
+  }
   summary.call = { ok: false, serviceId: f.serviceId, message: f.message };
 });
 
@@ -233,10 +249,20 @@ function finish() {
 
 function callService() {
   const service = summary.services.find((s) => s.name === call);
+  const controller = summary.services.find((s) => s.name === "controller");
+  for (let i = 0; i < flood; i++) {
+    client.sendServiceCallRequest({
+      serviceId: controller ? controller.id : 1,
+      callId: 1000 + i,
+      encoding: "json",
+      data: new TextEncoder().encode('{"mode":"joint"}'),
+    });
+    summary.flood.sent += 1;
+  }
   client.sendServiceCallRequest({
     serviceId: service ? service.id : 1,
     callId: 1,
-    encoding: "json",
+    encoding,
     data: new TextEncoder().encode(request),
   });
   setTimeout(() => (sets.length ? setParameters().then(finish) : finish()), 1500);

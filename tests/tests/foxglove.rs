@@ -87,11 +87,12 @@ fn bridge(prefix: &str, args: &[&str], log: &std::path::Path) -> (KillOnDrop, u1
     let stdout = child.0.stdout.take().expect("stdout");
     let mut line = String::new();
     BufReader::new(stdout).read_line(&mut line).expect("a line");
-    // "daq-foxglove: serving ws://127.0.0.1:PORT (commands ...)"
+    // "daq-foxglove: serving ws://127.0.0.1:PORT (commands ...)", or
+    // ws://[::1]:PORT
     let port = line
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|rest| rest.split(' ').next())
+        .split(' ')
+        .find_map(|word| word.strip_prefix("ws://"))
+        .and_then(|address| address.rsplit(':').next())
         .and_then(|p| p.parse().ok())
         .unwrap_or_else(|| {
             panic!(
@@ -125,6 +126,11 @@ fn client(port: u16, seconds: u32, call: Option<&str>, extra: &[&str]) -> Value 
             String::from_utf8_lossy(&out.stdout)
         )
     })
+}
+
+/// The bridge's standard error so far.
+fn bridge_log(log: &std::path::Path) -> String {
+    std::fs::read_to_string(log).unwrap_or_default()
 }
 
 fn number(v: &Value) -> f64 {
@@ -331,6 +337,11 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
         "{stalls} stalls in {intervals} intervals"
     );
     assert!((rate - 200.0).abs() <= 2.0, "asked 200 Hz, got {rate}");
+    // Of the ticks the bridge received, a fifth went out (within 1 %).
+    let stats = &summary["lastStats"];
+    let served = number(&stats["served_ticks"]) / number(&stats["received_ticks"]);
+    println!("served {served:.4} of the ticks: {stats}");
+    assert!((served - 0.2).abs() <= 0.002, "{stats}");
 
     // No services, no parameters: a call is refused and nothing changed.
     let capabilities = summary["serverInfo"]["capabilities"]
@@ -444,4 +455,130 @@ fn the_layout_shows_only_fields_and_topics_the_bridge_serves() {
         }
     }
     assert!(checked >= 7, "{checked} paths");
+}
+
+/// The disarm's answer and what the state said after it: accepted, and
+/// the daemon disabled.
+fn check_disarmed(summary: &Value) {
+    let call = &summary["call"];
+    assert_eq!(call["ok"], true, "{call}");
+    assert_eq!(call["response"]["accepted"], true, "{call}");
+    assert_eq!(call["response"]["state"], "disabled", "{call}");
+    let states = summary["state"]["states"].as_array().expect("states");
+    assert_eq!(
+        states.last(),
+        Some(&Value::from(0)),
+        "disabled after: {}",
+        summary["state"]
+    );
+}
+
+#[test]
+fn a_disarm_behind_a_flood_of_calls_on_the_same_connection_is_accepted() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-flood");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
+    // 200 controller calls, then a disarm, back to back on one connection.
+    let summary = client(port, 2, Some("disarm"), &["--flood", "200"]);
+    let flood = &summary["flood"];
+    println!("flood: {flood}; disarm: {}", summary["call"]);
+    assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+    check_disarmed(&summary);
+    // The bridge answered what it would not hold with its own reason, not
+    // the SDK's refusal.
+    assert_eq!(flood["sent"], 200, "{flood}");
+    let failures = flood["failures"].as_object().expect("failures");
+    assert!(
+        failures.keys().all(|m| m.starts_with("busy: ")),
+        "{flood}: {}",
+        bridge_log(&log)
+    );
+}
+
+#[test]
+fn a_disarm_is_accepted_whatever_its_body_or_encoding() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-body");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
+    for (body, encoding) in [
+        (r#"{"extra":1}"#, "json"),
+        ("null", "json"),
+        ("[]", "json"),
+        ("not JSON at all", "json"),
+        ("\u{1}\u{2}", "cbor"),
+        ("{}", "protobuf"),
+    ] {
+        let summary = client(
+            port,
+            1,
+            Some("disarm"),
+            &["--request", body, "--encoding", encoding],
+        );
+        println!("disarm {body:?} in {encoding}: {}", summary["call"]);
+        assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+        check_disarmed(&summary);
+    }
+}
+
+#[test]
+fn a_state_rate_at_the_loop_rate_serves_every_tick() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-rate");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    for rate in ["1000", "2000"] {
+        let (bridge_child, port) = bridge(&prefix, &["--state-rate", rate], &log);
+        let summary = client(port, 4, None, &[]);
+        drop(bridge_child);
+        let stats = &summary["lastStats"];
+        let state = &summary["state"];
+        println!(
+            "--state-rate {rate}: {stats}; the client got {} with {} missing",
+            state["count"], state["missing"]
+        );
+        assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+        assert!(number(&stats["served_ticks"]) > 0.0, "{stats}");
+        assert_eq!(stats["decimated_ticks"], 0, "--state-rate {rate}: {stats}");
+        assert!(
+            bridge_log(&log).contains("every tick goes out"),
+            "{}",
+            bridge_log(&log)
+        );
+    }
+}
+
+#[test]
+fn an_ipv6_address_is_printed_in_brackets() {
+    let prefix = unique_prefix("foxglove-v6");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let mut child = KillOnDrop(
+        Command::new(workspace_binary("daq-foxglove"))
+            .args(["--ipc-prefix", &prefix, "--port", "0", "--duration", "30"])
+            .args(["--bind", "::1"])
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).expect("log file"))
+            .spawn()
+            .expect("daq-foxglove starts"),
+    );
+    let mut line = String::new();
+    BufReader::new(child.0.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("a line");
+    println!("{line}{}", bridge_log(&log));
+    if bridge_log(&log).contains("cannot listen there") {
+        eprintln!("skipped: no IPv6 loopback here");
+        return;
+    }
+    assert!(line.contains("serving ws://[::1]:"), "{line}");
 }

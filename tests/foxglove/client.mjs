@@ -138,6 +138,9 @@ async function setParameters() {
     await new Promise((r) => setTimeout(r, 200));
     summary.sets.push({ name, value: Number(value), answer, statuses: summary.statuses.slice(statusesBefore) });
   }
+  // The daemon announces its configuration again after applied gains:
+  // read on a little for it.
+  if (sets.length) await new Promise((r) => setTimeout(r, 1000));
 }
 client.on("advertiseServices", (services) => summary.services.push(...services));
 client.on("advertise", (channels) => {

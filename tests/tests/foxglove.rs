@@ -582,3 +582,77 @@ fn an_ipv6_address_is_printed_in_brackets() {
     }
     assert!(line.contains("serving ws://[::1]:"), "{line}");
 }
+
+#[test]
+fn a_gain_set_from_foxglove_keeps_the_other_gain_daqctl_set() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-gains");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
+    // daqctl sets both joint gains; Foxglove then sets kv alone.
+    let mut daqctl = None;
+    for _ in 0..100 {
+        let out = Command::new(workspace_binary("daqctl"))
+            .args(["--ipc-prefix", &prefix, "gains", "joint", "0.06", "0.004"])
+            .output()
+            .expect("daqctl runs");
+        if out.status.success() {
+            daqctl = Some(out);
+            break;
+        }
+        // The daemon serves commands once its loop runs.
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let daqctl = daqctl.expect("daqctl gains accepted");
+    println!("daqctl: {}", String::from_utf8_lossy(&daqctl.stdout));
+    let summary = client(
+        port,
+        1,
+        Some("controller"),
+        &[
+            "--request",
+            r#"{"mode":"joint"}"#,
+            "--set",
+            "joint.kv=0.005",
+        ],
+    );
+    println!(
+        "parameters: {}; sets: {}",
+        summary["parameters"], summary["sets"]
+    );
+    assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+    let parameter = |name: &str| {
+        summary["parameters"]
+            .as_array()
+            .and_then(|ps| ps.iter().find(|p| p["name"] == name))
+            .and_then(|p| p["value"].as_f64())
+    };
+    // The bridge saw daqctl's gains.
+    assert_eq!(
+        parameter("joint.kp"),
+        Some(0.06),
+        "{}",
+        summary["parameters"]
+    );
+    assert_eq!(
+        parameter("joint.kv"),
+        Some(0.004),
+        "{}",
+        summary["parameters"]
+    );
+    let set = &summary["sets"][0];
+    assert_eq!(set["statuses"], Value::Array(vec![]), "{set}");
+    assert_eq!(set["answer"][0]["value"].as_f64(), Some(0.005), "{set}");
+    // The daemon's configuration after the set: daqctl's kp kept.
+    let config = daq::Config::from_toml_str(
+        summary["config"]["toml"]
+            .as_str()
+            .expect("the config's TOML"),
+    )
+    .expect("the announced configuration parses");
+    let joint = &config.control.joint;
+    assert_eq!((joint.kp, joint.kv), (0.06, 0.005), "{}", summary["config"]);
+}

@@ -245,6 +245,10 @@ pub fn run(
     let mut pending: Vec<(u64, PendingCommand, Option<NewCalibration>)> = Vec::new();
     let mut reading: Option<(CalibrationRead, PendingCommand)> = None;
     let mut announced = config.clone();
+    // Gains commands in flight: an applied one is announced with the
+    // configuration, so that its subscribers (daq-foxglove) see the gains.
+    let mut announced_hash = calibration_hash;
+    let mut gains_pending: Vec<(u64, commands::Request)> = Vec::new();
     let mut token = 0u64;
     let started = Instant::now();
     let mut notifier = notify::Notifier::from_env();
@@ -275,8 +279,11 @@ pub fn run(
             match check(&command, &config) {
                 Ok(Checked::Ready(req)) => {
                     token += 1;
+                    let gains =
+                        matches!(req, commands::Request::SetGains { .. }).then(|| req.clone());
                     if shared.commands.push((token, req)).is_ok() {
                         pending.push((token, request, None));
+                        gains_pending.extend(gains.map(|g| (token, g)));
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
@@ -337,7 +344,28 @@ pub fn run(
                 let (_, request, calibration) = pending.swap_remove(i);
                 if let (Outcome::Accepted(_), Some((cells, hash))) = (outcome, calibration) {
                     announced.calibration = cells;
+                    announced_hash = hash;
                     publisher.announce(Box::new(ipc::ConfigText::new(&announced.to_toml(), hash)));
+                }
+                if let Some(j) = gains_pending.iter().position(|(t, _)| *t == done) {
+                    let (_, gains) = gains_pending.swap_remove(j);
+                    if let (Outcome::Accepted(_), commands::Request::SetGains { mode, kp, kv }) =
+                        (outcome, gains)
+                    {
+                        let c = &mut announced.control;
+                        match mode {
+                            crate::control::ControllerMode::Joint => {
+                                (c.joint.kp, c.joint.kv) = (kp, kv);
+                            }
+                            crate::control::ControllerMode::Operational => {
+                                (c.operational.kp, c.operational.kv) = (kp, kv);
+                            }
+                        }
+                        publisher.announce(Box::new(ipc::ConfigText::new(
+                            &announced.to_toml(),
+                            announced_hash,
+                        )));
+                    }
                 }
                 let reply = match outcome {
                     Outcome::Accepted(what) => Reply {

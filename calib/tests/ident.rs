@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use calib::ident::compare::DAMPING_KEPT;
 use calib::ident::lumped::{Lumped, NAMES};
 use calib::ident::run::{excitation_config, record_run};
-use calib::ident::{TorqueScale, fragment, identify};
+use calib::ident::{TorqueScale, data, fit, fragment, identify};
 use drivers::mock::PlantParams;
 
 /// The test's truth: every parameter of Eq. 12 moved, none by the same
@@ -191,4 +191,95 @@ fn a_record_without_excitation_or_too_short_a_one_is_refused_by_name() {
         "{e}"
     );
     let _ = std::fs::remove_file(&short);
+}
+
+/// A timer-paced record on a machine that is not real-time has a few
+/// skipped deadlines: each ends a stretch (the voltage before it was held
+/// longer than a period), the segments holding one are left out and
+/// counted, and the rest is identified as a whole record would be.
+#[test]
+fn a_record_with_a_few_skipped_deadlines_is_identified_with_the_left_out_segments_counted() {
+    let truth = truth();
+    let path = temp("skips");
+    let mut config = excitation_config(truth, 4, &prefix("skips"));
+    config.excitation.duration_s = 8.0;
+    record_run(config, &path).unwrap();
+    let mut recording = daq::record::read_recording(&path, false).unwrap();
+    let _ = std::fs::remove_file(&path);
+    // Five deadlines skipped inside the excitation: the loop's tick after
+    // each is missing from the record, and its seq with it (the state
+    // goes out once per executed tick), as in a timer-paced record.
+    let first = recording
+        .states
+        .iter()
+        .position(|t| t.flags & daq::ipc::flags::EXCITED != 0)
+        .unwrap();
+    for k in [1130, 2377, 3901, 5260, 6718].into_iter().rev() {
+        recording.states.remove(first + k);
+    }
+    for (i, t) in recording.states.iter_mut().enumerate() {
+        t.seq = i as u64 + 1;
+    }
+    let data = data::excited_stretches(&recording, fit::SEGMENT_S).unwrap();
+    assert_eq!(data.breaks.len(), 5);
+    assert!(
+        data.breaks
+            .iter()
+            .all(|b| matches!(b, data::Break::Skipped { from, to, .. } if to - from == 2))
+    );
+    let left_out = data.left_out().unwrap();
+    println!("{left_out}; {} usable excited ticks", data.ticks());
+    assert!(
+        left_out.starts_with(
+            "5 segments left out: a skipped deadline or a gap inside (5 skipped deadlines, 0 gaps"
+        ),
+        "{left_out}"
+    );
+    assert_eq!(data.stretches.len(), 6);
+    let configured = Lumped::of_model(&data.config.model, PlantParams::default().fc, 0.0);
+    let fitted = fit::fit(&data, configured, DAMPING_KEPT).unwrap();
+    let (got, expected) = (
+        fitted.lumped.to_array(),
+        Lumped::of_plant(&truth).to_array(),
+    );
+    for i in 0..3 {
+        let e = (got[i] - expected[i]) / expected[i];
+        println!(
+            "with 5 skipped deadlines: {:<14} {:+.3} %",
+            NAMES[i].0,
+            100.0 * e
+        );
+        assert!(
+            e.abs() < TOLERANCE,
+            "{} off by {:.2} %",
+            NAMES[i].0,
+            100.0 * e
+        );
+    }
+}
+
+/// `[excitation] amplitude_v = 6, bit_ticks = 200` trips the angle limit
+/// about a second in: the refusal names the fault and a smaller amplitude
+/// or shorter bits, not a longer duration.
+#[test]
+fn an_excitation_ended_by_a_fault_is_refused_naming_the_fault_and_what_to_change() {
+    let truth = truth();
+    let path = temp("fault");
+    let mut config = excitation_config(truth, 1, &prefix("fault"));
+    config.excitation.amplitude_v = 6.0;
+    config.excitation.bit_ticks = 200;
+    config.excitation.duration_s = 20.0;
+    let run = record_run(config, &path).unwrap_err();
+    assert!(run.contains("angle limit"), "{run}");
+    let e = identify(&path, DAMPING_KEPT, TorqueScale::Cells)
+        .unwrap_err()
+        .to_string();
+    let _ = std::fs::remove_file(&path);
+    println!("{e}");
+    assert!(
+        e.contains("of its 20 s (last excited tick seq")
+            && e.contains("by a fault: angle limit latched; a smaller [excitation] amplitude_v (now 6 V) or shorter bits (bit_ticks, now 200)"),
+        "{e}"
+    );
+    assert!(!e.contains("duration_s"), "{e}");
 }

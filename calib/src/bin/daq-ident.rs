@@ -81,6 +81,9 @@ fn run(args: &Args) -> Result<(), String> {
         calib::ident::fit::SEGMENT_S,
         fit.iterations
     );
+    if let Some(left_out) = id.data.left_out() {
+        println!("{left_out}");
+    }
     println!(
         "residual: RMS {:.3e} rad ({:.2} encoder counts)",
         fit.rms_rad,

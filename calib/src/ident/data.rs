@@ -1,7 +1,9 @@
 //! What the identification takes from a record: the configuration the
 //! daemon ran with, and each stretch of excited ticks (flag `EXCITED`) as
-//! the voltage applied and the angle read, checked whole: no lost tick, no
-//! skipped deadline, every value a number, long enough.
+//! the voltage applied and the angle read, every value a number, split at
+//! each skipped deadline or gap (a segment of the fit never spans one), long
+//! enough; when too little is left, why (the excitation ended early by a
+//! fault, a disarm or its stop, or the breaks left too little).
 
 use daq::Config;
 use daq::ipc::{TickState, flags};
@@ -32,28 +34,6 @@ pub enum DataError {
         "no excited tick (TickState flag 256, EXCITED): a record of the rig balancing alone does not determine Eq. 12; record a run with `daqctl excite start` or [excitation] at_start = true (docs/identification.md)"
     )]
     NoExcitation,
-    /// Ticks lost beside or inside the excitation.
-    #[error(
-        "a gap in the record at the excited ticks: seq {after} is followed by seq {next} ({} ticks missing); the angle cannot be simulated through ticks whose voltage is unknown (record in lockstep, or with daq-log on an idle machine)", next - after - 1
-    )]
-    Gap {
-        /// The last tick before the gap.
-        after: u64,
-        /// The first tick after it.
-        next: u64,
-    },
-    /// A deadline skipped inside the excitation: the voltage was held longer.
-    #[error(
-        "a skipped deadline inside the excited ticks at seq {seq}: the loop's tick {from} is followed by tick {to}, so its voltage was held {} periods instead of one", to - from
-    )]
-    Skipped {
-        /// The tick after which the deadline was skipped.
-        seq: u64,
-        /// Its executor tick index.
-        from: u64,
-        /// The next one's.
-        to: u64,
-    },
     /// A value that is not a number.
     #[error("tick seq {seq}: {field} is not a finite number")]
     NotFinite {
@@ -62,9 +42,11 @@ pub enum DataError {
         /// The field.
         field: &'static str,
     },
-    /// Too few excited ticks.
+    /// Too few usable excited ticks; `why` says why (the excitation ended
+    /// early, or skipped deadlines and gaps left too little between them),
+    /// and what to change.
     #[error(
-        "too short: {ticks} usable excited ticks ({seconds:.2} s), at least {min_s} s are needed (raise [excitation] duration_s)"
+        "too short: {ticks} usable excited ticks ({seconds:.2} s), at least {min_s} s are needed: {why}"
     )]
     TooShort {
         /// Excited ticks in stretches long enough to use.
@@ -73,7 +55,57 @@ pub enum DataError {
         seconds: f64,
         /// The least, s.
         min_s: f64,
+        /// Why, and what to change.
+        why: String,
     },
+}
+
+/// Where the excited ticks break: a segment of the fit never spans one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Break {
+    /// A deadline skipped after tick `seq`: the loop's tick `from` is
+    /// followed by tick `to`, so its voltage was held `to - from` periods.
+    Skipped {
+        /// The tick after which the deadline was skipped.
+        seq: u64,
+        /// Its executor tick index.
+        from: u64,
+        /// The next one's.
+        to: u64,
+    },
+    /// Ticks missing from the record: `after` is followed by `next`.
+    Gap {
+        /// The last tick before the gap.
+        after: u64,
+        /// The first tick after it.
+        next: u64,
+    },
+}
+
+impl Break {
+    /// The record's tick (seq) the break follows.
+    pub fn seq(&self) -> u64 {
+        match *self {
+            Break::Skipped { seq, .. } => seq,
+            Break::Gap { after, .. } => after,
+        }
+    }
+}
+
+/// An excitation that ended before its configured duration, and why (the
+/// record's events say it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EarlyEnd {
+    /// The last excited tick (seq).
+    pub last_seq: u64,
+    /// How long it ran, s, of its configured duration.
+    pub ran_s: f64,
+    /// Its configured duration, s.
+    pub duration_s: f64,
+    /// What ended it, in words ("a fault: angle limit", "a disarm", ...).
+    pub cause: String,
+    /// What to change.
+    pub advice: String,
 }
 
 /// One stretch of consecutive excited ticks.
@@ -103,14 +135,41 @@ pub struct Excited {
     pub dt: f64,
     /// One encoder count, rad.
     pub count_rad: f64,
-    /// The excited stretches, each at least the shortest asked for.
+    /// The excited stretches, each at least the shortest asked for; none
+    /// spans a skipped deadline or a gap.
     pub stretches: Vec<Stretch>,
+    /// The skipped deadlines and gaps at or inside the excited ticks.
+    pub breaks: Vec<Break>,
+    /// Segments of the fit left out for a skipped deadline or a gap inside:
+    /// a stretch beside a break shorter than a segment, or the part segment
+    /// at the break of a longer one.
+    pub left_out_segments: usize,
+    /// The first excitation that ended before its duration, if any.
+    pub early_end: Option<EarlyEnd>,
 }
 
 impl Excited {
     /// Excited ticks in all stretches.
     pub fn ticks(&self) -> usize {
         self.stretches.iter().map(|s| s.q.len()).sum()
+    }
+
+    /// What was left out for skipped deadlines and gaps, in words (`None`
+    /// when nothing was): "N segments left out: a skipped deadline or a gap
+    /// inside (S skipped deadlines, G gaps; the first after seq X)".
+    pub fn left_out(&self) -> Option<String> {
+        let first = self.breaks.first()?;
+        let skipped = self
+            .breaks
+            .iter()
+            .filter(|b| matches!(b, Break::Skipped { .. }))
+            .count();
+        let gaps = self.breaks.len() - skipped;
+        Some(format!(
+            "{} segments left out: a skipped deadline or a gap inside ({skipped} skipped deadlines, {gaps} gaps; the first after seq {})",
+            self.left_out_segments,
+            first.seq()
+        ))
     }
 }
 
@@ -137,35 +196,31 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
     let dt = config.loop_.period();
     let count_rad = std::f64::consts::TAU / f64::from(config.estimator.counts_per_rev);
     let mut stretches = Vec::new();
+    let mut breaks = Vec::new();
+    // Each stretch with whether a break comes before it and after it.
+    let mut after_break = false;
     let mut current: Option<Stretch> = None;
     for (i, t) in states.iter().enumerate() {
         let next = states.get(i + 1);
-        if let Some(n) = next
-            && n.seq != t.seq + 1
-            && (excited(t) || excited(n))
-        {
-            return Err(DataError::Gap {
-                after: t.seq,
-                next: n.seq,
-            });
-        }
         if !excited(t) {
-            stretches.extend(current.take());
+            stretches.extend(current.take().map(|s| (s, after_break, false)));
+            after_break = false;
+            if let Some(n) = next
+                && n.seq != t.seq + 1
+                && excited(n)
+            {
+                breaks.push(Break::Gap {
+                    after: t.seq,
+                    next: n.seq,
+                });
+                after_break = true;
+            }
             continue;
         }
         for (field, value) in [("q", t.q), ("v_applied", t.v_applied)] {
             if !value.is_finite() {
                 return Err(DataError::NotFinite { seq: t.seq, field });
             }
-        }
-        if let Some(n) = next.filter(|n| excited(n))
-            && n.tick != t.tick + 1
-        {
-            return Err(DataError::Skipped {
-                seq: t.seq,
-                from: t.tick,
-                to: n.tick,
-            });
         }
         let s = current.get_or_insert_with(|| Stretch {
             first_seq: t.seq,
@@ -181,15 +236,53 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
             t.flags & flags::ZMP_MEASURED_VALID != 0 && t.pxm.is_finite() && weight.is_finite();
         s.moment.push(if valid { t.pxm * weight } else { f64::NAN });
         s.weight.push(if valid { weight } else { f64::NAN });
+        // A gap or a skipped deadline ends the stretch: the angle cannot
+        // be simulated through ticks whose voltage is unknown, or held
+        // longer than a period. This tick is its last (its voltage is
+        // applied after the stretch's last angle, so it is never used).
+        let broken = match next {
+            Some(n) if n.seq != t.seq + 1 => Some(Break::Gap {
+                after: t.seq,
+                next: n.seq,
+            }),
+            Some(n) if excited(n) && n.tick != t.tick + 1 => Some(Break::Skipped {
+                seq: t.seq,
+                from: t.tick,
+                to: n.tick,
+            }),
+            _ => None,
+        };
+        if let Some(b) = broken {
+            breaks.push(b);
+            stretches.extend(current.take().map(|s| (s, after_break, true)));
+            after_break = true;
+        }
     }
-    stretches.extend(current);
+    stretches.extend(current.map(|s| (s, after_break, false)));
     let min_ticks = (min_stretch_s / dt).round() as usize;
-    stretches.retain(|s| s.q.len() >= min_ticks);
+    // A stretch beside a break leaves out a segment: the whole stretch
+    // when it is shorter than one, else the part segment at its break.
+    let left_out_segments = stretches
+        .iter()
+        .filter(|(s, after, before)| {
+            (*after || *before)
+                && (s.q.len() < min_ticks || (*before && s.q.len() % min_ticks.max(1) != 0))
+        })
+        .count();
+    let stretches: Vec<Stretch> = stretches
+        .into_iter()
+        .map(|(s, _, _)| s)
+        .filter(|s| s.q.len() >= min_ticks)
+        .collect();
+    let early_end = early_end(recording, &config, dt);
     let data = Excited {
         config,
         dt,
         count_rad,
         stretches,
+        breaks,
+        left_out_segments,
+        early_end,
     };
     let ticks = data.ticks();
     if (ticks as f64) * dt < MIN_EXCITED_S {
@@ -197,9 +290,113 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
             ticks,
             seconds: ticks as f64 * dt,
             min_s: MIN_EXCITED_S,
+            why: too_short_why(&data),
         });
     }
     Ok(data)
+}
+
+/// Why the usable excited ticks are too few, and what to change.
+fn too_short_why(data: &Excited) -> String {
+    let mut why = Vec::new();
+    if let Some(e) = &data.early_end {
+        why.push(format!(
+            "the excitation ended after {:.2} s of its {} s (last excited tick seq {}) by {}; {}",
+            e.ran_s, e.duration_s, e.last_seq, e.cause, e.advice
+        ));
+    }
+    if let Some(left) = data.left_out() {
+        why.push(format!(
+            "{left}; record on an idle machine, with [loop] pacing = \"lockstep\" on the mock, or excite longer"
+        ));
+    }
+    if why.is_empty() {
+        why.push("raise [excitation] duration_s".to_owned());
+    }
+    why.join("; ")
+}
+
+/// The first run of excited ticks that ended before the configured
+/// duration, and what ended it, from the record's events.
+fn early_end(recording: &Recording, config: &Config, dt: f64) -> Option<EarlyEnd> {
+    use daq::ipc::{command_kind, event_kind};
+    use daq::supervisor::fault;
+    let states = &recording.states;
+    let duration_ticks = (config.excitation.duration_s / dt).round() as u64;
+    let mut i = 0;
+    while i < states.len() {
+        if !excited(&states[i]) {
+            i += 1;
+            continue;
+        }
+        let first = states[i].seq;
+        let mut j = i;
+        while j + 1 < states.len() && excited(&states[j + 1]) {
+            j += 1;
+        }
+        let last = states[j].seq;
+        let ran = last - first + 1;
+        i = j + 1;
+        if ran >= duration_ticks {
+            continue;
+        }
+        // What happened on the tick after the last excited one (or on it).
+        let near = |e: &&daq::ipc::Event| e.tick_seq >= last && e.tick_seq <= last + 1;
+        let events: Vec<_> = recording.events.iter().filter(near).collect();
+        let excitation = &config.excitation;
+        let smaller = format!(
+            "a smaller [excitation] amplitude_v (now {} V) or shorter bits (bit_ticks, now {}) keep the body inside the limits",
+            excitation.amplitude_v, excitation.bit_ticks
+        );
+        let (cause, advice) = if let Some(e) = events
+            .iter()
+            .find(|e| e.kind == event_kind::FAULT && e.code != 0)
+        {
+            (
+                format!("a fault: {} latched", fault::describe(e.code)),
+                smaller,
+            )
+        } else if events
+            .iter()
+            .any(|e| e.kind == event_kind::COMMAND && e.code == command_kind::DISARM)
+        {
+            (
+                "a disarm".to_owned(),
+                "excite again and leave the rig armed until it ends".to_owned(),
+            )
+        } else if events
+            .iter()
+            .any(|e| e.kind == event_kind::COMMAND && e.code == command_kind::EXCITE)
+        {
+            (
+                "its stop (daqctl excite stop)".to_owned(),
+                "let it run its duration".to_owned(),
+            )
+        } else if events.iter().any(|e| e.kind == event_kind::STOP) {
+            (
+                "the daemon's stop".to_owned(),
+                "run the daemon longer than the excitation".to_owned(),
+            )
+        } else if j + 1 == states.len() {
+            (
+                "the end of the record".to_owned(),
+                "record until the excitation ends".to_owned(),
+            )
+        } else {
+            (
+                "the output going off or the state leaving balancing (no event in the record says which)".to_owned(),
+                "check the record's events (daq-log info)".to_owned(),
+            )
+        };
+        return Some(EarlyEnd {
+            last_seq: last,
+            ran_s: ran as f64 * dt,
+            duration_s: excitation.duration_s,
+            cause,
+            advice,
+        });
+    }
+    None
 }
 
 #[cfg(test)]
@@ -208,8 +405,11 @@ mod tests {
 
     fn record(n: u64, excited_from: u64) -> Recording {
         let mut r = Recording::default();
-        r.metadata
-            .insert("config".into(), Config::default().to_toml());
+        // The excitation's configured duration: all of its excited ticks.
+        let mut config = Config::default();
+        config.excitation.duration_s =
+            (n + 1).saturating_sub(excited_from).max(2000) as f64 / 1000.0;
+        r.metadata.insert("config".into(), config.to_toml());
         r.states = (1..=n)
             .map(|seq| TickState {
                 seq,
@@ -259,19 +459,23 @@ mod tests {
             refusal(&r)
         );
         assert!(refusal(&record(8000, 9000)).starts_with("no excited tick (TickState flag 256"));
+        // Gaps and skipped deadlines that leave too little are refused,
+        // saying so.
         let mut r = record(8000, 1001);
-        r.states.remove(4000);
+        for k in (1..35).rev() {
+            r.states.remove(1000 + 200 * k);
+        }
         assert_eq!(
             refusal(&r),
-            "a gap in the record at the excited ticks: seq 4000 is followed by seq 4002 (1 ticks missing); the angle cannot be simulated through ticks whose voltage is unknown (record in lockstep, or with daq-log on an idle machine)"
+            "too short: 0 usable excited ticks (0.00 s), at least 5 s are needed: 35 segments left out: a skipped deadline or a gap inside (0 skipped deadlines, 34 gaps; the first after seq 1200); record on an idle machine, with [loop] pacing = \"lockstep\" on the mock, or excite longer"
         );
         let mut r = record(8000, 1001);
-        for t in &mut r.states[5000..] {
-            t.tick += 3;
+        for (k, t) in r.states.iter_mut().enumerate() {
+            t.tick += (k as u64).saturating_sub(1000) / 200;
         }
         assert!(
             refusal(&r).starts_with(
-                "a skipped deadline inside the excited ticks at seq 5000: the loop's tick 4999 is followed by tick 5003"
+                "too short: 0 usable excited ticks (0.00 s), at least 5 s are needed: 35 segments left out: a skipped deadline or a gap inside (34 skipped deadlines, 0 gaps; the first after seq 1200)"
             ),
             "{}",
             refusal(&r)
@@ -284,7 +488,73 @@ mod tests {
         );
         assert_eq!(
             refusal(&record(8000, 4001)),
-            "too short: 4000 usable excited ticks (4.00 s), at least 5 s are needed (raise [excitation] duration_s)"
+            "too short: 4000 usable excited ticks (4.00 s), at least 5 s are needed: raise [excitation] duration_s"
         );
+    }
+
+    #[test]
+    fn a_skipped_deadline_or_a_gap_ends_a_stretch_not_the_record() {
+        let mut r = record(8000, 1001);
+        r.states.remove(4100);
+        for t in &mut r.states[5000..] {
+            t.tick += 3;
+        }
+        let data = excited_stretches(&r, 0.25).unwrap();
+        assert_eq!(
+            data.breaks,
+            [
+                Break::Gap {
+                    after: 4100,
+                    next: 4102
+                },
+                Break::Skipped {
+                    seq: 5001,
+                    from: 5000,
+                    to: 5004
+                }
+            ]
+        );
+        let runs: Vec<(u64, usize)> = data
+            .stretches
+            .iter()
+            .map(|s| (s.first_seq, s.q.len()))
+            .collect();
+        assert_eq!(runs, [(1001, 3100), (4102, 900), (5002, 2999)]);
+        assert_eq!(
+            data.left_out().unwrap(),
+            "2 segments left out: a skipped deadline or a gap inside (1 skipped deadlines, 1 gaps; the first after seq 4100)"
+        );
+        assert_eq!(data.early_end, None);
+        // Without a break, nothing is said.
+        assert_eq!(
+            excited_stretches(&record(8000, 1001), 0.25)
+                .unwrap()
+                .left_out(),
+            None
+        );
+    }
+
+    #[test]
+    fn an_excitation_ended_by_a_fault_says_the_fault_not_the_duration() {
+        use daq::ipc::{Event, event_kind};
+        use daq::supervisor::fault;
+        // 894 excited ticks of the 7 s, then the angle limit.
+        let mut r = record(8000, 1001);
+        for t in &mut r.states[1894..] {
+            t.flags = 0;
+        }
+        r.events.push(Event {
+            kind: event_kind::FAULT,
+            tick_seq: 1895,
+            code: fault::ANGLE,
+            faults: fault::ANGLE,
+            ..Event::default()
+        });
+        let e = refusal(&r);
+        assert_eq!(
+            e,
+            "too short: 894 usable excited ticks (0.89 s), at least 5 s are needed: the excitation ended after 0.89 s of its 7 s (last excited tick seq 1894) by a fault: angle limit latched; a smaller [excitation] amplitude_v (now 3 V) or shorter bits (bit_ticks, now 20) keep the body inside the limits"
+        );
+        assert!(!e.contains("duration_s"));
     }
 }

@@ -25,6 +25,57 @@ mod iceoryx2_types {
 /// command takes effect within a tick; the rest lets the plate settle).
 pub const SETTLE_TICKS: u64 = 50;
 
+/// The body at rest upright, judged on the ticks' own clock (`time_ns`),
+/// not wall time: `|q|` inside `max_q` rad and `|qd|` at most `max_qd`
+/// rad/s on every tick for `hold_ns`. After a stand-up the estimator's
+/// filtered rate spikes (the body jumps from lying to upright): arming
+/// before it settles latches the rate limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rest {
+    /// The largest |q|, rad.
+    pub max_q: f64,
+    /// The largest |qd|, rad/s.
+    pub max_qd: f64,
+    /// How long on the ticks' clock, ns.
+    pub hold_ns: u64,
+    since: Option<u64>,
+}
+
+impl Rest {
+    /// Upright within `max_q` rad, `|qd|` at most `max_qd` rad/s, for
+    /// `hold_ns` of the ticks' clock.
+    pub fn new(max_q: f64, max_qd: f64, hold_ns: u64) -> Self {
+        Self {
+            max_q,
+            max_qd,
+            hold_ns,
+            since: None,
+        }
+    }
+
+    /// Takes the next tick; true once the body has been at rest for
+    /// [`Self::hold_ns`].
+    pub fn feed(&mut self, tick: &TickState) -> bool {
+        let still = tick.q.abs() <= self.max_q && tick.qd.abs() <= self.max_qd;
+        if !still {
+            self.since = None;
+            return false;
+        }
+        let since = *self.since.get_or_insert(tick.time_ns);
+        tick.time_ns.saturating_sub(since) >= self.hold_ns
+    }
+
+    /// What it waits for, in words.
+    pub fn wanted(&self) -> String {
+        format!(
+            "waited for |q| <= {:.2} deg and |qd| <= {} rad/s over {} ms of ticks",
+            self.max_q.to_degrees(),
+            self.max_qd,
+            self.hold_ns / 1_000_000
+        )
+    }
+}
+
 /// Set by the tool's SIGINT/SIGTERM handler: the wait in progress ends in
 /// a refusal, so that the tool undoes what it did before it exits.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -205,6 +256,42 @@ impl Session {
         }
     }
 
+    /// Waits up to `wait` (wall time) until the published state shows the
+    /// body upright and at rest, judged on the ticks' own clock by `rest`;
+    /// the refusal says the last tick's angle and rate and what was waited
+    /// for.
+    pub fn wait_at_rest(&mut self, mut rest: Rest, wait: Duration) -> Result<TickState, String> {
+        let deadline = Instant::now() + wait;
+        let mut last = None;
+        loop {
+            check_interrupted()?;
+            while let Ok(Some(sample)) = self.state.receive() {
+                let tick = *sample.payload();
+                last = Some(tick);
+                if rest.feed(&tick) {
+                    return Ok(tick);
+                }
+            }
+            if Instant::now() > deadline {
+                return Err(match last {
+                    Some(t) => format!(
+                        "the body did not come to rest upright in {} s: at tick seq {} q = {:.2} deg, |qd| = {:.3} rad/s ({})",
+                        wait.as_secs_f64(),
+                        t.seq,
+                        t.q.to_degrees(),
+                        t.qd.abs(),
+                        rest.wanted()
+                    ),
+                    None => format!(
+                        "no tick state from the daemon for {} s: is daqd running?",
+                        wait.as_secs_f64()
+                    ),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
     /// Averages `n` readings of every cell, after dropping what was
     /// buffered and [`SETTLE_TICKS`] more; `progress` hears the count.
     pub fn average(
@@ -287,6 +374,29 @@ mod tests {
             mean_std: [4.0; 4],
             last: TickState::default(),
         }
+    }
+
+    #[test]
+    fn rest_is_judged_on_the_ticks_clock_and_broken_by_a_moving_tick() {
+        let tick = |ms: u64, q: f64, qd: f64| TickState {
+            time_ns: ms * 1_000_000,
+            q,
+            qd,
+            ..TickState::default()
+        };
+        let mut rest = Rest::new(0.05, 0.5, 100_000_000);
+        // Lying at rest: not upright.
+        assert!(!rest.feed(&tick(0, 1.4, 0.0)));
+        // Stood up: the filtered rate spikes, then settles.
+        assert!(!rest.feed(&tick(1, 0.0, 25.0)));
+        assert!(!rest.feed(&tick(2, 0.0, 0.1)));
+        assert!(!rest.feed(&tick(101, 0.0, 0.1)));
+        assert!(!rest.feed(&tick(102, 0.0, 0.6)));
+        assert!(!rest.feed(&tick(103, 0.0, 0.1)));
+        assert!(!rest.feed(&tick(202, 0.0, -0.2)));
+        // 100 ms of the ticks' clock at rest, however few ticks (skipped
+        // deadlines) carried them.
+        assert!(rest.feed(&tick(203, 0.01, -0.2)));
     }
 
     #[test]

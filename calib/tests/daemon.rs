@@ -4,6 +4,7 @@
 mod common;
 
 use common::{Daemon, config, stderr};
+use std::time::{Duration, Instant};
 
 #[test]
 fn a_bad_plan_is_refused_before_the_first_sample() {
@@ -277,4 +278,45 @@ fn without_a_verification_the_mock_s_rig_is_put_back_on_the_plate() {
     assert!(err.contains("put the rig back on the plate"), "{err}");
     assert!(out.exists());
     assert_plate_as_it_was(&daemon, before);
+}
+
+/// The tester's case: a mock whose body has fallen and lies at rest; the verification stands it up, and the jump from lying to
+/// upright spikes the estimator's filtered rate past the rate limit. The
+/// arm waits for the published state to show the body at rest upright
+/// (100 ms of the ticks' clock), so the verification balances and passes.
+#[test]
+fn the_verification_arms_a_fallen_mock_only_once_it_is_at_rest_after_the_stand_up() {
+    // Balancing at start, an excitation too strong for it trips the angle
+    // limit about a second in (docs/identification.md), and the body,
+    // unpowered, falls and lies at rest: the verification clears the fault
+    // and stands it up.
+    let mut c = calibrated_mock("fallen", true);
+    c.excitation.at_start = true;
+    c.excitation.amplitude_v = 6.0;
+    c.excitation.bit_ticks = 200;
+    let daemon = Daemon::start(c);
+    // Wait (at most 20 s) until the body lies at rest.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let lying = loop {
+        let (_, _, _, t) = daemon.ticks(50);
+        if t.q.abs() > 20f64.to_radians() && t.qd.abs() < 0.05 {
+            break t;
+        }
+        assert!(Instant::now() < deadline, "the body did not fall: {t:?}");
+    };
+    eprintln!(
+        "lying at q = {:.1} deg before the calibration",
+        lying.q.to_degrees()
+    );
+    let out = daemon.path("cal.toml");
+    let plan = daemon.plan("samples = 200\nmock = true", &NEAR_CELL_0_FIRST);
+    let result = daemon.calib(&plan, &out, &[]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("stood the simulated body up and armed it to balance for the verification"),
+        "{err}"
+    );
+    assert!(!err.contains("rate limit"), "{err}");
+    assert!(out.exists());
 }

@@ -25,6 +25,12 @@ use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecor
 use daq::ipc::{Command, IpcConfig, command_kind};
 use indicatif::{ProgressBar, ProgressStyle};
 
+/// The largest rate, rad/s, at which the simulated body counts as at rest
+/// after its stand-up before the verification arms it (the rate limit is
+/// 20 rad/s by default; the estimator's filtered rate spikes past it as
+/// the body jumps upright).
+const REST_QD: f64 = 0.5;
+
 /// Calibrate the load cells.
 #[derive(Debug, Parser)]
 #[command(version, about = "Calibrates the four load cells against the running daqd (or a replayed record) and writes the calibration file the daemon loads", long_about = None)]
@@ -326,6 +332,20 @@ fn steps(
                 );
             }
             run.mock(Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0))?;
+            // The body jumps from lying to upright: the estimator's
+            // filtered rate spikes, and an arm before it settles latches
+            // the rate limit. Arm once the published state shows it at
+            // rest upright for 100 ms of the ticks' own clock.
+            let rest = calib::session::Rest::new(
+                daemon.supervisor.arm_window_deg.to_radians(),
+                REST_QD,
+                100_000_000,
+            );
+            run.session
+                .wait_at_rest(rest, Duration::from_secs(3))
+                .map_err(|e| {
+                    format!("verification refused after the stand-up: {e}; not armed (the mock)")
+                })?;
             run.mock(Command::new(command_kind::ARM, 0.0, 0.0, 0.0))?;
             run.armed = true;
             eprintln!(

@@ -2,7 +2,8 @@
 //! bad input (no such file, not a record, a record without excitation, an
 //! output that exists, an unknown combination to keep, an undetermined
 //! combination) is refused with one line naming it and a non-zero exit; a
-//! record without valid cells gives no torque scale.
+//! record without valid cells gives no torque scale; a record with skipped
+//! deadlines is identified, the segments left out said.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -159,6 +160,66 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
         e,
         "the measured ZMP is valid on only 0 of the 8000 excited ticks (the rig off the plate, or the cells unwired): the torque scale cannot come from the cells; --scale configured keeps model.m2 and model.l"
     );
+    for p in [record, model] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// A record with skipped deadlines (a timer-paced one's, made from a
+/// lockstep record by taking out the loop's tick after each) is identified
+/// on the command line, and the segments left out are said.
+#[test]
+fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() {
+    let whole = temp("whole.mcap");
+    let mut config = excitation_config(
+        off_nominal_plant(),
+        3,
+        &format!("ident-cli-skips-{}/", std::process::id()),
+    );
+    config.excitation.duration_s = 8.0;
+    record_run(config, &whole).unwrap();
+    let recording = daq::record::read_recording(&whole, false).unwrap();
+    let _ = std::fs::remove_file(&whole);
+    let first = recording
+        .states
+        .iter()
+        .position(|t| t.flags & daq::ipc::flags::EXCITED != 0)
+        .unwrap();
+    let skipped = [first + 1530, first + 4110, first + 6620];
+    let record = temp("skips.mcap");
+    let mut out = daq::record::Recorder::create(&record, daq::record::Split::default()).unwrap();
+    out.set_metadata(recording.metadata.clone()).unwrap();
+    let mut seq = 0;
+    for (i, t) in recording.states.iter().enumerate() {
+        if skipped.contains(&i) {
+            continue;
+        }
+        seq += 1;
+        out.state(&daq::ipc::TickState { seq, ..*t }).unwrap();
+    }
+    out.finish().unwrap();
+    let model = temp("skips-model.toml");
+    let run = ident(&[
+        record.as_os_str(),
+        "-o".as_ref(),
+        model.as_os_str(),
+        "--keep".as_ref(),
+        "damping".as_ref(),
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    println!("{stdout}");
+    assert!(
+        stdout.contains(
+            "3 segments left out: a skipped deadline or a gap inside (3 skipped deadlines, 0 gaps; the first after seq"
+        ),
+        "{stdout}"
+    );
+    assert!(daq::Config::from_toml_str(&std::fs::read_to_string(&model).unwrap()).is_ok());
     for p in [record, model] {
         let _ = std::fs::remove_file(p);
     }

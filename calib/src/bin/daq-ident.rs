@@ -84,6 +84,12 @@ fn run(args: &Args) -> Result<(), String> {
     if let Some(left_out) = id.data.left_out() {
         println!("{left_out}");
     }
+    if let Some(e) = &id.data.early_end {
+        println!(
+            "the excitation ended after {:.2} s of its {} s (last excited tick seq {}) by {}",
+            e.ran_s, e.duration_s, e.last_seq, e.cause
+        );
+    }
     println!(
         "residual: RMS {:.3e} rad ({:.2} encoder counts)",
         fit.rms_rad,

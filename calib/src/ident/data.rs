@@ -556,5 +556,41 @@ mod tests {
             "too short: 894 usable excited ticks (0.89 s), at least 5 s are needed: the excitation ended after 0.89 s of its 7 s (last excited tick seq 1894) by a fault: angle limit latched; a smaller [excitation] amplitude_v (now 3 V) or shorter bits (bit_ticks, now 20) keep the body inside the limits"
         );
         assert!(!e.contains("duration_s"));
+        // A disarm, the excitation's stop, the daemon's stop, the record's
+        // end: each named.
+        use daq::ipc::{command_kind, stop_code};
+        for (kind, code, cause) in [
+            (
+                event_kind::COMMAND,
+                command_kind::DISARM,
+                "by a disarm; excite again and leave the rig armed until it ends",
+            ),
+            (
+                event_kind::COMMAND,
+                command_kind::EXCITE,
+                "by its stop (daqctl excite stop); let it run its duration",
+            ),
+            (
+                event_kind::STOP,
+                stop_code::SIGNAL,
+                "by the daemon's stop; run the daemon longer than the excitation",
+            ),
+        ] {
+            r.events = vec![Event {
+                kind,
+                tick_seq: 1895,
+                code,
+                ..Event::default()
+            }];
+            let e = refusal(&r);
+            assert!(e.ends_with(cause), "{e}");
+        }
+        r.events.clear();
+        r.states.truncate(1894);
+        let e = refusal(&r);
+        assert!(
+            e.ends_with("by the end of the record; record until the excitation ends"),
+            "{e}"
+        );
     }
 }

@@ -19,6 +19,7 @@
 // call's request in encoding E (default json). --flood N sends N calls of
 // the controller service ({"mode":"joint"}) back to back just before the
 // call, on the same connection, and counts how they were answered.
+// --churn N subscribes to and unsubscribes from daq-foxglove/stats N times.
 
 import wsProtocol from "@foxglove/ws-protocol";
 import protobuf from "protobufjs";
@@ -49,6 +50,9 @@ const dump = { state: [], health: [], log: [] };
 const sets = (argument("set", "") || "").split(",").filter((x) => x);
 const encoding = argument("encoding", "json");
 const flood = Number(argument("flood", "0"));
+// --churn N: subscribe to and unsubscribe from daq-foxglove/stats N times
+// once it is advertised.
+const churn = Number(argument("churn", "0"));
 
 const summary = {
   serverInfo: null,
@@ -152,6 +156,9 @@ client.on("advertise", (channels) => {
       summary.errors.push(`${channel.topic}: schema: ${e}`);
       continue;
     }
+    if (channel.topic === "daq-foxglove/stats") {
+      for (let i = 0; i < churn; i++) client.unsubscribe(client.subscribe(channel.id));
+    }
     bySubscription.set(client.subscribe(channel.id), channel);
   }
 });
@@ -245,9 +252,9 @@ function finish() {
     if (c.encoding !== "json") c.schema = `(${c.schema.length} base64 characters)`;
   }
   if (dumpFile) fs.writeFileSync(dumpFile, JSON.stringify(dump));
-  process.stdout.write(JSON.stringify(summary) + "\n");
   client.close();
-  process.exit(0);
+  // Exit once the summary is written: a pipe takes it in pieces.
+  process.stdout.write(JSON.stringify(summary) + "\n", () => process.exit(0));
 }
 
 function callService() {

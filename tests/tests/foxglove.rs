@@ -403,6 +403,8 @@ fn bad_arguments_are_refused_with_one_line_naming_the_flag() {
         (&["--duration", "0"][..], "--duration"),
         (&["--bind", "localhost:80"][..], "--bind"),
         (&["--port", "70000"][..], "--port"),
+        (&["--client-backlog", "0"][..], "--client-backlog"),
+        (&["--client-backlog", "1000000"][..], "--client-backlog"),
     ] {
         let out = Command::new(workspace_binary("daq-foxglove"))
             .args(args)
@@ -655,4 +657,55 @@ fn a_gain_set_from_foxglove_keeps_the_other_gain_daqctl_set() {
     .expect("the announced configuration parses");
     let joint = &config.control.joint;
     assert_eq!((joint.kp, joint.kv), (0.06, 0.005), "{}", summary["config"]);
+}
+
+#[test]
+fn a_flood_of_subscriptions_is_summarised_in_the_bridges_log() {
+    if !client_ready() {
+        return;
+    }
+    let prefix = unique_prefix("foxglove-churn");
+    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let _daemon = daemon(&prefix);
+    let (bridge_child, port) = bridge(&prefix, &[], &log);
+    let started = std::time::Instant::now();
+    let summary = client(port, 2, None, &["--churn", "5000"]);
+    println!(
+        "statuses: {} errors: {}",
+        summary["statuses"].as_array().map_or(0, Vec::len),
+        summary["errors"]
+    );
+    // The bridge's last summaries, at most a second later, then its end.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let seconds = started.elapsed().as_secs_f64();
+    drop(bridge_child);
+    assert_eq!(summary["errors"], Value::Array(vec![]), "{summary}");
+    let text = bridge_log(&log);
+    let lines: Vec<&str> = text.lines().filter(|l| l.contains("subscri")).collect();
+    println!(
+        "5000 subscribe/unsubscribe pairs over {seconds:.1} s: {} lines:\n{}",
+        lines.len(),
+        lines.join("\n")
+    );
+    // At most one line a second of each kind (and the first of each).
+    assert!(
+        lines.len() as f64 <= 2.0 * (seconds + 2.0),
+        "{} lines in {seconds} s",
+        lines.len()
+    );
+    // Every one of them counted.
+    let counted = |kind: &str| -> u64 {
+        lines
+            .iter()
+            .filter(|l| l.contains(kind))
+            .map(|l| {
+                l.trim_start_matches("daq-foxglove: ")
+                    .split(' ')
+                    .next()
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or(1)
+            })
+            .sum()
+    };
+    assert!(counted("unsubscri") >= 5000, "{lines:?}");
 }

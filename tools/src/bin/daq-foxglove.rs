@@ -42,6 +42,10 @@ struct Args {
     /// Stop by itself after this many seconds.
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
+    /// Messages each client's outbox holds before the oldest are dropped (16 to 65536): what a
+    /// client that stops reading costs the bridge, about 0.6 kB each.
+    #[arg(long, value_name = "N", default_value_t = bridge::CLIENT_BACKLOG)]
+    client_backlog: usize,
 }
 
 fn options(args: Args) -> Result<Options, String> {
@@ -61,6 +65,12 @@ fn options(args: Args) -> Result<Options, String> {
             daq::config::readable(s)
         ));
     }
+    if !(16..=65_536).contains(&args.client_backlog) {
+        return Err(format!(
+            "--client-backlog: expected messages from 16 to 65536, got {}",
+            args.client_backlog
+        ));
+    }
     Ok(Options {
         ipc: ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?,
         bind: args.bind,
@@ -68,6 +78,7 @@ fn options(args: Args) -> Result<Options, String> {
         state_rate_hz: args.state_rate,
         allow_commands: args.allow_commands,
         duration: args.duration.map(Duration::from_secs_f64),
+        client_backlog: args.client_backlog,
     })
 }
 

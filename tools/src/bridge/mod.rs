@@ -35,7 +35,9 @@ use ring::Ring;
 /// Messages the ring holds: 4 s of ticks at 1 kHz.
 pub const RING_CAPACITY: usize = 4096;
 /// Messages each client's outbox in the SDK holds before it drops the
-/// oldest (its default is 1024, one second of ticks).
+/// oldest, unless `--client-backlog` says otherwise (the SDK's default is
+/// 1024, one second of ticks). A client that stops reading holds this
+/// many messages in the bridge (about 0.6 kB each: 2.6 MB at 4096).
 pub const CLIENT_BACKLOG: usize = 4096;
 
 /// What the bridge serves, and where.
@@ -53,6 +55,8 @@ pub struct Options {
     pub allow_commands: bool,
     /// Stop by itself after this long.
     pub duration: Option<Duration>,
+    /// Messages each client's outbox holds ([`CLIENT_BACKLOG`] by default).
+    pub client_backlog: usize,
 }
 
 /// One message from the daemon, on its way to the server side.
@@ -286,7 +290,7 @@ pub fn run(
     let mut server = WebSocketServer::new()
         .name("daq-foxglove")
         .bind(options.bind.to_string(), options.port)
-        .message_backlog_size(CLIENT_BACKLOG)
+        .message_backlog_size(options.client_backlog)
         .listener(Arc::new(Listener(Arc::clone(&counts))));
     let gate = if options.allow_commands {
         let gate = commands::Gate::start(c)?;

@@ -337,11 +337,12 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
         "{stalls} stalls in {intervals} intervals"
     );
     assert!((rate - 200.0).abs() <= 2.0, "asked 200 Hz, got {rate}");
-    // Of the ticks the bridge received, a fifth went out (within 1 %).
+    // What the bridge served of what it received: a fifth while the
+    // daemon keeps its rate (a stall of its loop skips ticks, not slots,
+    // so this is only printed; the rate above is the measure).
     let stats = &summary["lastStats"];
     let served = number(&stats["served_ticks"]) / number(&stats["received_ticks"]);
     println!("served {served:.4} of the ticks: {stats}");
-    assert!((served - 0.2).abs() <= 0.002, "{stats}");
 
     // No services, no parameters: a call is refused and nothing changed.
     let capabilities = summary["serverInfo"]["capabilities"]

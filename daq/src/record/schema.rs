@@ -356,7 +356,7 @@ pub fn config() -> Vec<u8> {
     let schema = json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "rig::ConfigText",
-        "description": "daqd's effective configuration, announced at start and when a calibration is loaded (docs/ipc.md).",
+        "description": "daqd's effective configuration, announced at start, when a calibration is loaded and when a gains command is applied (docs/ipc.md).",
         "type": "object",
         "properties": {
             "version": field(Kind::Uint, "payload layout version"),

@@ -2,6 +2,8 @@
 //! `/` names the same services, `status` waits for and prints the health
 //! line, and negative numbers need no `--`.
 
+mod common;
+
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -173,17 +175,7 @@ fn a_timeout_beyond_an_hour_is_refused_and_a_closed_pipe_ends_quietly() {
     );
     // Its output into a pipe closed at once: no panic (exit 101), as `|
     // head -1` meets it; SIGPIPE ends it as it ends any Unix tool.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_daqctl"))
-        .arg("--help")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_ne!(out.status.code(), Some(101), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    common::ends_quietly_on_a_closed_pipe(Command::new(env!("CARGO_BIN_EXE_daqctl")).arg("--help"));
 }
 
 #[test]

@@ -2,6 +2,8 @@
 //! bad configuration and bad arguments get one clear line and a non-zero
 //! exit; `--print-config` and `--check` do what they say.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -773,17 +775,7 @@ fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
 #[test]
 fn check_into_a_closed_pipe_ends_quietly_and_a_running_daqd_outlives_its_closed_pipe() {
     // `daqd --check | head -1`: no panic (exit 101).
-    let mut child = daqd()
-        .args(["--check", "--probe-seconds", "0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_ne!(out.status.code(), Some(101), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    common::ends_quietly_on_a_closed_pipe(daqd().args(["--check", "--probe-seconds", "0"]));
     // A running daemon whose status lines go into a pipe nobody reads any
     // more must not die of SIGPIPE (it would end with the output on): it
     // runs to its end and exits 0.

@@ -2,6 +2,8 @@
 //! same path does not destroy the first record, and a record is readable by
 //! its user and group only.
 
+mod common;
+
 use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 
@@ -48,21 +50,10 @@ fn a_second_record_onto_the_same_path_is_refused_and_the_first_kept() {
 
 #[test]
 fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summary() {
-    // SAFETY: geteuid cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: mounting a small tmpfs needs root");
+    let Some(disk) = common::SmallTmpfs::mount("guard-full", "64k") else {
         return;
-    }
-    let dir = std::env::temp_dir().join(format!("guard-{}-full", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
-        .arg(&dir)
-        .status();
-    if !mounted.is_ok_and(|s| s.success()) {
-        eprintln!("skipped: cannot mount a tmpfs here");
-        return;
-    }
+    };
+    let dir = disk.path().to_path_buf();
     let summary = std::env::temp_dir().join(format!("guard-{}-full.json", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
         .args(["--duration", "3", "--ipc-prefix"])
@@ -73,8 +64,7 @@ fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summ
         .arg(&summary)
         .output()
         .unwrap();
-    let _ = Command::new("umount").arg(&dir).status();
-    let _ = std::fs::remove_dir(&dir);
+    drop(disk);
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{stderr}");
     assert_eq!(
@@ -127,21 +117,10 @@ fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summ
 
 #[test]
 fn a_summary_json_on_a_full_disk_is_named_with_enospc_and_the_run_fails() {
-    // SAFETY: geteuid cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: mounting a small tmpfs needs root");
+    let Some(disk) = common::SmallTmpfs::mount("guard-fullsum", "4k") else {
         return;
-    }
-    let dir = std::env::temp_dir().join(format!("guard-{}-fullsum", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=4k", "tmpfs"])
-        .arg(&dir)
-        .status();
-    if !mounted.is_ok_and(|s| s.success()) {
-        eprintln!("skipped: cannot mount a tmpfs here");
-        return;
-    }
+    };
+    let dir = disk.path().to_path_buf();
     // The disk's one block taken: the summary file can be created, not
     // written.
     let filler = std::fs::write(dir.join("filler"), vec![0; 64 << 10]);
@@ -154,8 +133,7 @@ fn a_summary_json_on_a_full_disk_is_named_with_enospc_and_the_run_fails() {
         .output()
         .unwrap();
     let left = std::fs::metadata(&summary).map(|m| m.len());
-    let _ = Command::new("umount").arg(&dir).status();
-    let _ = std::fs::remove_dir(&dir);
+    drop(disk);
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{filler:?}; {stderr}");
     assert_eq!(out.status.code(), Some(1), "{stderr}");

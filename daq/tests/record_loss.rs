@@ -5,6 +5,8 @@
 //! and one that joins late and leaves early says how many it missed at
 //! either end.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -322,21 +324,10 @@ fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came
 
 #[test]
 fn daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
-    // SAFETY: geteuid cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: mounting a small tmpfs needs root");
+    let Some(disk) = common::SmallTmpfs::mount("loss-full", "64k") else {
         return;
-    }
-    let dir = temp("full");
-    std::fs::create_dir_all(&dir).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
-        .arg(&dir)
-        .status();
-    if !mounted.is_ok_and(|s| s.success()) {
-        eprintln!("skipped: cannot mount a tmpfs here");
-        return;
-    }
+    };
+    let dir = disk.path().to_path_buf();
     let prefix = format!("loss-{}-full/", std::process::id());
     let json = temp("full.json");
     let mut daemon = Command::new(env!("CARGO_BIN_EXE_daqd"))
@@ -350,8 +341,7 @@ fn daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
     let _ = daemon.wait();
-    let _ = Command::new("umount").arg(&dir).status();
-    let _ = std::fs::remove_dir(&dir);
+    drop(disk);
     let stderr = String::from_utf8_lossy(&log.stderr);
     eprintln!("{stderr}");
     assert_eq!(log.status.code(), Some(1), "{stderr}");

@@ -1,0 +1,63 @@
+//! Helpers that several of daq's integration tests share (each test binary
+//! uses some of them, so the others are unused there).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// A small tmpfs mounted on a folder of its own, to fill: unmounted and
+/// its folder removed when dropped, however the test ends.
+pub struct SmallTmpfs(PathBuf);
+
+impl SmallTmpfs {
+    /// A tmpfs of `size` (mount's `size=`, e.g. `64k`) on a new folder
+    /// `name` (made unique by this process's id) in the temporary folder;
+    /// `None`, with the reason printed, when this is not root or the mount
+    /// fails: the test then skips.
+    pub fn mount(name: &str, size: &str) -> Option<Self> {
+        // SAFETY: geteuid cannot fail.
+        if unsafe { libc::geteuid() } != 0 {
+            eprintln!("skipped: mounting a small tmpfs needs root");
+            return None;
+        }
+        let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mounted = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&dir)
+            .status();
+        if !mounted.is_ok_and(|s| s.success()) {
+            eprintln!("skipped: cannot mount a tmpfs here");
+            let _ = std::fs::remove_dir(&dir);
+            return None;
+        }
+        Some(Self(dir))
+    }
+
+    /// Where it is mounted.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for SmallTmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir(&self.0);
+    }
+}
+
+/// Runs `command` with its standard output a pipe closed at once, as `|
+/// head -1` closes it, and requires that it did not panic (exit 101).
+pub fn ends_quietly_on_a_closed_pipe(command: &mut Command) {
+    let mut child = command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(101), "{command:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{command:?}: {stderr}");
+}

@@ -68,12 +68,27 @@ fn chown(path: &std::path::Path, uid: u32) {
     std::os::unix::fs::chown(path, Some(uid), Some(uid)).unwrap();
 }
 
+/// The folder of the copies [`runnable_by_all`] makes, removed when the
+/// test process exits (the copies are the size of the binaries: 150 MB a
+/// run had been left behind).
+static BIN_DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
+extern "C" fn remove_bin_dir() {
+    if let Some(dir) = BIN_DIR.get() {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
 /// A copy of `binary` that every user may run: the build's own folder may
 /// sit where another user cannot reach it (a clone under /root).
 fn runnable_by_all(binary: &str, name: &str) -> PathBuf {
-    let dir = temp("bin");
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::set_permissions(&dir, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let dir = BIN_DIR.get_or_init(|| {
+        // SAFETY: atexit(3) with a function that takes and returns nothing.
+        unsafe { libc::atexit(remove_bin_dir) };
+        temp("bin")
+    });
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::set_permissions(dir, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let copy = dir.join(name);
     if !copy.exists() {
         let part = dir.join(format!("{name}.part-{:?}", std::thread::current().id()));

@@ -29,6 +29,37 @@ impl Drop for KillOnDrop {
     }
 }
 
+/// The bridge's standard error, in a file named after the test's prefix:
+/// removed when the test passes, kept for reading when it fails.
+struct BridgeLog(PathBuf);
+
+impl BridgeLog {
+    fn new(prefix: &str) -> Self {
+        Self(std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/'))))
+    }
+}
+
+impl std::ops::Deref for BridgeLog {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for BridgeLog {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for BridgeLog {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+}
+
 /// The client's folder.
 fn client_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("foxglove")
@@ -158,7 +189,7 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_
         return;
     }
     let prefix = unique_prefix("foxglove-full");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
     let summary = client(
@@ -294,7 +325,7 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
         return;
     }
     let prefix = unique_prefix("foxglove-slow");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--state-rate", "200"], &log);
     let summary = client(port, 5, Some("disarm"), &["--times"]);
@@ -369,7 +400,7 @@ fn a_client_that_stops_reading_costs_the_bridge_and_the_other_clients_nothing() 
         return;
     }
     let prefix = unique_prefix("foxglove-stall");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &[], &log);
     // One client stops reading from 1 s to 7 s; the other reads throughout.
@@ -482,7 +513,7 @@ fn a_disarm_behind_a_flood_of_calls_on_the_same_connection_is_accepted() {
         return;
     }
     let prefix = unique_prefix("foxglove-flood");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
     // 200 controller calls, then a disarm, back to back on one connection.
@@ -508,7 +539,7 @@ fn a_disarm_is_accepted_whatever_its_body_or_encoding() {
         return;
     }
     let prefix = unique_prefix("foxglove-body");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
     for (body, encoding) in [
@@ -537,7 +568,7 @@ fn a_state_rate_at_the_loop_rate_serves_every_tick() {
         return;
     }
     let prefix = unique_prefix("foxglove-rate");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     for rate in ["1000", "2000"] {
         let (bridge_child, port) = bridge(&prefix, &["--state-rate", rate], &log);
@@ -563,7 +594,7 @@ fn a_state_rate_at_the_loop_rate_serves_every_tick() {
 #[test]
 fn an_ipv6_address_is_printed_in_brackets() {
     let prefix = unique_prefix("foxglove-v6");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let mut child = KillOnDrop(
         Command::new(workspace_binary("daq-foxglove"))
@@ -592,7 +623,7 @@ fn a_gain_set_from_foxglove_keeps_the_other_gain_daqctl_set() {
         return;
     }
     let prefix = unique_prefix("foxglove-gains");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (_bridge, port) = bridge(&prefix, &["--allow-commands"], &log);
     // daqctl sets both joint gains; Foxglove then sets kv alone.
@@ -666,7 +697,7 @@ fn a_flood_of_subscriptions_is_summarised_in_the_bridges_log() {
         return;
     }
     let prefix = unique_prefix("foxglove-churn");
-    let log = std::env::temp_dir().join(format!("{}-bridge.log", prefix.trim_end_matches('/')));
+    let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
     let (bridge_child, port) = bridge(&prefix, &[], &log);
     let started = std::time::Instant::now();

@@ -4,6 +4,10 @@
 //! more than the file holds, and a FIFO, a device or a folder is refused at
 //! once.
 
+// The daemon's tests' helpers: the small tmpfs to fill.
+#[path = "../../daq/tests/common/mod.rs"]
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -487,40 +491,14 @@ fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for(
     }
 }
 
-/// A tmpfs of `size` mounted at a new folder, or `None` where that cannot
-/// be done (not root, no mount): the caller skips its test.
-fn small_disk(name: &str, size: &str) -> Option<PathBuf> {
-    // SAFETY: geteuid cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: mounting a small tmpfs needs root");
-        return None;
-    }
-    let dir = temp(name);
-    std::fs::create_dir_all(&dir).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
-        .arg(&dir)
-        .status();
-    if !mounted.is_ok_and(|s| s.success()) {
-        eprintln!("skipped: cannot mount a tmpfs here");
-        let _ = std::fs::remove_dir(&dir);
-        return None;
-    }
-    Some(dir)
-}
-
-fn unmount(dir: &Path) {
-    let _ = Command::new("umount").arg(dir).status();
-    let _ = std::fs::remove_dir(dir);
-}
-
 #[test]
 fn recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
     let path = record("full.mcap");
-    let Some(dir) = small_disk("full-disk", "64k") else {
+    let Some(disk) = common::SmallTmpfs::mount("damaged-full-disk", "64k") else {
         let _ = std::fs::remove_file(path);
         return;
     };
+    let dir = disk.path();
     let saved = dir.join("saved.mcap");
     let out = daq_log(&[os("recover"), path.as_os_str(), saved.as_os_str()]);
     let recovered = saved.exists();
@@ -536,7 +514,7 @@ fn recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_outp
         &[path.as_os_str(), os("-o"), csv.as_os_str()],
     );
     let exported = csv.exists();
-    unmount(&dir);
+    drop(disk);
     let _ = std::fs::remove_file(&path);
     let err = String::from_utf8_lossy(&out.stderr);
     eprintln!("{}{err}", String::from_utf8_lossy(&out.stdout));

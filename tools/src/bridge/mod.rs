@@ -232,10 +232,13 @@ fn serve(
                 Message::Health(h) => outlet.health(&h),
                 Message::Event(e) => outlet.event(&e),
                 Message::Config(c) => {
-                    if let (Some(gate), Ok(config)) = (gate, Config::from_toml_str(&c.toml())) {
-                        gate.announce(&config);
+                    // Parsed once, for the gate's gains and the outlet's
+                    // limits and loop rate.
+                    let config = Config::from_toml_str(&c.toml()).ok();
+                    if let (Some(gate), Some(config)) = (gate, &config) {
+                        gate.announce(config);
                     }
-                    outlet.config(&c, latest_ns.unwrap_or_default());
+                    outlet.config(&c, config, latest_ns.unwrap_or_default());
                 }
             }
         }

@@ -247,9 +247,10 @@ impl Outlet {
     }
 
     /// The daemon's configuration (its limits explain later trips), logged
-    /// at `time_ns` (the latest tick's: the announcement carries no time).
-    pub fn config(&mut self, c: &ConfigText, time_ns: u64) {
-        if let Ok(config) = Config::from_toml_str(&c.toml()) {
+    /// at `time_ns` (the latest tick's: the announcement carries no time);
+    /// `parsed` is its text parsed, `None` when it did not parse.
+    pub fn config(&mut self, c: &ConfigText, parsed: Option<Config>, time_ns: u64) {
+        if let Some(config) = parsed {
             let hz = config.loop_.rate_hz;
             if self.decimation.loop_rate(hz) {
                 eprintln!(

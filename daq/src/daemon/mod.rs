@@ -36,8 +36,14 @@ use task::{RigTask, Shared, TaskParts};
 /// stalled.
 pub const STALL_WARNING: Duration = Duration::from_secs(1);
 
-/// A calibration on its way into the loop, and its hash.
-type NewCalibration = (crate::calibration::CellCalibration, u64);
+/// What a command on its way into the loop changes in the configuration
+/// the daemon announces, once the loop has applied it.
+enum Announce {
+    /// A calibration, and its hash.
+    Calibration(crate::calibration::CellCalibration, u64),
+    /// A controller's gains, kp and kv.
+    Gains(crate::control::ControllerMode, f64, f64),
+}
 
 /// A command the loop has not answered yet.
 type PendingCommand = ActiveRequest<iceoryx2::service::ipc::Service, Command, (), Reply, ()>;
@@ -242,13 +248,12 @@ pub fn run(
         "daqd: disarm on {} (daqctl disarm), whatever holds the command service",
         stop_server.path().display()
     ));
-    let mut pending: Vec<(u64, PendingCommand, Option<NewCalibration>)> = Vec::new();
+    let mut pending: Vec<(u64, PendingCommand, Option<Announce>)> = Vec::new();
     let mut reading: Option<(CalibrationRead, PendingCommand)> = None;
     let mut announced = config.clone();
-    // Gains commands in flight: an applied one is announced with the
-    // configuration, so that its subscribers (daq-foxglove) see the gains.
+    // Applied calibrations and gains are announced with the configuration,
+    // so that its subscribers (daq-foxglove) see what is in force.
     let mut announced_hash = calibration_hash;
-    let mut gains_pending: Vec<(u64, commands::Request)> = Vec::new();
     let mut token = 0u64;
     let started = Instant::now();
     let mut notifier = notify::Notifier::from_env();
@@ -279,11 +284,14 @@ pub fn run(
             match check(&command, &config) {
                 Ok(Checked::Ready(req)) => {
                     token += 1;
-                    let gains =
-                        matches!(req, commands::Request::SetGains { .. }).then(|| req.clone());
+                    let change = match req {
+                        commands::Request::SetGains { mode, kp, kv } => {
+                            Some(Announce::Gains(mode, kp, kv))
+                        }
+                        _ => None,
+                    };
                     if shared.commands.push((token, req)).is_ok() {
-                        pending.push((token, request, None));
-                        gains_pending.extend(gains.map(|g| (token, g)));
+                        pending.push((token, request, change));
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
@@ -325,7 +333,7 @@ pub fn run(
                         .push((token, commands::Request::SetCalibration(cells, hash)))
                         .is_ok()
                     {
-                        pending.push((token, request, Some((cells, hash))));
+                        pending.push((token, request, Some(Announce::Calibration(cells, hash))));
                     } else {
                         let _ = request.send_copy(refusal(
                             "the loop is busy: too many commands queued",
@@ -341,31 +349,29 @@ pub fn run(
         }
         while let Some((done, outcome, state, faults)) = shared.outcomes.pop() {
             if let Some(i) = pending.iter().position(|(t, _, _)| *t == done) {
-                let (_, request, calibration) = pending.swap_remove(i);
-                if let (Outcome::Accepted(_), Some((cells, hash))) = (outcome, calibration) {
-                    announced.calibration = cells;
-                    announced_hash = hash;
-                    publisher.announce(Box::new(ipc::ConfigText::new(&announced.to_toml(), hash)));
-                }
-                if let Some(j) = gains_pending.iter().position(|(t, _)| *t == done) {
-                    let (_, gains) = gains_pending.swap_remove(j);
-                    if let (Outcome::Accepted(_), commands::Request::SetGains { mode, kp, kv }) =
-                        (outcome, gains)
-                    {
-                        let c = &mut announced.control;
-                        match mode {
-                            crate::control::ControllerMode::Joint => {
-                                (c.joint.kp, c.joint.kv) = (kp, kv);
-                            }
-                            crate::control::ControllerMode::Operational => {
-                                (c.operational.kp, c.operational.kv) = (kp, kv);
+                let (_, request, change) = pending.swap_remove(i);
+                if let (Outcome::Accepted(_), Some(change)) = (outcome, change) {
+                    match change {
+                        Announce::Calibration(cells, hash) => {
+                            announced.calibration = cells;
+                            announced_hash = hash;
+                        }
+                        Announce::Gains(mode, kp, kv) => {
+                            let c = &mut announced.control;
+                            match mode {
+                                crate::control::ControllerMode::Joint => {
+                                    (c.joint.kp, c.joint.kv) = (kp, kv);
+                                }
+                                crate::control::ControllerMode::Operational => {
+                                    (c.operational.kp, c.operational.kv) = (kp, kv);
+                                }
                             }
                         }
-                        publisher.announce(Box::new(ipc::ConfigText::new(
-                            &announced.to_toml(),
-                            announced_hash,
-                        )));
                     }
+                    publisher.announce(Box::new(ipc::ConfigText::new(
+                        &announced.to_toml(),
+                        announced_hash,
+                    )));
                 }
                 let reply = match outcome {
                     Outcome::Accepted(what) => Reply {

@@ -91,7 +91,8 @@ fn client_ready() -> bool {
     }
 }
 
-/// `daqd` on the mock in real time (balancing from the start) on `prefix`.
+/// `daqd` on the mock in real time (armed at start, balancing after the
+/// 0.2 s ramp) on `prefix`.
 fn daemon(prefix: &str) -> KillOnDrop {
     KillOnDrop(
         Command::new(workspace_binary("daqd"))
@@ -264,16 +265,17 @@ fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_
     assert_eq!(call["ok"], true, "{call}");
     assert_eq!(call["response"]["accepted"], true, "{call}");
     assert_eq!(call["response"]["state"], "disabled", "{call}");
-    let states = state["states"].as_array().expect("states");
-    assert_eq!(
-        states.first(),
-        Some(&Value::from(2)),
-        "balancing first: {state}"
-    );
-    assert_eq!(
-        states.last(),
-        Some(&Value::from(0)),
-        "disabled after: {state}"
+    // The client may connect within the arming ramp's 0.2 s (CI's fresh
+    // machine did, at tick 196): armed, then balancing, then disabled.
+    let states: Vec<u64> = state["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert!(
+        states == [2, 0] || states == [1, 2, 0],
+        "balancing (after the ramp's end, if the client saw it), then disabled: {state}"
     );
     let logged: Vec<&str> = summary["log"]
         .as_array()
@@ -387,9 +389,10 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
         call["message"].as_str().is_some_and(|m| !m.is_empty()),
         "{call}"
     );
-    assert_eq!(
-        state["states"],
-        Value::Array(vec![Value::from(2)]),
+    // Armed only if the client came within the ramp's 0.2 s.
+    let states = &state["states"];
+    assert!(
+        *states == serde_json::json!([2]) || *states == serde_json::json!([1, 2]),
         "still balancing: {state}"
     );
 }

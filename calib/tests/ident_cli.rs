@@ -224,3 +224,138 @@ fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() 
         let _ = std::fs::remove_file(p);
     }
 }
+
+/// A record without its `daqd` metadata (what `daq-log recover` saves from
+/// a record whose data section is damaged) is refused with the way out,
+/// and identified with `--config` naming the configuration it was taken
+/// with: the same model as from the whole record. A record that carries
+/// its own configuration refuses `--config`.
+#[test]
+fn a_record_without_its_configuration_is_identified_with_the_configuration_named() {
+    let whole = temp("with-config.mcap");
+    let mut config = excitation_config(
+        off_nominal_plant(),
+        4,
+        &format!("ident-cli-config-{}/", std::process::id()),
+    );
+    config.excitation.duration_s = 8.0;
+    record_run(config, &whole).unwrap();
+    let recording = daq::record::read_recording(&whole, false).unwrap();
+    let bare = temp("without-config.mcap");
+    let mut out = daq::record::Recorder::create(&bare, daq::record::Split::default()).unwrap();
+    for t in &recording.states {
+        out.state(t).unwrap();
+    }
+    out.finish().unwrap();
+    let keep = ["--keep".as_ref(), "damping".as_ref()];
+    let model = temp("without-config-model.toml");
+    let err = one_line_refusal(
+        &ident(
+            &[
+                &[bare.as_os_str(), "-o".as_ref(), model.as_os_str()],
+                &keep[..],
+            ]
+            .concat(),
+        ),
+        1,
+    );
+    assert!(
+        err.contains("no `daqd` metadata record")
+            && err.trim_end().ends_with("(daq-ident --config FILE)"),
+        "{err}"
+    );
+    let toml = temp("taken-with.toml");
+    std::fs::write(&toml, &recording.metadata["config"]).unwrap();
+    let run = ident(
+        &[
+            &[
+                bare.as_os_str(),
+                "-o".as_ref(),
+                model.as_os_str(),
+                "--config".as_ref(),
+                toml.as_os_str(),
+            ],
+            &keep[..],
+        ]
+        .concat(),
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let from_whole = temp("with-config-model.toml");
+    let run = ident(
+        &[
+            &[whole.as_os_str(), "-o".as_ref(), from_whole.as_os_str()],
+            &keep[..],
+        ]
+        .concat(),
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    // The same fragment but for its first line, which names the record.
+    let body = |p: &PathBuf| {
+        let text = std::fs::read_to_string(p).unwrap();
+        text.split_once('\n').unwrap().1.to_owned()
+    };
+    assert_eq!(
+        body(&model),
+        body(&from_whole),
+        "the same model from the bare copy and the whole record"
+    );
+    // The whole record's own configuration is never replaced.
+    let other = temp("other-model.toml");
+    let err = one_line_refusal(
+        &ident(
+            &[
+                &[
+                    whole.as_os_str(),
+                    "-o".as_ref(),
+                    other.as_os_str(),
+                    "--config".as_ref(),
+                    toml.as_os_str(),
+                ],
+                &keep[..],
+            ]
+            .concat(),
+        ),
+        1,
+    );
+    assert_eq!(
+        err.trim_end(),
+        format!(
+            "daq-ident: {}: carries the configuration it was taken with: --config is only for a record without one (a recovered copy)",
+            whole.display()
+        )
+    );
+    // A bad configuration file is refused by its name and key.
+    std::fs::write(&toml, "[model]\nra = -1\n").unwrap();
+    let err = one_line_refusal(
+        &ident(
+            &[
+                &[
+                    bare.as_os_str(),
+                    "-o".as_ref(),
+                    other.as_os_str(),
+                    "--config".as_ref(),
+                    toml.as_os_str(),
+                ],
+                &keep[..],
+            ]
+            .concat(),
+        ),
+        1,
+    );
+    assert!(
+        err.starts_with(&format!("daq-ident: {}", toml.display())) && err.contains("model.ra"),
+        "{err}"
+    );
+    assert!(!other.exists());
+    for p in [whole, bare, model, from_whole, toml] {
+        let _ = std::fs::remove_file(p);
+    }
+}

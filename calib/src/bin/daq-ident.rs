@@ -13,8 +13,9 @@ use std::process::ExitCode;
 
 use calib::ident::fit::KEEP_NAMES;
 use calib::ident::lumped::NAMES;
-use calib::ident::{TorqueScale, compare, fragment, identify};
+use calib::ident::{TorqueScale, compare, fragment, identify, identify_recording};
 use clap::Parser;
+use daq::record::{Recording, read_recording};
 
 /// Identify the rig's model.
 #[derive(Debug, Parser)]
@@ -37,6 +38,11 @@ struct Args {
     /// the configured m2 and l (kept).
     #[arg(long, value_enum, default_value = "cells")]
     scale: TorqueScale,
+    /// The configuration the record was taken with (daqd's TOML, as
+    /// `daqd --print-config` writes it), for a record without its `daqd`
+    /// metadata: a copy `daq-log recover` saved from a damaged record.
+    #[arg(long, value_name = "FILE", conflicts_with = "compare")]
+    config: Option<PathBuf>,
     /// Instead: record an excitation run of a mock whose truth is off Table
     /// 1, identify it, and print E1-E3 with Table 1's, the identified and
     /// the true model as markdown tables.
@@ -55,6 +61,29 @@ fn main() -> ExitCode {
     }
 }
 
+/// The configuration in `path`, for `recording` (read from `record`),
+/// which must have none of its own: a record's own configuration is the
+/// one it was taken with, and none other is put in its place.
+fn configuration(
+    path: &std::path::Path,
+    recording: &Recording,
+    record: &std::path::Path,
+) -> Result<String, String> {
+    if recording
+        .metadata
+        .get("config")
+        .is_some_and(|t| !t.trim().is_empty())
+    {
+        return Err(format!(
+            "{}: carries the configuration it was taken with: --config is only for a record without one (a recovered copy)",
+            record.display()
+        ));
+    }
+    Ok(daq::Config::load(path)
+        .map_err(|e| e.to_string())?
+        .to_toml())
+}
+
 fn run(args: &Args) -> Result<(), String> {
     if args.compare {
         print!("{}", compare::compare(&std::env::temp_dir())?);
@@ -70,7 +99,18 @@ fn run(args: &Args) -> Result<(), String> {
         ));
     }
     let kept = std::array::from_fn(|i| args.keep.iter().any(|k| k == KEEP_NAMES[i]));
-    let id = identify(record, kept, args.scale).map_err(|e| e.to_string())?;
+    let id = match &args.config {
+        None => identify(record, kept, args.scale),
+        Some(config) => {
+            let mut recording = read_recording(record, false).map_err(|e| e.to_string())?;
+            recording.metadata.insert(
+                "config".to_owned(),
+                configuration(config, &recording, record)?,
+            );
+            identify_recording(&recording, record, kept, args.scale)
+        }
+    }
+    .map_err(|e| e.to_string())?;
     let fit = &id.fit;
     println!(
         "{}: {} excited ticks in {} stretches, {} segments of {} s; {} iterations",

@@ -23,7 +23,7 @@ pub enum DataError {
     NoStates,
     /// No `daqd` metadata with the configuration.
     #[error(
-        "no `daqd` metadata record with the configuration the daemon ran with (its loop rate, encoder and the [model] to start from): record with daqd --record or daq-log record"
+        "no `daqd` metadata record with the configuration the daemon ran with (its loop rate, encoder and the [model] to start from): record with daqd --record or daq-log record; for a recovered copy of a damaged record, name the configuration it was taken with (daq-ident --config FILE)"
     )]
     NoConfig,
     /// The configuration in the metadata is refused.

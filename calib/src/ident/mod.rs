@@ -98,10 +98,21 @@ pub fn identify(
     kept: fit::Kept,
     scale: TorqueScale,
 ) -> Result<Identification, IdentError> {
-    let recording = read_recording(path, false)?;
+    identify_recording(&read_recording(path, false)?, path, kept, scale)
+}
+
+/// Identifies Eq. 12 from `recording` (read from `path`, named in the
+/// errors), as [`identify`] does: for a recording whose metadata the caller
+/// has completed (`daq-ident --config`).
+pub fn identify_recording(
+    recording: &daq::record::Recording,
+    path: &Path,
+    kept: fit::Kept,
+    scale: TorqueScale,
+) -> Result<Identification, IdentError> {
     let name = path.display().to_string();
     let data =
-        data::excited_stretches(&recording, fit::SEGMENT_S).map_err(|error| IdentError::Data {
+        data::excited_stretches(recording, fit::SEGMENT_S).map_err(|error| IdentError::Data {
             path: name.clone(),
             error,
         })?;

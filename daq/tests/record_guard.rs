@@ -162,31 +162,43 @@ fn a_daemon_refused_at_start_leaves_no_record_behind() {
         .unwrap();
     let path = std::env::temp_dir().join(format!("guard-{}-second.mcap", std::process::id()));
     let _ = std::fs::remove_file(&path);
-    // The second daqd on the prefix is refused ("already has its
-    // publisher") once the first has claimed it.
+    // The first has claimed the prefix once it serves its stop socket (it
+    // creates its publisher before the socket). Started before that, the
+    // second could claim it first (two starts race on a machine with CPUs
+    // to spare) and the first would be the one refused.
+    let socket = daq::ipc::stop::socket_path(&daq::ipc::IpcConfig {
+        prefix: prefix.clone(),
+        ..daq::ipc::IpcConfig::default()
+    });
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    let stderr = loop {
-        let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
-            .args([
-                "--duration",
-                "1",
-                "--quiet",
-                "--ipc-prefix",
-                &prefix,
-                "--record",
-            ])
-            .arg(&path)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        if stderr.contains("already has its publisher") {
-            break stderr;
+    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
+        if let Ok(Some(status)) = first.try_wait() {
+            panic!("the first daqd ended before it served: {status}");
         }
-        let _ = std::fs::remove_file(&path);
-        assert!(std::time::Instant::now() < deadline, "{stderr}");
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    };
-    eprintln!("{stderr}");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the first daqd never served"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // The second daqd on the prefix is refused ("already has its
+    // publisher").
+    let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args([
+            "--duration",
+            "1",
+            "--quiet",
+            "--ipc-prefix",
+            &prefix,
+            "--record",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{:?}: {stderr}", out.status.code());
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("already has its publisher"), "{stderr}");
     assert!(!path.exists(), "a refused daemon left {}", path.display());
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };

@@ -1,5 +1,6 @@
 //! `daq-export`, `daq-plot` and `daq-replay` on a good recording: the rows,
-//! the figure and the republished samples are all there.
+//! the figure and the republished samples are all there, and the recorded
+//! configuration reaches a subscriber that comes after the replay began.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -138,4 +139,69 @@ fn replay_republishes_every_tick_on_the_bus() {
     assert!(child.wait().unwrap().success());
     assert_eq!(seqs, (1..=3000).collect::<Vec<u64>>());
     let _ = std::fs::remove_file(rec);
+}
+
+/// A tool that subscribes after the replay began (a Foxglove bridge,
+/// `daqctl echo config`) still gets the recorded configuration with its
+/// calibration hash, as from the daemon (the config service keeps it).
+#[test]
+fn replay_announces_the_recorded_configuration_to_a_subscriber_that_comes_later() {
+    let path = temp("replay-config.mcap");
+    let config = daq::Config::default().to_toml();
+    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    recorder
+        .set_metadata(std::collections::BTreeMap::from([
+            ("config".to_owned(), config.clone()),
+            ("calibration_hash".to_owned(), "00000000000000ab".to_owned()),
+        ]))
+        .unwrap();
+    for seq in 1..=3000u64 {
+        recorder
+            .state(&TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                ..TickState::default()
+            })
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    let ipc_config = IpcConfig {
+        prefix: format!("replay-config-{}/", std::process::id()),
+        ..IpcConfig::default()
+    };
+    // In real time: 3 s of ticks, the subscriber comes after it began.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+        .arg(&path)
+        .args(["--ipc-prefix", &ipc_config.prefix])
+        .spawn()
+        .unwrap();
+    let node = ipc::node(&ipc_config, "replay_config_test").unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let states = loop {
+        match ipc::open_state_subscriber(&node, &ipc_config, 1024) {
+            Ok(s) => break s,
+            Err(e) if Instant::now() > deadline => panic!("no state service: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    };
+    // A tick has come: the configuration was announced before it.
+    while !matches!(states.receive(), Ok(Some(_))) {
+        assert!(Instant::now() < deadline, "no tick from the replay");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let subscriber = ipc::open_config_subscriber(&node, &ipc_config).unwrap();
+    let announced = loop {
+        if let Ok(Some(s)) = subscriber.receive() {
+            break *s.payload();
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the replay ended without announcing the configuration"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(child.wait().unwrap().success());
+    assert_eq!(announced.toml(), config);
+    assert_eq!(announced.calibration_hash, 0xab);
+    let _ = std::fs::remove_file(path);
 }

@@ -34,7 +34,8 @@ struct Args {
     /// daq-board-sim prints.
     #[arg(long, value_name = "PATH")]
     port: Option<PathBuf>,
-    /// Stop by itself after this many seconds (loop time).
+    /// Stop by itself after this many seconds of ticks (seconds x rate_hz ticks: a skipped deadline is
+    /// not a tick, so a run that stalled ends later than the wall clock by the stall).
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
     /// A scenario of the paper on the mock rig: none, e1, e2 or e3 (sets the disturbance, the controller and

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use daq::ipc::{self, ConfigText};
 use daq::record::read_recording;
+use iceoryx2::port::update_connections::UpdateConnections;
 use tools::cli::{ipc_config, stop_flag};
 
 /// Replay a recording on the IPC services.
@@ -40,6 +41,9 @@ struct Args {
     #[arg(long)]
     ipc_prefix: Option<String>,
 }
+
+/// How often the publishers look for new subscribers.
+const CONNECTION_UPDATE: Duration = Duration::from_millis(10);
 
 fn run(args: Args) -> Result<(usize, f64), String> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
@@ -68,11 +72,29 @@ fn run(args: Args) -> Result<(usize, f64), String> {
     let services =
         ipc::Services::create(&node, &ipc_config, delivery).map_err(|e| e.to_string())?;
     if let Some(text) = rec.metadata.get("config") {
-        let announce = Box::new(ConfigText::new(text, 0));
+        // The calibration hash the record was taken with, as the daemon
+        // announced it (hex in the metadata; 0, the defaults', if absent).
+        let hash = rec
+            .metadata
+            .get("calibration_hash")
+            .and_then(|h| u64::from_str_radix(h, 16).ok())
+            .unwrap_or(0);
+        let announce = Box::new(ConfigText::new(text, hash));
         if let Ok(sample) = services.config.loan_uninit() {
             let _ = sample.write_payload(*announce).send();
         }
     }
+    // A subscriber that comes later gets the configuration (history 1)
+    // only once the publisher looks for it, as the daemon's relay does.
+    let mut next_update = Instant::now();
+    let mut update_connections = || {
+        if Instant::now() >= next_update {
+            next_update = Instant::now() + CONNECTION_UPDATE;
+            let _ = services.config.update_connections();
+            let _ = services.health.update_connections();
+            let _ = services.events.update_connections();
+        }
+    };
     let deadline = Instant::now() + Duration::from_secs(30);
     while services.state_subscribers() < args.wait_for_subscribers {
         if Instant::now() > deadline {
@@ -81,6 +103,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
                 args.wait_for_subscribers
             ));
         }
+        update_connections();
         std::thread::sleep(Duration::from_millis(2));
     }
     // Health and events interleaved with the ticks by their time stamps.
@@ -92,6 +115,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
         if stop.load(Ordering::Relaxed) {
             break;
         }
+        update_connections();
         if args.speed > 0.0 {
             let due =
                 Duration::from_secs_f64(s.time_ns.saturating_sub(t0) as f64 * 1e-9 / args.speed);

@@ -26,6 +26,20 @@ fn temp(name: &str) -> PathBuf {
     p
 }
 
+/// An 8 s excitation run of the off-nominal mock (its `seed`), recorded
+/// in lockstep to the temporary `name` on a prefix of the `test`'s own.
+fn excitation_record(name: &str, seed: u64, test: &str) -> PathBuf {
+    let path = temp(name);
+    let mut config = excitation_config(
+        off_nominal_plant(),
+        seed,
+        &format!("ident-cli-{test}-{}/", std::process::id()),
+    );
+    config.excitation.duration_s = 8.0;
+    record_run(config, &path).unwrap();
+    path
+}
+
 fn one_line_refusal(out: &Output, code: i32) -> String {
     assert_eq!(out.status.code(), Some(code));
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -104,14 +118,7 @@ fn bad_input_is_refused_by_name() {
 
 #[test]
 fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is_refused() {
-    let record = temp("excited.mcap");
-    let mut config = excitation_config(
-        off_nominal_plant(),
-        2,
-        &format!("ident-cli-ok-{}/", std::process::id()),
-    );
-    config.excitation.duration_s = 8.0;
-    record_run(config, &record).unwrap();
+    let record = excitation_record("excited.mcap", 2, "ok");
     let model = temp("excited-model.toml");
     // The back EMF's damping moves the body less than a count per segment:
     // not determined, refused with the way out.
@@ -170,14 +177,7 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
 /// on the command line, and the segments left out are said.
 #[test]
 fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() {
-    let whole = temp("whole.mcap");
-    let mut config = excitation_config(
-        off_nominal_plant(),
-        3,
-        &format!("ident-cli-skips-{}/", std::process::id()),
-    );
-    config.excitation.duration_s = 8.0;
-    record_run(config, &whole).unwrap();
+    let whole = excitation_record("whole.mcap", 3, "skips");
     let recording = daq::record::read_recording(&whole, false).unwrap();
     let _ = std::fs::remove_file(&whole);
     let first = recording
@@ -232,14 +232,7 @@ fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() 
 /// its own configuration refuses `--config`.
 #[test]
 fn a_record_without_its_configuration_is_identified_with_the_configuration_named() {
-    let whole = temp("with-config.mcap");
-    let mut config = excitation_config(
-        off_nominal_plant(),
-        4,
-        &format!("ident-cli-config-{}/", std::process::id()),
-    );
-    config.excitation.duration_s = 8.0;
-    record_run(config, &whole).unwrap();
+    let whole = excitation_record("with-config.mcap", 4, "config");
     let recording = daq::record::read_recording(&whole, false).unwrap();
     let bare = temp("without-config.mcap");
     let mut out = daq::record::Recorder::create(&bare, daq::record::Split::default()).unwrap();
@@ -247,18 +240,29 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
         out.state(t).unwrap();
     }
     out.finish().unwrap();
-    let keep = ["--keep".as_ref(), "damping".as_ref()];
+    // daq-ident RECORD -o OUT --keep damping [--config CONFIG]
+    let kept = |record: &PathBuf, out: &PathBuf, config: Option<&PathBuf>| {
+        let mut args = vec![
+            record.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "--keep".as_ref(),
+            "damping".as_ref(),
+        ];
+        if let Some(c) = config {
+            args.extend(["--config".as_ref(), c.as_os_str()]);
+        }
+        ident(&args)
+    };
+    let succeeds = |out: Output| {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
     let model = temp("without-config-model.toml");
-    let err = one_line_refusal(
-        &ident(
-            &[
-                &[bare.as_os_str(), "-o".as_ref(), model.as_os_str()],
-                &keep[..],
-            ]
-            .concat(),
-        ),
-        1,
-    );
+    let err = one_line_refusal(&kept(&bare, &model, None), 1);
     assert!(
         err.contains("no `daqd` metadata record")
             && err.trim_end().ends_with("(daq-ident --config FILE)"),
@@ -266,37 +270,9 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     let toml = temp("taken-with.toml");
     std::fs::write(&toml, &recording.metadata["config"]).unwrap();
-    let run = ident(
-        &[
-            &[
-                bare.as_os_str(),
-                "-o".as_ref(),
-                model.as_os_str(),
-                "--config".as_ref(),
-                toml.as_os_str(),
-            ],
-            &keep[..],
-        ]
-        .concat(),
-    );
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    succeeds(kept(&bare, &model, Some(&toml)));
     let from_whole = temp("with-config-model.toml");
-    let run = ident(
-        &[
-            &[whole.as_os_str(), "-o".as_ref(), from_whole.as_os_str()],
-            &keep[..],
-        ]
-        .concat(),
-    );
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    succeeds(kept(&whole, &from_whole, None));
     // The same fragment but for its first line, which names the record.
     let body = |p: &PathBuf| {
         let text = std::fs::read_to_string(p).unwrap();
@@ -309,22 +285,7 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     // The whole record's own configuration is never replaced.
     let other = temp("other-model.toml");
-    let err = one_line_refusal(
-        &ident(
-            &[
-                &[
-                    whole.as_os_str(),
-                    "-o".as_ref(),
-                    other.as_os_str(),
-                    "--config".as_ref(),
-                    toml.as_os_str(),
-                ],
-                &keep[..],
-            ]
-            .concat(),
-        ),
-        1,
-    );
+    let err = one_line_refusal(&kept(&whole, &other, Some(&toml)), 1);
     assert_eq!(
         err.trim_end(),
         format!(
@@ -334,22 +295,7 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     // A bad configuration file is refused by its name and key.
     std::fs::write(&toml, "[model]\nra = -1\n").unwrap();
-    let err = one_line_refusal(
-        &ident(
-            &[
-                &[
-                    bare.as_os_str(),
-                    "-o".as_ref(),
-                    other.as_os_str(),
-                    "--config".as_ref(),
-                    toml.as_os_str(),
-                ],
-                &keep[..],
-            ]
-            .concat(),
-        ),
-        1,
-    );
+    let err = one_line_refusal(&kept(&bare, &other, Some(&toml)), 1);
     assert!(
         err.starts_with(&format!("daq-ident: {}", toml.display())) && err.contains("model.ra"),
         "{err}"

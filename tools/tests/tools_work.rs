@@ -2,6 +2,7 @@
 //! the figure and the republished samples are all there, and the recorded
 //! configuration reaches a subscriber that comes after the replay began.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -15,8 +16,16 @@ fn temp(name: &str) -> PathBuf {
 
 /// A recording of 3 s (3000 ticks) of a made-up swing.
 fn recording(name: &str) -> PathBuf {
+    recording_with(name, None)
+}
+
+/// [`recording`], with `metadata` as the `daqd` metadata record.
+fn recording_with(name: &str, metadata: Option<BTreeMap<String, String>>) -> PathBuf {
     let path = temp(name);
     let mut recorder = Recorder::create(&path, Split::default()).unwrap();
+    if let Some(m) = metadata {
+        recorder.set_metadata(m).unwrap();
+    }
     for seq in 1..=3000u64 {
         let t = seq as f64 * 1e-3;
         recorder
@@ -146,25 +155,14 @@ fn replay_republishes_every_tick_on_the_bus() {
 /// calibration hash, as from the daemon (the config service keeps it).
 #[test]
 fn replay_announces_the_recorded_configuration_to_a_subscriber_that_comes_later() {
-    let path = temp("replay-config.mcap");
     let config = daq::Config::default().to_toml();
-    let mut recorder = Recorder::create(&path, Split::default()).unwrap();
-    recorder
-        .set_metadata(std::collections::BTreeMap::from([
+    let path = recording_with(
+        "replay-config.mcap",
+        Some(BTreeMap::from([
             ("config".to_owned(), config.clone()),
             ("calibration_hash".to_owned(), "00000000000000ab".to_owned()),
-        ]))
-        .unwrap();
-    for seq in 1..=3000u64 {
-        recorder
-            .state(&TickState {
-                seq,
-                time_ns: seq * 1_000_000,
-                ..TickState::default()
-            })
-            .unwrap();
-    }
-    recorder.finish().unwrap();
+        ])),
+    );
     let ipc_config = IpcConfig {
         prefix: format!("replay-config-{}/", std::process::id()),
         ..IpcConfig::default()

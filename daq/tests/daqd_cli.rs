@@ -176,8 +176,11 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
         config.mock.disturbance,
         drivers::mock::DisturbanceConfig::E3
     );
+    // A CPU this process may use (not always CPU 0 in a cpuset).
+    let mine = allowed_cpus(&std::fs::read_to_string("/proc/self/status").unwrap());
+    let cpu = rt_loop::parse_cpu_list(&mine).unwrap()[0].to_string();
     let out = daqd()
-        .args(["--check", "--cpu", "0", "--probe-seconds", "1"])
+        .args(["--check", "--cpu", &cpu, "--probe-seconds", "1"])
         .output()
         .unwrap();
     let text = String::from_utf8(out.stdout).unwrap();
@@ -188,7 +191,10 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
     assert!(text.contains("mlockall:"), "{text}");
     assert!(text.contains("CPU latency:"), "{text}");
     // What the machine can do: each fact, then the probe and its advice.
-    assert!(text.contains("machine, for the loop's CPU 0:"), "{text}");
+    assert!(
+        text.contains(&format!("machine, for the loop's CPU {cpu}:")),
+        "{text}"
+    );
     for fact in [
         "preemption",
         "isolated CPU",

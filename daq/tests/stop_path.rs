@@ -482,25 +482,35 @@ fn a_flood_of_connections_to_the_stop_socket_does_not_put_a_disarm_out() {
     // connection before reading any puts out the disarm that waits among
     // them.
     let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let made = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let flooding = {
-        let stop = std::sync::Arc::clone(&stop);
+        let (stop, made) = (std::sync::Arc::clone(&stop), std::sync::Arc::clone(&made));
         let path = path.clone();
         std::thread::spawn(move || {
             let mut held = std::collections::VecDeque::new();
-            let mut made = 0u64;
             while !stop.load(Ordering::Relaxed) {
                 if let Ok(c) = UnixStream::connect(&path) {
                     held.push_back(c);
-                    made += 1;
+                    made.fetch_add(1, Ordering::Relaxed);
                 }
                 if held.len() >= 900 {
                     held.drain(..300);
                 }
             }
-            made
         })
     };
-    std::thread::sleep(Duration::from_millis(200));
+    // The disarms go in once the flood is in full swing (1000 connections
+    // made, whatever the machine's speed), and it goes on through them.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while made.load(Ordering::Relaxed) < 1000 {
+        assert!(
+            Instant::now() < deadline,
+            "the flood made only {} connections in 30 s",
+            made.load(Ordering::Relaxed)
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let before = made.load(Ordering::Relaxed);
     let mut answers = Vec::new();
     for _ in 0..10 {
         let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
@@ -513,14 +523,17 @@ fn a_flood_of_connections_to_the_stop_socket_does_not_put_a_disarm_out() {
             String::from_utf8_lossy(&out.stderr)
         ));
     }
+    let during = made.load(Ordering::Relaxed) - before;
     stop.store(true, Ordering::Relaxed);
-    let made = flooding.join().unwrap();
+    flooding.join().unwrap();
     let accepted = answers
         .iter()
         .filter(|a| a.starts_with("accepted: disarmed"))
         .count();
-    eprintln!("{made} flooding connections; {accepted} of 10 disarms accepted: {answers:?}");
-    assert!(made > 1000, "the flood made only {made} connections");
+    eprintln!(
+        "{before} flooding connections before the disarms, {during} during them; {accepted} of 10 disarms accepted: {answers:?}"
+    );
+    assert!(during > 0, "the flood stopped before the disarms");
     assert_eq!(accepted, 10, "{answers:?}");
     let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
     assert!(exited);

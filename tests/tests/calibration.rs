@@ -173,8 +173,14 @@ fn the_daemon_refuses_a_bad_calibration_and_keeps_the_one_in_force() {
         )
     );
     let subscriber = ipc::open_state_subscriber(&node, &ipc_config, 16).unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    let s = subscriber.receive().unwrap().expect("a sample");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let s = loop {
+        if let Some(s) = subscriber.receive().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "no sample within 10 s");
+        std::thread::sleep(Duration::from_millis(2));
+    };
     assert_eq!(
         s.payload().calibration_hash,
         0,

@@ -60,6 +60,7 @@ impl Daemon {
         let run = config.clone();
         let handle = std::thread::spawn(move || daq::daemon::run(run, &options, |_| {}));
         std::thread::sleep(Duration::from_millis(500));
+        wait_for_a_tick(&config, &handle);
         Self {
             handle: Some(handle),
             stop,
@@ -122,6 +123,29 @@ impl Daemon {
         assert!(got >= n, "{got} ticks from the daemon");
         let n = got as f64;
         (x / n, y / n, f / n, last)
+    }
+}
+
+/// Waits until the daemon on `config` publishes (however long a loaded
+/// machine takes to start it): its services exist then.
+fn wait_for_a_tick(config: &Config, daemon: &JoinHandle<Result<RunSummary, String>>) {
+    let node = ipc::node(&config.ipc, "calib_test_start").unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Ok(sub) = ipc::open_state_subscriber(&node, &config.ipc, 1024) {
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = sub.receive() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        assert!(!daemon.is_finished(), "the daemon ended at its start");
+        assert!(
+            Instant::now() < deadline,
+            "no tick from the daemon within 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 

@@ -179,3 +179,59 @@ fn watch_shows_each_chosen_field_on_its_line_and_refuses_one_the_state_lacks() {
     assert_eq!(code, Some(2));
     assert!(err.contains("--rate"), "{err}");
 }
+
+/// The announced configuration (rig/config: what a record's metadata and
+/// a plot's title come from) follows the commands that change it: the
+/// controller, the compensation and a scenario (its disturbance, its
+/// controller and its compensation).
+#[test]
+fn the_announced_configuration_follows_controller_compensation_and_scenario_commands() {
+    use daq::control::ControllerMode::{self, Joint, Operational};
+    use drivers::mock::DisturbanceConfig::{self, E2, E3};
+    use std::time::{Duration, Instant};
+    let p = prefix("config");
+    let _daemon = daemon(&p);
+    // The controller, the compensation and the disturbance announced.
+    let announced = || -> (ControllerMode, bool, DisturbanceConfig) {
+        let (code, out, err) = daqctl(&p, &["echo", "config", "--count", "1"]);
+        assert_eq!(code, Some(0), "{err}");
+        let config: Value = serde_json::from_str(out.trim()).unwrap();
+        let c =
+            daq::Config::from_toml_str(config["toml"].as_str().unwrap()).expect("the TOML parses");
+        (c.control.mode, c.control.compensation, c.mock.disturbance)
+    };
+    // The announcement goes out beside the command's reply: read until it
+    // says what is expected (or 30 s pass and the test fails on it).
+    let expect = |wanted: (ControllerMode, bool, DisturbanceConfig), why: &str| {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let now = announced();
+            if now == wanted || Instant::now() > deadline {
+                assert_eq!(now, wanted, "{why}");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    expect((Joint, true, E2), "the embedded default");
+    // The configuration is announced before the command server is up.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while daqctl(&p, &["status"]).0 != Some(0) {
+        assert!(Instant::now() < deadline, "no command server");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let command = |args: &[&str]| assert_eq!(daqctl(&p, args).0, Some(0), "{args:?}");
+    command(&["controller", "operational"]);
+    expect((Operational, true, E2), "controller operational");
+    command(&["compensation", "off"]);
+    expect((Operational, false, E2), "compensation off");
+    command(&["controller", "joint"]);
+    // E3: the operational controller, compensation on, the strike.
+    command(&["scenario", "e3"]);
+    expect((Operational, true, E3), "scenario e3");
+    command(&["scenario", "none"]);
+    expect(
+        (Operational, true, DisturbanceConfig::None),
+        "no scenario: the disturbance off, the rest kept",
+    );
+}

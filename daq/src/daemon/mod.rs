@@ -43,6 +43,55 @@ enum Announce {
     Calibration(crate::calibration::CellCalibration, u64),
     /// A controller's gains, kp and kv.
     Gains(crate::control::ControllerMode, f64, f64),
+    /// The controller in force.
+    Controller(crate::control::ControllerMode),
+    /// The disturbance compensation on or off.
+    Compensation(bool),
+    /// A scenario: the mock's disturbance, with the controller and the
+    /// compensation it sets (none: the disturbance off, the rest kept).
+    Scenario(Option<crate::experiment::Experiment>),
+}
+
+impl Announce {
+    /// What `request`, once applied, changes in the announced
+    /// configuration (a calibration is announced where it is read).
+    fn of(request: &commands::Request) -> Option<Self> {
+        use commands::Request as R;
+        match request {
+            R::SetGains { mode, kp, kv } => Some(Self::Gains(*mode, *kp, *kv)),
+            R::SetController(mode) => Some(Self::Controller(*mode)),
+            R::SetCompensation(on) => Some(Self::Compensation(*on)),
+            R::StartScenario(experiment) => Some(Self::Scenario(experiment.clone())),
+            _ => None,
+        }
+    }
+
+    /// Writes the change into `config`; the calibration and its hash go to
+    /// `hash`.
+    fn apply(self, config: &mut Config, hash: &mut u64) {
+        use crate::control::ControllerMode;
+        let c = &mut config.control;
+        match self {
+            Self::Calibration(cells, h) => {
+                config.calibration = cells;
+                *hash = h;
+            }
+            Self::Gains(ControllerMode::Joint, kp, kv) => (c.joint.kp, c.joint.kv) = (kp, kv),
+            Self::Gains(ControllerMode::Operational, kp, kv) => {
+                (c.operational.kp, c.operational.kv) = (kp, kv);
+            }
+            Self::Controller(mode) => c.mode = mode,
+            Self::Compensation(on) => c.compensation = on,
+            Self::Scenario(None) => {
+                config.mock.disturbance = drivers::mock::DisturbanceConfig::None
+            }
+            Self::Scenario(Some(e)) => {
+                c.mode = e.mode;
+                c.compensation = e.compensation;
+                config.mock.disturbance = e.disturbance;
+            }
+        }
+    }
 }
 
 /// A command the loop has not answered yet.
@@ -284,12 +333,7 @@ pub fn run(
             match check(&command, &config) {
                 Ok(Checked::Ready(req)) => {
                     token += 1;
-                    let change = match req {
-                        commands::Request::SetGains { mode, kp, kv } => {
-                            Some(Announce::Gains(mode, kp, kv))
-                        }
-                        _ => None,
-                    };
+                    let change = Announce::of(&req);
                     if shared.commands.push((token, req)).is_ok() {
                         pending.push((token, request, change));
                     } else {
@@ -351,23 +395,7 @@ pub fn run(
             if let Some(i) = pending.iter().position(|(t, _, _)| *t == done) {
                 let (_, request, change) = pending.swap_remove(i);
                 if let (Outcome::Accepted(_), Some(change)) = (outcome, change) {
-                    match change {
-                        Announce::Calibration(cells, hash) => {
-                            announced.calibration = cells;
-                            announced_hash = hash;
-                        }
-                        Announce::Gains(mode, kp, kv) => {
-                            let c = &mut announced.control;
-                            match mode {
-                                crate::control::ControllerMode::Joint => {
-                                    (c.joint.kp, c.joint.kv) = (kp, kv);
-                                }
-                                crate::control::ControllerMode::Operational => {
-                                    (c.operational.kp, c.operational.kv) = (kp, kv);
-                                }
-                            }
-                        }
-                    }
+                    change.apply(&mut announced, &mut announced_hash);
                     publisher.announce(Box::new(ipc::ConfigText::new(
                         &announced.to_toml(),
                         announced_hash,

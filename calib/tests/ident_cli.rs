@@ -305,3 +305,37 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
         let _ = std::fs::remove_file(p);
     }
 }
+
+/// A record of the mock under its E2 load (the embedded default's) is
+/// refused with the likely cause named: the fit takes the load for the
+/// rig's own dynamics, and the way out is a run without it.
+#[test]
+fn a_record_of_the_mock_under_a_load_is_refused_naming_the_load() {
+    let record = temp("loaded.mcap");
+    let mut config = excitation_config(
+        drivers::mock::PlantParams::default(),
+        1,
+        &format!("ident-cli-loaded-{}/", std::process::id()),
+    );
+    config.mock.disturbance = drivers::mock::DisturbanceConfig::E2;
+    config.excitation.duration_s = 8.0;
+    record_run(config, &record).unwrap();
+    let model = temp("loaded-model.toml");
+    let out = ident(&[
+        record.as_os_str(),
+        "-o".as_ref(),
+        model.as_os_str(),
+        "--keep".as_ref(),
+        "damping".as_ref(),
+    ]);
+    let err = one_line_refusal(&out, 1);
+    assert!(
+        err.starts_with(&format!("daq-ident: {}: the excitation does not determine", record.display()))
+            && err.trim_end().ends_with(
+                "; the record's mock ran the `e2` disturbance ([mock.disturbance]), which the fit takes for the rig's own dynamics: record the excitation without one (daqd --scenario none; docs/identification.md)"
+            ),
+        "{err}"
+    );
+    assert!(!model.exists());
+    let _ = std::fs::remove_file(record);
+}

@@ -111,6 +111,12 @@ fn run(args: &Args) -> Result<(), String> {
         }
     }
     .map_err(|e| e.to_string())?;
+    if let Some(kind) = calib::ident::mock_disturbance(&id.data.config) {
+        eprintln!(
+            "daq-ident: warning: {}",
+            calib::ident::disturbed_hint(&kind)
+        );
+    }
     let fit = &id.fit;
     println!(
         "{}: {} excited ticks in {} stretches, {} segments of {} s; {} iterations",

@@ -44,12 +44,14 @@ pub enum IdentError {
         error: data::DataError,
     },
     /// The fit was refused.
-    #[error("{path}: {error}")]
+    #[error("{path}: {error}{}", disturbed.as_deref().map(|k| format!("; {}", disturbed_hint(k))).unwrap_or_default())]
     Fit {
         /// The file.
         path: String,
         /// Why.
         error: fit::FitError,
+        /// The disturbance the record's mock ran, if any (a likely cause).
+        disturbed: Option<String>,
     },
     /// The cells give no torque scale.
     #[error("{path}: {error}")]
@@ -67,6 +69,26 @@ pub enum IdentError {
         /// Why.
         error: fragment::ModelError,
     },
+}
+
+/// The kind of disturbance (`[mock.disturbance] kind`) the mock of a
+/// record taken with `config` ran, if any: the fit takes an outside torque
+/// for the rig's own dynamics, so such a record identifies a wrong model.
+pub fn mock_disturbance(config: &daq::Config) -> Option<String> {
+    if config.driver != daq::config::DriverConfig::Mock
+        || config.mock.disturbance == drivers::mock::DisturbanceConfig::None
+    {
+        return None;
+    }
+    let table = toml::Value::try_from(&config.mock.disturbance).ok()?;
+    Some(table.get("kind")?.as_str()?.to_owned())
+}
+
+/// What to say of a record whose mock ran the disturbance `kind`.
+pub fn disturbed_hint(kind: &str) -> String {
+    format!(
+        "the record's mock ran the `{kind}` disturbance ([mock.disturbance]), which the fit takes for the rig's own dynamics: record the excitation without one (daqd --scenario none; docs/identification.md)"
+    )
 }
 
 /// Everything one identification gives.
@@ -124,6 +146,7 @@ pub fn identify_recording(
     let fit = fit::fit(&data, configured, kept).map_err(|error| IdentError::Fit {
         path: name.clone(),
         error,
+        disturbed: mock_disturbance(&data.config),
     })?;
     let scale = match scale {
         TorqueScale::Cells => {

@@ -209,6 +209,19 @@ fn a_calibration_path_keeps_its_symbolic_link_and_a_non_utf8_one_is_refused_by_n
     };
     assert!(!text.contains("bytes long"), "{text}");
     assert!(text.contains(&link.display().to_string()), "{text}");
+    // A reason longer than a reply holds (the path, the key, every field
+    // expected) is given whole, not cut at 96 bytes.
+    std::fs::write(&file, "[cells]\nbogus = 1\n").unwrap();
+    let whole = daq::calibration::CalibrationFile::load(&link)
+        .unwrap_err()
+        .to_string();
+    assert!(whole.len() > 96, "{whole}");
+    let (code, text) = daqctl(&prefix, &["load-calibration", link.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.starts_with(&format!("refused: {whole} (state ")),
+        "{text}\nnot the whole reason: {whole}"
+    );
     // A name that is not UTF-8 is refused by daqctl, not changed into
     // another file's.
     let odd = base.join(std::ffi::OsStr::from_bytes(b"\xff.toml"));

@@ -408,6 +408,25 @@ fn announced_config(
     ipc::receive_config(&subscriber, Duration::from_millis(500))
 }
 
+/// The refusal's reason in full: a reply holds 96 bytes of it, and a
+/// calibration file's reason (its path, the key, what was expected) is
+/// often longer. When the daemon's is cut, the file is checked here the
+/// same way, and its whole reason given if it fails alike (daqd logs it
+/// in full too).
+fn whole_reason(what: &What, reason: String) -> String {
+    let What::LoadCalibration { file } = what else {
+        return reason;
+    };
+    if !reason.ends_with(daq::ipc::CUT_MARK) {
+        return reason;
+    }
+    let cut = &reason[..reason.len() - daq::ipc::CUT_MARK.len()];
+    match std::path::absolute(file).map(|p| daq::calibration::CalibrationFile::load(&p)) {
+        Ok(Err(e)) if e.to_string().starts_with(cut) => e.to_string(),
+        _ => format!("{reason} (cut: the whole reason is in daqd's log)"),
+    }
+}
+
 fn main() -> ExitCode {
     daq::cli::end_quietly_on_a_closed_pipe();
     let args = Args::parse();
@@ -473,7 +492,7 @@ fn main() -> ExitCode {
             } else {
                 println!(
                     "refused: {} (state {state}, faults: {})",
-                    r.reason(),
+                    whole_reason(&args.what, r.reason()),
                     fault::describe(r.faults)
                 );
                 ExitCode::from(1)

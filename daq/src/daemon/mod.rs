@@ -387,6 +387,9 @@ pub fn run(
                     }
                 }
                 Err(e) => {
+                    // The reply holds 96 bytes of it: the whole reason in
+                    // the log (the journal under systemd).
+                    on_event(&format!("daqd: load-calibration refused: {e}"));
                     let _ = request.send_copy(refusal(&e, state_now, faults_now));
                 }
             }

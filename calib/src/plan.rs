@@ -208,9 +208,102 @@ impl Plan {
     }
 }
 
+/// Whether the calibration can be written to `path` (`-o`), checked
+/// before anything is touched or measured: a folder that exists, no file
+/// there yet, and this user may create it there (a file is created and
+/// removed again to find out). The refusal names the path and what was
+/// expected.
+pub fn check_output(path: &Path) -> Result<(), String> {
+    let shown = path.display();
+    if path.as_os_str().is_empty() {
+        return Err("-o: empty: expected the path of the calibration file to write".into());
+    }
+    if let Ok(meta) = std::fs::symlink_metadata(path) {
+        let what = if meta.is_dir() { "a folder" } else { "a file" };
+        return Err(format!(
+            "-o {shown}: {what} of that name exists: expected a new file (remove it or name another)"
+        ));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match std::fs::metadata(parent) {
+        Ok(meta) if meta.is_dir() => {}
+        Ok(_) => {
+            return Err(format!(
+                "-o {shown}: {} is not a folder: expected the file in an existing folder",
+                parent.display()
+            ));
+        }
+        Err(e) => {
+            return Err(format!(
+                "-o {shown}: the folder {} cannot be used ({e}): expected the file in an existing folder",
+                parent.display()
+            ));
+        }
+    }
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+    {
+        Ok(file) => {
+            drop(file);
+            std::fs::remove_file(path).map_err(|e| {
+                format!("-o {shown}: created to test it, cannot be removed again: {e}")
+            })
+        }
+        Err(e) => Err(format!(
+            "-o {shown}: cannot be created ({e}): expected a file this user may write in {}",
+            parent.display()
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_output_that_cannot_be_written_is_refused_naming_it() {
+        let dir = std::env::temp_dir().join(format!("calib-plan-out-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let new = dir.join("cal.toml");
+        check_output(&new).unwrap();
+        assert!(!new.exists(), "the test file is removed again");
+        std::fs::write(&new, "x").unwrap();
+        let e = check_output(&new).unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "-o {}: a file of that name exists: expected a new file (remove it or name another)",
+                new.display()
+            )
+        );
+        let e = check_output(&dir).unwrap_err();
+        assert!(e.contains("a folder of that name exists"), "{e}");
+        let e = check_output(&dir.join("missing/cal.toml")).unwrap_err();
+        assert!(
+            e.starts_with(&format!(
+                "-o {}: the folder {} cannot be used (",
+                dir.join("missing/cal.toml").display(),
+                dir.join("missing").display()
+            )),
+            "{e}"
+        );
+        assert!(
+            e.ends_with("expected the file in an existing folder"),
+            "{e}"
+        );
+        let e = check_output(&new.join("cal.toml")).unwrap_err();
+        assert!(
+            e.contains(" is not a folder: expected the file in an existing folder"),
+            "{e}"
+        );
+        assert!(check_output(Path::new("")).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn bad_plans_name_the_file_and_the_key() {

@@ -166,11 +166,40 @@ impl Average {
     }
 }
 
+/// Why a command did not go through: the daemon answered no, or nothing
+/// answered (then it may not have been carried out, or, when a server is
+/// connected but slow, may have been).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CommandError {
+    /// The daemon answered and refused, for this reason.
+    Refused(String),
+    /// No answer came: nothing serves commands, or no reply in time.
+    Unanswered(String),
+}
+
+impl std::fmt::Display for CommandError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Refused(r) => write!(f, "the daemon refused: {r}"),
+            Self::Unanswered(r) => write!(f, "no answer from the daemon: {r}"),
+        }
+    }
+}
+
+type CommandFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    iceoryx2::prelude::ipc::Service,
+    Command,
+    (),
+    daq::ipc::Reply,
+    (),
+>;
+
 /// A connection to the running daemon.
 pub struct Session {
     _node: Node,
     state: StateSubscriber,
     client: CommandClient,
+    commands: CommandFactory,
     config: Option<Config>,
     config_sub: iceoryx2::port::subscriber::Subscriber<
         iceoryx2::prelude::ipc::Service,
@@ -186,6 +215,15 @@ impl Session {
         let state = ipc::open_state_subscriber(&node, ipc_config, ipc_config.state_buffer)
             .map_err(|e| e.to_string())?;
         let client = ipc::command_client(&node, ipc_config).map_err(|e| e.to_string())?;
+        let command_name = ipc::service_name(ipc_config, "command");
+        let commands = iceoryx2::prelude::ServiceName::new(&command_name)
+            .map_err(|e| format!("service name {command_name}: {e:?}"))
+            .and_then(|name| {
+                node.service_builder(&name)
+                    .request_response::<Command, daq::ipc::Reply>()
+                    .open()
+                    .map_err(|e| format!("{command_name}: {e:?}"))
+            })?;
         let config_sub =
             ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
         eprintln!("{}", daq::cli::waiting_on("daq-calib", ipc_config));
@@ -193,6 +231,7 @@ impl Session {
             _node: node,
             state,
             client,
+            commands,
             config: None,
             config_sub,
         })
@@ -206,13 +245,23 @@ impl Session {
         self.config.as_ref()
     }
 
-    /// Sends a command; `Err` carries the daemon's reason for a refusal.
-    pub fn command(&self, command: Command) -> Result<String, String> {
-        let reply = ipc::request(&self.client, command, Duration::from_secs(3))?;
+    /// Whether anything serves commands on the prefix: a daqd does, a
+    /// `daq-replay` (which publishes a record's ticks in its place) does
+    /// not, nor does a daemon that has ended.
+    pub fn commands_served(&self) -> bool {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self.commands.dynamic_config().number_of_servers() > 0
+    }
+
+    /// Sends a command: `Ok` the daemon's reply, `Err` its reason for a
+    /// refusal or why no answer came.
+    pub fn command(&self, command: Command) -> Result<String, CommandError> {
+        let reply = ipc::request(&self.client, command, Duration::from_secs(3))
+            .map_err(CommandError::Unanswered)?;
         if reply.accepted == 1 {
             Ok(reply.reason())
         } else {
-            Err(reply.reason())
+            Err(CommandError::Refused(reply.reason()))
         }
     }
 

@@ -320,3 +320,155 @@ fn the_verification_arms_a_fallen_mock_only_once_it_is_at_rest_after_the_stand_u
     assert!(!err.contains("rate limit"), "{err}");
     assert!(out.exists());
 }
+
+/// Interactive, standard input at its end: no answer is never an Enter.
+/// The calibration stops at the prompt it reached, names it, writes
+/// nothing, and leaves the daemon as it was.
+#[test]
+fn end_of_input_at_a_prompt_stops_the_calibration_naming_the_prompt() {
+    let daemon = Daemon::start(config("eof", false));
+    let before = plate_force(&daemon);
+    let out = daemon.path("inter.toml");
+    let interactive = |input: &'static str| {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+            .arg("-o")
+            .arg(&out)
+            .args(["--ipc-prefix", &daemon.config.ipc.prefix])
+            .stdin(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        std::io::Write::write_all(&mut stdin, input.as_bytes()).unwrap();
+        drop(stdin);
+        child.wait_with_output().unwrap()
+    };
+    // Nothing at all: the tare's prompt.
+    let result = interactive("");
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert_eq!(
+        err.lines().last().unwrap_or_default(),
+        "daq-calib: no answer: standard input ended at the prompt for step 1, the tare (run with --plan FILE to calibrate without prompts)",
+        "{err}"
+    );
+    assert!(!err.contains("tare: mean"), "nothing measured: {err}");
+    assert!(
+        !err.contains("undone") && !err.contains("abandoned"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    // One Enter: the tare is taken, the first placement's prompt has no
+    // answer; the operator is told to undo the plate.
+    let result = interactive("\n");
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(err.contains("daq-calib: tare: mean"), "{err}");
+    assert!(
+        err.contains("calibration abandoned: take every test mass off the plate"),
+        "{err}"
+    );
+    assert_eq!(
+        err.lines().last().unwrap_or_default(),
+        "daq-calib: no answer: standard input ended at the prompt for step 2, placement 1 of 6 (run with --plan FILE to calibrate without prompts)",
+        "{err}"
+    );
+    assert!(!err.contains("placements cannot determine"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    let (_, _, _, after) = daemon.ticks(10);
+    assert_eq!((after.state, after.faults), (0, 0), "disarmed as it was");
+    assert_plate_as_it_was(&daemon, before);
+}
+
+/// Against a replayed record (ticks published, no command served): a plan
+/// that needs commands is refused at its start in one line, before any
+/// step, and nothing claims an undo or a refusal that did not happen.
+#[test]
+fn against_a_replay_a_plan_that_needs_commands_is_refused_at_its_start() {
+    let replay = common::Replay::start("replay", 2);
+    let dir = std::env::temp_dir().join(format!("daq-calib-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("cal.toml");
+    let plan = |head: &str| {
+        let path = dir.join("plan.toml");
+        let mut text = format!("{head}\n");
+        for (m, x, y) in NEAR_CELL_0_FIRST {
+            text.push_str(&format!(
+                "[[placement]]\nmass_g = {m}\nx_mm = {x}\ny_mm = {y}\n"
+            ));
+        }
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let prefix = daq::ipc::IpcConfig {
+        prefix: replay.config.ipc.prefix.clone(),
+        ..daq::ipc::IpcConfig::default()
+    }
+    .prefix_dir();
+    let nothing = format!(
+        "daq-calib: nothing serves commands on prefix {prefix} (a daq-replay, or no daqd running)"
+    );
+    let mock = plan("samples = 100\nmock = true");
+    for (extra, why) in [
+        (
+            vec![],
+            "the plan's mock = true lifts the rig and places the masses by command",
+        ),
+        (vec!["--load"], "the plan's mock = true"),
+    ] {
+        let mut args = vec![std::ffi::OsStr::new("--plan"), mock.as_os_str()];
+        args.extend([std::ffi::OsStr::new("-o"), out.as_os_str()]);
+        args.extend(extra.iter().map(std::ffi::OsStr::new));
+        let result = replay.calib(&args);
+        let err = stderr(&result);
+        assert_eq!(result.status.code(), Some(1), "{err}");
+        let last = err.lines().last().unwrap_or_default();
+        assert!(last.starts_with(&format!("{nothing}: {why}")), "{err}");
+        for false_claim in ["undone", "the daemon refused", "disarm", "tare"] {
+            assert!(!err.contains(false_claim), "{false_claim}: {err}");
+        }
+        assert!(!out.exists());
+    }
+    let real = plan("samples = 100\nmock = false");
+    let result = replay.calib(&[
+        "--plan".as_ref(),
+        real.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--load".as_ref(),
+    ]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.lines().last().unwrap_or_default().starts_with(&format!(
+            "{nothing}: --load needs the daemon to load the file"
+        )),
+        "{err}"
+    );
+    // Without --load the steps need no command: the replayed state is read,
+    // and its balancing rig refuses the tare, saying what it is.
+    let result = replay.calib(&[
+        "--plan".as_ref(),
+        real.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "{nothing}: the steps need none, the cells are read as published"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("tare refused: the daemon drives the motor (state balancing)")
+            && err.contains("a replayed record shows the recorded rig driven here"),
+        "{err}"
+    );
+    for false_claim in ["undone", "the daemon refused"] {
+        assert!(!err.contains(false_claim), "{false_claim}: {err}");
+    }
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,5 +1,8 @@
 //! `daq-calib`: calibrates the four load cells against the running daemon
-//! (or a replayed record) and writes a calibration file the daemon loads.
+//! (or a replayed record, read only: `daq-replay` serves no commands, so
+//! only a `mock = false` plan without `--load` runs on it, its steps where
+//! the record shows the rig disarmed) and writes a calibration file the
+//! daemon loads.
 //!
 //!     daq-calib -o calibration.toml                 # interactive: prompts at every step
 //!     daq-calib --plan plan.toml -o calibration.toml [--load]
@@ -13,11 +16,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use calib::plan::{Plan, PlannedPlacement};
+use calib::plan::{Plan, PlannedPlacement, check_output};
 use calib::safety::{
     check_not_driven, check_verifiable, check_weight, drives, fault_names, state_name,
 };
-use calib::session::{Average, INTERRUPTED, Session, check_interrupted};
+use calib::session::{Average, CommandError, INTERRUPTED, Session, check_interrupted};
 use calib::solver::{Geometry, Placement, Prediction, Readings, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
@@ -61,10 +64,14 @@ struct Run {
     session: Session,
     plan: Plan,
     interactive: bool,
-    /// Step 1 has begun: the plate may hold masses, the rig may be off it.
+    /// The plate may hold masses and the rig may be off it: on the mock a
+    /// plate command reached the daemon, on the real rig the operator
+    /// answered step 1.
     touched: bool,
     /// The daemon drove the motor when the tool began.
     was_driving: bool,
+    /// The tool disarmed the balancing simulated rig (before the tare).
+    disarmed: bool,
     /// The tool armed the simulated rig (for the verification).
     armed: bool,
 }
@@ -84,25 +91,37 @@ impl Run {
             return;
         }
         let mut done = vec![];
+        let mut failed = vec![];
         let mut send = |kind, a, what: &'static str| match self
             .session
             .command(Command::new(kind, a, 0.0, 0.0))
         {
             Ok(_) => done.push(what.to_owned()),
-            Err(e) => done.push(format!("{what} FAILED ({e})")),
+            Err(e) => failed.push(format!("{what}: {e}")),
         };
         send(command_kind::CLEAR_MASSES, 0.0, "masses cleared");
         send(command_kind::RIG_ON_PLATE, 1.0, "rig back on the plate");
         if self.armed && !self.was_driving {
             send(command_kind::DISARM, 0.0, "disarmed as it was at the start");
         }
-        if self.was_driving && !self.armed {
+        if self.disarmed && !self.armed {
             done.push("left disarmed (stand it up and arm it to balance again)".to_owned());
         }
-        eprintln!("daq-calib: undone on the mock: {}", done.join(", "));
+        if !done.is_empty() {
+            eprintln!("daq-calib: undone on the mock: {}", done.join(", "));
+        }
+        if !failed.is_empty() {
+            eprintln!(
+                "daq-calib: NOT undone on the mock: {} (clear the masses and put the rig back with daqctl)",
+                failed.join("; ")
+            );
+        }
     }
 
-    fn prompt(&self, text: &str) -> Result<(), String> {
+    /// Tells the operator `text` and, interactive, waits for Enter. `step`
+    /// names the step in the refusal when standard input ends there
+    /// (end of input is no answer, never an Enter).
+    fn prompt(&self, step: &str, text: &str) -> Result<(), String> {
         check_interrupted()?;
         if !self.interactive {
             eprintln!("daq-calib: {text}");
@@ -111,22 +130,46 @@ impl Run {
         eprint!("daq-calib: {text}, then press Enter ");
         let _ = std::io::stderr().flush();
         let mut line = String::new();
-        std::io::stdin()
-            .lock()
-            .read_line(&mut line)
-            .map_err(|e| format!("standard input: {e}"))?;
-        Ok(())
+        let read = std::io::stdin().lock().read_line(&mut line);
+        check_interrupted()?;
+        match read {
+            Ok(0) => {
+                eprintln!();
+                Err(format!(
+                    "no answer: standard input ended at the prompt for {step} (run with --plan FILE to calibrate without prompts)"
+                ))
+            }
+            Ok(_) => Ok(()),
+            Err(e) => {
+                eprintln!();
+                Err(format!(
+                    "no answer: standard input cannot be read at the prompt for {step}: {e}"
+                ))
+            }
+        }
     }
 
-    fn mock(&self, command: Command) -> Result<(), String> {
+    /// On the mock, sends `command`; a refusal says the daemon's reason,
+    /// a command that got no answer says so (and counts as touching the
+    /// plate if a daemon is connected: it may have been carried out).
+    fn mock(&mut self, command: Command) -> Result<(), String> {
         check_interrupted()?;
-        if self.plan.mock {
-            self.session
-                .command(command)
-                .map(|_| ())
-                .map_err(|e| format!("the daemon refused: {e}"))?;
+        if !self.plan.mock {
+            return Ok(());
         }
-        Ok(())
+        match self.session.command(command) {
+            Ok(_) => {
+                self.touched = true;
+                Ok(())
+            }
+            Err(e @ CommandError::Refused(_)) => Err(e.to_string()),
+            Err(e @ CommandError::Unanswered(_)) => {
+                if self.session.commands_served() {
+                    self.touched = true;
+                }
+                Err(e.to_string())
+            }
+        }
     }
 
     fn average(&mut self, what: &str) -> Result<Average, String> {
@@ -142,6 +185,37 @@ impl Run {
         bar.finish_and_clear();
         avg
     }
+}
+
+/// Whether anything serves commands on the prefix, when the steps need
+/// commands: the mock's plate actions (`mock = true`) or `--load`. A
+/// `daq-replay` publishes a record's ticks and configuration but serves no
+/// commands; a daemon that has ended serves none either.
+fn check_commands(
+    session: &Session,
+    plan: &Plan,
+    load: bool,
+    ipc: &IpcConfig,
+) -> Result<(), String> {
+    if session.commands_served() {
+        return Ok(());
+    }
+    let nothing = format!(
+        "nothing serves commands on prefix {} (a daq-replay, or no daqd running)",
+        ipc.prefix_dir()
+    );
+    if plan.mock {
+        return Err(format!(
+            "{nothing}: the plan's mock = true lifts the rig and places the masses by command; nothing touched (a replayed record is read with mock = false)"
+        ));
+    }
+    if load {
+        return Err(format!(
+            "{nothing}: --load needs the daemon to load the file; nothing touched (run without --load and load it later with daqctl load-calibration FILE)"
+        ));
+    }
+    eprintln!("daq-calib: {nothing}: the steps need none, the cells are read as published");
+    Ok(())
 }
 
 fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
@@ -160,10 +234,12 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
             true,
         ),
     };
+    check_output(&args.output)?;
     if plan.mock {
         catch_interrupts();
     }
     let mut session = Session::connect(ipc)?;
+    check_commands(&session, &plan, args.load, ipc)?;
     let daemon = session
         .daemon_config(Duration::from_secs(3))
         .cloned()
@@ -204,6 +280,7 @@ fn calibrate(args: &Args, ipc: &IpcConfig) -> Result<CalibrationFile, String> {
         interactive,
         touched: false,
         was_driving: false,
+        disarmed: false,
         armed: false,
     };
     let result = steps(&mut run, args, &daemon, geometry);
@@ -221,13 +298,27 @@ fn steps(
     daemon: &Config,
     geometry: Geometry,
 ) -> Result<CalibrationFile, String> {
+    // A replayed record's state is the recorded daemon's: nothing can
+    // disarm it, and a refusal says so.
+    let served = run.session.commands_served();
+    let not_driven = |tick: &daq::ipc::TickState, what: &str| {
+        check_not_driven(tick, what).map_err(|e| {
+            if served {
+                e
+            } else {
+                format!(
+                    "{e} (nothing serves commands on this prefix: a replayed record shows the recorded rig driven here)"
+                )
+            }
+        })
+    };
     // (1) Tare, the motor not driven.
     let start = run.session.latest()?;
     let was_driving = drives(&start);
     run.was_driving = was_driving;
-    run.touched = true;
     if was_driving && run.plan.mock {
         run.mock(Command::new(command_kind::DISARM, 0.0, 0.0, 0.0))?;
+        run.disarmed = true;
         run.session.wait_for_state(0, Duration::from_secs(3))?;
         eprintln!(
             "daq-calib: the daemon was driving the motor ({}): disarmed it before lifting the rig (the mock)",
@@ -236,10 +327,15 @@ fn steps(
     }
     run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
     run.mock(Command::new(command_kind::RIG_ON_PLATE, 0.0, 0.0, 0.0))?;
-    run.prompt("step 1, tare: disarm (daqctl disarm), take the rig and every mass off the plate")?;
-    check_not_driven(&run.session.latest()?, "tare")?;
+    run.prompt(
+        "step 1, the tare",
+        "step 1, tare: disarm (daqctl disarm), take the rig and every mass off the plate",
+    )?;
+    // The operator has answered: the rig may be off the plate.
+    run.touched = true;
+    not_driven(&run.session.latest()?, "tare")?;
     let tare_avg = run.average("tare (plate empty)")?;
-    check_not_driven(&tare_avg.last, "tare")?;
+    not_driven(&tare_avg.last, "tare")?;
     tare_avg.check("tare", run.plan.adc_bits, run.plan.max_noise_counts)?;
     eprintln!(
         "daq-calib: tare: mean {:?} counts, spread {:.1?} counts",
@@ -262,19 +358,22 @@ fn steps(
             p.x_mm * 1e-3,
             p.y_mm * 1e-3,
         ))?;
-        run.prompt(&format!(
-            "step 2, placement {} of {}: place {} g at x = {:+} mm, y = {:+} mm",
-            k + 1,
-            planned.len(),
-            p.mass_g,
-            p.x_mm,
-            p.y_mm
-        ))?;
+        run.prompt(
+            &format!("step 2, placement {} of {}", k + 1, planned.len()),
+            &format!(
+                "step 2, placement {} of {}: place {} g at x = {:+} mm, y = {:+} mm",
+                k + 1,
+                planned.len(),
+                p.mass_g,
+                p.x_mm,
+                p.y_mm
+            ),
+        )?;
         let what = format!("{} g at ({:+}, {:+}) mm", p.mass_g, p.x_mm, p.y_mm);
         let step = format!("placement {} ({what})", k + 1);
-        check_not_driven(&run.session.latest()?, &step)?;
+        not_driven(&run.session.latest()?, &step)?;
         let avg = run.average(&what)?;
-        check_not_driven(&avg.last, &step)?;
+        not_driven(&avg.last, &step)?;
         avg.check(&step, run.plan.adc_bits, run.plan.max_noise_counts)?;
         placements.push(Placement {
             mass_kg: p.mass_g * 1e-3,
@@ -286,7 +385,10 @@ fn steps(
         });
         run.mock(Command::new(command_kind::CLEAR_MASSES, 0.0, 0.0, 0.0))?;
         if run.interactive {
-            run.prompt("take the mass off")?;
+            run.prompt(
+                &format!("taking placement {}'s mass off", k + 1),
+                "take the mass off",
+            )?;
         }
     }
 
@@ -352,7 +454,10 @@ fn steps(
                 "daq-calib: stood the simulated body up and armed it to balance for the verification"
             );
         }
-        run.prompt("step 4, verify: put the rig on the plate, stand it upright and arm it so that it balances (daqctl arm)")?;
+        run.prompt(
+            "step 4, the verification",
+            "step 4, verify: put the rig on the plate, stand it upright and arm it so that it balances (daqctl arm)",
+        )?;
         let window = daemon.supervisor.arm_window_deg;
         // An armed rig ramps its output in before it balances: up to 5 s.
         let now = match run.session.wait_for_state(2, Duration::from_secs(5)) {
@@ -422,7 +527,10 @@ fn steps(
             }
         );
     } else {
-        run.prompt("put the rig back on the plate")?;
+        run.prompt(
+            "putting the rig back on the plate",
+            "put the rig back on the plate",
+        )?;
     }
     Ok(CalibrationFile {
         version: 1,

@@ -163,3 +163,71 @@ impl Drop for Daemon {
 pub fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
+
+/// What `daq-replay` puts on a prefix in the daemon's place: ticks (here
+/// in supervisor state `state`, the cells' readings moving), and no
+/// command service's server.
+pub struct Replay {
+    handle: Option<JoinHandle<()>>,
+    stop: Arc<AtomicBool>,
+    /// Its configuration (the prefix).
+    pub config: Config,
+}
+
+impl Replay {
+    /// Publishes ticks on a prefix of its own until dropped.
+    pub fn start(test: &str, state: u32) -> Self {
+        let config = config(test, false);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ipc_config, flag) = (config.ipc.clone(), Arc::clone(&stop));
+        let (ready_tx, ready) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let node = ipc::node(&ipc_config, "calib_test_replay").unwrap();
+            let services =
+                ipc::Services::create(&node, &ipc_config, ipc::Delivery::Discard).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut seq = 0u64;
+            while !flag.load(Ordering::Relaxed) {
+                let noise = (seq % 7) as i32 * 10;
+                let tick = TickState {
+                    seq,
+                    time_ns: seq * 1_000_000,
+                    state,
+                    cell_raw: [1000 + noise, 1100 - noise, 900 + noise, 1050 - noise],
+                    ..TickState::default()
+                };
+                if let Ok(sample) = services.state.loan_uninit() {
+                    let _ = sample.write_payload(tick).send();
+                }
+                seq += 1;
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        });
+        ready.recv().unwrap();
+        Self {
+            handle: Some(handle),
+            stop,
+            config,
+        }
+    }
+
+    /// Runs `daq-calib ARGS --ipc-prefix P` against it, standard input
+    /// empty.
+    pub fn calib(&self, args: &[&std::ffi::OsStr]) -> Output {
+        Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+            .args(args)
+            .args(["--ipc-prefix", &self.config.ipc.prefix])
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap()
+    }
+}
+
+impl Drop for Replay {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}

@@ -74,6 +74,54 @@ fn sigterm_switches_the_output_off_and_exits_zero() {
     let _ = std::fs::remove_file(summary);
 }
 
+/// A daqd that waits for subscribers at its start (`--wait-for-subscribers`)
+/// says so, and a SIGTERM then stops it as at any other time: exit 0, the
+/// output off (it had waited the whole 30 s, the signal held back, and
+/// exited 1).
+#[test]
+fn sigterm_while_waiting_for_subscribers_stops_daqd_at_once() {
+    use std::io::{BufRead, BufReader};
+    let prefix = format!("cli-{}-waiting/", std::process::id());
+    let summary = temp("waiting.json");
+    let mut child = daqd()
+        .args([
+            "--pacing",
+            "lockstep",
+            "--wait-for-subscribers",
+            "1",
+            "--duration",
+            "5",
+            "--ipc-prefix",
+            &prefix,
+            "--summary-json",
+        ])
+        .arg(&summary)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let first = lines.next().expect("a line").unwrap();
+    assert_eq!(
+        first,
+        format!(
+            "daqd: waiting for 1 subscriber(s) on {prefix}state (at most 30 s; the output is off, and the stop socket is served once they came)"
+        )
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit status {status}: {rest:#?}");
+    assert!(
+        rest.last()
+            .is_some_and(|l| l.ends_with("output off; stopped by signal")),
+        "{rest:#?}"
+    );
+    let json = std::fs::read_to_string(&summary).unwrap();
+    assert!(json.contains("\"output_off\": true"), "{json}");
+    let _ = std::fs::remove_file(summary);
+}
+
 fn run_with_config(name: &str, text: &str) -> (i32, String) {
     let path = temp(name);
     std::fs::write(&path, text).unwrap();

@@ -232,6 +232,13 @@ pub fn run(
     // publisher waits for them: nothing is late in virtual time, so
     // nothing may be dropped. Subscribers it did not wait for may drop.
     let lossless = config.loop_.pacing == crate::config::PacingConfig::Lockstep && wait > 0;
+    if options.wait_for_subscribers > 0 {
+        on_event(&format!(
+            "daqd: waiting for {} subscriber(s) on {}state (at most 30 s; the output is off, and the stop socket is served once they came)",
+            options.wait_for_subscribers,
+            config.ipc.prefix_dir()
+        ));
+    }
     let (relay, publisher) = match relay::start(&config.ipc, wait, Some(announce), lossless) {
         Ok(started) => started,
         Err(e) => return Err(abandon_start(e, None, logger)),

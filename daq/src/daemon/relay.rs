@@ -244,7 +244,9 @@ pub fn start(
                 let _ = sample.write_payload(*text).send();
             }
             let deadline = Instant::now() + Duration::from_secs(30);
-            while services.state_subscribers() < wait_for {
+            // A stop signal ends the wait: the loop then starts, takes it
+            // and stops in its first tick, the output off.
+            while services.state_subscribers() < wait_for && !super::signals::stop_pending() {
                 if Instant::now() > deadline {
                     let _ = ready_tx.send(Err(format!(
                         "no {wait_for} subscriber(s) on the state service within 30 s"

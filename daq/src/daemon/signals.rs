@@ -61,6 +61,23 @@ fn mask(how: libc::c_int, set: &libc::sigset_t) -> libc::sigset_t {
     }
 }
 
+/// Whether a stop signal has come and waits, blocked (before the loop's
+/// thread unblocks them): a wait of the daemon's start ends on it, so that
+/// the loop starts, takes the signal and stops at once.
+pub fn stop_pending() -> bool {
+    // SAFETY: sigpending fills a local set (the calling thread's pending
+    // signals and the process's); sigismember reads it.
+    unsafe {
+        let mut pending: libc::sigset_t = std::mem::zeroed();
+        if libc::sigpending(&mut pending) != 0 {
+            return false;
+        }
+        STOP_SIGNALS
+            .iter()
+            .any(|&signal| libc::sigismember(&pending, signal) == 1)
+    }
+}
+
 /// The calling thread's mask before [`block_in_this_thread`].
 pub struct Blocked(libc::sigset_t);
 

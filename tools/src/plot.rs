@@ -276,16 +276,67 @@ fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(),
     root.present().map_err(|e| e.to_string())
 }
 
-/// Draws `fig` into `path`: PNG, or SVG when the name ends in `.svg`.
-pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
-    let size = (1200, 1400);
-    let result = if path
+/// The formats a figure is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// A PNG image.
+    Png,
+    /// An SVG drawing.
+    Svg,
+}
+
+/// The format `path` names by its extension, `.png` or `.svg` (any case).
+pub fn format_of(path: &Path) -> Result<Format, String> {
+    match path
         .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
     {
-        draw(&SVGBackend::new(path, size).into_drawing_area(), fig)
-    } else {
-        draw(&BitMapBackend::new(path, size).into_drawing_area(), fig)
+        Some("png") => Ok(Format::Png),
+        Some("svg") => Ok(Format::Svg),
+        _ => Err(format!(
+            "{}: expected a name ending in .png or .svg (the figure's format is taken from it)",
+            path.display()
+        )),
+    }
+}
+
+/// Draws `fig` into `path`, PNG or SVG by its extension ([`format_of`]):
+/// drawn in memory, then written, so that a write that fails (a full
+/// disk, a read-only folder) is said as the system says it.
+pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
+    const SIZE: (u32, u32) = (1200, 1400);
+    let written = match format_of(path)? {
+        Format::Svg => {
+            let mut text = String::new();
+            draw(
+                &SVGBackend::with_string(&mut text, SIZE).into_drawing_area(),
+                fig,
+            )
+            .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
+            std::fs::write(path, text).map_err(|e| e.to_string())
+        }
+        Format::Png => {
+            let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
+            draw(
+                &BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area(),
+                fig,
+            )
+            .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
+            image::save_buffer_with_format(
+                path,
+                &pixels,
+                SIZE.0,
+                SIZE.1,
+                image::ColorType::Rgb8,
+                image::ImageFormat::Png,
+            )
+            .map_err(|e| match e {
+                image::ImageError::IoError(io) => io.to_string(),
+                other => other.to_string(),
+            })
+        }
     };
-    result.map_err(|e| format!("{}: cannot draw: {e}", path.display()))
+    written.map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
 }

@@ -187,3 +187,48 @@ fn daq_experiment_refuses_to_replace_an_existing_record() {
     assert!(!dir.join("e1.csv").exists(), "nothing run");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// daq-plot writes PNG or SVG, by the output's extension: any other name
+/// (a `.jpg` it wrote as JPEG unasked, no extension it failed on with the
+/// encoder's debug dump) is refused before the record is read, in one
+/// line naming it, and nothing is written.
+#[test]
+fn a_figure_named_neither_png_nor_svg_is_refused_by_name() {
+    let rec = recording("format.mcap", 10);
+    for name in ["format.jpg", "format", "format.png.bak"] {
+        let out_path = temp(name);
+        let out = Command::new(env!("CARGO_BIN_EXE_daq-plot"))
+            .arg(&rec)
+            .arg("-o")
+            .arg(&out_path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(
+            err.trim_end(),
+            format!(
+                "daq-plot: -o {}: expected a name ending in .png or .svg (the figure's format is taken from it)",
+                out_path.display()
+            )
+        );
+        assert!(!out_path.exists(), "{name} was written");
+    }
+    // The extension in any case.
+    let svg = temp("format.SVG");
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-plot"))
+        .arg(&rec)
+        .arg("-o")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    for p in [rec, svg] {
+        let _ = std::fs::remove_file(p);
+    }
+}

@@ -37,6 +37,11 @@ struct Args {
 }
 
 fn run(args: Args) -> Result<PathBuf, String> {
+    let output = args
+        .output
+        .clone()
+        .unwrap_or_else(|| args.file.with_extension("png"));
+    tools::plot::format_of(&output).map_err(|e| format!("-o {e}"))?;
     let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
     if rec.states.is_empty() {
         return Err(format!(
@@ -44,9 +49,6 @@ fn run(args: Args) -> Result<PathBuf, String> {
             args.file.display()
         ));
     }
-    let output = args
-        .output
-        .unwrap_or_else(|| args.file.with_extension("png"));
     let title = annotate::title(&rec.metadata, &args.file);
     let mut notes: Vec<String> = title.detail.into_iter().collect();
     let causes = annotate::fault_causes(&rec.states, &rec.events, &rec.health, &rec.metadata);

@@ -623,3 +623,70 @@ fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+#[test]
+fn recover_on_a_failed_data_section_crc_says_no_data_was_skipped() {
+    let path = record("crc-only.mcap");
+    let mut bytes = std::fs::read(&path).unwrap();
+    // The metadata's value changes: every chunk stays intact, only the
+    // data section's CRC fails.
+    let at = bytes
+        .windows(8)
+        .position(|w| w == b"\x04\0\0\0test")
+        .expect("the metadata value")
+        + 7;
+    bytes[at] = b'T';
+    let input = temp("crc-only-in.mcap");
+    let output = temp("crc-only-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &bytes).unwrap();
+    let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    assert!(
+        !text.contains("skipped data section") && !text.contains("damaged part(s) skipped"),
+        "no data was skipped, yet the report says so: {text}"
+    );
+    assert!(
+        text.contains(
+            "no data was skipped: every chunk verified and all 60060 messages in them were copied"
+        ),
+        "{text}"
+    );
+    assert!(text.contains("not copied: 1 metadata record(s)"), "{text}");
+    assert!(text.contains("failed its check: data section"), "{text}");
+    for p in [path, input, output] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+#[test]
+fn recover_of_a_file_cut_before_its_first_chunk_refuses_and_writes_nothing() {
+    let path = record("no-chunk.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let first = chunks(&bytes)[0].0;
+    let input = temp("no-chunk-in.mcap");
+    let output = temp("no-chunk-out.mcap");
+    for p in [&input, &output] {
+        let _ = std::fs::remove_file(p);
+    }
+    std::fs::write(&input, &bytes[..first]).unwrap();
+    let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{}{stderr}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{}: nothing to recover: no intact chunk",
+            input.display()
+        )) && stderr.contains("no file was written"),
+        "{stderr}"
+    );
+    assert!(!output.exists(), "a 0-tick record was written");
+    for p in [path, input] {
+        let _ = std::fs::remove_file(p);
+    }
+}

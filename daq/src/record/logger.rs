@@ -63,14 +63,26 @@ fn metadata(
     ])
 }
 
+/// "the first run", "the second run", ..., "run 7".
+fn nth_run(n: u64) -> String {
+    match n {
+        1 => "the first run".into(),
+        2 => "the second run".into(),
+        3 => "the third run".into(),
+        n => format!("run {n}"),
+    }
+}
+
 /// Records until `stop` is set (then drains what is buffered) or the
-/// duration ends. Called `on_start` once subscribed, so that a caller can
-/// start the daemon only then.
+/// duration ends. Called `on_start` with the first file's path once
+/// subscribed, so that a caller can start the daemon only then. A daemon
+/// that restarts on the prefix starts a new file (one record never mixes
+/// two runs), said on standard error.
 pub fn record(
     ipc_config: &IpcConfig,
     options: &LogOptions,
     stop: &AtomicBool,
-    on_start: impl FnOnce(),
+    on_start: impl FnOnce(&std::path::Path),
 ) -> Result<RecordReport, String> {
     record_reporting(ipc_config, options, stop, on_start, &AtomicI32::new(0))
 }
@@ -85,7 +97,7 @@ pub fn record_reporting(
     ipc_config: &IpcConfig,
     options: &LogOptions,
     stop: &AtomicBool,
-    on_start: impl FnOnce(),
+    on_start: impl FnOnce(&std::path::Path),
     failure: &AtomicI32,
 ) -> Result<RecordReport, String> {
     let failed = |e: &RecordError| failure.store(e.os_error().unwrap_or(-1), Ordering::Relaxed);
@@ -109,10 +121,23 @@ pub fn record_reporting(
             return Err(e.to_string());
         }
     };
-    on_start();
+    let first = recorder.report().files.first().cloned().unwrap_or_default();
+    on_start(&first);
     let started = Instant::now();
+    let mut restarts_told = 0;
     let mut run = || -> Result<(), RecordError> {
         loop {
+            for r in recorder.restarts_since(restarts_told) {
+                restarts_told += 1;
+                eprintln!(
+                    "daq-log: the daemon on {} restarted ({}): {} holds {}; the next run goes to {}",
+                    ipc_config.prefix,
+                    r.why,
+                    r.ended.display(),
+                    nth_run(restarts_told as u64),
+                    r.next.display()
+                );
+            }
             let stopping = stop.load(Ordering::Relaxed)
                 || options.duration.is_some_and(|d| started.elapsed() >= d);
             let mut busy = false;
@@ -200,7 +225,7 @@ impl RecorderThread {
                     &ipc_config,
                     &options,
                     &thread_stop,
-                    || {
+                    |_| {
                         let _ = ready_tx.send(());
                     },
                     &thread_failure,

@@ -16,4 +16,4 @@ pub use logger::{LogOptions, RecorderThread, record};
 pub use read::{ReadError, Recording, Recovered, read_recording, recover};
 pub use schema::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, STATE_TOPIC};
 pub use verify::{Damage, Part};
-pub use writer::{METADATA_NAME, RecordError, RecordReport, Recorder, Split};
+pub use writer::{METADATA_NAME, RecordError, RecordReport, Recorder, Restart, Split};

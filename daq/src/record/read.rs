@@ -72,6 +72,15 @@ pub enum ReadError {
         /// What is wrong.
         reason: String,
     },
+    /// Recovery found no intact chunk (and no message) to save: no file
+    /// is written.
+    #[error("{}: nothing to recover: no intact chunk{}; no file was written", path.display(), reason.as_ref().map_or(String::new(), |r| format!(" ({r})")))]
+    NothingToRecover {
+        /// The input.
+        path: PathBuf,
+        /// How the input was cut or damaged, when it was.
+        reason: Option<String>,
+    },
     /// The output file could not be written (recovery).
     #[error("{}: cannot write: {reason}", path.display())]
     Write {
@@ -198,6 +207,8 @@ pub struct Recovered {
     /// What outside the chunks was not copied, unverifiable (metadata and
     /// attachments without a CRC, when the data section's CRC fails).
     pub left_out: Option<String>,
+    /// Messages outside the chunks not copied for that.
+    pub loose_dropped: u64,
 }
 
 /// Copies every message of `input`'s intact chunks, and its metadata and
@@ -206,7 +217,9 @@ pub struct Recovered {
 /// goes on at the next chunk that verifies. When the data section's CRC
 /// fails, the metadata and the attachments without a CRC of their own are
 /// left out too: nothing verifies them. When writing fails (a full disk),
-/// or the input shrinks while it is read, the partial output is removed.
+/// or the input shrinks while it is read, the partial output is removed;
+/// an input with no intact chunk (cut before its first) is refused, and
+/// no output is left.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
     let bytes = verify::open(input)?;
     let fail = |reason: String| ReadError::Write {
@@ -225,6 +238,17 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
             Copy::Read(e) => e,
         }
     })?;
+    if copied.chunks == 0 && copied.messages == 0 {
+        let _ = std::fs::remove_file(output);
+        let reason = copied
+            .truncated
+            .clone()
+            .or_else(|| copied.skipped.first().map(ToString::to_string));
+        return Err(ReadError::NothingToRecover {
+            path: input.to_path_buf(),
+            reason,
+        });
+    }
     Ok(copied)
 }
 
@@ -273,5 +297,6 @@ fn copy(bytes: &[u8], file: std::fs::File) -> Result<Recovered, Copy> {
         truncated: scanned.truncated,
         skipped: scanned.damage,
         left_out: scanned.left_out,
+        loose_dropped: scanned.loose_dropped,
     })
 }

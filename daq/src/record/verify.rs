@@ -241,6 +241,8 @@ pub(crate) struct Scanned {
     /// What outside the chunks was not handed over, unverifiable: the data
     /// section's CRC fails and nothing else verifies it.
     pub left_out: Option<String>,
+    /// Messages outside the chunks not handed over for that.
+    pub loose_dropped: u64,
 }
 
 /// Walks `bytes` (a whole record, starting with the magic), handing every
@@ -295,6 +297,7 @@ pub(crate) fn scan<'a, E>(
         });
     }
     scanner.out.damage.extend(summary_damage);
+    scanner.out.loose_dropped = scanner.loose_dropped;
     if let [metadata, attachments] = scanner.left_out
         && metadata + attachments > 0
     {

@@ -94,7 +94,10 @@ impl RecordError {
 pub struct Split {
     /// After the file reaches this many bytes.
     pub size: Option<u64>,
-    /// After the file has covered this long (wall time).
+    /// After the file has covered this long, by its ticks' time: a tick
+    /// this long or more after the file's first starts the next file, so
+    /// that no file spans more (a file without ticks is never split by
+    /// time).
     pub time: Option<Duration>,
     /// Delete the oldest split files of this recording's folder once they
     /// together exceed this many bytes (the file being written is kept, and
@@ -108,6 +111,18 @@ struct Gap {
     first_missing: u64,
     missing: u64,
     time_ns: u64,
+}
+
+/// A daemon restart the recorder noticed: one run ended there and the
+/// next went to a new file (one record never mixes two runs).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Restart {
+    /// What showed it ("seq went back from 3912 to 1").
+    pub why: String,
+    /// The last file of the run before.
+    pub ended: PathBuf,
+    /// The first file of the next run.
+    pub next: PathBuf,
 }
 
 /// What a recording holds, at the end.
@@ -138,6 +153,15 @@ pub struct RecordReport {
     /// counts are then of what the file held at its last sync, and every
     /// tick after that is lacking.
     pub failed: Option<String>,
+    /// Daemon runs recorded: 1, and one more for every restart (each run
+    /// in files of its own). `first_seq`, `last_seq` and
+    /// `daemon_last_seq` are the last run's.
+    pub runs: u64,
+    /// Every restart noticed, in order.
+    pub restarts: Vec<Restart>,
+    /// Ticks the runs before the last lacked at their ends (before the
+    /// recorder's first tick of each, after its last).
+    pub earlier_runs_lack: u64,
 }
 
 impl RecordReport {
@@ -189,7 +213,19 @@ impl RecordReport {
 
     /// Every tick the record lacks, start and end included.
     pub fn lost(&self) -> u64 {
-        self.before_join() + self.missing + self.after_leave().unwrap_or(0)
+        self.earlier_runs_lack + self.before_join() + self.missing + self.after_leave().unwrap_or(0)
+    }
+
+    /// A new run begins (the daemon restarted): the run before's ends are
+    /// counted into [`Self::earlier_runs_lack`] and the per-run figures
+    /// start again.
+    fn next_run(&mut self, restart: Restart) {
+        self.earlier_runs_lack += self.before_join() + self.after_leave().unwrap_or(0);
+        self.first_seq = None;
+        self.last_seq = None;
+        self.daemon_last_seq = None;
+        self.runs += 1;
+        self.restarts.push(restart);
     }
 
     /// "N ticks before the recorder joined, N missing in M gaps, N after it
@@ -204,8 +240,16 @@ impl RecordReport {
                 self.last_seq.unwrap_or(0)
             ),
         };
+        let earlier = if self.runs > 1 {
+            format!(
+                " ({} runs: the last run's ends; {} more at the ends of the runs before)",
+                self.runs, self.earlier_runs_lack
+            )
+        } else {
+            String::new()
+        };
         format!(
-            "{} ticks before the recorder joined, {} missing in {} gaps, {after}",
+            "{} ticks before the recorder joined, {} missing in {} gaps, {after}{earlier}",
             self.before_join(),
             self.missing,
             self.gaps
@@ -224,7 +268,8 @@ struct OpenFile {
     writer: Writer<BufWriter<File>>,
     sync: File,
     path: PathBuf,
-    opened: Instant,
+    /// The time of the file's first tick (for `--split-time`).
+    first_tick_ns: Option<u64>,
     channels: Channels,
     sequence: u32,
 }
@@ -270,7 +315,7 @@ impl OpenFile {
             writer,
             sync,
             path: path.to_path_buf(),
-            opened: Instant::now(),
+            first_tick_ns: None,
             channels,
             sequence: 0,
         };
@@ -353,6 +398,15 @@ pub struct Recorder {
     index: u32,
     file: Option<OpenFile>,
     metadata: Option<BTreeMap<String, String>>,
+    /// Configurations announced while a run with ticks was being recorded:
+    /// a calibration loaded (this run's, written at its next tick) or a new
+    /// daemon's (the next run's metadata, when its first tick shows the
+    /// restart).
+    pending: Vec<BTreeMap<String, String>>,
+    /// The last health report's and event's `seq` of the run being
+    /// recorded (0: none): each numbers from 1 in a run.
+    run_health_seq: u64,
+    run_event_seq: u64,
     last_sync: Instant,
     report: RecordReport,
     /// The report at the last sync: what the files surely hold.
@@ -388,6 +442,9 @@ impl Recorder {
             index: 0,
             file: None,
             metadata: None,
+            pending: Vec::new(),
+            run_health_seq: 0,
+            run_event_seq: 0,
             last_sync: Instant::now(),
             report: RecordReport::default(),
             synced: RecordReport::default(),
@@ -399,7 +456,9 @@ impl Recorder {
     }
 
     fn next_path(&self) -> PathBuf {
-        if self.split == Split::default() {
+        // Without splitting, the file named; after a restart, the next run
+        // goes on in the split naming (`stem-0001.mcap`, ...).
+        if self.split == Split::default() && self.index == 0 {
             return self.base.clone();
         }
         let stem = self
@@ -426,12 +485,70 @@ impl Recorder {
         self.file.as_mut().expect("a file is open while recording")
     }
 
-    /// Sets (and writes) the file's metadata: every later split file gets
-    /// it too.
+    /// Sets (and writes) the file's metadata: every later split file of
+    /// the same run gets it too. Announced once the run has ticks, it is
+    /// held until the next tick tells whether it is this run's (a
+    /// calibration loaded: written then) or a restarted daemon's (the next
+    /// run's file gets it).
     pub fn set_metadata(&mut self, metadata: BTreeMap<String, String>) -> Result<(), RecordError> {
+        if self.report.last_seq.is_some() {
+            self.pending.push(metadata);
+            return Ok(());
+        }
         self.current().metadata(&metadata)?;
         self.metadata = Some(metadata);
         Ok(())
+    }
+
+    /// Writes the configurations held into the current file: they were
+    /// this run's.
+    fn write_pending(&mut self) -> Result<(), RecordError> {
+        for m in std::mem::take(&mut self.pending) {
+            self.current().metadata(&m)?;
+            self.metadata = Some(m);
+        }
+        Ok(())
+    }
+
+    /// Finishes the current file and opens the next (with the metadata
+    /// in force), deleting the oldest beyond `--keep-total`.
+    fn roll(&mut self) -> Result<(), RecordError> {
+        if let Some(file) = self.file.take() {
+            self.report.bytes += file.finish()?;
+        }
+        self.open_next()?;
+        self.prune()?;
+        self.synced = self.report.clone();
+        Ok(())
+    }
+
+    /// The daemon restarted (`why`): the run recorded so far ends with its
+    /// file, and the next run starts a file of its own, with the
+    /// configuration the new daemon announced (none, if it announced none
+    /// yet: never the run before's).
+    fn restart(&mut self, why: String) -> Result<(), RecordError> {
+        let ended = self.report.files.last().cloned().unwrap_or_default();
+        self.metadata = self.pending.pop();
+        self.pending.clear();
+        self.roll()?;
+        let next = self.report.files.last().cloned().unwrap_or_default();
+        self.report.next_run(Restart { why, ended, next });
+        self.run_health_seq = 0;
+        self.run_event_seq = 0;
+        self.synced = self.report.clone();
+        Ok(())
+    }
+
+    /// Notes that something of the run is being recorded (the first
+    /// message makes it run 1).
+    fn in_run(&mut self) {
+        self.report.runs = self.report.runs.max(1);
+    }
+
+    /// The restarts that are new since `seen` were noticed (for the
+    /// logger to say so).
+    pub fn restarts_since(&self, seen: usize) -> &[Restart] {
+        self.report.restarts.get(seen..).unwrap_or(&[])
     }
 
     /// Writes `value` as JSON on the channel `channel` picks, at `time_ns`.
@@ -447,8 +564,38 @@ impl Recorder {
         file.write(ch, time_ns, &self.buffer)
     }
 
-    /// Records a tick, noting any gap in the sequence numbers.
+    /// Records a tick, noting any gap in the sequence numbers. A tick whose
+    /// `seq` goes back, or that comes after the daemon's stop, is a new
+    /// run's: it starts the next file. With `--split-time`, a tick that
+    /// long after the file's first starts the next file too.
     pub fn state(&mut self, s: &TickState) -> Result<(), RecordError> {
+        let restarted = match (self.report.last_seq, self.report.daemon_last_seq) {
+            (Some(last), _) if s.seq <= last => {
+                Some(format!("seq went back from {last} to {}", s.seq))
+            }
+            (Some(_), Some(stop)) if s.seq > stop => Some(format!(
+                "tick seq {} came after the daemon's stop at seq {stop}",
+                s.seq
+            )),
+            _ => None,
+        };
+        if let Some(why) = restarted {
+            self.restart(why)?;
+        } else {
+            self.write_pending()?;
+        }
+        self.in_run();
+        if let Some(limit) = self.split.time {
+            let limit = u64::try_from(limit.as_nanos()).unwrap_or(u64::MAX);
+            if self
+                .current()
+                .first_tick_ns
+                .is_some_and(|first| s.time_ns.saturating_sub(first) >= limit)
+            {
+                self.roll()?;
+            }
+        }
+        self.current().first_tick_ns.get_or_insert(s.time_ns);
         if let Some((first_missing, missing)) = self.report.count_tick(s.seq) {
             let gap = Gap {
                 first_missing,
@@ -462,12 +609,30 @@ impl Recorder {
 
     /// Records health figures.
     pub fn health(&mut self, h: &Health) -> Result<(), RecordError> {
+        // Reports number from 1 in a run: one that goes back is a new
+        // run's (it can come before the new run's first tick).
+        if h.seq != 0 && h.seq < self.run_health_seq {
+            self.restart(format!(
+                "health seq went back from {} to {}",
+                self.run_health_seq, h.seq
+            ))?;
+        }
+        self.run_health_seq = h.seq;
+        self.in_run();
         self.report.health += 1;
         self.emit(|c| c.health, h.time_ns, h)
     }
 
     /// Records an event.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
+        if e.seq != 0 && e.seq < self.run_event_seq {
+            self.restart(format!(
+                "event seq went back from {} to {}",
+                self.run_event_seq, e.seq
+            ))?;
+        }
+        self.run_event_seq = e.seq;
+        self.in_run();
         self.report.count_event(e);
         self.emit(|c| c.events, e.time_ns, e)
     }
@@ -480,22 +645,12 @@ impl Recorder {
         }
         self.last_sync = Instant::now();
         let bytes = self.current().sync()?;
-        let opened = self.current().opened;
-        let by_size = self.split.size.is_some_and(|limit| bytes >= limit);
-        let by_time = self
-            .split
-            .time
-            .is_some_and(|limit| opened.elapsed() >= limit);
+        // By size here; by time at the tick that reaches it (`state`).
+        if self.split.size.is_some_and(|limit| bytes >= limit) {
+            return self.roll();
+        }
         let mut synced = self.report.clone();
         synced.bytes += bytes;
-        if by_size || by_time {
-            if let Some(file) = self.file.take() {
-                self.report.bytes += file.finish()?;
-            }
-            self.open_next()?;
-            self.prune()?;
-            synced = self.report.clone();
-        }
         self.synced = synced;
         Ok(())
     }
@@ -604,8 +759,14 @@ impl Recorder {
         }
     }
 
-    /// Finishes the last file (summary, index, footer) and reports.
+    /// Finishes the last file (summary, index, footer) and reports. A
+    /// configuration still held is this run's unless the run had stopped
+    /// (then it was announced by a daemon that recorded no tick, and is not
+    /// this file's).
     pub fn finish(mut self) -> Result<RecordReport, RecordError> {
+        if self.report.daemon_last_seq.is_none() {
+            self.write_pending()?;
+        }
         if let Some(file) = self.file.take() {
             self.report.bytes += file.finish()?;
         }

@@ -28,14 +28,22 @@ struct Args {
 #[derive(Debug, Subcommand)]
 enum What {
     /// Subscribe to daqd and record until Ctrl-C / SIGTERM (or --duration).
+    ///
+    /// One file never mixes two runs of the daemon: when the daemon on the prefix restarts
+    /// (its tick seq goes back, a tick comes after its stop, or its health or event seq goes
+    /// back), the current file ends there, stderr says so, and the new run goes on in a new
+    /// file with its own configuration as metadata. With splitting that is the next split
+    /// file; without, FILE holds the first run and the next runs go on in the split naming,
+    /// FILE's stem + -0001.mcap, -0002.mcap, ... (never over an existing file). The exit
+    /// report and --report-json count the runs and list the restarts.
     Record {
-        /// Output file (with splitting: stem-0000.mcap, stem-0001.mcap, ...), or a folder: files named
-        /// after the start time, rig-20261213T045200Z-0000.mcap, ...
+        /// Output file (with splitting or --keep-total: stem-0000.mcap, stem-0001.mcap, ...), or a
+        /// folder: files named after the start time, rig-20261213T045200Z-0000.mcap, ...
         file: PathBuf,
         /// Start a new file at this size (e.g. 500M, 2G).
         #[arg(long, value_parser = parse_size)]
         split_size: Option<u64>,
-        /// Start a new file after this long (e.g. 10m, 1h).
+        /// Start a new file after this long by the ticks' time (e.g. 10m, 1h): no file spans more.
         #[arg(long, value_parser = parse_duration)]
         split_time: Option<std::time::Duration>,
         /// Delete the oldest .mcap files of the folder once they exceed this total (e.g. 20G).
@@ -92,16 +100,14 @@ fn run(args: Args) -> Result<(), String> {
                 buffer: ipc.state_buffer,
                 duration,
             };
-            let report = record(&ipc, &options, &stop, || {
+            let report = record(&ipc, &options, &stop, |first| {
                 eprintln!("{}", daq::cli::waiting_on("daq-log", &ipc));
-                eprintln!(
-                    "daq-log: recording {} to {}",
-                    ipc.prefix,
-                    options.path.display()
-                );
+                // The file written: with splitting (or --keep-total) the
+                // first split file, not the name given.
+                eprintln!("daq-log: recording {} to {}", ipc.prefix, first.display());
             })?;
             eprintln!(
-                "daq-log: {} ticks, {} health, {} events; {} gaps ({} ticks missing); {} bytes ({:.0} per tick) in {} file(s){}",
+                "daq-log: {} ticks, {} health, {} events; {} gaps ({} ticks missing); {} bytes ({:.0} per tick) in {} file(s){}{}",
                 report.states,
                 report.health,
                 report.events,
@@ -110,6 +116,15 @@ fn run(args: Args) -> Result<(), String> {
                 report.bytes,
                 report.bytes as f64 / report.states.max(1) as f64,
                 report.files.len(),
+                if report.runs > 1 {
+                    format!(
+                        "; {} daemon runs ({} restart(s)), each in files of its own",
+                        report.runs,
+                        report.restarts.len()
+                    )
+                } else {
+                    String::new()
+                },
                 if stop.load(Ordering::Relaxed) {
                     "; stopped by signal"
                 } else {
@@ -183,7 +198,24 @@ fn run(args: Args) -> Result<(), String> {
                 r.chunks,
                 output.display(),
             );
-            for d in &r.skipped {
+            // A failed data-section CRC or summary is a check that failed,
+            // not data left behind: only the parts really dropped count as
+            // skipped.
+            let (checks, parts): (Vec<_>, Vec<_>) = r
+                .skipped
+                .iter()
+                .partition(|d| matches!(d.part, Part::DataSection | Part::Summary));
+            for d in &checks {
+                match d.part {
+                    Part::Summary => println!(
+                        "  failed its check: {d} (not copied: the copy's summary is made anew from what was copied)"
+                    ),
+                    _ => println!(
+                        "  failed its check: {d} (the chunks, each verified by its own CRC, were copied)"
+                    ),
+                }
+            }
+            for d in &parts {
                 println!("  skipped {d}");
             }
             if let Some(what) = &r.left_out {
@@ -194,12 +226,35 @@ fn run(args: Args) -> Result<(), String> {
                 None if r.skipped.is_empty() => println!("  the input was whole"),
                 None => {}
             }
-            if !r.skipped.is_empty() {
-                let known: u64 = r.skipped.iter().filter_map(|d| d.messages).sum();
+            if !parts.is_empty() {
+                let known: u64 = parts.iter().filter_map(|d| d.messages).sum();
                 println!(
                     "  {} damaged part(s) skipped ({known} messages by the indexes, {} bytes); the damaged data was not copied",
-                    r.skipped.len(),
-                    r.skipped.iter().map(|d| d.bytes).sum::<u64>(),
+                    parts.len(),
+                    parts.iter().map(|d| d.bytes).sum::<u64>(),
+                );
+            } else if !checks.is_empty() {
+                println!(
+                    "  {}every chunk verified and all {} messages in them were copied{}{}",
+                    if r.loose_dropped == 0 {
+                        "no data was skipped: "
+                    } else {
+                        ""
+                    },
+                    r.messages,
+                    if r.loose_dropped > 0 {
+                        format!(
+                            "; {} message(s) outside the chunks were left out, unverifiable",
+                            r.loose_dropped
+                        )
+                    } else {
+                        String::new()
+                    },
+                    if r.left_out.is_some() {
+                        "; what was left out is named under `not copied` above"
+                    } else {
+                        ""
+                    }
                 );
             }
             Ok(())
@@ -217,6 +272,21 @@ fn run(args: Args) -> Result<(), String> {
                 "  ticks:   {} (seq {first}..{last}, {span:.3} s)",
                 rec.states.len()
             );
+            // A record made before daq-log split at restarts can hold
+            // several runs: the tick seq goes back where one began.
+            let backs: Vec<(u64, u64)> = rec
+                .states
+                .windows(2)
+                .filter(|w| w[1].seq <= w[0].seq)
+                .map(|w| (w[0].seq, w[1].seq))
+                .collect();
+            if let Some((from, to)) = backs.first() {
+                println!(
+                    "  RUNS:    {} (the tick seq went back {} time(s), first from {from} to {to}: the daemon restarted within this record, and its metadata is of one run only)",
+                    backs.len() + 1,
+                    backs.len()
+                );
+            }
             println!("  health:  {}", rec.health.len());
             println!("  events:  {}", rec.events.len());
             println!("  gaps:    {} reported by the logger", rec.gap_reports);

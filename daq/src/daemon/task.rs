@@ -257,7 +257,7 @@ impl RigTask {
                     crate::supervisor::ArmRefusal::Faulted => "a fault is latched: clear it first",
                     crate::supervisor::ArmRefusal::AlreadyArmed => "already armed",
                     crate::supervisor::ArmRefusal::NotUpright => {
-                        "the body is not upright (beyond the arm window)"
+                        "the body is not upright (beyond the arm window): hold it upright; the mock: stand-up, then arm"
                     }
                 }),
             },

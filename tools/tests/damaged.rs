@@ -528,7 +528,14 @@ fn recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_outp
     let err = String::from_utf8_lossy(&plot.stderr);
     eprintln!("{err}");
     assert_eq!(plot.status.code(), Some(1), "{err}");
-    assert!(err.contains(&png.display().to_string()), "{err}");
+    // As the system says it, not a dump of the encoder's error.
+    assert_eq!(
+        err.trim_end(),
+        format!(
+            "daq-plot: {}: cannot write the figure: No space left on device (os error 28)",
+            png.display()
+        )
+    );
     assert!(!plotted, "daq-plot left its partial output");
     let err = String::from_utf8_lossy(&export.stderr);
     eprintln!("{err}");

@@ -133,7 +133,7 @@ enum What {
         #[arg(long, value_name = "S")]
         duration: Option<f64>,
     },
-    /// Follow the state changes, faults, commands and the stop, in words (the latest ones first).
+    /// Follow the state changes, faults, commands and the stop, in words (first the ones the service keeps, oldest first).
     Events {
         /// Stop after this many events.
         #[arg(long, value_name = "N")]
@@ -443,6 +443,17 @@ fn main() -> ExitCode {
     if let Some(prefix) = &args.ipc_prefix {
         config.ipc.prefix = prefix.clone();
     }
+    // The prefixes daqd takes, and no other: a prefix it refuses names no
+    // daemon (the wait for its reply would say only "is daqd running?").
+    if let Err(e) = config.ipc.validate() {
+        let from = if args.ipc_prefix.is_some() {
+            "--ipc-prefix: "
+        } else {
+            ""
+        };
+        eprintln!("daqctl: {from}{e}");
+        return ExitCode::from(2);
+    }
     if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
         eprintln!(
             "daqctl: --timeout: expected seconds above 0 and at most 3600, got {}",
@@ -499,7 +510,11 @@ fn main() -> ExitCode {
             }
         }
         Err(e) => {
-            eprintln!("daqctl: {e}");
+            eprintln!(
+                "daqctl: {e} (prefix {}, iceoryx2 root {})",
+                config.ipc.prefix_dir(),
+                daq::ipc::stop::root_dir(&config.ipc).display()
+            );
             ExitCode::from(2)
         }
     }

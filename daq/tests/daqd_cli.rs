@@ -797,6 +797,25 @@ fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
         "a colleague's record"
     );
     let _ = std::fs::remove_file(&path);
+    // A record in a folder that does not exist: refused alike (it was
+    // exit 1, once the run had begun).
+    let nowhere = temp("no-such-folder").join("run.mcap");
+    for extra in [&["--check"][..], &["--duration", "1", "--quiet"][..]] {
+        let args: Vec<&std::ffi::OsStr> = ["--record".as_ref(), nowhere.as_os_str()]
+            .into_iter()
+            .chain(extra.iter().map(|a| a.as_ref()))
+            .collect();
+        let (code, err) = daqd_within(&args, Duration::from_secs(20));
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!(
+                "daqd: --record {}: no folder {}: expected a new file in an existing folder",
+                nowhere.display(),
+                nowhere.parent().unwrap().display()
+            )),
+            "{args:?}: {err}"
+        );
+    }
     // A daemon running on the prefix: --check says the start would be
     // refused.
     let prefix = format!("cli-{}-busy/", std::process::id());

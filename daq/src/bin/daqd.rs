@@ -446,6 +446,20 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(2);
     }
+    if let Some(path) = &args.record {
+        let folder = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => std::path::Path::new("."),
+        };
+        if !folder.is_dir() {
+            eprintln!(
+                "daqd: --record {}: no folder {}: expected a new file in an existing folder",
+                path.display(),
+                folder.display()
+            );
+            return ExitCode::from(2);
+        }
+    }
     if args.check {
         return check(&config, &calibration, args.probe_seconds);
     }

@@ -89,6 +89,16 @@ fn run(args: Args) -> Result<(), String> {
             report_json,
         } => {
             let ipc = ipc_config(config.as_deref(), ipc_prefix.as_deref())?;
+            // A report that could not be written is known now, not after
+            // the recording.
+            if let Some(path) = &report_json {
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .create(true)
+                    .truncate(false)
+                    .open(path)
+                    .map_err(|e| format!("--report-json {}: cannot write: {e}", path.display()))?;
+            }
             let stop = stop_flag()?;
             let options = LogOptions {
                 path: file,
@@ -107,14 +117,21 @@ fn run(args: Args) -> Result<(), String> {
                 eprintln!("daq-log: recording {} to {}", ipc.prefix, first.display());
             })?;
             eprintln!(
-                "daq-log: {} ticks, {} health, {} events; {} gaps ({} ticks missing); {} bytes ({:.0} per tick) in {} file(s){}{}",
+                "daq-log: {} ticks, {} health, {} events; {} gaps ({} ticks missing); {} bytes{} in {} file(s){}{}",
                 report.states,
                 report.health,
                 report.events,
                 report.gaps,
                 report.missing,
                 report.bytes,
-                report.bytes as f64 / report.states.max(1) as f64,
+                if report.states > 0 {
+                    format!(
+                        " ({:.0} per tick)",
+                        report.bytes as f64 / report.states as f64
+                    )
+                } else {
+                    String::new()
+                },
                 report.files.len(),
                 if report.runs > 1 {
                     format!(

@@ -141,6 +141,8 @@ def main() -> int:
                     flush=True,
                 )
                 printed += 1
+                if printed == args.count:
+                    return 0
         idle = 0.0 if got else idle + 0.01
         if idle > args.timeout:
             print(f"no sample on {prefix}state for {args.timeout} s: is daqd running?", file=sys.stderr)

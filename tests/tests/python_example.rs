@@ -104,6 +104,32 @@ fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() 
     }
 }
 
+/// `--count N` prints N lines, also when a wake-up finds a burst of ticks
+/// (every tick printed, ten or so a wake-up: it printed the whole burst).
+#[test]
+fn python_example_prints_exactly_its_count_from_a_burst() {
+    if !python_ready() {
+        return;
+    }
+    let config = timer_config("python-count");
+    let prefix = config.ipc.prefix.clone();
+    let daemon = Daemon::start(config, 20.0);
+    let out = Command::new("python3")
+        .args([EXAMPLE, "--prefix", &prefix, "--count", "3", "--every", "1"])
+        .output()
+        .expect("python3 runs");
+    daemon.stop();
+    daemon.join();
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let seqs: Vec<u64> = stdout
+        .lines()
+        .map(|l| l.split_whitespace().nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(seqs.len(), 3, "{stdout}");
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{stdout}");
+}
+
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
     if !python_ready() {

@@ -443,5 +443,16 @@ print(seek, stream >= seek)
         format!("{} True", ours.states.len())
     );
     assert!(ours.states.len() > 1000, "{} ticks", ours.states.len());
+    // Its end said as a daemon's --duration says it: the record is whole to
+    // the last tick (without it, `daq-log info` took the run for one left
+    // while the daemon still ran).
+    let last = ours.states.last().unwrap();
+    let stops: Vec<_> = ours
+        .events
+        .iter()
+        .filter(|e| e.kind == daq::ipc::event_kind::STOP)
+        .map(|e| (e.code, e.tick_seq))
+        .collect();
+    assert_eq!(stops, [(daq::ipc::stop_code::DURATION, last.seq)]);
     let _ = std::fs::remove_dir_all(out_dir);
 }

@@ -132,6 +132,21 @@ fn run(args: Args) -> anyhow::Result<bool> {
         }
         out.flush()
             .with_context(|| format!("{}: cannot write", csv_path.display()))?;
+        // The run ended at its duration, as a daemon's `--duration` says it
+        // (docs/ipc.md, E4): readers then know the record is whole to its end.
+        if let Some(last) = states.last() {
+            recorder.event(&daq::ipc::Event {
+                version: daq::ipc::IPC_VERSION,
+                kind: daq::ipc::event_kind::STOP,
+                seq: 1,
+                time_ns: last.time_ns,
+                tick_seq: last.seq,
+                state: last.state,
+                faults: last.faults,
+                code: daq::ipc::stop_code::DURATION,
+                reserved: 0,
+            })?;
+        }
         recorder.finish()?;
         let title = format!(
             "{}: {} (simulated, lockstep)",

@@ -161,16 +161,18 @@ fn panel<DB: DrawingBackend>(
     if marks.labelled {
         // Labels in four rows from the top, so that marks close together
         // (arming, then balancing 0.2 s later) do not write over each
-        // other; a label near the right edge ends at its line.
+        // other.
         let rows = 4;
         let step = (hi - lo) / 14.0;
         for (i, mark) in marks.marks.iter().take(LABELLED_MARKS).enumerate() {
-            let y = hi - step * (0.3 + (i % rows) as f64);
-            let anchor = if mark.t_s > 0.7 * t_end {
-                HPos::Right
+            // A label near the right edge ends at its line, under the
+            // legend (upper right: a row a line of it, and its frame).
+            let (anchor, below) = if mark.t_s > 0.7 * t_end {
+                (HPos::Right, lines.len() as f64 + 1.0)
             } else {
-                HPos::Left
+                (HPos::Left, 0.0)
             };
+            let y = hi - step * (0.3 + below + (i % rows) as f64);
             let style = ("sans-serif", 14)
                 .into_font()
                 .color(&mark_color(mark.kind))

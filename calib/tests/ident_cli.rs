@@ -5,7 +5,7 @@
 //! record without valid cells gives no torque scale; a record with skipped
 //! deadlines is identified, the segments left out said.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use calib::ident::compare::off_nominal_plant;
@@ -24,6 +24,21 @@ fn temp(name: &str) -> PathBuf {
     let p = std::env::temp_dir().join(format!("daq-ident-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_file(&p);
     p
+}
+
+/// `daq-ident RECORD -o OUT --keep damping [--config CONFIG]`.
+fn ident_kept(record: &Path, out: &Path, config: Option<&PathBuf>) -> Output {
+    let mut args = vec![
+        record.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--keep".as_ref(),
+        "damping".as_ref(),
+    ];
+    if let Some(c) = config {
+        args.extend(["--config".as_ref(), c.as_os_str()]);
+    }
+    ident(&args)
 }
 
 /// An 8 s excitation run of the off-nominal mock (its `seed`), recorded
@@ -134,13 +149,7 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
         "{err}"
     );
     assert!(!model.exists());
-    let out = ident(&[
-        record.as_os_str(),
-        "-o".as_ref(),
-        model.as_os_str(),
-        "--keep".as_ref(),
-        "damping".as_ref(),
-    ]);
+    let out = ident_kept(&record, &model, None);
     assert!(
         out.status.success(),
         "{}",
@@ -199,13 +208,7 @@ fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() 
     }
     out.finish().unwrap();
     let model = temp("skips-model.toml");
-    let run = ident(&[
-        record.as_os_str(),
-        "-o".as_ref(),
-        model.as_os_str(),
-        "--keep".as_ref(),
-        "damping".as_ref(),
-    ]);
+    let run = ident_kept(&record, &model, None);
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         run.status.success(),
@@ -240,20 +243,6 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
         out.state(t).unwrap();
     }
     out.finish().unwrap();
-    // daq-ident RECORD -o OUT --keep damping [--config CONFIG]
-    let kept = |record: &PathBuf, out: &PathBuf, config: Option<&PathBuf>| {
-        let mut args = vec![
-            record.as_os_str(),
-            "-o".as_ref(),
-            out.as_os_str(),
-            "--keep".as_ref(),
-            "damping".as_ref(),
-        ];
-        if let Some(c) = config {
-            args.extend(["--config".as_ref(), c.as_os_str()]);
-        }
-        ident(&args)
-    };
     let succeeds = |out: Output| {
         assert!(
             out.status.success(),
@@ -262,7 +251,7 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
         );
     };
     let model = temp("without-config-model.toml");
-    let err = one_line_refusal(&kept(&bare, &model, None), 1);
+    let err = one_line_refusal(&ident_kept(&bare, &model, None), 1);
     assert!(
         err.contains("no `daqd` metadata record")
             && err.trim_end().ends_with("(daq-ident --config FILE)"),
@@ -270,9 +259,9 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     let toml = temp("taken-with.toml");
     std::fs::write(&toml, &recording.metadata["config"]).unwrap();
-    succeeds(kept(&bare, &model, Some(&toml)));
+    succeeds(ident_kept(&bare, &model, Some(&toml)));
     let from_whole = temp("with-config-model.toml");
-    succeeds(kept(&whole, &from_whole, None));
+    succeeds(ident_kept(&whole, &from_whole, None));
     // The same fragment but for its first line, which names the record.
     let body = |p: &PathBuf| {
         let text = std::fs::read_to_string(p).unwrap();
@@ -285,7 +274,7 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     // The whole record's own configuration is never replaced.
     let other = temp("other-model.toml");
-    let err = one_line_refusal(&kept(&whole, &other, Some(&toml)), 1);
+    let err = one_line_refusal(&ident_kept(&whole, &other, Some(&toml)), 1);
     assert_eq!(
         err.trim_end(),
         format!(
@@ -295,7 +284,7 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
     );
     // A bad configuration file is refused by its name and key.
     std::fs::write(&toml, "[model]\nra = -1\n").unwrap();
-    let err = one_line_refusal(&kept(&bare, &other, Some(&toml)), 1);
+    let err = one_line_refusal(&ident_kept(&bare, &other, Some(&toml)), 1);
     assert!(
         err.starts_with(&format!("daq-ident: {}", toml.display())) && err.contains("model.ra"),
         "{err}"
@@ -321,13 +310,7 @@ fn a_record_of_the_mock_under_a_load_is_refused_naming_the_load() {
     config.excitation.duration_s = 8.0;
     record_run(config, &record).unwrap();
     let model = temp("loaded-model.toml");
-    let out = ident(&[
-        record.as_os_str(),
-        "-o".as_ref(),
-        model.as_os_str(),
-        "--keep".as_ref(),
-        "damping".as_ref(),
-    ]);
+    let out = ident_kept(&record, &model, None);
     let err = one_line_refusal(&out, 1);
     assert!(
         err.starts_with(&format!("daq-ident: {}: the excitation does not determine", record.display()))

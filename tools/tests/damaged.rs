@@ -444,24 +444,31 @@ fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
     let _ = std::fs::remove_dir(folder);
 }
 
-#[test]
-fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for() {
-    let path = record("meta.mcap");
+/// A record (`NAME.mcap`) and a copy of it (`NAME-in.mcap`) whose metadata
+/// value daemon_version "test" became "tesT": every chunk stays intact, no
+/// chunk CRC covers the metadata, only the data section's CRC fails; and
+/// the output path `NAME-out.mcap` (none yet).
+fn metadata_flipped(name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let path = record(&format!("{name}.mcap"));
     let mut bytes = std::fs::read(&path).unwrap();
-    // The metadata's daemon_version "test" becomes "tesT": no chunk CRC
-    // covers it, only the data section's.
     let at = bytes
         .windows(8)
         .position(|w| w == b"\x04\0\0\0test")
         .expect("the metadata value")
         + 7;
     bytes[at] = b'T';
-    let input = temp("meta-in.mcap");
-    let output = temp("meta-out.mcap");
+    let input = temp(&format!("{name}-in.mcap"));
+    let output = temp(&format!("{name}-out.mcap"));
     for p in [&input, &output] {
         let _ = std::fs::remove_file(p);
     }
     std::fs::write(&input, &bytes).unwrap();
+    (path, input, output)
+}
+
+#[test]
+fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for() {
+    let (path, input, output) = metadata_flipped("meta");
     let out = daq_log(&[os("info"), input.as_os_str()]);
     let text = String::from_utf8_lossy(&out.stdout);
     eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
@@ -633,22 +640,7 @@ fn a_record_that_shrinks_under_a_reader_is_named_not_a_bus_error() {
 
 #[test]
 fn recover_on_a_failed_data_section_crc_says_no_data_was_skipped() {
-    let path = record("crc-only.mcap");
-    let mut bytes = std::fs::read(&path).unwrap();
-    // The metadata's value changes: every chunk stays intact, only the
-    // data section's CRC fails.
-    let at = bytes
-        .windows(8)
-        .position(|w| w == b"\x04\0\0\0test")
-        .expect("the metadata value")
-        + 7;
-    bytes[at] = b'T';
-    let input = temp("crc-only-in.mcap");
-    let output = temp("crc-only-out.mcap");
-    for p in [&input, &output] {
-        let _ = std::fs::remove_file(p);
-    }
-    std::fs::write(&input, &bytes).unwrap();
+    let (path, input, output) = metadata_flipped("crc-only");
     let out = daq_log(&[os("recover"), input.as_os_str(), output.as_os_str()]);
     let text = String::from_utf8_lossy(&out.stdout);
     eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));

@@ -207,7 +207,7 @@ impl Outlet {
 
     /// A tick, unless `--state-rate` leaves it out.
     pub fn state(&mut self, s: &TickState) {
-        if self.decimation.admit(s.time_ns) {
+        if self.decimation.admit(deadline_ns(s)) {
             self.counts.served_ticks += 1;
             Self::emit(&self.state, &mut self.buffer, s.time_ns, s, None);
         } else {
@@ -299,9 +299,36 @@ impl Outlet {
     }
 }
 
+/// The tick's deadline on the loop's grid: its time less its wake-up
+/// latency (docs/ipc.md: `time_ns` is when it woke). `--state-rate`
+/// decimates on it, so a late wake followed by a prompt one is never two
+/// ticks too close: at or above the loop rate every tick goes out, also
+/// before the daemon's configuration (its loop rate) has come.
+fn deadline_ns(s: &TickState) -> u64 {
+    s.time_ns.saturating_sub(u64::from(s.wake_latency_ns))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_late_wake_then_a_prompt_one_are_both_served_before_the_loop_rate_is_known() {
+        // CI's loaded machine: one tick 0.9 ms late, the next on time, 0.1
+        // ms after it; at 2000 Hz, before the configuration came, the
+        // second was left out.
+        for hz in [1000.0, 2000.0] {
+            let mut d = Decimation::new(Some(hz));
+            let ticks = (0..100u64).map(|i| TickState {
+                seq: i + 1,
+                time_ns: i * 1_000_000 + if i == 50 { 900_000 } else { 0 },
+                wake_latency_ns: if i == 50 { 900_000 } else { 0 },
+                ..TickState::default()
+            });
+            let admitted = ticks.filter(|t| d.admit(deadline_ns(t))).count();
+            assert_eq!(admitted, 100, "--state-rate {hz}");
+        }
+    }
 
     #[test]
     fn decimation_keeps_the_asked_rate_of_the_ticks_clock() {

@@ -561,6 +561,33 @@ fn a_second_daqd_whose_prefix_maps_to_the_same_stop_socket_is_refused() {
     eprintln!("the twin: {:?}: {err}", out.status.code());
     assert!(!out.status.success());
     assert!(err.contains("another daqd serves it"), "{err}");
+    // A disarm meant for the twin prefix, where nothing runs, is refused by
+    // the daemon whose socket it reached, and its rig drives on (it was
+    // taken, and daqctl said "accepted" for a rig that was not there).
+    while let Ok(Some(_)) = subscriber.receive() {}
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &twin, "disarm"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    assert_eq!(
+        stdout.trim_end(),
+        format!(
+            "refused: this stop socket is the daqd's on prefix {prefix}, not {twin}: no daqd serves {twin}"
+        )
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    // Every sample since the refusal drives: 100 of them.
+    let mut driving = 0;
+    while driving < 100 {
+        assert!(Instant::now() < deadline, "the rig stopped driving");
+        while let Ok(Some(s)) = subscriber.receive() {
+            assert_ne!(s.flags & ipc::flags::OUTPUT_ENABLED, 0, "disarmed");
+            driving += 1;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
     // The first daemon's socket is still its own: a disarm reaches it.
     daqctl_disarms(&prefix);
     let (_, exited, _) = terminate_and_count(&mut child, &subscriber);

@@ -80,9 +80,10 @@ impl StopServer {
             .map_err(|e| format!("stop socket {shown}: {e}"))?;
         let quit = Arc::new(AtomicBool::new(false));
         let thread_quit = Arc::clone(&quit);
+        let prefix = config.prefix_dir();
         let thread = std::thread::Builder::new()
             .name("daqd-stop".into())
-            .spawn(move || serve(&listener, &shared, &thread_quit))
+            .spawn(move || serve(&listener, &shared, &prefix, &thread_quit))
             .map_err(|e| format!("stop socket: cannot start its thread: {e}"))?;
         Ok(Self {
             path,
@@ -117,7 +118,7 @@ const MAX_CLIENTS: usize = 256;
 /// connections cannot put out a client before its request is read.
 const ACCEPTS_PER_ROUND: usize = 16;
 /// The longest request line read.
-const LINE_MAX: usize = 64;
+const LINE_MAX: usize = 256;
 
 /// One connection: what it sent so far, and where it stands.
 struct Client {
@@ -131,7 +132,7 @@ struct Client {
 /// Serves every connection from one thread without ever waiting on one:
 /// the listener and the clients are non-blocking and polled together, so
 /// clients that connect and say nothing (or dribble) delay no one.
-fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
+fn serve(listener: &UnixListener, shared: &Shared, prefix: &str, quit: &AtomicBool) {
     use std::os::fd::AsRawFd;
     if listener.set_nonblocking(true).is_err() {
         return;
@@ -165,7 +166,7 @@ fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
         // Those held are read first, each new one right after the round
         // that accepted it: a request already sent is read before a flood
         // of connections could put its client out.
-        clients.retain_mut(|c| step(c, shared));
+        clients.retain_mut(|c| step(c, shared, prefix));
         for _ in 0..ACCEPTS_PER_ROUND {
             let Ok((stream, _)) = listener.accept() else {
                 break;
@@ -185,7 +186,7 @@ fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
                 line: Vec::new(),
                 asked: None,
             };
-            if step(&mut client, shared) {
+            if step(&mut client, shared, prefix) {
                 clients.push(client);
             }
         }
@@ -193,7 +194,7 @@ fn serve(listener: &UnixListener, shared: &Shared, quit: &AtomicBool) {
 }
 
 /// Advances one connection; false when it is done (answered or given up).
-fn step(c: &mut Client, shared: &Shared) -> bool {
+fn step(c: &mut Client, shared: &Shared, prefix: &str) -> bool {
     if let Some((asked, at)) = c.asked {
         return match applied(shared, asked, at) {
             Some(answer) => {
@@ -222,7 +223,29 @@ fn step(c: &mut Client, shared: &Shared) -> bool {
     }
     if let Some(end) = c.line.iter().position(|b| *b == b'\n') {
         let request = String::from_utf8_lossy(&c.line[..end]).into_owned();
-        if request.trim_end() == DISARM_REQUEST {
+        let line = request.trim_end();
+        // `disarm`, or `disarm PREFIX`: prefixes that differ only in / and
+        // _ share the socket's path, so a client may say which daemon it
+        // means, and a disarm meant for another prefix is not taken here.
+        let target = if line == DISARM_REQUEST {
+            Some(None)
+        } else {
+            line.strip_prefix(DISARM_REQUEST)
+                .and_then(|rest| rest.strip_prefix(' '))
+                .map(|p| Some(p.trim()))
+        };
+        if let Some(Some(other)) = target
+            && other != prefix
+        {
+            reply(
+                &c.stream,
+                &format!(
+                    "refused this stop socket is the daqd's on prefix {prefix}, not {other}: no daqd serves {other}\n"
+                ),
+            );
+            return false;
+        }
+        if target.is_some() {
             match ask(shared) {
                 Ok(asked) => {
                     c.asked = Some((asked, Instant::now()));

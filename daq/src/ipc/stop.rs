@@ -76,10 +76,13 @@ pub const TOO_MANY_CONNECTIONS: &str = "too many connections held open";
 /// daemon, no permission, no answer).
 pub fn disarm(config: &IpcConfig, timeout: Duration) -> Result<StopAnswer, String> {
     let path = socket_path(config);
+    // The prefix said: another daqd whose prefix maps to the same path
+    // (`a/b/` and `a_b/`) refuses it rather than take it.
+    let request = format!("{DISARM_REQUEST} {}\n", config.prefix_dir());
     let deadline = std::time::Instant::now() + timeout;
     loop {
         let left = deadline.saturating_duration_since(std::time::Instant::now());
-        let answer = ask_once(&path, left.max(Duration::from_millis(10)))?;
+        let answer = ask_once(&path, &request, left.max(Duration::from_millis(10)))?;
         match &answer {
             StopAnswer::Refused(reason)
                 if reason == TOO_MANY_CONNECTIONS && std::time::Instant::now() < deadline =>
@@ -92,7 +95,11 @@ pub fn disarm(config: &IpcConfig, timeout: Duration) -> Result<StopAnswer, Strin
 }
 
 /// One connection: the request and its answer, within `timeout`.
-fn ask_once(path: &std::path::Path, timeout: Duration) -> Result<StopAnswer, String> {
+fn ask_once(
+    path: &std::path::Path,
+    request: &str,
+    timeout: Duration,
+) -> Result<StopAnswer, String> {
     let mut stream = UnixStream::connect(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused => format!(
             "no daqd serves {}: is it running with this [ipc] root and prefix?",
@@ -107,9 +114,7 @@ fn ask_once(path: &std::path::Path, timeout: Duration) -> Result<StopAnswer, Str
     let io = |e: std::io::Error| format!("{}: {e}", path.display());
     stream.set_read_timeout(Some(timeout)).map_err(io)?;
     stream.set_write_timeout(Some(timeout)).map_err(io)?;
-    stream
-        .write_all(format!("{DISARM_REQUEST}\n").as_bytes())
-        .map_err(io)?;
+    stream.write_all(request.as_bytes()).map_err(io)?;
     let mut line = String::new();
     // One short line comes back: read no more than that.
     BufReader::new(std::io::Read::take(stream, 512))

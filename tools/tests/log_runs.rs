@@ -58,3 +58,72 @@ fn info_names_a_restart_inside_a_record() {
     );
     let _ = std::fs::remove_file(&path);
 }
+
+fn info(path: &std::path::Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-log"))
+        .arg("info")
+        .arg(path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    text
+}
+
+/// A split file, and a later file of a run after a restart, holds ticks
+/// that go on from the file before: `info` says it continues that file and
+/// counts none of the earlier files' ticks as lacking.
+#[test]
+fn info_on_a_split_file_says_what_it_continues_and_lacks_nothing() {
+    use daq::record::{Recorder, Split};
+    let dir = std::env::temp_dir().join(format!("daq-log-split-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let split = Split {
+        time: Some(std::time::Duration::from_secs(2)),
+        ..Split::default()
+    };
+    let mut recorder = Recorder::create(&dir.join("t.mcap"), split).unwrap();
+    recorder
+        .set_metadata(BTreeMap::from([("config".into(), "x = 1".into())]))
+        .unwrap();
+    // Run 1: 7000 ticks 1 ms apart (t-0000..0003); run 2: 5000 (t-0004..0006).
+    for seq in (1..=7000u64).chain(1..=5000) {
+        let tick = TickState {
+            seq,
+            time_ns: (seq - 1) * 1_000_000,
+            ..TickState::default()
+        };
+        recorder.state(&tick).unwrap();
+    }
+    let report = recorder.finish().unwrap();
+    assert_eq!(report.files.len(), 7, "{:?}", report.files);
+    let file = |n: u32| dir.join(format!("t-{n:04}.mcap"));
+    let first = info(&file(0));
+    assert!(
+        first.contains("lacks:   0 ticks: 0 ticks before the recorder joined"),
+        "{first}"
+    );
+    let fourth = info(&file(3));
+    assert!(
+        fourth.contains(
+            "lacks:   0 ticks: continues t-0002.mcap (ticks before seq 6001 are in the earlier files)"
+        ),
+        "{fourth}"
+    );
+    assert!(!fourth.contains("before the recorder joined"), "{fourth}");
+    // The second run's first file starts a run; its next continues it.
+    let fifth = info(&file(4));
+    assert!(
+        fifth.contains("lacks:   0 ticks: 0 ticks before the recorder joined"),
+        "{fifth}"
+    );
+    let sixth = info(&file(5));
+    assert!(
+        sixth.contains(
+            "lacks:   0 ticks: continues t-0004.mcap (ticks before seq 2001 are in the earlier files)"
+        ),
+        "{sixth}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

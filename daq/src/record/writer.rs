@@ -19,6 +19,26 @@ use crate::ipc::{Event, Health, TickState};
 /// Name of the metadata record.
 pub const METADATA_NAME: &str = "daqd";
 
+/// The metadata key of a split file (and of every file after a restart):
+/// JSON, `{"index": 3, "run_first_file": "t-0000.mcap", "run_first_seq": 1,
+/// "continues": "t-0002.mcap", "continues_after_seq": 5997}`. `index` is
+/// the file's number; `run_first_file` the run's first file; the
+/// `continues` keys only in a file that continues a run begun in an
+/// earlier file: the ticks up to `continues_after_seq` (the seq the
+/// previous file ended at) are in the earlier files, from `run_first_seq`
+/// in `run_first_file`.
+pub const SPLIT_KEY: &str = "split";
+
+/// What a file's [`SPLIT_KEY`] says it continues: the previous file's name
+/// and the seq it ended at, if it continues a run.
+pub fn split_continues(metadata: &BTreeMap<String, String>) -> Option<(String, u64)> {
+    let v: serde_json::Value = serde_json::from_str(metadata.get(SPLIT_KEY)?).ok()?;
+    Some((
+        v["continues"].as_str()?.to_owned(),
+        v["continues_after_seq"].as_u64()?,
+    ))
+}
+
 /// A recording failure, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -162,6 +182,11 @@ pub struct RecordReport {
     /// Ticks the runs before the last lacked at their ends (before the
     /// recorder's first tick of each, after its last).
     pub earlier_runs_lack: u64,
+    /// Of a split file read on its own (`daq-log info`): the file it
+    /// continues and the last seq that file (or one before it) holds: the
+    /// ticks up to it are in the earlier files of the record, not lacking.
+    #[serde(skip)]
+    pub continues: Option<(String, u64)>,
 }
 
 impl RecordReport {
@@ -191,9 +216,13 @@ impl RecordReport {
         self.events += 1;
     }
 
-    /// Ticks the daemon published before the recorder's first.
+    /// Ticks the daemon published before the recorder's first (of a
+    /// continuation file, [`Self::continues`], those after the earlier
+    /// files' last).
     pub fn before_join(&self) -> u64 {
-        self.first_seq.map_or(0, |first| first.saturating_sub(1))
+        let held = self.continues.as_ref().map_or(0, |c| c.1);
+        self.first_seq
+            .map_or(0, |first| first.saturating_sub(1).saturating_sub(held))
     }
 
     /// Ticks the daemon published after the recorder's last (known once
@@ -248,11 +277,20 @@ impl RecordReport {
         } else {
             String::new()
         };
+        let start = match &self.continues {
+            Some((file, last)) => format!(
+                "continues {file} (ticks before seq {} are in the earlier files){}",
+                last + 1,
+                match self.before_join() {
+                    0 => String::new(),
+                    n => format!(", {n} lost between them and this file's first"),
+                }
+            ),
+            None => format!("{} ticks before the recorder joined", self.before_join()),
+        };
         format!(
-            "{} ticks before the recorder joined, {} missing in {} gaps, {after}{earlier}",
-            self.before_join(),
-            self.missing,
-            self.gaps
+            "{start}, {} missing in {} gaps, {after}{earlier}",
+            self.missing, self.gaps
         )
     }
 }
@@ -272,12 +310,16 @@ struct OpenFile {
     first_tick_ns: Option<u64>,
     channels: Channels,
     sequence: u32,
+    /// The `split` metadata value of a split file (JSON): written with
+    /// every metadata record of the file.
+    split: Option<String>,
 }
 
 impl OpenFile {
     fn create(
         path: &Path,
         metadata: Option<&BTreeMap<String, String>>,
+        split: Option<String>,
     ) -> Result<Self, RecordError> {
         let io = |source| RecordError::Io {
             path: path.to_path_buf(),
@@ -318,17 +360,26 @@ impl OpenFile {
             first_tick_ns: None,
             channels,
             sequence: 0,
+            split,
         };
-        if let Some(m) = metadata {
-            open.metadata(m)?;
+        match metadata {
+            Some(m) => open.metadata(m)?,
+            // No configuration yet: the split key alone, so that the file
+            // says what it continues whatever comes.
+            None if open.split.is_some() => open.metadata(&BTreeMap::new())?,
+            None => {}
         }
         Ok(open)
     }
 
     fn metadata(&mut self, m: &BTreeMap<String, String>) -> Result<(), RecordError> {
+        let mut metadata = m.clone();
+        if let Some(split) = &self.split {
+            metadata.insert(SPLIT_KEY.to_owned(), split.clone());
+        }
         let record = mcap::records::Metadata {
             name: METADATA_NAME.to_owned(),
-            metadata: m.clone(),
+            metadata,
         };
         self.writer
             .write_metadata(&record)
@@ -408,6 +459,8 @@ pub struct Recorder {
     run_health_seq: u64,
     run_event_seq: u64,
     last_sync: Instant,
+    /// The current run's first file (for the split key).
+    run_first_file: Option<PathBuf>,
     report: RecordReport,
     /// The report at the last sync: what the files surely hold.
     synced: RecordReport,
@@ -446,11 +499,12 @@ impl Recorder {
             run_health_seq: 0,
             run_event_seq: 0,
             last_sync: Instant::now(),
+            run_first_file: None,
             report: RecordReport::default(),
             synced: RecordReport::default(),
             buffer: Vec::with_capacity(2048),
         };
-        recorder.open_next()?;
+        recorder.open_next(false)?;
         recorder.synced = recorder.report.clone();
         Ok(recorder)
     }
@@ -473,10 +527,37 @@ impl Recorder {
             .with_file_name(format!("{stem}-{:04}.{ext}", self.index))
     }
 
-    fn open_next(&mut self) -> Result<(), RecordError> {
+    /// Opens the next file; `continues`: it goes on with the run of the
+    /// file before (a split), which its split key then says.
+    fn open_next(&mut self, continues: bool) -> Result<(), RecordError> {
         let path = self.next_path();
+        let name = |p: &Path| {
+            p.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        };
+        let previous = self.report.files.last().cloned();
+        if !continues || self.run_first_file.is_none() {
+            self.run_first_file = Some(path.clone());
+        }
+        let split = (path != self.base).then(|| {
+            let mut v = serde_json::json!({
+                "index": self.index,
+                "run_first_file": self.run_first_file.as_deref().map(name),
+            });
+            if let (true, Some(previous), Some(first), Some(last)) = (
+                continues,
+                &previous,
+                self.report.first_seq,
+                self.report.last_seq,
+            ) {
+                v["continues"] = name(previous).into();
+                v["continues_after_seq"] = last.into();
+                v["run_first_seq"] = first.into();
+            }
+            v.to_string()
+        });
         self.index += 1;
-        self.file = Some(OpenFile::create(&path, self.metadata.as_ref())?);
+        self.file = Some(OpenFile::create(&path, self.metadata.as_ref(), split)?);
         self.report.files.push(path);
         Ok(())
     }
@@ -512,11 +593,11 @@ impl Recorder {
 
     /// Finishes the current file and opens the next (with the metadata
     /// in force), deleting the oldest beyond `--keep-total`.
-    fn roll(&mut self) -> Result<(), RecordError> {
+    fn roll(&mut self, continues: bool) -> Result<(), RecordError> {
         if let Some(file) = self.file.take() {
             self.report.bytes += file.finish()?;
         }
-        self.open_next()?;
+        self.open_next(continues)?;
         self.prune()?;
         self.synced = self.report.clone();
         Ok(())
@@ -530,7 +611,7 @@ impl Recorder {
         let ended = self.report.files.last().cloned().unwrap_or_default();
         self.metadata = self.pending.pop();
         self.pending.clear();
-        self.roll()?;
+        self.roll(false)?;
         let next = self.report.files.last().cloned().unwrap_or_default();
         self.report.next_run(Restart { why, ended, next });
         self.run_health_seq = 0;
@@ -592,7 +673,7 @@ impl Recorder {
                 .first_tick_ns
                 .is_some_and(|first| s.time_ns.saturating_sub(first) >= limit)
             {
-                self.roll()?;
+                self.roll(true)?;
             }
         }
         self.current().first_tick_ns.get_or_insert(s.time_ns);
@@ -647,7 +728,7 @@ impl Recorder {
         let bytes = self.current().sync()?;
         // By size here; by time at the tick that reaches it (`state`).
         if self.split.size.is_some_and(|limit| bytes >= limit) {
-            return self.roll();
+            return self.roll(true);
         }
         let mut synced = self.report.clone();
         synced.bytes += bytes;

@@ -307,7 +307,12 @@ fn run(args: Args) -> Result<(), String> {
             println!("  health:  {}", rec.health.len());
             println!("  events:  {}", rec.events.len());
             println!("  gaps:    {} reported by the logger", rec.gap_reports);
-            let mut coverage = daq::record::RecordReport::default();
+            // A split file that continues a run: the ticks before its first
+            // are in the earlier files, not lacking.
+            let mut coverage = daq::record::RecordReport {
+                continues: daq::record::split_continues(&rec.metadata),
+                ..daq::record::RecordReport::default()
+            };
             for tick in &rec.states {
                 coverage.count_tick(tick.seq);
             }

@@ -89,6 +89,12 @@ impl Given for f64 {
     }
 }
 
+impl Given for &str {
+    fn shown(&self) -> String {
+        format!("{self:?}")
+    }
+}
+
 macro_rules! given_whole {
     ($($t:ty),*) => {
         $(impl Given for $t {

@@ -797,6 +797,20 @@ fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
         "a colleague's record"
     );
     let _ = std::fs::remove_file(&path);
+    // A device is never to be removed: not a record in the way, not a file.
+    let (code, err) = daqd_within(
+        &[
+            "--record".as_ref(),
+            "/dev/null".as_ref(),
+            "--check".as_ref(),
+        ],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("daqd: --record /dev/null: exists and is not a regular file: expected a new file (name another)"),
+        "{err}"
+    );
     // A record in a folder that does not exist: refused alike (it was
     // exit 1, once the run had begun).
     let nowhere = temp("no-such-folder").join("run.mcap");

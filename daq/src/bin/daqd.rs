@@ -438,12 +438,20 @@ fn main() -> ExitCode {
     // A record is evidence: an existing file is refused here, by check and
     // start alike (the recorder refuses it again when it creates the file).
     if let Some(path) = &args.record
-        && std::fs::symlink_metadata(path).is_ok()
+        && let Ok(found) = std::fs::symlink_metadata(path)
     {
-        eprintln!(
-            "daqd: --record {}: exists: a record is never overwritten (remove it yourself, or name another file)",
-            path.display()
-        );
+        if found.is_file() {
+            eprintln!(
+                "daqd: --record {}: exists: a record is never overwritten (remove it yourself, or name another file)",
+                path.display()
+            );
+        } else {
+            // A device, a folder, a link: never advise removing it.
+            eprintln!(
+                "daqd: --record {}: exists and is not a regular file: expected a new file (name another)",
+                path.display()
+            );
+        }
         return ExitCode::from(2);
     }
     if let Some(path) = &args.record {

@@ -55,7 +55,7 @@ impl IpcConfig {
 
     /// Checks the ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        ConfigError::require(
+        ConfigError::range(
             "ipc.prefix",
             !self.prefix.is_empty()
                 && self.prefix.len() <= 200
@@ -69,6 +69,7 @@ impl IpcConfig {
                     .enumerate()
                     .all(|(i, part)| !part.starts_with('.') && (!part.is_empty() || i > 0)),
             "a non-empty name of letters, digits and / _ - . (at most 200), its parts not starting with `.` and not with `/` (e.g. `rig/` or `lab/rig-a/`)",
+            self.prefix.as_str(),
         )?;
         ConfigError::require(
             "ipc.root",

@@ -32,6 +32,7 @@ pub fn command_name(kind: u32) -> String {
         command_kind::CLEAR_MASSES => "clear-masses",
         command_kind::RIG_ON_PLATE => "rig-on-plate",
         command_kind::STAND_UP => "stand-up",
+        command_kind::EXCITE => "excite",
         other => return format!("command {other}"),
     }
     .to_owned()
@@ -117,5 +118,16 @@ mod tests {
         assert_eq!((severity, text.as_str()), (Severity::Error, "state: FAULT"));
         let (severity, _) = describe(&event(event_kind::STOP, stop_code::SIGNAL, 0));
         assert_eq!(severity, Severity::Warning);
+    }
+
+    #[test]
+    fn every_command_kind_has_its_name() {
+        // Kinds 1 to 14 (docs/ipc.md); `excite` was "command 14".
+        for kind in 1..=command_kind::EXCITE {
+            let name = command_name(kind);
+            assert!(!name.starts_with("command "), "kind {kind}: {name}");
+        }
+        assert_eq!(command_name(command_kind::EXCITE), "excite");
+        assert_eq!(command_name(99), "command 99");
     }
 }

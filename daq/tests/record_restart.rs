@@ -232,3 +232,54 @@ fn daq_log_ends_the_file_where_the_daemon_restarted() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+/// `--split-size` is checked as chunks reach the file, not once a second:
+/// ticks that come faster than a second fills the limit (lockstep) still
+/// give files that exceed it by at most one chunk (an eighth of the limit,
+/// uncompressed) and the summary.
+#[test]
+fn split_size_holds_at_any_rate_to_within_one_chunk() {
+    let path = temp("size.mcap");
+    let limit: u64 = 1 << 20;
+    let split = Split {
+        size: Some(limit),
+        ..Split::default()
+    };
+    let mut recorder = Recorder::create(&path, split).unwrap();
+    recorder.set_metadata(config("x = 1")).unwrap();
+    // Within far less than a second of wall time: maintain() never syncs.
+    for seq in 1..=150_000u64 {
+        let x = seq as f64 * 1e-3;
+        let tick = TickState {
+            q: x.sin(),
+            qd: x.cos(),
+            u: (3.0 * x).sin(),
+            v_cmd: x.sin() * 7.0,
+            pxc: x.cos() * 1e-2,
+            ..tick(seq)
+        };
+        recorder.state(&tick).unwrap();
+    }
+    let report = recorder.finish().unwrap();
+    let sizes: Vec<u64> = report
+        .files
+        .iter()
+        .map(|f| std::fs::metadata(f).unwrap().len())
+        .collect();
+    eprintln!("{sizes:?}");
+    assert!(sizes.len() >= 3, "{sizes:?}");
+    let bound = limit + limit / 8 + (64 << 10);
+    assert!(sizes.iter().all(|&s| s <= bound), "{sizes:?} over {bound}");
+    let mut seqs = Vec::new();
+    for f in &report.files {
+        seqs.extend(
+            read_recording(f, false)
+                .unwrap()
+                .states
+                .iter()
+                .map(|s| s.seq),
+        );
+        let _ = std::fs::remove_file(f);
+    }
+    assert_eq!(seqs, (1..=150_000).collect::<Vec<_>>());
+}

@@ -302,8 +302,48 @@ struct Channels {
     gaps: u16,
 }
 
+/// The file under the MCAP writer, counting what reached it (the end of
+/// what was written: a chunk is written whole), so that `--split-size` is
+/// checked as chunks are written, at the cost of an add.
+struct Counted {
+    file: File,
+    position: u64,
+    written: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl std::io::Write for Counted {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.position += n as u64;
+        self.written
+            .fetch_max(self.position, std::sync::atomic::Ordering::Relaxed);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl std::io::Seek for Counted {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.position = self.file.seek(pos)?;
+        Ok(self.position)
+    }
+}
+
+/// The uncompressed size of a chunk: 4 MiB, and with `--split-size` at most
+/// an eighth of it (at least 64 KiB), so that a file exceeds the split size
+/// by at most one chunk, a small part of it.
+fn chunk_size(split_size: Option<u64>) -> u64 {
+    let most = 4 << 20;
+    split_size.map_or(most, |size| (size / 8).clamp(64 << 10, most))
+}
+
 struct OpenFile {
-    writer: Writer<BufWriter<File>>,
+    writer: Writer<BufWriter<Counted>>,
+    /// Bytes that reached the file so far.
+    written: std::sync::Arc<std::sync::atomic::AtomicU64>,
     sync: File,
     path: PathBuf,
     /// The time of the file's first tick (for `--split-time`).
@@ -320,6 +360,7 @@ impl OpenFile {
         path: &Path,
         metadata: Option<&BTreeMap<String, String>>,
         split: Option<String>,
+        chunk_size: u64,
     ) -> Result<Self, RecordError> {
         let io = |source| RecordError::Io {
             path: path.to_path_buf(),
@@ -333,10 +374,16 @@ impl OpenFile {
         let sync = file.try_clone().map_err(io)?;
         let options = WriteOptions::new()
             .compression(Some(Compression::Zstd))
-            .chunk_size(Some(4 << 20))
+            .chunk_size(Some(chunk_size))
             .profile("")
             .library(concat!("daq-log ", env!("CARGO_PKG_VERSION")));
-        let mut writer = options.create(BufWriter::new(file)).map_err(mc)?;
+        let written = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let counted = Counted {
+            file,
+            position: 0,
+            written: std::sync::Arc::clone(&written),
+        };
+        let mut writer = options.create(BufWriter::new(counted)).map_err(mc)?;
         let none = BTreeMap::new();
         let mut channel = |c: &schema::ChannelSchema| -> Result<u16, RecordError> {
             let data = (c.schema)();
@@ -355,6 +402,7 @@ impl OpenFile {
         };
         let mut open = Self {
             writer,
+            written,
             sync,
             path: path.to_path_buf(),
             first_tick_ns: None,
@@ -557,7 +605,12 @@ impl Recorder {
             v.to_string()
         });
         self.index += 1;
-        self.file = Some(OpenFile::create(&path, self.metadata.as_ref(), split)?);
+        self.file = Some(OpenFile::create(
+            &path,
+            self.metadata.as_ref(),
+            split,
+            chunk_size(self.split.size),
+        )?);
         self.report.files.push(path);
         Ok(())
     }
@@ -642,7 +695,17 @@ impl Recorder {
         schema::encode(value, &mut self.buffer);
         let file = self.file.as_mut().expect("a file is open while recording");
         let ch = channel(&file.channels);
-        file.write(ch, time_ns, &self.buffer)
+        file.write(ch, time_ns, &self.buffer)?;
+        // By size as chunks reach the file: it exceeds the split size by
+        // at most the chunk that reached it (and the summary, the footer).
+        if self
+            .split
+            .size
+            .is_some_and(|limit| file.written.load(std::sync::atomic::Ordering::Relaxed) >= limit)
+        {
+            self.roll(true)?;
+        }
+        Ok(())
     }
 
     /// Records a tick, noting any gap in the sequence numbers. A tick whose

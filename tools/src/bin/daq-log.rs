@@ -40,7 +40,9 @@ enum What {
         /// Output file (with splitting or --keep-total: stem-0000.mcap, stem-0001.mcap, ...), or a
         /// folder: files named after the start time, rig-20261213T045200Z-0000.mcap, ...
         file: PathBuf,
-        /// Start a new file at this size (e.g. 500M, 2G).
+        /// Start a new file at this size (e.g. 500M, 2G). Checked as each chunk reaches the
+        /// file, at any rate: a file exceeds it by at most one chunk (an eighth of this size,
+        /// between 64 KiB and 4 MiB of messages before compression) and its summary.
         #[arg(long, value_parser = parse_size)]
         split_size: Option<u64>,
         /// Start a new file after this long by the ticks' time (e.g. 10m, 1h): no file spans more.

@@ -282,6 +282,18 @@ fn a_record_without_its_configuration_is_identified_with_the_configuration_named
             whole.display()
         )
     );
+    // A configuration of another run (its loop at 500 Hz, the record's
+    // ticks 1 ms apart) is refused: it identified a wrong model (izz 7x).
+    let at_500 = recording.metadata["config"].replace("rate_hz = 1000.0", "rate_hz = 500.0");
+    assert_ne!(at_500, recording.metadata["config"]);
+    std::fs::write(&toml, at_500).unwrap();
+    let err = one_line_refusal(&ident_kept(&bare, &other, Some(&toml)), 1);
+    assert!(
+        err.contains(
+            "the record's ticks come 1.000 ms apart, but its configuration's loop runs at 500 Hz: the configuration is not the one the record was taken with"
+        ),
+        "{err}"
+    );
     // A bad configuration file is refused by its name and key.
     std::fs::write(&toml, "[model]\nra = -1\n").unwrap();
     let err = one_line_refusal(&ident_kept(&bare, &other, Some(&toml)), 1);
@@ -313,10 +325,10 @@ fn a_record_of_the_mock_under_a_load_is_refused_naming_the_load() {
     let out = ident_kept(&record, &model, None);
     let err = one_line_refusal(&out, 1);
     assert!(
-        err.starts_with(&format!("daq-ident: {}: the excitation does not determine", record.display()))
-            && err.trim_end().ends_with(
-                "; the record's mock ran the `e2` disturbance ([mock.disturbance]), which the fit takes for the rig's own dynamics: record the excitation without one (daqd --scenario none; docs/identification.md)"
-            ),
+        err.starts_with(&format!(
+            "daq-ident: {}: the likely cause: the record's mock ran the `e2` disturbance ([mock.disturbance]), which the fit takes for the rig's own dynamics: record the excitation without one (daqd --scenario none; docs/identification.md); the fit: the excitation does not determine",
+            record.display()
+        )),
         "{err}"
     );
     assert!(!model.exists());

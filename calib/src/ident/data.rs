@@ -34,6 +34,17 @@ pub enum DataError {
         "no excited tick (TickState flag 256, EXCITED): a record of the rig balancing alone does not determine Eq. 12; record a run with `daqctl excite start` or [excitation] at_start = true (docs/identification.md)"
     )]
     NoExcitation,
+    /// The ticks' own period is not the configuration's loop period (a
+    /// `--config` of another run).
+    #[error(
+        "the record's ticks come {ticks_ms:.3} ms apart, but its configuration's loop runs at {configured_hz} Hz: the configuration is not the one the record was taken with"
+    )]
+    RateMismatch {
+        /// The median period of consecutive ticks' deadlines, ms.
+        ticks_ms: f64,
+        /// `[loop] rate_hz`.
+        configured_hz: f64,
+    },
     /// A value that is not a number.
     #[error("tick seq {seq}: {field} is not a finite number")]
     NotFinite {
@@ -173,6 +184,26 @@ impl Excited {
     }
 }
 
+/// The median period of consecutive ticks (seq one apart), by their
+/// deadlines (time less wake-up latency), s; `None` with fewer than two.
+fn tick_period(states: &[TickState]) -> Option<f64> {
+    let mut periods: Vec<u64> = states
+        .windows(2)
+        .filter(|w| w[1].seq == w[0].seq + 1)
+        .map(|w| {
+            let deadline = |t: &TickState| t.time_ns.saturating_sub(u64::from(t.wake_latency_ns));
+            deadline(&w[1]).saturating_sub(deadline(&w[0]))
+        })
+        .take(10_000)
+        .collect();
+    if periods.is_empty() {
+        return None;
+    }
+    let middle = periods.len() / 2;
+    let (_, median, _) = periods.select_nth_unstable(middle);
+    Some(*median as f64 * 1e-9)
+}
+
 fn excited(t: &TickState) -> bool {
     t.flags & flags::EXCITED != 0 && t.flags & flags::OUTPUT_ENABLED != 0
 }
@@ -194,6 +225,15 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
         return Err(DataError::NoExcitation);
     }
     let dt = config.loop_.period();
+    // Ticks without their times (all alike) say nothing of the rate.
+    if let Some(ticks_dt) = tick_period(states).filter(|p| *p > 0.0)
+        && (ticks_dt - dt).abs() > 0.01 * dt
+    {
+        return Err(DataError::RateMismatch {
+            ticks_ms: ticks_dt * 1e3,
+            configured_hz: config.loop_.rate_hz,
+        });
+    }
     let count_rad = std::f64::consts::TAU / f64::from(config.estimator.counts_per_rev);
     let mut stretches = Vec::new();
     let mut breaks = Vec::new();

@@ -44,7 +44,7 @@ pub enum IdentError {
         error: data::DataError,
     },
     /// The fit was refused.
-    #[error("{path}: {error}{}", disturbed.as_deref().map(|k| format!("; {}", disturbed_hint(k))).unwrap_or_default())]
+    #[error("{path}: {}{error}", disturbed.as_deref().map(|k| format!("the likely cause: {}; the fit: ", disturbed_hint(k))).unwrap_or_default())]
     Fit {
         /// The file.
         path: String,

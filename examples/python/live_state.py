@@ -16,6 +16,7 @@ import argparse
 import ctypes
 import math
 import os
+import re
 import sys
 
 import iceoryx2 as iox2
@@ -85,6 +86,22 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=100, help="print one line every N ticks")
     parser.add_argument("--timeout", type=float, default=10.0, help="give up after this many seconds without a sample")
     args = parser.parse_args()
+    # The prefixes daqd takes (docs/ipc.md, N1): another names no daemon.
+    parts = args.prefix.split("/")
+    if (
+        not args.prefix
+        or len(args.prefix) > 200
+        or not re.fullmatch(r"[A-Za-z0-9/_.-]+", args.prefix)
+        or any(p.startswith(".") for p in parts)
+        or parts[0] == ""
+    ):
+        parser.error(f"--ipc-prefix: expected letters, digits and / _ - . (as daqd's [ipc] prefix, e.g. rig/), got {args.prefix!r}")
+    if args.count < 0:
+        parser.error(f"--count: expected 0 (run until Ctrl-C) or more lines, got {args.count}")
+    if args.every < 1:
+        parser.error(f"--every: expected a tick count of 1 or more, got {args.every}")
+    if not args.timeout > 0:
+        parser.error(f"--timeout: expected seconds above 0, got {args.timeout}")
 
     iox2.set_log_level(iox2.LogLevel.Fatal)
     config = iox2.config.global_config()

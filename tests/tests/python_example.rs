@@ -128,6 +128,26 @@ fn python_example_prints_exactly_its_count_from_a_burst() {
         .collect();
     assert_eq!(seqs.len(), 3, "{stdout}");
     assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{stdout}");
+    // Bad arguments: exit 2 and the flag named (a negative count printed
+    // nothing and exited 0; a prefix daqd refuses waited for ever).
+    for (args, flag) in [
+        (&["--count", "-1"][..], "--count"),
+        (&["--ipc-prefix", "/abs"][..], "--ipc-prefix"),
+        (&["--every", "0"][..], "--every"),
+    ] {
+        let out = Command::new("python3")
+            .arg(EXAMPLE)
+            .args(args)
+            .output()
+            .expect("python3 runs");
+        let (_, stderr) = text(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        let last = stderr.lines().last().unwrap_or_default();
+        assert!(
+            last.starts_with(&format!("live_state.py: error: {flag}: expected")),
+            "{args:?}: {stderr}"
+        );
+    }
 }
 
 #[test]

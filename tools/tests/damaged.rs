@@ -689,3 +689,98 @@ fn recover_of_a_file_cut_before_its_first_chunk_refuses_and_writes_nothing() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+/// A record that fails on a full disk reports what its files hold, read
+/// back from the failed file (a chunk completed before a write after it
+/// failed is held, though no sync succeeded after it), and counts the
+/// ticks received beyond it as lost: never "lacks at least 0".
+#[test]
+fn a_record_that_fails_on_a_full_disk_reports_what_its_files_hold() {
+    use std::io::Write;
+    let Some(disk) = common::SmallTmpfs::mount("damaged-fail-held", "200k") else {
+        return;
+    };
+    let dir = disk.path();
+    let mut found_beyond_the_sync = false;
+    for free_kb in (24..=120u64).step_by(4) {
+        // Fill the disk, then free `free_kb`.
+        let filler_path = dir.join("filler");
+        let mut filler = std::fs::File::create(&filler_path).unwrap();
+        let block = vec![0xA5u8; 4096];
+        while filler.write_all(&block).is_ok() {}
+        let len = filler.metadata().unwrap().len();
+        filler.set_len(len.saturating_sub(free_kb << 10)).unwrap();
+        drop(filler);
+        let base = dir.join(format!("rec{free_kb}.mcap"));
+        let split = Split {
+            size: Some(16 << 10),
+            ..Split::default()
+        };
+        let mut recorder = Recorder::create(&base, split).unwrap();
+        let mut received = 0u64;
+        let mut error = None;
+        for seq in 1..=200_000u64 {
+            let x = seq as f64 * 1e-3;
+            let tick = TickState {
+                seq,
+                time_ns: seq * 1_000_000,
+                q: x.sin(),
+                qd: x.cos(),
+                u: (3.0 * x).sin(),
+                ..TickState::default()
+            };
+            received += 1;
+            if let Err(e) = recorder.state(&tick) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.expect("the disk filled");
+        let held = recorder.held(&error);
+        let synced = recorder.synced().clone();
+        drop(recorder);
+        let mut in_files = Vec::new();
+        for f in &held.files {
+            if let Ok(rec) = daq::record::read_recording(f, true) {
+                in_files.extend(rec.states.iter().map(|s| s.seq));
+            }
+        }
+        eprintln!(
+            "free {free_kb}k: held {} (last {:?}), synced {}, files hold {}, received {received}: {}",
+            held.states,
+            held.last_seq,
+            synced.states,
+            in_files.len(),
+            held.coverage_text()
+        );
+        assert_eq!(held.states, in_files.len() as u64);
+        assert_eq!(held.last_seq, in_files.last().copied());
+        assert_eq!(held.lost_in_failure, received - held.states);
+        assert_eq!(held.lost(), held.lost_in_failure);
+        let lost = match received - held.states {
+            0 => String::new(),
+            n => format!("{n} received after it were lost with the file, and "),
+        };
+        assert!(
+            held.coverage_text().contains(&format!(
+                "every tick after seq {} ({lost}the daemon was still running when it failed",
+                in_files.last().copied().unwrap_or(0),
+            )),
+            "{}",
+            held.coverage_text()
+        );
+        found_beyond_the_sync |= held.states > synced.states;
+        for f in &held.files {
+            let _ = std::fs::remove_file(f);
+        }
+        let _ = std::fs::remove_file(&filler_path);
+        if found_beyond_the_sync {
+            break;
+        }
+    }
+    drop(disk);
+    assert!(
+        found_beyond_the_sync,
+        "no free size left a chunk completed after the last sync"
+    );
+}

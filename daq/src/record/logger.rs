@@ -183,15 +183,15 @@ pub fn record_reporting(
     };
     match run() {
         Ok(()) => {
-            let at_last_sync = recorder.synced().clone();
+            let held = recorder.held_later();
             recorder.finish().or_else(|e| {
                 failed(&e);
-                Ok(at_last_sync.failed_by(&e))
+                Ok(held.report(&e))
             })
         }
         Err(e) => {
             failed(&e);
-            Ok(recorder.synced().clone().failed_by(&e))
+            Ok(recorder.held(&e))
         }
     }
 }

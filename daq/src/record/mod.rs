@@ -17,5 +17,6 @@ pub use read::{ReadError, Recording, Recovered, read_recording, recover};
 pub use schema::{EVENTS_TOPIC, GAPS_TOPIC, HEALTH_TOPIC, STATE_TOPIC};
 pub use verify::{Damage, Part};
 pub use writer::{
-    METADATA_NAME, RecordError, RecordReport, Recorder, Restart, SPLIT_KEY, Split, split_continues,
+    Held, METADATA_NAME, RecordError, RecordReport, Recorder, Restart, SPLIT_KEY, Split,
+    split_continues,
 };

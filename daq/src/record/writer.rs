@@ -187,6 +187,10 @@ pub struct RecordReport {
     /// ticks up to it are in the earlier files of the record, not lacking.
     #[serde(skip)]
     pub continues: Option<(String, u64)>,
+    /// Of a file that failed: ticks the recorder received that the file
+    /// does not hold (after its last intact chunk): lost, with every tick
+    /// after them.
+    pub lost_in_failure: u64,
 }
 
 impl RecordReport {
@@ -242,7 +246,14 @@ impl RecordReport {
 
     /// Every tick the record lacks, start and end included.
     pub fn lost(&self) -> u64 {
-        self.earlier_runs_lack + self.before_join() + self.missing + self.after_leave().unwrap_or(0)
+        self.earlier_runs_lack
+            + self.before_join()
+            + self.missing
+            + self.after_leave().unwrap_or(if self.failed.is_some() {
+                self.lost_in_failure
+            } else {
+                0
+            })
     }
 
     /// A new run begins (the daemon restarted): the run before's ends are
@@ -265,8 +276,12 @@ impl RecordReport {
             (None, None) => "the daemon was still running when it left".to_owned(),
             (Some(n), Some(why)) => format!("{n} after it failed: {why}"),
             (None, Some(why)) => format!(
-                "every tick after seq {} (the daemon was still running when it failed: {why})",
-                self.last_seq.unwrap_or(0)
+                "every tick after seq {} ({}the daemon was still running when it failed: {why})",
+                self.last_seq.unwrap_or(0),
+                match self.lost_in_failure {
+                    0 => String::new(),
+                    n => format!("{n} received after it were lost with the file, and "),
+                }
             ),
         };
         let earlier = if self.runs > 1 {
@@ -512,6 +527,9 @@ pub struct Recorder {
     report: RecordReport,
     /// The report at the last sync: what the files surely hold.
     synced: RecordReport,
+    /// The report when the current file was opened: what the files before
+    /// it hold.
+    rolled: RecordReport,
     buffer: Vec<u8>,
 }
 
@@ -550,10 +568,12 @@ impl Recorder {
             run_first_file: None,
             report: RecordReport::default(),
             synced: RecordReport::default(),
+            rolled: RecordReport::default(),
             buffer: Vec::with_capacity(2048),
         };
         recorder.open_next(false)?;
         recorder.synced = recorder.report.clone();
+        recorder.rolled = recorder.report.clone();
         Ok(recorder)
     }
 
@@ -653,6 +673,7 @@ impl Recorder {
         self.open_next(continues)?;
         self.prune()?;
         self.synced = self.report.clone();
+        self.rolled = self.report.clone();
         Ok(())
     }
 
@@ -670,6 +691,7 @@ impl Recorder {
         self.run_health_seq = 0;
         self.run_event_seq = 0;
         self.synced = self.report.clone();
+        self.rolled = self.report.clone();
         Ok(())
     }
 
@@ -895,6 +917,26 @@ impl Recorder {
         &self.synced
     }
 
+    /// What the files hold, read back from the current one after it failed
+    /// (`error`): its intact chunks (all of them, also one completed after
+    /// the last sync, or before a sync that failed later) counted on what
+    /// the files before it hold; the ticks received beyond them are
+    /// [`RecordReport::lost_in_failure`].
+    pub fn held(&self, error: &RecordError) -> RecordReport {
+        self.held_later().report(error)
+    }
+
+    /// What [`Self::held`] needs, to tell it once the recorder is gone
+    /// (its last file failed to finish).
+    pub fn held_later(&self) -> Held {
+        Held {
+            rolled: self.rolled.clone(),
+            synced: self.synced.clone(),
+            path: self.report.files.last().cloned(),
+            received: self.report.states,
+        }
+    }
+
     /// Removes the files of a recording that recorded nothing.
     pub fn discard(mut self) {
         drop(self.file.take());
@@ -915,5 +957,44 @@ impl Recorder {
             self.report.bytes += file.finish()?;
         }
         Ok(self.report)
+    }
+}
+
+/// What a failed recording holds, to be read back from its last file.
+#[derive(Debug, Clone)]
+pub struct Held {
+    rolled: RecordReport,
+    synced: RecordReport,
+    path: Option<PathBuf>,
+    received: u64,
+}
+
+impl Held {
+    /// The report of what the files hold, the file having failed with
+    /// `error`: read back from the failed file (its intact chunks), or,
+    /// unreadable, the report at the last sync.
+    pub fn report(self, error: &RecordError) -> RecordReport {
+        let read = self
+            .path
+            .as_deref()
+            .and_then(|p| super::read::read_recording(p, true).ok().map(|r| (p, r)));
+        let mut held = match read {
+            Some((path, rec)) => {
+                let mut held = self.rolled;
+                for tick in &rec.states {
+                    held.count_tick(tick.seq);
+                }
+                for event in &rec.events {
+                    held.count_event(event);
+                }
+                held.health += rec.health.len() as u64;
+                held.bytes += std::fs::metadata(path).map_or(0, |m| m.len());
+                held.runs = held.runs.max(u64::from(held.states > 0));
+                held
+            }
+            None => self.synced,
+        };
+        held.lost_in_failure = self.received.saturating_sub(held.states);
+        held.failed_by(error)
     }
 }

@@ -784,3 +784,34 @@ fn a_record_that_fails_on_a_full_disk_reports_what_its_files_hold() {
         "no free size left a chunk completed after the last sync"
     );
 }
+
+/// A file cut before its first chunk ends holds nothing `recover` can
+/// save: `info` says so, as `recover` does, rather than sending one to it.
+#[test]
+fn info_on_a_file_cut_before_its_first_chunk_says_there_is_nothing_to_recover() {
+    let path = record("cut-first.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let first = chunks(&bytes)[0].0;
+    let cut = temp("cut-first-cut.mcap");
+    std::fs::write(&cut, &bytes[..first + 100]).unwrap();
+    let out = daq_log(&[os("info"), cut.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{text}{err}");
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        text.contains("TRUNCATED: ") && text.contains("(nothing to recover: no intact chunk)"),
+        "{text}"
+    );
+    assert!(!text.contains("makes a whole copy"), "{text}");
+    assert!(err.contains("nothing to recover: no intact chunk"), "{err}");
+    assert!(!err.contains("makes a whole copy"), "{err}");
+    // And recover agrees.
+    let saved = temp("cut-first-saved.mcap");
+    let out = daq_log(&[os("recover"), cut.as_os_str(), saved.as_os_str()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("nothing to recover: no intact chunk"), "{err}");
+    for p in [&path, &cut, &saved] {
+        let _ = std::fs::remove_file(p);
+    }
+}

@@ -345,8 +345,20 @@ fn run(args: Args) -> Result<(), String> {
                     String::new()
                 }
             );
+            // What `recover` would save: nothing, without an intact chunk
+            // or a message (a file cut before its first chunk).
+            let nothing = rec.chunks == 0
+                && rec.states.is_empty()
+                && rec.health.is_empty()
+                && rec.events.is_empty()
+                && rec.gap_reports == 0;
+            let saves = if nothing {
+                "nothing to recover: no intact chunk"
+            } else {
+                "`daq-log recover` makes a whole copy"
+            };
             if let Some(why) = &rec.truncated {
-                println!("  TRUNCATED: {why} (`daq-log recover` makes a whole copy)");
+                println!("  TRUNCATED: {why} ({saves})");
             }
             for d in &rec.damage {
                 println!("  DAMAGED: {d}");
@@ -366,14 +378,19 @@ fn run(args: Args) -> Result<(), String> {
             }
             if !rec.damage.is_empty() {
                 return Err(format!(
-                    "{}: damaged: {} part(s) fail their checks ({damaged_chunks} chunk(s)); the counts above are of the intact part; `daq-log recover` saves it",
+                    "{}: damaged: {} part(s) fail their checks ({damaged_chunks} chunk(s)); the counts above are of the intact part; {}",
                     file.display(),
-                    rec.damage.len()
+                    rec.damage.len(),
+                    if nothing {
+                        "nothing to recover: no intact chunk"
+                    } else {
+                        "`daq-log recover` saves it"
+                    }
                 ));
             }
             if let Some(why) = &rec.truncated {
                 return Err(format!(
-                    "{}: truncated: {why}; the counts above are of its complete chunks; `daq-log recover` makes a whole copy",
+                    "{}: truncated: {why}; the counts above are of its complete chunks; {saves}",
                     file.display()
                 ));
             }

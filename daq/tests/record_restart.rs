@@ -283,3 +283,55 @@ fn split_size_holds_at_any_rate_to_within_one_chunk() {
     }
     assert_eq!(seqs, (1..=150_000).collect::<Vec<_>>());
 }
+
+/// A restart with splitting names where the run before is by its files:
+/// it ends in the last, spans them all, and a file `--keep-total` deleted
+/// is said to be deleted, never said to hold the run.
+#[test]
+fn a_restart_names_the_run_by_its_files_and_a_deleted_file_as_deleted() {
+    let dir = temp("runfiles");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let split = Split {
+        time: Some(Duration::from_secs(2)),
+        ..Split::default()
+    };
+    let mut recorder = Recorder::create(&dir.join("tm.mcap"), split).unwrap();
+    for seq in (1..=5000).chain(1..=10) {
+        recorder.state(&tick(seq)).unwrap();
+    }
+    let r = recorder.restarts_since(0)[0].clone();
+    recorder.finish().unwrap();
+    assert_eq!(
+        r.run_text(1),
+        format!(
+            "the first run ends in {} (its files tm-0000..tm-0002)",
+            dir.join("tm-0002.mcap").display()
+        )
+    );
+    // --keep-total small enough to delete the run's only file at the
+    // restart's roll.
+    let kt = temp("keeptotal");
+    let _ = std::fs::remove_dir_all(&kt);
+    std::fs::create_dir_all(&kt).unwrap();
+    let split = Split {
+        keep_total: Some(1),
+        ..Split::default()
+    };
+    let mut recorder = Recorder::create(&kt.join("kt.mcap"), split).unwrap();
+    for seq in (1..=100).chain(1..=10) {
+        recorder.state(&tick(seq)).unwrap();
+    }
+    let r = recorder.restarts_since(0)[0].clone();
+    recorder.finish().unwrap();
+    assert!(!kt.join("kt-0000.mcap").exists());
+    assert_eq!(
+        r.run_text(1),
+        format!(
+            "the first run was in {}, deleted by --keep-total",
+            kt.join("kt-0000.mcap").display()
+        )
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&kt);
+}

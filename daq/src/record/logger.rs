@@ -63,16 +63,6 @@ fn metadata(
     ])
 }
 
-/// "the first run", "the second run", ..., "run 7".
-fn nth_run(n: u64) -> String {
-    match n {
-        1 => "the first run".into(),
-        2 => "the second run".into(),
-        3 => "the third run".into(),
-        n => format!("run {n}"),
-    }
-}
-
 /// Records until `stop` is set (then drains what is buffered) or the
 /// duration ends. Called `on_start` with the first file's path once
 /// subscribed, so that a caller can start the daemon only then. A daemon
@@ -130,11 +120,10 @@ pub fn record_reporting(
             for r in recorder.restarts_since(restarts_told) {
                 restarts_told += 1;
                 eprintln!(
-                    "daq-log: the daemon on {} restarted ({}): {} holds {}; the next run goes to {}",
+                    "daq-log: the daemon on {} restarted ({}): {}; the next run goes to {}",
                     ipc_config.prefix,
                     r.why,
-                    r.ended.display(),
-                    nth_run(restarts_told as u64),
+                    r.run_text(restarts_told as u64),
                     r.next.display()
                 );
             }

@@ -143,6 +143,65 @@ pub struct Restart {
     pub ended: PathBuf,
     /// The first file of the next run.
     pub next: PathBuf,
+    /// Every file of the run before, in order (`ended` the last).
+    pub run_files: Vec<PathBuf>,
+    /// Of those, the ones `--keep-total` had deleted when it ended.
+    pub deleted: Vec<PathBuf>,
+}
+
+/// "the first run", "the second run", ..., "run 7".
+fn nth_run(n: u64) -> String {
+    match n {
+        1 => "the first run".into(),
+        2 => "the second run".into(),
+        3 => "the third run".into(),
+        n => format!("run {n}"),
+    }
+}
+
+impl Restart {
+    /// Where run `run` (this restart ended it) is, by its files:
+    /// "rt.mcap holds the first run", "the first run ends in tm-0002.mcap
+    /// (its files tm-0000..tm-0002)", naming the files `--keep-total`
+    /// deleted as deleted.
+    pub fn run_text(&self, run: u64) -> String {
+        let nth = nth_run(run);
+        let gone = |p: &PathBuf| self.deleted.contains(p);
+        let stem = |p: &PathBuf| {
+            p.file_stem()
+                .map_or(String::new(), |s| s.to_string_lossy().into_owned())
+        };
+        let last = self.ended.display();
+        match self.run_files.as_slice() {
+            [] | [_] if gone(&self.ended) => {
+                format!("{nth} was in {last}, deleted by --keep-total")
+            }
+            [] | [_] => format!("{last} holds {nth}"),
+            [first, .., end] => {
+                let deleted: Vec<String> = self
+                    .run_files
+                    .iter()
+                    .filter(|p| gone(p))
+                    .map(|p| stem(p))
+                    .collect();
+                let note = match deleted.len() {
+                    0 => String::new(),
+                    n if n == self.run_files.len() => "; all deleted by --keep-total".to_owned(),
+                    _ => format!("; {} deleted by --keep-total", deleted.join(", ")),
+                };
+                format!(
+                    "{nth} ends in {last}{} (its files {}..{}{note})",
+                    if gone(&self.ended) {
+                        ", deleted by --keep-total"
+                    } else {
+                        ""
+                    },
+                    stem(first),
+                    stem(end)
+                )
+            }
+        }
+    }
 }
 
 /// What a recording holds, at the end.
@@ -524,6 +583,10 @@ pub struct Recorder {
     last_sync: Instant,
     /// The current run's first file (for the split key).
     run_first_file: Option<PathBuf>,
+    /// Where the current run's files begin in the report's files.
+    run_start: usize,
+    /// The files `--keep-total` deleted.
+    deleted: Vec<PathBuf>,
     report: RecordReport,
     /// The report at the last sync: what the files surely hold.
     synced: RecordReport,
@@ -566,6 +629,8 @@ impl Recorder {
             run_event_seq: 0,
             last_sync: Instant::now(),
             run_first_file: None,
+            run_start: 0,
+            deleted: Vec::new(),
             report: RecordReport::default(),
             synced: RecordReport::default(),
             rolled: RecordReport::default(),
@@ -687,7 +752,23 @@ impl Recorder {
         self.pending.clear();
         self.roll(false)?;
         let next = self.report.files.last().cloned().unwrap_or_default();
-        self.report.next_run(Restart { why, ended, next });
+        let newest = self.report.files.len().saturating_sub(1);
+        let run_files = self.report.files[self.run_start.min(newest)..newest].to_vec();
+        self.run_start = newest;
+        let deleted = run_files
+            .iter()
+            // By name: the deleted ones are named as the folder lists them
+            // (`./kt-0000.mcap`).
+            .filter(|f| self.deleted.iter().any(|d| d.file_name() == f.file_name()))
+            .cloned()
+            .collect();
+        self.report.next_run(Restart {
+            why,
+            ended,
+            next,
+            run_files,
+            deleted,
+        });
         self.run_health_seq = 0;
         self.run_event_seq = 0;
         self.synced = self.report.clone();
@@ -901,6 +982,7 @@ impl Recorder {
                 "daq-log: --keep-total: deleted {} ({len} bytes): the split files were over {limit} bytes",
                 path.display()
             );
+            self.deleted.push(path);
             total -= len;
         }
         Ok(())

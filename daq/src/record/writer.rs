@@ -182,7 +182,7 @@ impl Restart {
                     .run_files
                     .iter()
                     .filter(|p| gone(p))
-                    .map(|p| stem(p))
+                    .map(&stem)
                     .collect();
                 let note = match deleted.len() {
                     0 => String::new(),

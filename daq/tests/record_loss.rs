@@ -355,6 +355,11 @@ fn daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
             && lacks.contains("No space left on device"),
         "{lacks}"
     );
+    // What it knows it lacks, and that the rest is gone: never "at least 0".
+    assert!(
+        lacks.contains(" ticks it received, and every tick after it failed: "),
+        "{lacks}"
+    );
     assert!(
         stderr
             .lines()

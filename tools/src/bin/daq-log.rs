@@ -151,16 +151,21 @@ fn run(args: Args) -> Result<(), String> {
                 }
             );
             if report.states > 0 || report.failed.is_some() {
-                eprintln!(
-                    "daq-log: record lacks {}{} ticks: {}",
-                    if report.failed.is_some() && report.after_leave().is_none() {
-                        "at least "
-                    } else {
-                        ""
-                    },
-                    report.lost(),
-                    report.coverage_text()
-                );
+                if report.failed.is_some() && report.after_leave().is_none() {
+                    // How many came after the failure nobody counted: the
+                    // known part, and that the rest is gone.
+                    eprintln!(
+                        "daq-log: record lacks {} ticks it received, and every tick after it failed: {}",
+                        report.lost(),
+                        report.coverage_text()
+                    );
+                } else {
+                    eprintln!(
+                        "daq-log: record lacks {} ticks: {}",
+                        report.lost(),
+                        report.coverage_text()
+                    );
+                }
             }
             if report.gaps > 0 {
                 eprintln!(

@@ -190,10 +190,7 @@ fn tick_period(states: &[TickState]) -> Option<f64> {
     let mut periods: Vec<u64> = states
         .windows(2)
         .filter(|w| w[1].seq == w[0].seq + 1)
-        .map(|w| {
-            let deadline = |t: &TickState| t.time_ns.saturating_sub(u64::from(t.wake_latency_ns));
-            deadline(&w[1]).saturating_sub(deadline(&w[0]))
-        })
+        .map(|w| w[1].deadline_ns().saturating_sub(w[0].deadline_ns()))
         .take(10_000)
         .collect();
     if periods.is_empty() {

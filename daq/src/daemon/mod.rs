@@ -307,8 +307,9 @@ pub fn run(
     let mut pending: Vec<(u64, PendingCommand, Option<Announce>)> = Vec::new();
     let mut reading: Option<(CalibrationRead, PendingCommand)> = None;
     let mut announced = config.clone();
-    // Applied calibrations and gains are announced with the configuration,
-    // so that its subscribers (daq-foxglove) see what is in force.
+    // What an applied command changes (`Announce`) is announced with the
+    // configuration, so that its subscribers (daq-foxglove, a record
+    // started later) see what is in force.
     let mut announced_hash = calibration_hash;
     let mut token = 0u64;
     let started = Instant::now();

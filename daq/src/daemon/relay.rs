@@ -18,7 +18,6 @@ use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
-use iceoryx2::port::update_connections::UpdateConnections;
 
 use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState};
 
@@ -292,9 +291,7 @@ pub fn start(
                 // times a second is soon enough, not at every tick's wake.
                 if last_connect.elapsed() >= Duration::from_millis(100) || finishing {
                     last_connect = Instant::now();
-                    let _ = services.config.update_connections();
-                    let _ = services.health.update_connections();
-                    let _ = services.events.update_connections();
+                    services.update_connections();
                 }
                 if finishing {
                     return report;

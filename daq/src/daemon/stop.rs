@@ -223,18 +223,16 @@ fn step(c: &mut Client, shared: &Shared, prefix: &str) -> bool {
     }
     if let Some(end) = c.line.iter().position(|b| *b == b'\n') {
         let request = String::from_utf8_lossy(&c.line[..end]).into_owned();
-        let line = request.trim_end();
         // `disarm`, or `disarm PREFIX`: prefixes that differ only in / and
         // _ share the socket's path, so a client may say which daemon it
         // means, and a disarm meant for another prefix is not taken here.
-        let target = if line == DISARM_REQUEST {
-            Some(None)
-        } else {
-            line.strip_prefix(DISARM_REQUEST)
-                .and_then(|rest| rest.strip_prefix(' '))
-                .map(|p| Some(p.trim()))
+        // The prefix meant: this daemon's when none is said.
+        let target = match request.trim_end().strip_prefix(DISARM_REQUEST) {
+            Some("") => Some(prefix),
+            Some(rest) => rest.strip_prefix(' ').map(str::trim),
+            None => None,
         };
-        if let Some(Some(other)) = target
+        if let Some(other) = target
             && other != prefix
         {
             reply(

@@ -114,6 +114,15 @@ pub struct TickState {
     pub calibration_hash: u64,
 }
 
+impl TickState {
+    /// The tick's deadline on the loop's grid, ns: its time less its
+    /// wake-up latency (`time_ns` is when it woke). Ticks a late wake put
+    /// close together are a period apart by it.
+    pub fn deadline_ns(&self) -> u64 {
+        self.time_ns.saturating_sub(u64::from(self.wake_latency_ns))
+    }
+}
+
 /// Timing and health figures (service `<prefix>health`, once a second).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rig::Health")]

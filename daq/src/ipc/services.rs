@@ -406,6 +406,16 @@ pub struct Services {
 }
 
 impl Services {
+    /// Lets subscribers that joined since the last call get their history
+    /// (the configuration, the latest health, the recent events): a
+    /// publisher looks for new subscribers only when asked or when it sends.
+    pub fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.config.update_connections();
+        let _ = self.health.update_connections();
+        let _ = self.events.update_connections();
+    }
+
     /// Creates the three publish-subscribe services and their single
     /// publishers; a second daemon on the same prefix is refused here.
     pub fn create(

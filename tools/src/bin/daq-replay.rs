@@ -15,7 +15,6 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use daq::ipc::{self, ConfigText};
 use daq::record::read_recording;
-use iceoryx2::port::update_connections::UpdateConnections;
 use tools::cli::{ipc_config, stop_flag};
 
 /// Replay a recording on the IPC services.
@@ -90,9 +89,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
     let mut update_connections = || {
         if Instant::now() >= next_update {
             next_update = Instant::now() + CONNECTION_UPDATE;
-            let _ = services.config.update_connections();
-            let _ = services.health.update_connections();
-            let _ = services.events.update_connections();
+            services.update_connections();
         }
     };
     let deadline = Instant::now() + Duration::from_secs(30);

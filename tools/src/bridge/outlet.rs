@@ -205,9 +205,12 @@ impl Outlet {
             .log_with_meta_to_sink(&entry, PartialMetadata::with_log_time(time_ns), sink);
     }
 
-    /// A tick, unless `--state-rate` leaves it out.
+    /// A tick, unless `--state-rate` leaves it out. Decimated on its
+    /// deadline, so a late wake followed by a prompt one is never two ticks
+    /// too close: at or above the loop rate every tick goes out, also
+    /// before the daemon's configuration (its loop rate) has come.
     pub fn state(&mut self, s: &TickState) {
-        if self.decimation.admit(deadline_ns(s)) {
+        if self.decimation.admit(s.deadline_ns()) {
             self.counts.served_ticks += 1;
             Self::emit(&self.state, &mut self.buffer, s.time_ns, s, None);
         } else {
@@ -299,15 +302,6 @@ impl Outlet {
     }
 }
 
-/// The tick's deadline on the loop's grid: its time less its wake-up
-/// latency (docs/ipc.md: `time_ns` is when it woke). `--state-rate`
-/// decimates on it, so a late wake followed by a prompt one is never two
-/// ticks too close: at or above the loop rate every tick goes out, also
-/// before the daemon's configuration (its loop rate) has come.
-fn deadline_ns(s: &TickState) -> u64 {
-    s.time_ns.saturating_sub(u64::from(s.wake_latency_ns))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -325,7 +319,7 @@ mod tests {
                 wake_latency_ns: if i == 50 { 900_000 } else { 0 },
                 ..TickState::default()
             });
-            let admitted = ticks.filter(|t| d.admit(deadline_ns(t))).count();
+            let admitted = ticks.filter(|t| d.admit(t.deadline_ns())).count();
             assert_eq!(admitted, 100, "--state-rate {hz}");
         }
     }

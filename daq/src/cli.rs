@@ -20,3 +20,15 @@ pub fn waiting_on(program: &str, ipc: &crate::ipc::IpcConfig) -> String {
         crate::ipc::stop::root_dir(ipc).display()
     )
 }
+
+/// Opens (creating it if need be, keeping what it holds) the file a
+/// program writes only at its end, a summary or a report, so that one it
+/// could not write is known at its start, not after the run.
+pub fn check_writable(path: &std::path::Path) -> std::io::Result<()> {
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map(drop)
+}

@@ -486,11 +486,7 @@ fn main() -> ExitCode {
     };
     // A summary that could not be written is known now, not after the run.
     if let Some(path) = &args.summary_json
-        && let Err(e) = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)
+        && let Err(e) = daq::cli::check_writable(path)
     {
         eprintln!("daqd: --summary-json {}: cannot write: {e}", path.display());
         return ExitCode::from(2);

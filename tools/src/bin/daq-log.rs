@@ -94,11 +94,7 @@ fn run(args: Args) -> Result<(), String> {
             // A report that could not be written is known now, not after
             // the recording.
             if let Some(path) = &report_json {
-                std::fs::OpenOptions::new()
-                    .write(true)
-                    .create(true)
-                    .truncate(false)
-                    .open(path)
+                daq::cli::check_writable(path)
                     .map_err(|e| format!("--report-json {}: cannot write: {e}", path.display()))?;
             }
             let stop = stop_flag()?;

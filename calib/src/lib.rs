@@ -15,7 +15,7 @@
 //!
 //! The `daq-calib` binary runs the steps (tare, placements, solve, verify
 //! with the rig on the plate) and writes the calibration file
-//! ([`daq::calibration::CalibrationFile`]) that the daemon loads.
+//! ([`daq::calibration_file::CalibrationFile`]) that the daemon loads.
 
 pub mod ident;
 pub mod plan;

@@ -1,7 +1,7 @@
 //! The rig made safe before the plate is touched, and judged before it is
 //! weighed: what the daemon's ticks must show for each step.
 
-use daq::ipc::TickState;
+use daq_ipc::TickState;
 
 /// The supervisor's state in a tick, by name.
 pub fn state_name(state: u32) -> &'static str {
@@ -16,7 +16,7 @@ pub fn state_name(state: u32) -> &'static str {
 
 /// The names of the fault bits set in `bits` (`timing, zmp`).
 pub fn fault_names(bits: u32) -> String {
-    let names: Vec<&str> = daq::supervisor::fault::NAMES
+    let names: Vec<&str> = daq_core::supervisor::fault::NAMES
         .iter()
         .filter(|(bit, _)| bits & bit != 0)
         .map(|(_, name)| *name)

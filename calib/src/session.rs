@@ -9,14 +9,14 @@ use std::time::{Duration, Instant};
 use daq::Config;
 
 use crate::solver::{RAIL_MARGIN, rails};
-use daq::ipc::{self, Command, CommandClient, IpcConfig, TickState};
+use daq_ipc::{self as ipc, Command, CommandClient, IpcConfig, TickState};
 use iceoryx2_types::{Node, StateSubscriber};
 
 mod iceoryx2_types {
     pub type Node = iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>;
     pub type StateSubscriber = iceoryx2::port::subscriber::Subscriber<
         iceoryx2::prelude::ipc::Service,
-        daq::ipc::TickState,
+        daq_ipc::TickState,
         (),
     >;
 }
@@ -190,7 +190,7 @@ type CommandFactory = iceoryx2::service::port_factory::request_response::PortFac
     iceoryx2::prelude::ipc::Service,
     Command,
     (),
-    daq::ipc::Reply,
+    daq_ipc::Reply,
     (),
 >;
 
@@ -203,7 +203,7 @@ pub struct Session {
     config: Option<Config>,
     config_sub: iceoryx2::port::subscriber::Subscriber<
         iceoryx2::prelude::ipc::Service,
-        daq::ipc::ConfigText,
+        daq_ipc::ConfigText,
         (),
     >,
 }
@@ -220,7 +220,7 @@ impl Session {
             .map_err(|e| format!("service name {command_name}: {e:?}"))
             .and_then(|name| {
                 node.service_builder(&name)
-                    .request_response::<Command, daq::ipc::Reply>()
+                    .request_response::<Command, daq_ipc::Reply>()
                     .open()
                     .map_err(|e| format!("{command_name}: {e:?}"))
             })?;
@@ -240,7 +240,7 @@ impl Session {
     /// The daemon's effective configuration (waits up to `wait` for it).
     pub fn daemon_config(&mut self, wait: Duration) -> Option<&Config> {
         if self.config.is_none() {
-            self.config = ipc::receive_config(&self.config_sub, wait);
+            self.config = daq::receive_config(&self.config_sub, wait);
         }
         self.config.as_ref()
     }

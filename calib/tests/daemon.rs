@@ -178,7 +178,7 @@ fn a_balancing_mock_is_disarmed_before_the_rig_is_lifted_and_verified_balancing(
         ),
         "{err}"
     );
-    let (cal, _) = daq::calibration::CalibrationFile::load(&out).unwrap();
+    let (cal, _) = daq::calibration_file::CalibrationFile::load(&out).unwrap();
     eprintln!(
         "gain errors {:.3?} %, stated {:.3?} %; mount error ({:+.3}, {:+.3}) mm, stated +-({:.3}, {:.3}) mm",
         (0..4)
@@ -400,9 +400,9 @@ fn against_a_replay_a_plan_that_needs_commands_is_refused_at_its_start() {
         std::fs::write(&path, text).unwrap();
         path
     };
-    let prefix = daq::ipc::IpcConfig {
+    let prefix = daq_ipc::IpcConfig {
         prefix: replay.config.ipc.prefix.clone(),
-        ..daq::ipc::IpcConfig::default()
+        ..daq_ipc::IpcConfig::default()
     }
     .prefix_dir();
     let nothing = format!(

@@ -147,7 +147,7 @@ fn an_off_nominal_rig_is_identified_within_tolerance_and_its_uncertainties_hold_
     assert!(worst < 3.5, "worst {worst} sigma");
     // Kept at Table 1's kb (30 % above the truth's kb + fv Ra/ka): the errors grow, and
     // the uncertainty with the kept damping's 30 % covers them.
-    for (e, _, t) in identified(truth, 5, daq::model::NominalModel::default().kb) {
+    for (e, _, t) in identified(truth, 5, daq_core::model::NominalModel::default().kb) {
         assert!(
             e.abs() < 2.0 * t,
             "{:.3} % against {:.3} %",
@@ -204,7 +204,7 @@ fn a_record_with_a_few_skipped_deadlines_is_identified_with_the_left_out_segment
     let mut config = excitation_config(truth, 4, &prefix("skips"));
     config.excitation.duration_s = 8.0;
     record_run(config, &path).unwrap();
-    let mut recording = daq::record::read_recording(&path, false).unwrap();
+    let mut recording = daq_record::read_recording(&path, false).unwrap();
     let _ = std::fs::remove_file(&path);
     // Five deadlines skipped inside the excitation: the loop's tick after
     // each is missing from the record, and its seq with it (the state
@@ -212,7 +212,7 @@ fn a_record_with_a_few_skipped_deadlines_is_identified_with_the_left_out_segment
     let first = recording
         .states
         .iter()
-        .position(|t| t.flags & daq::ipc::flags::EXCITED != 0)
+        .position(|t| t.flags & daq_ipc::flags::EXCITED != 0)
         .unwrap();
     for k in [1130, 2377, 3901, 5260, 6718].into_iter().rev() {
         recording.states.remove(first + k);

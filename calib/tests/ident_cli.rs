@@ -159,12 +159,12 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
     assert!(stdout.contains("kept as configured (--keep)"), "{stdout}");
     let text = std::fs::read_to_string(&model).unwrap();
     let loaded = daq::Config::from_toml_str(&text).unwrap().model;
-    assert_ne!(loaded, daq::model::NominalModel::default());
+    assert_ne!(loaded, daq_core::model::NominalModel::default());
     // The same record with the rig off the plate (no valid measured ZMP):
     // the cells give no torque scale, and say so.
-    let mut recording = daq::record::read_recording(&record, false).unwrap();
+    let mut recording = daq_record::read_recording(&record, false).unwrap();
     for t in &mut recording.states {
-        t.flags &= !daq::ipc::flags::ZMP_MEASURED_VALID;
+        t.flags &= !daq_ipc::flags::ZMP_MEASURED_VALID;
     }
     let data = data::excited_stretches(&recording, fit::SEGMENT_S).unwrap();
     let configured = Lumped::of_model(&data.config.model, 0.0024, 0.0);
@@ -187,16 +187,16 @@ fn an_excitation_record_gives_a_model_daqd_loads_and_the_undetermined_damping_is
 #[test]
 fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() {
     let whole = excitation_record("whole.mcap", 3, "skips");
-    let recording = daq::record::read_recording(&whole, false).unwrap();
+    let recording = daq_record::read_recording(&whole, false).unwrap();
     let _ = std::fs::remove_file(&whole);
     let first = recording
         .states
         .iter()
-        .position(|t| t.flags & daq::ipc::flags::EXCITED != 0)
+        .position(|t| t.flags & daq_ipc::flags::EXCITED != 0)
         .unwrap();
     let skipped = [first + 1530, first + 4110, first + 6620];
     let record = temp("skips.mcap");
-    let mut out = daq::record::Recorder::create(&record, daq::record::Split::default()).unwrap();
+    let mut out = daq_record::Recorder::create(&record, daq_record::Split::default()).unwrap();
     out.set_metadata(recording.metadata.clone()).unwrap();
     let mut seq = 0;
     for (i, t) in recording.states.iter().enumerate() {
@@ -204,7 +204,7 @@ fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() 
             continue;
         }
         seq += 1;
-        out.state(&daq::ipc::TickState { seq, ..*t }).unwrap();
+        out.state(&daq_ipc::TickState { seq, ..*t }).unwrap();
     }
     out.finish().unwrap();
     let model = temp("skips-model.toml");
@@ -236,9 +236,9 @@ fn a_record_with_skipped_deadlines_is_identified_saying_the_segments_left_out() 
 #[test]
 fn a_record_without_its_configuration_is_identified_with_the_configuration_named() {
     let whole = excitation_record("with-config.mcap", 4, "config");
-    let recording = daq::record::read_recording(&whole, false).unwrap();
+    let recording = daq_record::read_recording(&whole, false).unwrap();
     let bare = temp("without-config.mcap");
-    let mut out = daq::record::Recorder::create(&bare, daq::record::Split::default()).unwrap();
+    let mut out = daq_record::Recorder::create(&bare, daq_record::Split::default()).unwrap();
     for t in &recording.states {
         out.state(t).unwrap();
     }

@@ -10,7 +10,8 @@ use std::time::Instant;
 
 use criterion::Criterion;
 use daq::experiment::find;
-use daq::{Config, ControlStack, Lockstep, Reading};
+use daq::{Config, Lockstep};
+use daq_core::{ControlStack, Reading};
 use drivers::mock::{MockConfig, MockRig};
 use drivers::{Encoder, LoadCells, VoltageOutput};
 

@@ -13,11 +13,11 @@ pub fn end_quietly_on_a_closed_pipe() {
 /// The line a program that subscribes to the daemon prints before it
 /// waits (on standard error): the services' prefix and the iceoryx2 root,
 /// which must both be the daemon's (docs/ipc.md, N1 and N2).
-pub fn waiting_on(program: &str, ipc: &crate::ipc::IpcConfig) -> String {
+pub fn waiting_on(program: &str, ipc: &daq_ipc::IpcConfig) -> String {
     format!(
         "{program}: waiting for daqd on prefix {} (iceoryx2 root {})",
         ipc.prefix_dir(),
-        crate::ipc::stop::root_dir(ipc).display()
+        daq_ipc::stop::root_dir(ipc).display()
     )
 }
 

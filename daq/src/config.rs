@@ -24,100 +24,19 @@ use std::path::{Path, PathBuf};
 use drivers::mock::MockConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::{CalibrationError, CalibrationFile, CellCalibration};
-use crate::control::{ControllerMode, JointGains, OperationalGains};
-use crate::estimator::EstimatorConfig;
-use crate::excitation::ExcitationConfig;
-use crate::ipc::IpcConfig;
-use crate::model::NominalModel;
-use crate::observer::ObserverConfig;
-use crate::supervisor::SupervisorConfig;
+use daq_core::calibration::CellCalibration;
+use daq_core::check::{ConfigError, readable};
+use daq_core::control::ControlConfig;
+use daq_core::estimator::EstimatorConfig;
+use daq_core::excitation::ExcitationConfig;
+use daq_core::model::NominalModel;
+use daq_core::observer::ObserverConfig;
+use daq_core::plant::BLIND_DRIVE_MAX_S;
+use daq_core::stack::StackConfig;
+use daq_core::supervisor::SupervisorConfig;
+use daq_ipc::IpcConfig;
 
-/// A configuration value that was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// A key's value is outside its range.
-    #[error("{key}: expected {expected}")]
-    Invalid {
-        /// The dotted key, e.g. `observer.k1z`.
-        key: String,
-        /// What the key accepts.
-        expected: String,
-    },
-    /// The text is not valid TOML for this configuration.
-    #[error("{0}")]
-    Syntax(String),
-}
-
-impl ConfigError {
-    /// `Ok` when `ok`, else an [`ConfigError::Invalid`] for `key`.
-    pub fn require(key: &str, ok: bool, expected: &str) -> Result<(), ConfigError> {
-        if ok {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid {
-                key: key.to_owned(),
-                expected: expected.to_owned(),
-            })
-        }
-    }
-
-    /// `Ok` when `ok`, else an [`ConfigError::Invalid`] for `key` that says
-    /// what was expected and what was given (`got` printed readably).
-    pub fn range(key: &str, ok: bool, expected: &str, got: impl Given) -> Result<(), ConfigError> {
-        if ok {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid {
-                key: key.to_owned(),
-                expected: format!("{expected}, got {}", got.shown()),
-            })
-        }
-    }
-}
-
-/// A value as a refusal shows it: a whole number as it is, a real one
-/// [`readable`].
-pub trait Given {
-    /// The value's text.
-    fn shown(&self) -> String;
-}
-
-impl Given for f64 {
-    fn shown(&self) -> String {
-        readable(*self)
-    }
-}
-
-impl Given for &str {
-    fn shown(&self) -> String {
-        format!("{self:?}")
-    }
-}
-
-macro_rules! given_whole {
-    ($($t:ty),*) => {
-        $(impl Given for $t {
-            fn shown(&self) -> String {
-                self.to_string()
-            }
-        })*
-    };
-}
-
-given_whole!(u8, u16, u32, u64, usize, i32);
-
-/// A number as a person reads it (`0.005`, `1e300`, `2.5e-7`, not three
-/// hundred digits): the one formatting every refusal uses, configuration
-/// and command alike.
-pub fn readable(value: f64) -> String {
-    let magnitude = value.abs();
-    if value != 0.0 && value.is_finite() && !(1e-4..1e6).contains(&magnitude) {
-        format!("{value:e}")
-    } else {
-        format!("{value}")
-    }
-}
+use crate::calibration_file::{CalibrationError, CalibrationFile};
 
 /// The largest configuration file read, bytes (1 MiB: the full
 /// configuration printed by `--print-config` is under 5 KiB).
@@ -128,70 +47,6 @@ pub const CONFIG_FILE_MAX_BYTES: u64 = 1 << 20;
 /// before it is opened, and never blocking on one put in its place
 /// meanwhile ([`drivers::textfile::read`]).
 pub use drivers::textfile::read as read_text_file;
-
-/// `x` rounded to `digits` significant figures (at least 1), so that a
-/// derived limit prints as it is checked: `significant(0.02066 / 100.0, 4)`
-/// is the number written `0.0002066`.
-pub fn significant(x: f64, digits: usize) -> f64 {
-    format!("{x:.*e}", digits.max(1) - 1).parse().unwrap_or(x)
-}
-
-/// The paper's plant, from which the hard limits below follow: Table 1's
-/// motor (`Ra` = 14.7 ohm, `ka` = 0.037 N m/A) at its 24 V, the 1000-line
-/// encoder decoded to 4000 counts a revolution, the 1 kHz loop, and the
-/// body's inertia about the axis `I = m2 l^2 + Izz` = 6.3e-4 kg m^2.
-pub mod plant {
-    /// The torque the full voltage gives, `v_max ka / Ra`, N m (0.0604).
-    pub fn full_torque() -> f64 {
-        let m = crate::model::NominalModel::default();
-        super::ControlConfig::default().v_max * m.ka / m.ra
-    }
-
-    /// One encoder count, rad (0.09 deg).
-    pub fn count_rad() -> f64 {
-        std::f64::consts::TAU
-            / f64::from(crate::estimator::EstimatorConfig::default().counts_per_rev)
-    }
-
-    /// One count in one tick, the smallest step of the raw rate, rad/s
-    /// (1.57).
-    pub fn count_rate() -> f64 {
-        count_rad() * super::LoopConfig::default().rate_hz
-    }
-
-    /// The body's inertia about the axis, kg m^2.
-    pub fn inertia() -> f64 {
-        crate::model::NominalModel::default().inertia()
-    }
-
-    /// The body's angular acceleration at the full voltage, rad/s^2 (96).
-    pub fn full_acceleration() -> f64 {
-        full_torque() / inertia()
-    }
-
-    /// `x` to two significant figures (what the limits are stated as).
-    pub fn two_figures(x: f64) -> f64 {
-        super::significant(x, 2)
-    }
-}
-
-/// How long the last voltage may stay on without a fresh reading behind it,
-/// s: a dead sensor (`sensor_fail_ticks`), missed deadlines
-/// (`timing_fault_ticks`), a dead daemon (the board's `watchdog_ms`). At
-/// the full 24 V the paper's motor turns the body 7 deg in 50 ms (96
-/// rad/s^2); in 100 ms 27 deg, nearly the default 30 deg limit.
-pub const BLIND_DRIVE_MAX_S: f64 = 0.05;
-
-/// How long the measured ZMP may stay outside the support polygon before
-/// `zmp_action`, s: outside it the whole rig tips about a foot's edge, with
-/// a fall time constant `sqrt(height / g)` = 0.14 s.
-pub const ZMP_OUTSIDE_MAX_S: f64 = 0.1;
-
-/// The most ticks a count of `limit_s` seconds may be at `rate_hz` (at least
-/// one).
-pub fn ticks_within(limit_s: f64, rate_hz: f64) -> u32 {
-    ((limit_s * rate_hz + 1e-9).floor() as u32).max(1)
-}
 
 /// The largest stack the loop's thread may prefault, KiB: half the 2 MiB
 /// stack Rust gives a thread (prefaulting 8 MiB overflowed it and aborted
@@ -299,179 +154,6 @@ impl LoopConfig {
     /// The CPU latency QoS to hold, us (`None`: not asked for, -1).
     pub fn cpu_dma_latency(&self) -> Option<u32> {
         u32::try_from(self.cpu_dma_latency_us).ok()
-    }
-}
-
-/// The range each gain may be set to by command (`[control.bounds]`):
-/// `[min, max]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GainBounds {
-    /// Joint kp1, N m/rad.
-    pub joint_kp: [f64; 2],
-    /// Joint kv1, N m s/rad.
-    pub joint_kv: [f64; 2],
-    /// Operational kp2, 1/s^2.
-    pub operational_kp: [f64; 2],
-    /// Operational kv2, 1/s.
-    pub operational_kv: [f64; 2],
-}
-
-impl Default for GainBounds {
-    fn default() -> Self {
-        Self {
-            joint_kp: [0.005, 0.2],
-            joint_kv: [0.0, 0.02],
-            operational_kp: [1.0, 100.0],
-            operational_kv: [0.0, 20.0],
-        }
-    }
-}
-
-/// The hard ceilings of `[control.bounds]`, from the paper's plant
-/// ([`plant`]), to two figures: the gain at which one encoder count of angle
-/// (0.09 deg), or one count a tick of rate (1.57 rad/s), already asks for the
-/// full 24 V. A larger gain is a relay on the encoder's quantisation, not a
-/// gain; the operational gains act through the inertia (`u = -I kp2 q` near
-/// upright), so theirs are the joint ones over `I`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GainCeilings {
-    /// kp1, N m/rad (38).
-    pub joint_kp: f64,
-    /// kv1, N m s/rad (0.038).
-    pub joint_kv: f64,
-    /// kp2, 1/s^2 (6.1e4).
-    pub operational_kp: f64,
-    /// kv2, 1/s (61).
-    pub operational_kv: f64,
-}
-
-impl GainCeilings {
-    /// The ceilings of the paper's plant.
-    pub fn of_the_paper() -> Self {
-        let kp = plant::full_torque() / plant::count_rad();
-        let kv = plant::full_torque() / plant::count_rate();
-        let i = plant::inertia();
-        Self {
-            joint_kp: plant::two_figures(kp),
-            joint_kv: plant::two_figures(kv),
-            operational_kp: plant::two_figures(kp / i),
-            operational_kv: plant::two_figures(kv / i),
-        }
-    }
-}
-
-impl GainBounds {
-    /// Each range finite, ordered, above zero for the stiffnesses (a kp of
-    /// 0 does not hold the body up; a kv of 0 is the undamped law), and at
-    /// most its [`GainCeilings`].
-    fn validate(&self) -> Result<(), ConfigError> {
-        let ceiling = GainCeilings::of_the_paper();
-        let count = "one encoder count (0.09 deg)";
-        let rate = "one count a tick (1.57 rad/s)";
-        for (key, [lo, hi], stiffness, top, unit, quantum) in [
-            (
-                "control.bounds.joint_kp",
-                self.joint_kp,
-                true,
-                ceiling.joint_kp,
-                "N m/rad",
-                count,
-            ),
-            (
-                "control.bounds.joint_kv",
-                self.joint_kv,
-                false,
-                ceiling.joint_kv,
-                "N m s/rad",
-                rate,
-            ),
-            (
-                "control.bounds.operational_kp",
-                self.operational_kp,
-                true,
-                ceiling.operational_kp,
-                "1/s^2",
-                count,
-            ),
-            (
-                "control.bounds.operational_kv",
-                self.operational_kv,
-                false,
-                ceiling.operational_kv,
-                "1/s",
-                rate,
-            ),
-        ] {
-            let floor_ok = if stiffness { lo > 0.0 } else { lo >= 0.0 };
-            let ok = lo.is_finite() && hi.is_finite() && floor_ok && lo <= hi && hi <= top;
-            if !ok {
-                return Err(ConfigError::Invalid {
-                    key: key.to_owned(),
-                    expected: format!(
-                        "[min, max] with 0 {} min <= max <= {} {unit} (at {} {unit}, {quantum} already asks for the paper's full 24 V: a larger gain is a relay on the quantisation, not a bound), got [{}, {}]",
-                        if stiffness { "<" } else { "<=" },
-                        readable(top),
-                        readable(top),
-                        readable(lo),
-                        readable(hi)
-                    ),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// The configured gains within these bounds, by the rule a `gains`
-    /// command is checked by (`daemon::commands`): a gain the daemon would
-    /// refuse by command is refused in the configuration too.
-    fn contain(
-        &self,
-        joint: &JointGains,
-        operational: &OperationalGains,
-    ) -> Result<(), ConfigError> {
-        for (key, value, bound_key, [lo, hi], unit) in [
-            (
-                "control.joint.kp",
-                joint.kp,
-                "control.bounds.joint_kp",
-                self.joint_kp,
-                "N m/rad",
-            ),
-            (
-                "control.joint.kv",
-                joint.kv,
-                "control.bounds.joint_kv",
-                self.joint_kv,
-                "N m s/rad",
-            ),
-            (
-                "control.operational.kp",
-                operational.kp,
-                "control.bounds.operational_kp",
-                self.operational_kp,
-                "1/s^2",
-            ),
-            (
-                "control.operational.kv",
-                operational.kv,
-                "control.bounds.operational_kv",
-                self.operational_kv,
-                "1/s",
-            ),
-        ] {
-            ConfigError::range(
-                key,
-                value.is_finite() && value >= lo && value <= hi,
-                &format!(
-                    "a gain within {bound_key} = [{}, {}] {unit} (a command could set no other)",
-                    readable(lo),
-                    readable(hi)
-                ),
-                value,
-            )?;
-        }
-        Ok(())
     }
 }
 
@@ -587,38 +269,6 @@ impl SerialDriverConfig {
     }
 }
 
-/// Controller choice and limits (`[control]`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControlConfig {
-    /// `joint` (Eq. 20) or `operational` (Eq. 23).
-    pub mode: ControllerMode,
-    /// Subtract the observer's estimate from `u` (the paper's
-    /// "compensation"). The observer runs either way, for the computed ZMP.
-    pub compensation: bool,
-    /// Voltage limit, V.
-    pub v_max: f64,
-    /// Joint-space gains.
-    pub joint: JointGains,
-    /// Operational-space gains.
-    pub operational: OperationalGains,
-    /// What gains a command may set.
-    pub bounds: GainBounds,
-}
-
-impl Default for ControlConfig {
-    fn default() -> Self {
-        Self {
-            mode: ControllerMode::Joint,
-            compensation: true,
-            v_max: 24.0,
-            joint: JointGains::default(),
-            operational: OperationalGains::default(),
-            bounds: GainBounds::default(),
-        }
-    }
-}
-
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -693,6 +343,19 @@ impl Config {
                 Ok((file.to_cells(), hash))
             }
             None => Ok((self.calibration, 0)),
+        }
+    }
+
+    /// What the control stack is built from: the sections it reads, and the
+    /// loop's period.
+    pub fn stack(&self) -> StackConfig {
+        StackConfig {
+            period_s: self.loop_.period(),
+            model: self.model,
+            estimator: self.estimator,
+            observer: self.observer,
+            control: self.control,
+            calibration: self.calibration,
         }
     }
 
@@ -801,6 +464,22 @@ impl Config {
     }
 }
 
+impl From<&Config> for StackConfig {
+    fn from(config: &Config) -> Self {
+        config.stack()
+    }
+}
+
+/// The daemon's configuration as it announced it on `subscriber`
+/// ([`daq_ipc::open_config_subscriber`]): the first announcement that
+/// parses, waiting up to `wait`; `None` if none comes by then.
+pub fn receive_config(
+    subscriber: &daq_ipc::ConfigSubscriber,
+    wait: std::time::Duration,
+) -> Option<Config> {
+    daq_ipc::receive_announced(subscriber, wait, |text| Config::from_toml_str(text).ok())
+}
+
 /// A refusal of a key that `text` does not set says so: the value is its
 /// default, which the file's other settings (a rate, say) do not fit.
 fn default_named(text: &str, error: ConfigError) -> ConfigError {
@@ -848,6 +527,8 @@ pub fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use daq_core::control::{ControllerMode, GainCeilings};
+    use daq_core::plant::{self, ZMP_OUTSIDE_MAX_S, ticks_within};
 
     #[test]
     fn a_default_that_the_files_settings_do_not_fit_is_named_as_the_default() {
@@ -1320,7 +1001,7 @@ mod tests {
         };
         let (cells, hash) = with_file.load_calibration().unwrap();
         assert_eq!(cells.gain[2], 2.11e-4);
-        assert_eq!(hash, crate::calibration::calibration_hash(text));
+        assert_eq!(hash, crate::calibration_file::calibration_hash(text));
         std::fs::write(&file, text.replace("1.93e-4", "-1.93e-4")).unwrap();
         let e = with_file.load_calibration().unwrap_err().to_string();
         assert_eq!(

@@ -13,9 +13,10 @@ use drivers::DriverError;
 use drivers::mock::DisturbanceConfig;
 use serde::Serialize;
 
-use crate::config::{Config, ConfigError};
-use crate::control::ControllerMode;
+use crate::config::Config;
 use crate::lockstep::{Lockstep, LockstepTick};
+use daq_core::ConfigError;
+use daq_core::control::ControllerMode;
 
 /// Length of the window the steady-state figures average over, s.
 pub const STEADY_WINDOW_S: f64 = 1.0;

@@ -11,8 +11,9 @@
 use drivers::mock::{GroundTruth, MockRig};
 use drivers::{DriverError, Encoder, LoadCells, VoltageOutput};
 
-use crate::config::{Config, ConfigError};
-use crate::stack::{ControlStack, Reading, TickOutput};
+use crate::config::Config;
+use daq_core::ConfigError;
+use daq_core::stack::{ControlStack, Reading, TickOutput};
 
 /// One tick of a lockstep run.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -13,7 +13,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use daq::Config;
-use daq::ipc::{self, flags};
+use daq_ipc::{self as ipc, flags};
 
 /// The unprivileged user the tests switch to.
 const NOBODY: u32 = 65534;
@@ -113,7 +113,7 @@ fn daqctl() -> Command {
 }
 
 /// Waits until the daemon of `config` publishes a tick that drives.
-fn wait_driving(config: &daq::ipc::IpcConfig, child: &mut Child) {
+fn wait_driving(config: &daq_ipc::IpcConfig, child: &mut Child) {
     let node = ipc::node(config, "access_test").unwrap();
     let deadline = Instant::now() + Duration::from_secs(60);
     let subscriber = loop {

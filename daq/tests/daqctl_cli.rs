@@ -33,8 +33,8 @@ fn a_prefix_without_its_slash_status_with_health_and_negative_numbers() {
         .unwrap();
     let mut with_slash = daq::Config::default().ipc;
     with_slash.prefix = format!("{prefix}/");
-    let node = daq::ipc::node(&with_slash, "ctl_test").unwrap();
-    let subscriber = daq::ipc::open_state_subscriber(&node, &with_slash, 16).unwrap();
+    let node = daq_ipc::node(&with_slash, "ctl_test").unwrap();
+    let subscriber = daq_ipc::open_state_subscriber(&node, &with_slash, 16).unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     while !matches!(subscriber.receive(), Ok(Some(_))) {
         assert!(Instant::now() < deadline, "nothing on {prefix}/state");
@@ -212,7 +212,7 @@ fn a_calibration_path_keeps_its_symbolic_link_and_a_non_utf8_one_is_refused_by_n
     // A reason longer than a reply holds (the path, the key, every field
     // expected) is given whole, not cut at 96 bytes.
     std::fs::write(&file, "[cells]\nbogus = 1\n").unwrap();
-    let whole = daq::calibration::CalibrationFile::load(&link)
+    let whole = daq::calibration_file::CalibrationFile::load(&link)
         .unwrap_err()
         .to_string();
     assert!(whole.len() > 96, "{whole}");

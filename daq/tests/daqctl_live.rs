@@ -61,7 +61,7 @@ fn echo_prints_every_tick_as_the_recorders_json_lines() {
         .collect();
     assert_eq!(ticks.len(), 200);
     // The recorder's schema names every field a line has, and only those.
-    let schema: Value = serde_json::from_slice(&daq::record::schema::tick_state()).unwrap();
+    let schema: Value = serde_json::from_slice(&daq_record::schema::tick_state()).unwrap();
     let required = schema["required"].as_array().unwrap();
     for t in &ticks {
         let keys = t.as_object().unwrap();
@@ -186,7 +186,7 @@ fn watch_shows_each_chosen_field_on_its_line_and_refuses_one_the_state_lacks() {
 /// controller and its compensation).
 #[test]
 fn the_announced_configuration_follows_controller_compensation_and_scenario_commands() {
-    use daq::control::ControllerMode::{self, Joint, Operational};
+    use daq_core::control::ControllerMode::{self, Joint, Operational};
     use drivers::mock::DisturbanceConfig::{self, E2, E3};
     use std::time::{Duration, Instant};
     let p = prefix("config");

@@ -9,8 +9,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use daq::Config;
-use daq::ipc::{self, flags};
-use daq::supervisor::State;
+use daq_core::supervisor::State;
+use daq_ipc::{self as ipc, flags};
 
 fn daqd() -> Command {
     Command::new(env!("CARGO_BIN_EXE_daqd"))
@@ -218,7 +218,7 @@ fn printed_config_is_valid_and_check_reports_real_time_capability() {
     let config = Config::from_toml_str(&text).unwrap();
     assert_eq!(
         config.control.mode,
-        daq::control::ControllerMode::Operational
+        daq_core::control::ControllerMode::Operational
     );
     assert_eq!(
         config.mock.disturbance,
@@ -838,9 +838,9 @@ fn check_refuses_an_existing_record_and_a_prefix_another_daqd_serves() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let socket = daq::ipc::stop::socket_path(&daq::ipc::IpcConfig {
+    let socket = daq_ipc::stop::socket_path(&daq_ipc::IpcConfig {
         prefix: prefix.clone(),
-        ..daq::ipc::IpcConfig::default()
+        ..daq_ipc::IpcConfig::default()
     });
     let deadline = Instant::now() + Duration::from_secs(30);
     while std::os::unix::net::UnixStream::connect(&socket).is_err() {

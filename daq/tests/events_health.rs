@@ -12,12 +12,14 @@ use std::time::Duration;
 
 use daq::Config;
 use daq::config::PacingConfig;
-use daq::control::ControllerMode;
 use daq::daemon::commands::{Outcome, Request};
 use daq::daemon::task::{RigTask, Shared, TaskOutput, TaskParts};
 use daq::daemon::{build_rig, executor_config, relay};
-use daq::ipc::{self, Event, Health, IpcConfig, TickState, command_kind, event_kind, stop_code};
-use daq::supervisor::fault;
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::fault;
+use daq_ipc::{
+    self as ipc, Event, Health, IpcConfig, TickState, command_kind, event_kind, stop_code,
+};
 use drivers::mock::FaultConfig;
 use rt_loop::{Flow, LoopStats, Periodic, TickInfo};
 

@@ -166,9 +166,9 @@ fn a_daemon_refused_at_start_leaves_no_record_behind() {
     // creates its publisher before the socket). Started before that, the
     // second could claim it first (two starts race on a machine with CPUs
     // to spare) and the first would be the one refused.
-    let socket = daq::ipc::stop::socket_path(&daq::ipc::IpcConfig {
+    let socket = daq_ipc::stop::socket_path(&daq_ipc::IpcConfig {
         prefix: prefix.clone(),
-        ..daq::ipc::IpcConfig::default()
+        ..daq_ipc::IpcConfig::default()
     });
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
     while std::os::unix::net::UnixStream::connect(&socket).is_err() {

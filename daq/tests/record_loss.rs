@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use daq::record::{RecordReport, read_recording};
+use daq_record::{RecordReport, read_recording};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("loss-{}-{name}", std::process::id()))
@@ -408,13 +408,13 @@ fn daq_log_with_no_daemon_says_so_exits_1_and_leaves_no_file() {
 fn daq_log_refused_a_subscriber_slot_leaves_no_file() {
     let path = temp("no-slot.mcap");
     let _ = std::fs::remove_file(&path);
-    let config = daq::ipc::IpcConfig {
+    let config = daq_ipc::IpcConfig {
         prefix: format!("loss-{}-slots/", std::process::id()),
-        ..daq::ipc::IpcConfig::default()
+        ..daq_ipc::IpcConfig::default()
     };
-    let node = daq::ipc::node(&config, "test_holder").unwrap();
+    let node = daq_ipc::node(&config, "test_holder").unwrap();
     let mut held = Vec::new();
-    while let Ok(s) = daq::ipc::open_state_subscriber(&node, &config, 16) {
+    while let Ok(s) = daq_ipc::open_state_subscriber(&node, &config, 16) {
         held.push(s);
     }
     assert_eq!(held.len(), config.max_subscribers);

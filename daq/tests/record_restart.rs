@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use daq::ipc::{Event, TickState, event_kind};
-use daq::record::{Recorder, Split, read_recording};
+use daq_ipc::{Event, TickState, event_kind};
+use daq_record::{Recorder, Split, read_recording};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("restart-{}-{name}", std::process::id()))

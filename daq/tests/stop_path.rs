@@ -13,8 +13,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use daq::Config;
-use daq::ipc::{self, TickState, command_kind, flags};
-use daq::supervisor::State;
+use daq_core::supervisor::State;
+use daq_ipc::{self as ipc, TickState, command_kind, flags};
 
 type StateSubscriber =
     iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, TickState, ()>;
@@ -23,7 +23,7 @@ fn prefix(test: &str) -> String {
     format!("stop-{}-{test}/", std::process::id())
 }
 
-fn ipc_config(prefix: &str) -> daq::ipc::IpcConfig {
+fn ipc_config(prefix: &str) -> daq_ipc::IpcConfig {
     let mut c = Config::default().ipc;
     c.prefix = prefix.to_owned();
     c
@@ -64,7 +64,7 @@ fn wait_until_driving(subscriber: &StateSubscriber, child: &mut Child) {
 /// output, with a subscriber to its ticks.
 struct Driving {
     prefix: String,
-    config: daq::ipc::IpcConfig,
+    config: daq_ipc::IpcConfig,
     node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     subscriber: StateSubscriber,
     child: Child,

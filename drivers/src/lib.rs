@@ -31,4 +31,6 @@ mod traits;
 pub use error::{Device, DriverError, ErrorKind};
 #[cfg(feature = "std")]
 pub use traits::Rig;
-pub use traits::{BoardFaults, CELL_COUNT, Encoder, LinkStats, LoadCells, VoltageOutput};
+pub use traits::{
+    BoardFaults, CELL_COUNT, Encoder, LinkStats, LoadCells, NOMINAL_GAIN_N_PER_COUNT, VoltageOutput,
+};

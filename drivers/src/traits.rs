@@ -11,6 +11,10 @@ use crate::mock::{GroundTruth, MockRig};
 /// Number of load cells under the plate.
 pub const CELL_COUNT: usize = 4;
 
+/// The nominal sensitivity of a cell channel, N per ADC count (datasheet
+/// figure the daemon's default calibration starts from).
+pub const NOMINAL_GAIN_N_PER_COUNT: f64 = 2.0e-4;
+
 /// The quadrature encoder on the pendulum's axis.
 pub trait Encoder {
     /// The hardware counter, in quadrature counts (four per line).

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use daq::config::PacingConfig;
 use daq::daemon::{RunOptions, RunSummary};
-use daq::ipc::{self, TickState};
 use daq::{Config, Lockstep, LockstepTick};
+use daq_ipc::{self as ipc, TickState};
 
 /// Runs `config` in lockstep for `seconds` and returns every tick.
 pub fn run_lockstep(config: &Config, seconds: f64) -> Vec<LockstepTick> {

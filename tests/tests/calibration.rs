@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use daq::calibration::CalibrationFile;
+use daq::calibration_file::CalibrationFile;
 use daq::config::PacingConfig;
-use daq::ipc::{self, command_kind};
+use daq_ipc::{self as ipc, command_kind};
 use drivers::mock::NOMINAL_GAIN_N_PER_COUNT;
 use tests::{Daemon, daemon_config};
 

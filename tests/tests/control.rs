@@ -3,10 +3,11 @@
 //! second-order system, the voltage stays within its limit and the observer
 //! sees what was really applied.
 
-use daq::control::ControllerMode;
-use daq::observer::DisturbanceObserver;
-use daq::voltage::VoltageLaw;
-use daq::{Config, ControlStack, Reading};
+use daq::Config;
+use daq_core::control::ControllerMode;
+use daq_core::observer::DisturbanceObserver;
+use daq_core::voltage::VoltageLaw;
+use daq_core::{ControlStack, Reading};
 use drivers::mock::{DisturbanceConfig, Drive, Plant, PlantParams, PlantState};
 use tests::{mean_after, run_lockstep};
 
@@ -66,7 +67,7 @@ fn operational_controller_moves_the_centre_of_mass_as_its_second_order_law() {
     };
     let q0 = 0.15;
     let mut plant = Plant::new(params, PlantState { q: q0, qd: 0.0 });
-    let controller = daq::control::OperationalController::new(
+    let controller = daq_core::control::OperationalController::new(
         config.control.operational,
         config.model.inertia(),
     );

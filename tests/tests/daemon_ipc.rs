@@ -5,8 +5,8 @@
 use std::time::{Duration, Instant};
 
 use daq::config::PacingConfig;
-use daq::ipc::{self, Command, Reply, command_kind, flags};
-use daq::supervisor::State;
+use daq_core::supervisor::State;
+use daq_ipc::{self as ipc, Command, Reply, command_kind, flags};
 use drivers::mock::DisturbanceConfig;
 use tests::{Daemon, assert_no_gap, daemon_config, run_and_collect, run_lockstep};
 

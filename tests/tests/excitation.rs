@@ -7,7 +7,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use daq::config::PacingConfig;
-use daq::ipc::{self, Command, Reply, command_kind, flags};
+use daq_ipc::{self as ipc, Command, Reply, command_kind, flags};
 use tests::{Daemon, daemon_config};
 
 fn ask(client: &ipc::CommandClient, kind: u32, a: f64) -> Reply {

@@ -15,7 +15,7 @@ use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
-use daq::record::schema;
+use daq_record::schema;
 use serde_json::Value;
 use tests::{unique_prefix, workspace_binary};
 

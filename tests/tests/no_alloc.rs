@@ -7,11 +7,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::Arc;
 
-use daq::control::ControllerMode;
 use daq::daemon::commands::{Outcome, Request};
 use daq::daemon::task::{RigTask, Shared, TaskParts};
 use daq::daemon::{build_rig, executor_config};
-use daq::ipc;
+use daq_core::control::ControllerMode;
+use daq_ipc as ipc;
 use drivers::mock::DisturbanceConfig;
 use rt_loop::{Flow, LoopStats, Periodic, TickInfo};
 

@@ -13,7 +13,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use daq::config::PacingConfig;
-use daq::ipc::{self, event_kind};
+use daq_ipc::{self as ipc, event_kind};
 use tests::{Daemon, daemon_config};
 
 /// Whether python3 with the iceoryx2 0.10 bindings is here. Missing under

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use daq::ipc::{self, TickState};
-use daq::record::{LogOptions, RecorderThread, STATE_TOPIC, Split, read_recording, recover};
+use daq_ipc::{self as ipc, TickState};
+use daq_record::{LogOptions, RecorderThread, STATE_TOPIC, Split, read_recording, recover};
 use drivers::mock::DisturbanceConfig;
 use tests::{Daemon, daemon_config};
 
@@ -220,7 +220,7 @@ fn have_python_mcap() -> bool {
 fn many_chunks(name: &str) -> PathBuf {
     let path = temp(name);
     let _ = std::fs::remove_file(&path);
-    let mut recorder = daq::record::Recorder::create(&path, Split::default()).unwrap();
+    let mut recorder = daq_record::Recorder::create(&path, Split::default()).unwrap();
     recorder
         .set_metadata(std::collections::BTreeMap::from([(
             "config".to_owned(),
@@ -325,7 +325,7 @@ print(seek, stream, data_end)
     );
     assert_eq!(r.skipped.len(), 1, "{:?}", r.skipped);
     let skipped = &r.skipped[0];
-    assert_eq!(skipped.part, daq::record::Part::Chunk(middle + 1));
+    assert_eq!(skipped.part, daq_record::Part::Chunk(middle + 1));
     assert_eq!(
         (skipped.offset, skipped.bytes, skipped.messages),
         (start as u64, len as u64, Some(lost as u64))
@@ -364,7 +364,7 @@ fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
         time: None,
         keep_total: Some(1),
     };
-    let mut recorder = daq::record::Recorder::create(&dir, split).unwrap();
+    let mut recorder = daq_record::Recorder::create(&dir, split).unwrap();
     let mut seq = 0;
     let start = Instant::now();
     // A new file every second (the size limit is always reached).
@@ -450,9 +450,9 @@ print(seek, stream >= seek)
     let stops: Vec<_> = ours
         .events
         .iter()
-        .filter(|e| e.kind == daq::ipc::event_kind::STOP)
+        .filter(|e| e.kind == daq_ipc::event_kind::STOP)
         .map(|e| (e.code, e.tick_seq))
         .collect();
-    assert_eq!(stops, [(daq::ipc::stop_code::DURATION, last.seq)]);
+    assert_eq!(stops, [(daq_ipc::stop_code::DURATION, last.seq)]);
     let _ = std::fs::remove_dir_all(out_dir);
 }

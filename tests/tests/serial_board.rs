@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 
 use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
 use daq::daemon::RunSummary;
-use daq::ipc::{self, TickState, command_kind, flags};
-use daq::supervisor::{State, fault};
 use daq::{Config, experiment};
+use daq_core::supervisor::{State, fault};
+use daq_ipc::{self as ipc, TickState, command_kind, flags};
 use drivers::board_sim::{
     BoardSim, BoardSimConfig, InjectedFault, SimCounters, SimEvent, WireFaults,
 };

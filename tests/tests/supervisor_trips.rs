@@ -8,9 +8,9 @@
 
 use daq::Config;
 use daq::config::PacingConfig;
-use daq::control::ControllerMode;
-use daq::ipc::flags;
-use daq::supervisor::{State, fault};
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::{State, fault};
+use daq_ipc::flags;
 use drivers::mock::{DisturbanceConfig, FaultConfig};
 use tests::{assert_no_gap, daemon_config, run_and_collect};
 

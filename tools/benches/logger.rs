@@ -9,9 +9,9 @@
 use std::time::{Duration, Instant};
 
 use daq::experiment::find;
-use daq::ipc::{self, IpcConfig, TickState};
-use daq::record::{LogOptions, RecorderThread, Split};
 use daq::{Config, Lockstep};
+use daq_ipc::{self as ipc, IpcConfig, TickState};
+use daq_record::{LogOptions, RecorderThread, Split};
 
 /// Realistic ticks (E3 on the mock): what compresses as a real run does.
 fn realistic_ticks() -> Vec<TickState> {

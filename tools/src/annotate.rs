@@ -9,9 +9,10 @@ use std::path::Path;
 
 use daq::Config;
 use daq::config::DriverConfig;
-use daq::ipc::{Event, Health, TickState, command_kind, event_kind, flags, stop_code};
-use daq::supervisor::{State, SupervisorConfig, fault};
-use daq::trip::TripCause;
+use daq_core::supervisor::TripCause;
+use daq_core::supervisor::{State, SupervisorConfig, fault};
+use daq_ipc::TripCauseInHealth;
+use daq_ipc::{Event, Health, TickState, command_kind, event_kind, flags, stop_code};
 use drivers::mock::DisturbanceConfig;
 use drivers::mock::FaultConfig;
 

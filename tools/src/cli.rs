@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use daq::Config;
-use daq::ipc::IpcConfig;
+use daq_ipc::IpcConfig;
 
 /// Where the daemon's services are: `[ipc]` of its configuration file (or
 /// the defaults), with the prefix overridden if given.

@@ -3,7 +3,7 @@
 
 use std::io::{self, Write};
 
-use daq::ipc::TickState;
+use daq_ipc::TickState;
 
 /// The header: every column's name ends in its unit, spelled so that it
 /// cannot be misread (`_s` seconds, `_rad`, `_rad_s` rad/s, `_N_m` newton

@@ -4,9 +4,10 @@
 
 use std::collections::VecDeque;
 
-use daq::ipc::{Health, TickState, flags};
-use daq::supervisor::{State, fault};
-use daq::trip::TripCause;
+use daq_core::supervisor::TripCause;
+use daq_core::supervisor::{State, fault};
+use daq_ipc::TripCauseInHealth;
+use daq_ipc::{Health, TickState, flags};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Style};
@@ -358,11 +359,11 @@ mod tests {
             ..TickState::default()
         });
         let mut health = Health::default();
-        daq::trip::TripCause {
+        daq_core::supervisor::TripCause {
             bits: fault::TIMING,
             misses: 300,
             longest_stall_ns: 300_200_000,
-            ..daq::trip::TripCause::default()
+            ..daq_core::supervisor::TripCause::default()
         }
         .write_to(&mut health);
         m.health(&health);

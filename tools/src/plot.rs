@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::sync::Once;
 
-use daq::ipc::{TickState, flags};
+use daq_ipc::{TickState, flags};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;

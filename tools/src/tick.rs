@@ -1,10 +1,10 @@
 //! A lockstep tick as the daemon would have published it, so that
 //! experiments are recorded, exported and plotted like daemon runs.
 
-use daq::control::ControllerMode;
-use daq::ipc::{IPC_VERSION, TickState, flags};
-use daq::supervisor::State;
 use daq::{Config, LockstepTick};
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::State;
+use daq_ipc::{IPC_VERSION, TickState, flags};
 
 /// The `TickState` of lockstep tick `t` of a run of `config` (always
 /// balancing, output on), with every flag the daemon would set

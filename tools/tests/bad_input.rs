@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use daq::ipc::TickState;
-use daq::record::{Recorder, Split};
+use daq_ipc::TickState;
+use daq_record::{Recorder, Split};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("daq-bad-{}-{name}", std::process::id()))

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use daq::ipc::{Health, TickState};
-use daq::record::{Recorder, Split};
+use daq_ipc::{Health, TickState};
+use daq_record::{Recorder, Split};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("daq-damaged-{}-{name}", std::process::id()))
@@ -307,8 +307,8 @@ fn recover_skips_a_zeroed_chunk_and_keeps_every_other() {
     assert!(text.contains(&format!("{lost} messages")), "{text}");
     // What was kept is the very data of the intact chunks; the metadata,
     // which only the data section's CRC (failed) covers, is left out.
-    let whole = daq::record::read_recording(&path, false).unwrap();
-    let saved = daq::record::read_recording(&output, false).unwrap();
+    let whole = daq_record::read_recording(&path, false).unwrap();
+    let saved = daq_record::read_recording(&output, false).unwrap();
     assert!(saved.metadata.is_empty(), "{:?}", saved.metadata);
     assert!(
         text.contains("not copied: 1 metadata record(s)") && text.contains("unverifiable"),
@@ -486,7 +486,7 @@ fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for(
         text.contains("not copied: 1 metadata record(s)") && text.contains("unverifiable"),
         "{text}"
     );
-    let saved = daq::record::read_recording(&output, false).unwrap();
+    let saved = daq_record::read_recording(&output, false).unwrap();
     assert_eq!(saved.states.len(), 60_000, "every chunk is intact");
     assert!(
         saved.metadata.is_empty(),
@@ -741,7 +741,7 @@ fn a_record_that_fails_on_a_full_disk_reports_what_its_files_hold() {
         drop(recorder);
         let mut in_files = Vec::new();
         for f in &held.files {
-            if let Ok(rec) = daq::record::read_recording(f, true) {
+            if let Ok(rec) = daq_record::read_recording(f, true) {
                 in_files.extend(rec.states.iter().map(|s| s.seq));
             }
         }

@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 use std::process::Command;
 
-use daq::ipc::TickState;
-use daq::record::schema;
+use daq_ipc::TickState;
+use daq_record::schema;
 
 #[test]
 fn info_names_a_restart_inside_a_record() {
@@ -75,7 +75,7 @@ fn info(path: &std::path::Path) -> String {
 /// counts none of the earlier files' ticks as lacking.
 #[test]
 fn info_on_a_split_file_says_what_it_continues_and_lacks_nothing() {
-    use daq::record::{Recorder, Split};
+    use daq_record::{Recorder, Split};
     let dir = std::env::temp_dir().join(format!("daq-log-split-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

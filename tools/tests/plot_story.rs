@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use daq::Config;
-use daq::control::ControllerMode;
-use daq::ipc::{Event, Health, TickState, event_kind, flags, stop_code};
-use daq::record::{Recorder, Split};
-use daq::supervisor::{State, fault};
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::{State, fault};
+use daq_ipc::{Event, Health, TickState, event_kind, flags, stop_code};
+use daq_record::{Recorder, Split};
 use drivers::mock::DisturbanceConfig;
 
 fn temp(name: &str) -> PathBuf {

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use daq::ipc::{self, IpcConfig, TickState, flags};
-use daq::record::{Recorder, Split};
+use daq_ipc::{self as ipc, IpcConfig, TickState, flags};
+use daq_record::{Recorder, Split};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("daq-tools-{}-{name}", std::process::id()))

@@ -24,8 +24,10 @@ use calib::session::{Average, CommandError, INTERRUPTED, Session, check_interrup
 use calib::solver::{Geometry, Placement, Prediction, Readings, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
-use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord};
-use daq::ipc::{Command, IpcConfig, command_kind};
+use daq::calibration_file::{
+    CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord,
+};
+use daq_ipc::{Command, IpcConfig, command_kind};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// The largest rate, rad/s, at which the simulated body counts as at rest
@@ -301,7 +303,7 @@ fn steps(
     // A replayed record's state is the recorded daemon's: nothing can
     // disarm it, and a refusal says so.
     let served = run.session.commands_served();
-    let not_driven = |tick: &daq::ipc::TickState, what: &str| {
+    let not_driven = |tick: &daq_ipc::TickState, what: &str| {
         check_not_driven(tick, what).map_err(|e| {
             if served {
                 e
@@ -584,7 +586,7 @@ fn catch_interrupts() {
 }
 
 fn drivers_nominal() -> f64 {
-    daq::calibration::CellCalibration::default().gain[0]
+    daq_core::calibration::CellCalibration::default().gain[0]
 }
 
 fn run(args: Args) -> Result<(), String> {

@@ -15,7 +15,7 @@ use calib::ident::fit::KEEP_NAMES;
 use calib::ident::lumped::NAMES;
 use calib::ident::{TorqueScale, compare, fragment, identify, identify_recording};
 use clap::Parser;
-use daq::record::{Recording, read_recording};
+use daq_record::{Recording, read_recording};
 
 /// Identify the rig's model.
 #[derive(Debug, Parser)]

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use daq::Config;
 use daq::experiment::experiments;
-use daq::model::NominalModel;
+use daq_core::model::NominalModel;
 use drivers::mock::PlantParams;
 
 use super::lumped::{Lumped, NAMES};

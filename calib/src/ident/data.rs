@@ -6,8 +6,8 @@
 //! fault, a disarm or its stop, or the breaks left too little).
 
 use daq::Config;
-use daq::ipc::{TickState, flags};
-use daq::record::Recording;
+use daq_ipc::{TickState, flags};
+use daq_record::Recording;
 
 /// The least excited time a fit is made from, s: 250 bits of the default
 /// sequence, and 20 segments of the output-error fit.
@@ -356,8 +356,8 @@ fn too_short_why(data: &Excited) -> String {
 /// The first run of excited ticks that ended before the configured
 /// duration, and what ended it, from the record's events.
 fn early_end(recording: &Recording, config: &Config, dt: f64) -> Option<EarlyEnd> {
-    use daq::ipc::{command_kind, event_kind};
-    use daq::supervisor::fault;
+    use daq_core::supervisor::fault;
+    use daq_ipc::{command_kind, event_kind};
     let states = &recording.states;
     let duration_ticks = (config.excitation.duration_s / dt).round() as u64;
     let mut i = 0;
@@ -378,7 +378,7 @@ fn early_end(recording: &Recording, config: &Config, dt: f64) -> Option<EarlyEnd
             continue;
         }
         // What happened on the tick after the last excited one (or on it).
-        let near = |e: &&daq::ipc::Event| e.tick_seq >= last && e.tick_seq <= last + 1;
+        let near = |e: &&daq_ipc::Event| e.tick_seq >= last && e.tick_seq <= last + 1;
         let events: Vec<_> = recording.events.iter().filter(near).collect();
         let excitation = &config.excitation;
         let smaller = format!(
@@ -573,8 +573,8 @@ mod tests {
 
     #[test]
     fn an_excitation_ended_by_a_fault_says_the_fault_not_the_duration() {
-        use daq::ipc::{Event, event_kind};
-        use daq::supervisor::fault;
+        use daq_core::supervisor::fault;
+        use daq_ipc::{Event, event_kind};
         // 894 excited ticks of the 7 s, then the angle limit.
         let mut r = record(8000, 1001);
         for t in &mut r.states[1894..] {
@@ -595,7 +595,7 @@ mod tests {
         assert!(!e.contains("duration_s"));
         // A disarm, the excitation's stop, the daemon's stop, the record's
         // end: each named.
-        use daq::ipc::{command_kind, stop_code};
+        use daq_ipc::{command_kind, stop_code};
         for (kind, code, cause) in [
             (
                 event_kind::COMMAND,

@@ -25,7 +25,7 @@
 //! `[model]` (the observer estimates friction as part of `tau_fp`); the
 //! fragment states it in a comment.
 
-use daq::model::NominalModel;
+use daq_core::model::NominalModel;
 use nalgebra::{SMatrix, SVector};
 
 use super::fit::Fit;

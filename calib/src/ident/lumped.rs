@@ -10,7 +10,7 @@
 //! record unchanged, and `Ra` and `ka` appear only as their ratio (no
 //! current is measured).
 
-use daq::model::NominalModel;
+use daq_core::model::NominalModel;
 use drivers::mock::PlantParams;
 
 /// The four identifiable combinations, in volts (docs/identification.md).

@@ -27,14 +27,14 @@ pub mod simulate;
 
 use std::path::Path;
 
-use daq::record::read_recording;
+use daq_record::read_recording;
 
 /// Why a record was not identified from; the message says why.
 #[derive(Debug, thiserror::Error)]
 pub enum IdentError {
     /// The record could not be read (it names the file).
     #[error(transparent)]
-    Read(#[from] daq::record::ReadError),
+    Read(#[from] daq_record::ReadError),
     /// The record lacks what the fit needs.
     #[error("{path}: {error}")]
     Data {
@@ -127,7 +127,7 @@ pub fn identify(
 /// errors), as [`identify`] does: for a recording whose metadata the caller
 /// has completed (`daq-ident --config`).
 pub fn identify_recording(
-    recording: &daq::record::Recording,
+    recording: &daq_record::Recording,
     path: &Path,
     kept: fit::Kept,
     scale: TorqueScale,

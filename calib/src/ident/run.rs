@@ -8,7 +8,7 @@ use std::path::Path;
 use daq::Config;
 use daq::config::PacingConfig;
 use daq::daemon::RunOptions;
-use daq::record::{LogOptions, Split};
+use daq_record::{LogOptions, Split};
 use drivers::mock::{DisturbanceConfig, PlantParams};
 
 /// Seconds the rig balances before the excitation starts and after it ends.

@@ -16,7 +16,7 @@
 //! absolutely. Its accuracy is the cells' calibration's (daq-calib), not
 //! the fit's: a gain 1 % off moves it 1 %.
 
-use daq::model::NominalModel;
+use daq_core::model::NominalModel;
 
 use super::data::Excited;
 use super::fit::Fit;

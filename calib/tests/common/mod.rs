@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use daq::Config;
 use daq::config::PacingConfig;
 use daq::daemon::{RunOptions, RunSummary};
-use daq::ipc::{self, TickState};
+use daq_ipc::{self as ipc, TickState};
 
 /// A daemon running on its own thread.
 pub struct Daemon {

@@ -17,9 +17,10 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use daq::Config;
-use daq::ipc::{self, Command, command_kind};
-use daq::supervisor::{State, fault};
-use daq::trip::TripCause;
+use daq_core::supervisor::TripCause;
+use daq_core::supervisor::{State, fault};
+use daq_ipc::TripCauseInHealth;
+use daq_ipc::{self as ipc, Command, command_kind};
 
 /// Send a command to the running daqd.
 #[derive(Debug, Parser)]
@@ -165,7 +166,7 @@ fn duration(seconds: Option<f64>) -> Result<Option<Duration>, String> {
         }
         Some(s) => Err(format!(
             "--duration: expected seconds above 0 and at most a year, got {}",
-            daq::config::readable(s)
+            daq_core::check::readable(s)
         )),
     }
 }
@@ -208,7 +209,7 @@ fn live(config: &Config, what: &What) -> Option<Result<(), String>> {
                 if !(rate.is_finite() && *rate > 0.0 && *rate <= 1000.0) {
                     return Err(format!(
                         "--rate: expected refreshes a second above 0 and at most 1000, got {}",
-                        daq::config::readable(*rate)
+                        daq_core::check::readable(*rate)
                     ));
                 }
                 let follow = follow::Follow::open(config, follow::Topic::State, duration(*s)?)?;
@@ -405,7 +406,7 @@ fn announced_config(
     config: &Config,
 ) -> Option<Config> {
     let subscriber = ipc::open_config_subscriber(node, &config.ipc).ok()?;
-    ipc::receive_config(&subscriber, Duration::from_millis(500))
+    daq::receive_config(&subscriber, Duration::from_millis(500))
 }
 
 /// The refusal's reason in full: a reply holds 96 bytes of it, and a
@@ -417,11 +418,11 @@ fn whole_reason(what: &What, reason: String) -> String {
     let What::LoadCalibration { file } = what else {
         return reason;
     };
-    if !reason.ends_with(daq::ipc::CUT_MARK) {
+    if !reason.ends_with(daq_ipc::CUT_MARK) {
         return reason;
     }
-    let cut = &reason[..reason.len() - daq::ipc::CUT_MARK.len()];
-    match std::path::absolute(file).map(|p| daq::calibration::CalibrationFile::load(&p)) {
+    let cut = &reason[..reason.len() - daq_ipc::CUT_MARK.len()];
+    match std::path::absolute(file).map(|p| daq::calibration_file::CalibrationFile::load(&p)) {
         Ok(Err(e)) if e.to_string().starts_with(cut) => e.to_string(),
         _ => format!("{reason} (cut: the whole reason is in daqd's log)"),
     }
@@ -457,7 +458,7 @@ fn main() -> ExitCode {
     if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
         eprintln!(
             "daqctl: --timeout: expected seconds above 0 and at most 3600, got {}",
-            daq::config::readable(args.timeout)
+            daq_core::check::readable(args.timeout)
         );
         return ExitCode::from(2);
     }
@@ -513,7 +514,7 @@ fn main() -> ExitCode {
             eprintln!(
                 "daqctl: {e} (prefix {}, iceoryx2 root {})",
                 config.ipc.prefix_dir(),
-                daq::ipc::stop::root_dir(&config.ipc).display()
+                daq_ipc::stop::root_dir(&config.ipc).display()
             );
             ExitCode::from(2)
         }

@@ -8,12 +8,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use daq::calibration::CellCalibration;
 use daq::config::{DriverConfig, PacingConfig, SerialDriverConfig};
-use daq::control::ControllerMode;
 use daq::daemon::console::Console;
 use daq::daemon::{RunOptions, run};
 use daq::{Config, experiment};
+use daq_core::calibration::CellCalibration;
+use daq_core::control::ControllerMode;
 
 /// The balance rig's data-acquisition and control daemon.
 #[derive(Debug, Parser)]
@@ -100,15 +100,15 @@ fn effective_config(args: &Args) -> Result<Config, String> {
                 // an ordinary kernel: the board's watchdog tolerates what its
                 // supervisor limits do (50 ms); a file of one's own keeps 5.
                 if args.config.is_none() {
-                    serial.watchdog_ms = (daq::config::BLIND_DRIVE_MAX_S * 1e3) as u16;
+                    serial.watchdog_ms = (daq_core::plant::BLIND_DRIVE_MAX_S * 1e3) as u16;
                     // The mock's half second of missed deadlines is for a
                     // simulated body; a board drives a real bridge: the
                     // most a real rig may be set to.
                     config.supervisor.timing_fault_ticks = config
                         .supervisor
                         .timing_fault_ticks
-                        .min(daq::config::ticks_within(
-                            daq::config::BLIND_DRIVE_MAX_S,
+                        .min(daq_core::plant::ticks_within(
+                            daq_core::plant::BLIND_DRIVE_MAX_S,
                             config.loop_.rate_hz,
                         ));
                 }
@@ -157,7 +157,7 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     {
         return Err(format!(
             "--duration: expected a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped), got {}",
-            daq::config::readable(d)
+            daq_core::check::readable(d)
         ));
     }
     if args.wait_for_subscribers > config.ipc.max_subscribers {
@@ -326,14 +326,14 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
     println!("{report}");
     let rt_ok = report.fully_granted();
     // The start's own check of the root, before anything is created in it.
-    if let Err(e) = daq::ipc::root::trust(&config.ipc) {
+    if let Err(e) = daq_ipc::root::trust(&config.ipc) {
         println!("iceoryx2: {e}");
         return ExitCode::from(1);
     }
     // Another daemon on this prefix (or on one that shares its stop
     // socket's path) answers on the stop socket: the start would be
     // refused.
-    let socket = daq::ipc::stop::socket_path(&config.ipc);
+    let socket = daq_ipc::stop::socket_path(&config.ipc);
     if std::os::unix::net::UnixStream::connect(&socket).is_ok() {
         println!(
             "iceoryx2: another daqd serves {} ([ipc] prefix {}): the start would be refused; stop it, or choose another prefix",
@@ -345,7 +345,7 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
     // A root that is not there yet is the start's to create, as the
     // daemon's user (under systemd in its RuntimeDirectory): made by a
     // check run as root it would be root's, and the daemon would refuse it.
-    let root = daq::ipc::stop::root_dir(&config.ipc);
+    let root = daq_ipc::stop::root_dir(&config.ipc);
     if std::fs::symlink_metadata(&root).is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound) {
         match root_creatable(&root) {
             Ok(parent) => println!(
@@ -359,7 +359,7 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
             }
         }
     } else {
-        match daq::ipc::node(&config.ipc, "daqd_check") {
+        match daq_ipc::node(&config.ipc, "daqd_check") {
             Ok(_) => println!("iceoryx2: node created (root {})", root.display()),
             Err(e) => {
                 println!("iceoryx2: {e}");
@@ -476,9 +476,9 @@ fn main() -> ExitCode {
         status_lines: !args.quiet,
         wait_for_subscribers: args.wait_for_subscribers,
         stop: None,
-        record: args.record.as_ref().map(|path| daq::record::LogOptions {
+        record: args.record.as_ref().map(|path| daq_record::LogOptions {
             path: path.clone(),
-            split: daq::record::Split::default(),
+            split: daq_record::Split::default(),
             buffer: config.ipc.state_buffer,
             duration: None,
         }),

@@ -8,7 +8,9 @@ use std::fmt;
 
 use rt_loop::LatencyProbe;
 
-use crate::config::{BLIND_DRIVE_MAX_S, Config, DriverConfig, ticks_within};
+use daq_core::plant::{BLIND_DRIVE_MAX_S, ticks_within};
+
+use crate::config::{Config, DriverConfig};
 
 /// The factor between what the machine showed and what is recommended.
 pub const MARGIN: u64 = 2;

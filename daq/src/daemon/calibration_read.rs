@@ -11,7 +11,9 @@ use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, TryRecvError, channel};
 use std::time::{Duration, Instant};
 
-use crate::calibration::{CalibrationFile, CellCalibration};
+use daq_core::calibration::CellCalibration;
+
+use crate::calibration_file::CalibrationFile;
 
 /// The longest a calibration read may take before it is refused.
 pub const READ_LIMIT: Duration = Duration::from_secs(1);

@@ -10,11 +10,12 @@
 
 use std::path::PathBuf;
 
-use crate::calibration::CellCalibration;
-use crate::config::{Config, readable};
-use crate::control::ControllerMode;
+use crate::config::Config;
 use crate::experiment::{Experiment, find};
-use crate::ipc::{Command, IPC_VERSION, command_kind, command_text};
+use daq_core::calibration::CellCalibration;
+use daq_core::check::readable;
+use daq_core::control::ControllerMode;
+use daq_ipc::{Command, IPC_VERSION, command_kind, command_text};
 
 /// A checked command, ready for the loop.
 #[derive(Debug, Clone, PartialEq)]

@@ -26,9 +26,9 @@ use iceoryx2::active_request::ActiveRequest;
 use rt_loop::{ExecutorConfig, RtReport, RtRequest, spawn};
 
 use crate::config::{Config, DriverConfig};
-use crate::ipc::{self, Command, IPC_VERSION, Reply, to_fixed_marked};
 use calibration_read::CalibrationRead;
 use commands::{Checked, Outcome, check};
+use daq_ipc::{self as ipc, Command, IPC_VERSION, Reply, to_fixed_marked};
 use stop::StopServer;
 use task::{RigTask, Shared, TaskParts};
 
@@ -40,11 +40,11 @@ pub const STALL_WARNING: Duration = Duration::from_secs(1);
 /// the daemon announces, once the loop has applied it.
 enum Announce {
     /// A calibration, and its hash.
-    Calibration(crate::calibration::CellCalibration, u64),
+    Calibration(daq_core::calibration::CellCalibration, u64),
     /// A controller's gains, kp and kv.
-    Gains(crate::control::ControllerMode, f64, f64),
+    Gains(daq_core::control::ControllerMode, f64, f64),
     /// The controller in force.
-    Controller(crate::control::ControllerMode),
+    Controller(daq_core::control::ControllerMode),
     /// The disturbance compensation on or off.
     Compensation(bool),
     /// A scenario: the mock's disturbance, with the controller and the
@@ -69,7 +69,7 @@ impl Announce {
     /// Writes the change into `config`; the calibration and its hash go to
     /// `hash`.
     fn apply(self, config: &mut Config, hash: &mut u64) {
-        use crate::control::ControllerMode;
+        use daq_core::control::ControllerMode;
         let c = &mut config.control;
         match self {
             Self::Calibration(cells, h) => {
@@ -112,12 +112,12 @@ pub struct RunOptions {
     pub stop: Option<Arc<AtomicBool>>,
     /// Record every sample to MCAP on a non-real-time thread of the daemon
     /// (`--record FILE`), through the same IPC path as `daq-log`.
-    pub record: Option<crate::record::LogOptions>,
+    pub record: Option<daq_record::LogOptions>,
     /// The calibration and its hash, when the caller has already loaded
     /// them with [`Config::load_calibration`] (daqd does, to refuse a bad
     /// file with the configuration's exit code): then the file is not
     /// read a second time.
-    pub calibration: Option<(crate::calibration::CellCalibration, u64)>,
+    pub calibration: Option<(daq_core::calibration::CellCalibration, u64)>,
 }
 
 /// Builds the rig the configuration names.
@@ -218,7 +218,7 @@ pub fn run(
     ipc::root::trust(&config.ipc)?;
     let logger = match &options.record {
         Some(log) => Some(
-            crate::record::RecorderThread::spawn(&config.ipc, log)
+            daq_record::RecorderThread::spawn(&config.ipc, log)
                 .map_err(|e| format!("recording: {e}"))?,
         ),
         None => None,
@@ -256,7 +256,7 @@ pub fn run(
     };
     let rig_line = rig.describe();
     let simulated = matches!(config.driver, crate::config::DriverConfig::Mock);
-    let recorder_failure = logger.as_ref().map(crate::record::RecorderThread::failure);
+    let recorder_failure = logger.as_ref().map(daq_record::RecorderThread::failure);
     let watch_recorder = recorder_failure.clone();
     let mut recorder_reported = false;
     let running = spawn(executor, move |rt| {
@@ -453,7 +453,7 @@ pub fn run(
     notifier.stopping();
     let finished = running.join();
     let published = publisher.finish();
-    let recorded = logger.map(crate::record::RecorderThread::finish);
+    let recorded = logger.map(daq_record::RecorderThread::finish);
     let finished = finished
         .map_err(|panic| format!("the real-time loop panicked (output switched off): {panic}"))?;
     for (_, request, _) in pending.drain(..) {
@@ -486,7 +486,7 @@ pub fn run(
 fn abandon_start(
     reason: String,
     publisher: Option<relay::Publisher>,
-    logger: Option<crate::record::RecorderThread>,
+    logger: Option<daq_record::RecorderThread>,
 ) -> String {
     if let Some(publisher) = publisher {
         publisher.finish();

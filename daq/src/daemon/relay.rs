@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam::queue::ArrayQueue;
 
-use crate::ipc::{self, ConfigText, Event, Health, IpcConfig, Services, TickState};
+use daq_ipc::{self as ipc, ConfigText, Event, Health, IpcConfig, Services, TickState};
 
 /// Messages in flight: four seconds of ticks at 1 kHz.
 pub const RELAY_CAPACITY: usize = 4096;

@@ -9,8 +9,9 @@ use serde::Serialize;
 use super::relay::PublisherReport;
 use super::task::{Status, StopReason, TaskOutput};
 use crate::config::Config;
-use crate::supervisor::{State, SupervisorConfig, fault};
-use crate::trip::TripCause;
+use daq_core::supervisor::TripCause;
+use daq_core::supervisor::{State, SupervisorConfig, fault};
+use daq_ipc::TripCauseInHealth;
 
 /// One status line: time, q, v, both ZMPs, wake-up p99 and max, overruns,
 /// supervisor state; with a fault latched, why it tripped (its figures and
@@ -34,7 +35,7 @@ pub fn status_line(s: &Status, limits: &SupervisorConfig, simulated: bool) -> St
         .health
         .link_text()
         .map_or(String::new(), |l| format!(" {l}"));
-    let recording = if t.flags & crate::ipc::flags::RECORDER_FAILED != 0 {
+    let recording = if t.flags & daq_ipc::flags::RECORDER_FAILED != 0 {
         " RECORDING FAILED"
     } else {
         ""
@@ -133,7 +134,7 @@ pub struct RunSummary {
     /// Real-time grants.
     pub rt: RtSummary,
     /// What `--record` wrote.
-    pub record: Option<crate::record::RecordReport>,
+    pub record: Option<daq_record::RecordReport>,
     /// Why `--record` failed, if it did (the loop went on without it).
     pub record_error: Option<String>,
     /// The serial link's figures (absent on the mock rig).

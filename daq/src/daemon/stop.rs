@@ -1,4 +1,4 @@
-//! The daemon's side of the stop socket ([`crate::ipc::stop`]): a thread
+//! The daemon's side of the stop socket ([`daq_ipc::stop`]): a thread
 //! that does nothing but accept `disarm`, count it for the loop, and answer
 //! once the loop has applied it.
 //!
@@ -19,11 +19,11 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::task::Shared;
-use crate::ipc::IpcConfig;
-use crate::ipc::stop::{
+use daq_core::supervisor::State;
+use daq_ipc::IpcConfig;
+use daq_ipc::stop::{
     DISARM_REQUEST, SOCKET_PATH_MAX, TOO_MANY_CONNECTIONS, accepted_line, socket_path,
 };
-use crate::supervisor::State;
 
 /// How long a client may take to send its request.
 const REQUEST_TIMEOUT: Duration = Duration::from_millis(100);

@@ -12,13 +12,12 @@ use rt_loop::{DeviceWait, Flow, LoopStats, Pacing, Periodic, TickInfo};
 use super::commands::{Outcome, Request};
 use super::relay::{Outgoing, Relay};
 use crate::config::Config;
-use crate::control::ControllerMode;
-use crate::excitation::Excitation;
-use crate::ipc::{
-    Event, Health, IPC_VERSION, TickState, command_kind, event_kind, flags, stop_code,
-};
-use crate::stack::{ControlStack, Reading, TickOutput};
-use crate::supervisor::{Observation, State, Supervisor, fault};
+use daq_core::control::ControllerMode;
+use daq_core::excitation::Excitation;
+use daq_core::stack::{ControlStack, Reading, TickOutput};
+use daq_core::supervisor::{Observation, State, Supervisor, fault};
+use daq_ipc::TripCauseInHealth;
+use daq_ipc::{Event, Health, IPC_VERSION, TickState, command_kind, event_kind, flags, stop_code};
 
 /// Commands the loop holds queued, and applies at most, in one tick.
 const COMMANDS_PER_TICK: usize = 32;
@@ -134,7 +133,7 @@ pub struct TaskOutput {
     /// Every fault bit that tripped during the run.
     pub faults_seen: u32,
     /// Why the run's first fault tripped (bits 0: none tripped).
-    pub first_cause: crate::trip::TripCause,
+    pub first_cause: daq_core::supervisor::TripCause,
     /// Whether the output was off when the loop ended.
     pub output_off: bool,
     /// The serial link's figures at the end (none on the mock rig).
@@ -164,7 +163,7 @@ pub struct RigTask {
     last_state: State,
     last_faults: u32,
     faults_seen: u32,
-    first_cause: crate::trip::TripCause,
+    first_cause: daq_core::supervisor::TripCause,
     sensor_errors: u64,
     publish_failures: u64,
     missing_streak: u32,
@@ -223,7 +222,7 @@ impl RigTask {
             last_state: State::Disabled,
             last_faults: 0,
             faults_seen: 0,
-            first_cause: crate::trip::TripCause::default(),
+            first_cause: daq_core::supervisor::TripCause::default(),
             sensor_errors: 0,
             publish_failures: 0,
             missing_streak: 0,
@@ -254,9 +253,11 @@ impl RigTask {
                     Outcome::Accepted("armed")
                 }
                 Err(e) => Outcome::Refused(match e {
-                    crate::supervisor::ArmRefusal::Faulted => "a fault is latched: clear it first",
-                    crate::supervisor::ArmRefusal::AlreadyArmed => "already armed",
-                    crate::supervisor::ArmRefusal::NotUpright => {
+                    daq_core::supervisor::ArmRefusal::Faulted => {
+                        "a fault is latched: clear it first"
+                    }
+                    daq_core::supervisor::ArmRefusal::AlreadyArmed => "already armed",
+                    daq_core::supervisor::ArmRefusal::NotUpright => {
                         "the body is not upright (beyond the arm window): hold it upright; the mock: stand-up, then arm"
                     }
                 }),
@@ -289,7 +290,7 @@ impl RigTask {
             }
             Request::SetController(mode) => {
                 self.config.control.mode = mode;
-                self.stack.select(&self.config, mode);
+                self.stack.select(&self.config.control, mode);
                 Outcome::Accepted(match mode {
                     ControllerMode::Joint => "joint controller",
                     ControllerMode::Operational => "operational controller",
@@ -315,7 +316,7 @@ impl RigTask {
                     }
                 }
                 if self.stack.controller().mode() == mode {
-                    self.stack.select(&self.config, mode);
+                    self.stack.select(&self.config.control, mode);
                 }
                 Outcome::Accepted("gains set")
             }
@@ -333,7 +334,7 @@ impl RigTask {
                 }
                 if let Some(e) = experiment {
                     self.config.control.mode = e.mode;
-                    self.stack.select(&self.config, e.mode);
+                    self.stack.select(&self.config.control, e.mode);
                     self.stack.set_compensation(e.compensation);
                 }
                 Outcome::Accepted("scenario started")

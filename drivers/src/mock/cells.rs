@@ -17,10 +17,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::CELL_COUNT;
-
-/// The nominal sensitivity of a cell channel, N per ADC count (datasheet
-/// figure the daemon's default calibration starts from).
-pub const NOMINAL_GAIN_N_PER_COUNT: f64 = 2.0e-4;
+pub use crate::NOMINAL_GAIN_N_PER_COUNT;
 
 /// The truth of the four cells and their plate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

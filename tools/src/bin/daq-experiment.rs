@@ -13,7 +13,7 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use daq::Config;
 use daq::experiment::{Experiment, experiments, find};
-use daq::record::{Recorder, Split};
+use daq_record::{Recorder, Split};
 use tools::plot::{Figure, draw_file};
 use tools::report::{ScenarioReport, to_json, to_markdown};
 use tools::{csv, tick};
@@ -135,15 +135,15 @@ fn run(args: Args) -> anyhow::Result<bool> {
         // The run ended at its duration, as a daemon's `--duration` says it
         // (docs/ipc.md, E4): readers then know the record is whole to its end.
         if let Some(last) = states.last() {
-            recorder.event(&daq::ipc::Event {
-                version: daq::ipc::IPC_VERSION,
-                kind: daq::ipc::event_kind::STOP,
+            recorder.event(&daq_ipc::Event {
+                version: daq_ipc::IPC_VERSION,
+                kind: daq_ipc::event_kind::STOP,
                 seq: 1,
                 time_ns: last.time_ns,
                 tick_seq: last.seq,
                 state: last.state,
                 faults: last.faults,
-                code: daq::ipc::stop_code::DURATION,
+                code: daq_ipc::stop_code::DURATION,
                 reserved: 0,
             })?;
         }

@@ -54,7 +54,7 @@ fn options(args: Args) -> Result<Options, String> {
     {
         return Err(format!(
             "--state-rate: expected ticks a second above 0 and at most 10000, got {}",
-            daq::config::readable(hz)
+            daq_core::check::readable(hz)
         ));
     }
     if let Some(s) = args.duration
@@ -62,7 +62,7 @@ fn options(args: Args) -> Result<Options, String> {
     {
         return Err(format!(
             "--duration: expected seconds above 0 and at most a year, got {}",
-            daq::config::readable(s)
+            daq_core::check::readable(s)
         ));
     }
     if !(16..=65_536).contains(&args.client_backlog) {

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 
 use clap::{Parser, Subcommand};
-use daq::record::{LogOptions, Part, Split, read_recording, record, recover};
+use daq_record::{LogOptions, Part, Split, read_recording, record, recover};
 use tools::cli::{ipc_config, parse_duration, parse_size, stop_flag};
 
 /// Record daqd to MCAP.
@@ -312,9 +312,9 @@ fn run(args: Args) -> Result<(), String> {
             println!("  gaps:    {} reported by the logger", rec.gap_reports);
             // A split file that continues a run: the ticks before its first
             // are in the earlier files, not lacking.
-            let mut coverage = daq::record::RecordReport {
-                continues: daq::record::split_continues(&rec.metadata),
-                ..daq::record::RecordReport::default()
+            let mut coverage = daq_record::RecordReport {
+                continues: daq_record::split_continues(&rec.metadata),
+                ..daq_record::RecordReport::default()
             };
             for tick in &rec.states {
                 coverage.count_tick(tick.seq);

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use crossterm::event::{self, Event, KeyCode, KeyModifiers};
 use daq::Config;
-use daq::ipc;
+use daq_ipc as ipc;
 use tools::cli::ipc_config;
 use tools::monitor::{MonitorState, draw};
 

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use daq::record::read_recording;
+use daq_record::read_recording;
 use tools::annotate;
 use tools::cli::half_base;
 use tools::plot::{Figure, draw_file};

@@ -13,8 +13,8 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use daq::ipc::{self, ConfigText};
-use daq::record::read_recording;
+use daq_ipc::{self as ipc, ConfigText};
+use daq_record::read_recording;
 use tools::cli::{ipc_config, stop_flag};
 
 /// Replay a recording on the IPC services.

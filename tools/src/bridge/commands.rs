@@ -16,8 +16,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use daq::Config;
-use daq::ipc::{self, Command, IpcConfig, Reply, command_kind};
-use daq::supervisor::{State, fault};
+use daq_core::supervisor::{State, fault};
+use daq_ipc::{self as ipc, Command, IpcConfig, Reply, command_kind};
 use foxglove::Schema;
 use foxglove::websocket::service::{Handler, Request, Responder, Service, ServiceSchema};
 use foxglove::websocket::{
@@ -532,7 +532,7 @@ mod tests {
             accepted: 0,
             ..Reply::default()
         };
-        r.reason = daq::ipc::to_fixed("|q| outside the arm window");
+        r.reason = daq_ipc::to_fixed("|q| outside the arm window");
         let e = answer(Ok(r)).unwrap_err();
         assert!(e.starts_with("refused by daqd: |q| outside"), "{e}");
     }

@@ -25,7 +25,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use daq::Config;
-use daq::ipc::{self, ConfigText, Event, Health, IpcConfig, TickState};
+use daq_ipc::{self as ipc, ConfigText, Event, Health, IpcConfig, TickState};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{SinkId, WebSocketServer};
 

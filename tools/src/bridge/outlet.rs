@@ -1,6 +1,6 @@
 //! The bridge's Foxglove channels and what goes out on each: the daemon's
 //! messages as the MCAP recorder writes them (its JSON encoding and JSON
-//! Schemas, [`daq::record::schema`]), logged at their ticks' times; the
+//! Schemas, [`daq_record::schema`]), logged at their ticks' times; the
 //! supervisor's state changes and faults on a `foxglove.Log` channel; and
 //! the bridge's own counts once a second. A client that subscribes to the
 //! configuration or the events gets the latest ones at once, as an
@@ -10,10 +10,11 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use daq::Config;
-use daq::ipc::text::{Severity, describe};
-use daq::ipc::{ConfigText, Event, Health, TickState};
-use daq::record::schema::{self, ChannelSchema, ConfigMessage};
-use daq::trip::TripCause;
+use daq_core::supervisor::TripCause;
+use daq_ipc::TripCauseInHealth;
+use daq_ipc::text::{Severity, describe};
+use daq_ipc::{ConfigText, Event, Health, TickState};
+use daq_record::schema::{self, ChannelSchema, ConfigMessage};
 use foxglove::schemas::{Log, Timestamp, log::Level};
 use foxglove::{Channel, ChannelBuilder, PartialMetadata, RawChannel, Schema, SinkId};
 use serde::Serialize;
@@ -258,7 +259,7 @@ impl Outlet {
             if self.decimation.loop_rate(hz) {
                 eprintln!(
                     "daq-foxglove: --state-rate is at or above the daemon's loop rate ({} Hz): every tick goes out",
-                    daq::config::readable(hz)
+                    daq_core::check::readable(hz)
                 );
             }
             self.daemon = config;

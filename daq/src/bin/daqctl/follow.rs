@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use clap::ValueEnum;
 use daq::Config;
-use daq::ipc::{self, ConfigText, Event, Health, TickState, text};
-use daq::record::schema::{self, ConfigMessage};
+use daq_ipc::{self as ipc, ConfigText, Event, Health, TickState, text};
+use daq_record::schema::{self, ConfigMessage};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc::Service as Ipc;
 

@@ -5,7 +5,7 @@
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
-use daq::ipc::TickState;
+use daq_ipc::TickState;
 use serde_json::Value;
 
 use super::follow::{Follow, Message};

@@ -5,7 +5,7 @@ use daq_core::calibration::{CellCalibration, Refusal, check_cells, ranges, refus
 use drivers::CELL_COUNT;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{describe_toml_error, read_text_file};
+use crate::toml_file::{describe_toml_error, read_text_file};
 
 /// The file's date an RFC 3339 time (`2026-12-13T05:10:00Z`, what
 /// `daq-calib` writes): a date that cannot be read cannot say which

@@ -42,11 +42,7 @@ use crate::calibration_file::{CalibrationError, CalibrationFile};
 /// configuration printed by `--print-config` is under 5 KiB).
 pub const CONFIG_FILE_MAX_BYTES: u64 = 1 << 20;
 
-/// Reads a text file of at most `limit` bytes, refusing anything but a
-/// regular file (a FIFO, a device such as /dev/zero, a directory) by name
-/// before it is opened, and never blocking on one put in its place
-/// meanwhile ([`drivers::textfile::read`]).
-pub use drivers::textfile::read as read_text_file;
+pub use crate::toml_file::{describe_toml_error, read_text_file};
 
 /// The largest stack the loop's thread may prefault, KiB: half the 2 MiB
 /// stack Rust gives a thread (prefaulting 8 MiB overflowed it and aborted
@@ -501,27 +497,6 @@ fn default_named(text: &str, error: ConfigError) -> ConfigError {
         )
     };
     ConfigError::Invalid { key, expected }
-}
-
-/// One line from a TOML error: `line L, column C: message (in [table])`.
-/// Every TOML file of the project (configuration, calibration, plan)
-/// reports its errors this way.
-pub fn describe_toml_error(text: &str, error: &toml::de::Error) -> String {
-    let message = error.message().trim();
-    let Some(span) = error.span() else {
-        return message.to_owned();
-    };
-    let before = &text[..span.start.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-    let table = before
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|t| format!(" (in {t})"))
-        .unwrap_or_default();
-    format!("line {line}, column {column}: {message}{table}")
 }
 
 #[cfg(test)]

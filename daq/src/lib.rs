@@ -30,6 +30,7 @@ pub mod config;
 pub mod daemon;
 pub mod experiment;
 pub mod lockstep;
+pub mod toml_file;
 
 pub use config::{Config, receive_config};
 pub use daq_core::ConfigError;

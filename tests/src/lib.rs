@@ -47,7 +47,7 @@ pub fn daemon_config(test: &str) -> Config {
 
 /// A daemon running in this process on its own thread.
 pub struct Daemon {
-    handle: JoinHandle<Result<RunSummary, String>>,
+    handle: JoinHandle<Result<RunSummary, daq::daemon::RunError>>,
     stop: Arc<AtomicBool>,
 }
 

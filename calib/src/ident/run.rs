@@ -49,7 +49,7 @@ pub fn record_run(config: Config, path: &Path) -> Result<(), String> {
         }),
         calibration: None,
     };
-    let summary = daq::daemon::run(config, &options, |_| {})?;
+    let summary = daq::daemon::run(config, &options, |_| {}).map_err(|e| e.to_string())?;
     if summary.fault_bits != 0 {
         return Err(format!(
             "the excitation run latched a fault ({}): lower [excitation] amplitude_v",

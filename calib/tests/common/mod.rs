@@ -15,7 +15,7 @@ use daq_ipc::{self as ipc, TickState};
 
 /// A daemon running on its own thread.
 pub struct Daemon {
-    handle: Option<JoinHandle<Result<RunSummary, String>>>,
+    handle: Option<JoinHandle<Result<RunSummary, daq::daemon::RunError>>>,
     stop: Arc<AtomicBool>,
     /// Its configuration.
     pub config: Config,
@@ -128,7 +128,10 @@ impl Daemon {
 
 /// Waits until the daemon on `config` publishes (however long a loaded
 /// machine takes to start it): its services exist then.
-fn wait_for_a_tick(config: &Config, daemon: &JoinHandle<Result<RunSummary, String>>) {
+fn wait_for_a_tick(
+    config: &Config,
+    daemon: &JoinHandle<Result<RunSummary, daq::daemon::RunError>>,
+) {
     let node = ipc::node(&config.ipc, "calib_test_start").unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {

@@ -16,7 +16,8 @@
 //! );
 //! ```
 
-use super::{SupervisorConfig, fault};
+use super::fault;
+use super::limits::SupervisorConfig;
 
 /// What the supervisor saw in the tick that latched a fault (the first
 /// trip after a clear; later trips add bits, not causes).

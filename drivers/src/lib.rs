@@ -9,11 +9,12 @@
 //! failure, so the loop never allocates to report one.
 //!
 //! Without its default `std` feature the crate is `no_std`: the traits, the
-//! error and the DAQ board's wire protocol ([`protocol`]), for the board's
-//! firmware to share.
+//! error, the DAQ board's wire protocol ([`protocol`]) and its logic
+//! ([`board`]), for the board's firmware to share.
 
 #![cfg_attr(not(feature = "std"), no_std)]
 
+pub mod board;
 #[cfg(feature = "std")]
 pub mod board_sim;
 mod error;

@@ -95,7 +95,8 @@ pub enum Event {
     Rejected,
     /// The bridge began to drive.
     OutputEnabled,
-    /// The bridge opened after driving (command, trip or a hello).
+    /// The bridge opened after driving, on a COMMAND or a HOST_HELLO (a
+    /// trip says so with its own event).
     OutputDisabled,
     /// The watchdog opened the bridge and latched (FAULT 2 sent).
     WatchdogTripped {

@@ -1,8 +1,8 @@
 //! What the host sends, acted on as it comes: HOST_HELLO, COMMAND,
 //! CLEAR_FAULT (docs/protocol.md B1-B3, B5, B7).
 
-use super::board::Board;
 use super::hal::{Event, HBridge, Outbox};
+use super::state::Board;
 use crate::CELL_COUNT;
 use crate::protocol::{BoardHello, Command, HostHello, Message, fault_code, feeds_watchdog};
 

@@ -15,14 +15,14 @@
 //! periods). The watchdog counts those periods; the [`Clock`] gives only
 //! the samples' timestamps.
 
-mod board;
 mod config;
 mod hal;
 mod input;
 mod period;
+mod state;
 
-pub use board::Board;
 pub use config::{BoardConfig, ConfigError};
 pub use hal::{
     CellAdc, Clock, CurrentSense, Event, HBridge, Hal, Outbox, Quadrature, SensorFailed,
 };
+pub use state::Board;

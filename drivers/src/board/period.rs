@@ -1,8 +1,8 @@
 //! One sample period: the watchdog (B6), the current limit (B8), the
 //! sensors' failures (FAULT 3, 4) and the sample (B4, status bits).
 
-use super::board::Board;
 use super::hal::{Event, Hal, Outbox};
+use super::state::Board;
 use crate::CELL_COUNT;
 use crate::protocol::{Message, Sample, fault_code, status};
 
@@ -37,7 +37,7 @@ impl Board {
             return;
         }
         let since_ms = (waited * 1000 / u64::from(self.config.sample_rate_hz)) as u32;
-        self.open_bridge(hal, out);
+        self.stop_driving(hal);
         self.trips |= status::WATCHDOG_TRIPPED;
         out.event(Event::WatchdogTripped { since_ms });
         self.report(fault_code::WATCHDOG, since_ms, out);

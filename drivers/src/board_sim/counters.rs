@@ -135,6 +135,13 @@ impl Shared {
         }
     }
 
+    /// Keeps the largest armature current seen, A.
+    pub(super) fn peak_current(&self, amps: f64) {
+        if amps > f64::from_bits(self.peak_current_a.load(Ordering::Relaxed)) {
+            self.peak_current_a.store(amps.to_bits(), Ordering::Relaxed);
+        }
+    }
+
     pub(super) fn record_answer(&self, took: Duration) {
         let ns = took.as_nanos().min(u128::from(u64::MAX)) as u64;
         let bin = ((ns / 1000 / ANSWER_BIN_US) as usize).min(ANSWER_BINS);

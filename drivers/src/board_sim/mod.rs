@@ -30,7 +30,10 @@
 mod counters;
 mod events;
 mod firmware;
+mod plant;
+mod port;
 mod pty;
+mod uplink;
 mod wire;
 
 pub use counters::SimCounters;
@@ -45,7 +48,9 @@ use std::thread::JoinHandle;
 use crate::mock::{MockConfig, MockRig};
 use crate::protocol::{PROTOCOL_VERSION, fault_code, status};
 use counters::Shared;
-use firmware::{Board, Clock, MemoryPort, PtyPort};
+use firmware::Board;
+use plant::TimeBase;
+use port::{MemoryPort, PtyPort};
 
 /// The emulated board.
 #[derive(Debug, Clone, PartialEq)]
@@ -189,10 +194,11 @@ impl BoardSim {
             config.clone(),
             rig,
             PtyPort::new(pty),
-            Clock::Real(std::time::Instant::now()),
+            TimeBase::Real(std::time::Instant::now()),
             Arc::clone(&shared),
             on_event,
-        );
+        )
+        .map_err(BoardSimError::Invalid)?;
         let (granted_tx, granted) = std::sync::mpsc::sync_channel(1);
         let priority = config.fifo_priority;
         let thread = std::thread::Builder::new()
@@ -333,17 +339,18 @@ impl Firmware {
             config,
             rig,
             MemoryPort::default(),
-            Clock::Stepped,
+            TimeBase::Stepped,
             Arc::clone(&shared),
             Box::new(on_event) as Box<dyn FnMut(SimEvent) + Send>,
-        );
+        )
+        .map_err(BoardSimError::Invalid)?;
         Ok(Self { board, shared })
     }
 
     /// Bytes from the host, acted on at once (as the board's UART
     /// interrupt would): a HOST_HELLO is answered, a COMMAND applied.
     pub fn receive(&mut self, bytes: &[u8]) {
-        self.board.port.from_host.extend(bytes);
+        self.board.uplink.port.from_host.extend(bytes);
         self.board.receive();
     }
 
@@ -356,7 +363,7 @@ impl Firmware {
     /// Everything the board has sent since the last call, delimiters
     /// included.
     pub fn take_sent(&mut self) -> Vec<u8> {
-        std::mem::take(&mut self.board.port.to_host)
+        std::mem::take(&mut self.board.uplink.port.to_host)
     }
 
     /// Makes the board report a fault of its own at the next period (as

@@ -109,7 +109,7 @@ impl Board {
         if !self.driving || self.trips & status::OVERCURRENT != 0 {
             return;
         }
-        self.open_bridge(bridge, out);
+        self.stop_driving(bridge);
         self.trips |= status::OVERCURRENT;
         self.report(fault_code::OVERCURRENT, current_ma, out);
         out.event(Event::Overcurrent { current_ma });
@@ -128,7 +128,7 @@ impl Board {
         out: &mut impl Outbox,
     ) {
         if bits & status::TRIPS != 0 {
-            self.open_bridge(bridge, out);
+            self.stop_driving(bridge);
             self.trips |= bits & status::TRIPS;
         }
         self.pulse_status |= bits & !status::TRIPS;
@@ -144,12 +144,17 @@ impl Board {
         self.seq = seq;
     }
 
-    /// Opens the bridge (a command, a trip, a hello).
+    /// Opens the bridge on a command or a hello.
     pub(super) fn open_bridge(&mut self, bridge: &mut impl HBridge, out: &mut impl Outbox) {
-        bridge.open();
         if self.driving {
             out.event(Event::OutputDisabled);
         }
+        self.stop_driving(bridge);
+    }
+
+    /// Opens the bridge for a trip (whose own event says so).
+    pub(super) fn stop_driving(&mut self, bridge: &mut impl HBridge) {
+        bridge.open();
         self.driving = false;
         self.duty = 0;
     }

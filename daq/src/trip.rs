@@ -107,7 +107,7 @@ impl TripCause {
                     .to_owned()
             }
             fault::BOARD if board.intersects(B::SAMPLING) && !board.intersects(B::PROTOCOL) => {
-                "the DAQ board's samples broke the protocol: their seq went back without a hello (a board reset?), jumped further than the board's clock allows, or came faster than its hello's sample rate (docs/protocol.md, Samples)"
+                "the DAQ board's samples broke the protocol: their seq went back without a hello (a board reset?), jumped further than the board's clock allows, or came faster than its hello's sample rate (docs/protocol.md, H9)"
                     .to_owned()
             }
             fault::BOARD => {

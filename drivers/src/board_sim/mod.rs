@@ -38,6 +38,7 @@ mod wire;
 
 pub use counters::SimCounters;
 pub use events::SimEvent;
+pub use pty::check_link;
 pub use wire::WireFaults;
 
 use std::path::{Path, PathBuf};

@@ -35,6 +35,12 @@ impl Pty {
             .map_err(|e| BoardSimError::Pty(format!("cannot set the pty non-blocking: {e}")))?;
         if let Some(link) = link {
             let tmp = link.with_extension("daq-board-sim.tmp");
+            for path in [link, tmp.as_path()] {
+                check_link(path).map_err(|reason| BoardSimError::Link {
+                    link: path.to_path_buf(),
+                    reason,
+                })?;
+            }
             let _ = std::fs::remove_file(&tmp);
             std::os::unix::fs::symlink(&path, &tmp)
                 .and_then(|()| std::fs::rename(&tmp, link))
@@ -71,5 +77,34 @@ impl Drop for Pty {
         {
             let _ = std::fs::remove_file(link);
         }
+    }
+}
+
+/// Whether the emulator may (re)place its link at `path`: nothing is there,
+/// or a symbolic link to a pty (`/dev/pts/...`, as an emulator before this
+/// one made it). Anything else (a file, a folder, another link) is the
+/// user's, and is kept.
+pub fn check_link(path: &Path) -> Result<(), String> {
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(format!("cannot look at it: {e}")),
+        Ok(m) if m.file_type().is_symlink() => match std::fs::read_link(path) {
+            Ok(target) if target.starts_with("/dev/pts/") => Ok(()),
+            Ok(target) => Err(format!(
+                "exists and is a link to {}, not one daq-board-sim made (a link to a pty, /dev/pts/N); it is kept",
+                target.display()
+            )),
+            Err(e) => Err(format!("cannot read the link: {e}")),
+        },
+        Ok(m) => Err(format!(
+            "exists and is {}, not a link daq-board-sim made (a link to a pty, /dev/pts/N); it is kept",
+            if m.is_dir() {
+                "a folder"
+            } else if m.is_file() {
+                "a regular file"
+            } else {
+                "a special file"
+            }
+        )),
     }
 }

@@ -168,6 +168,14 @@ fn status(t: f64, c: &SimCounters) -> String {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // A path that is not the emulator's own link is the user's: refused
+    // before anything is opened, the file kept (a usage error).
+    if let Some(link) = &args.link
+        && let Err(reason) = drivers::board_sim::check_link(link)
+    {
+        eprintln!("daq-board-sim: --link {}: {reason}", link.display());
+        return ExitCode::from(2);
+    }
     let config = match board_config(&args) {
         Ok(c) => c,
         Err(e) => {

@@ -49,8 +49,10 @@ impl HBridge for Pins {
         self.bridge = Some(duty);
         self.drives.push(duty);
     }
+    /// An open bridge carries no current.
     fn open(&mut self) {
         self.bridge = None;
+        self.current_ma = 0;
     }
 }
 impl CurrentSense for Pins {

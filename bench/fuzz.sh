@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
-# Fuzzes the DAQ board protocol's frame decoder with cargo fuzz (libFuzzer,
-# AddressSanitizer) for a set time; fails on any crash, panic or broken
-# round trip (drivers/fuzz/fuzz_targets/decoder.rs).
+# Fuzzes, with cargo fuzz (libFuzzer, AddressSanitizer), each for a set
+# time: the DAQ board protocol's frame decoder (a crash, a panic or a broken
+# round trip fails; drivers/fuzz/fuzz_targets/decoder.rs) and the board
+# logic's input path, any host bytes between sample periods (a panic, a
+# drive outside a session, with a trip latched or without a fresh COMMAND,
+# a bad frame sent or a broken sample schedule fails;
+# drivers/fuzz/fuzz_targets/board.rs).
 #
-#   bench/fuzz.sh [SECONDS]     default 60
+#   bench/fuzz.sh [SECONDS]     default 60, per target
 #
 # cargo fuzz needs nightly compiler flags (-Z sanitizer); this machine has
 # only the stable toolchain, so the script sets RUSTC_BOOTSTRAP=1 for the
@@ -19,14 +23,16 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "bench/fuzz.sh: installing cargo-fuzz" >&2
   cargo install --locked cargo-fuzz --version 0.13.2
 fi
-log="$(mktemp)"
-status=0
-RUSTC_BOOTSTRAP=1 cargo fuzz run decoder -- -max_total_time="$seconds" -print_final_stats=1 >"$log" 2>&1 || status=$?
-grep -E '^(Done|stat::number_of_executed_units|stat::peak_rss_mb)' "$log" || true
-if [ "$status" -ne 0 ]; then
-  tail -40 "$log" >&2
-  echo "bench/fuzz.sh: cargo fuzz failed (exit $status); inputs that failed are in drivers/fuzz/artifacts/decoder/" >&2
-  exit 1
-fi
-rm -f "$log"
-echo "bench/fuzz.sh: decoder fuzzed for ${seconds} s, clean"
+for target in decoder board; do
+  log="$(mktemp)"
+  status=0
+  RUSTC_BOOTSTRAP=1 cargo fuzz run "$target" -- -max_total_time="$seconds" -print_final_stats=1 >"$log" 2>&1 || status=$?
+  grep -E '^(Done|stat::number_of_executed_units|stat::peak_rss_mb)' "$log" || true
+  if [ "$status" -ne 0 ]; then
+    tail -40 "$log" >&2
+    echo "bench/fuzz.sh: cargo fuzz failed on $target (exit $status); inputs that failed are in drivers/fuzz/artifacts/$target/" >&2
+    exit 1
+  fi
+  rm -f "$log"
+  echo "bench/fuzz.sh: $target fuzzed for ${seconds} s, clean"
+done

@@ -1,5 +1,9 @@
 //! The DAQ board, emulated: the firmware's behaviour of `docs/protocol.md`
-//! served on a pseudo-terminal, with the simulated rig as its plant.
+//! served on a pseudo-terminal, with the simulated rig as its plant. That
+//! behaviour is the board logic a firmware runs ([`crate::board`]), with
+//! the mock rig as its hardware and the pty as its wire; what is the
+//! emulator's own is its clock, the wire's faults, the injected faults and
+//! the operator's hand on the body (below).
 //!
 //! It runs its own sample clock (1 kHz by default) on its own thread,
 //! answers HOST_HELLO, streams samples, applies each COMMAND's duty to the

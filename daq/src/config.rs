@@ -187,6 +187,16 @@ pub const BLIND_DRIVE_MAX_S: f64 = 0.05;
 /// a fall time constant `sqrt(height / g)` = 0.14 s.
 pub const ZMP_OUTSIDE_MAX_S: f64 = 0.1;
 
+/// The simulated rig's default tolerance of missed deadlines in a row, s
+/// (`supervisor.timing_fault_ticks` when the file does not set it): half
+/// the [`crate::supervisor::SIMULATED_TIMING_MAX_S`] it may be set to, well
+/// beyond the 5-70 ms a desktop or VM kernel stalls a thread.
+pub const SIMULATED_TIMING_DEFAULT_S: f64 = 0.5;
+
+/// The excitation's default amplitude as a share of `control.v_max` (3 V
+/// of the paper's 24 V; half the quarter it may be set to).
+pub const EXCITATION_SHARE_DEFAULT: f64 = 0.125;
+
 /// The most ticks a count of `limit_s` seconds may be at `rate_hz` (at least
 /// one).
 pub fn ticks_within(limit_s: f64, rate_hz: f64) -> u32 {
@@ -662,23 +672,82 @@ impl Config {
         Self::from_toml_str(DEFAULT_TOML).map_err(|e| format!("embedded default: {e}"))
     }
 
-    /// Parses and validates a configuration from TOML text.
+    /// Parses and validates a configuration from TOML text; every key the
+    /// text does not set takes the default of the rig it names
+    /// ([`Config::fill_rig_defaults`]).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Syntax(describe_toml_error(text, &e)))?;
+        Self::from_toml_str_for_rig(text, |_| {})
+    }
+
+    /// [`Config::from_toml_str`] with the rig the text names changed by
+    /// `rig` (a command line's `--driver`) before the defaults follow it.
+    pub fn from_toml_str_for_rig(
+        text: &str,
+        rig: impl FnOnce(&mut DriverConfig),
+    ) -> Result<Self, ConfigError> {
+        let mut config: Config = toml::from_str(text)
+            .map_err(|e| ConfigError::Syntax(describe_config_toml_error(text, &e)))?;
+        rig(&mut config.driver);
+        let table: toml::Table = toml::from_str(text).unwrap_or_default();
+        config.fill_rig_defaults(&table);
         config.validate().map_err(|e| default_named(text, e))?;
         Ok(config)
     }
 
+    /// The one rule for defaults, the same with or without a file: a key
+    /// that `table` does not set follows the rig it drives. On the
+    /// simulated rig (`[driver] kind = "mock"`, the default) the
+    /// supervisor arms at start and tolerates [`SIMULATED_TIMING_DEFAULT_S`]
+    /// of missed deadlines and [`BLIND_DRIVE_MAX_S`] of failed reads (a
+    /// desktop kernel stalls; only the simulated body can fall); a serial
+    /// board keeps the lab's limits (the struct defaults: 5 ticks each, no
+    /// arm at start) and the board's clock paces the loop. On either, the
+    /// excitation's amplitude is [`EXCITATION_SHARE_DEFAULT`] of
+    /// `control.v_max` (3 V of the paper's 24 V).
+    pub fn fill_rig_defaults(&mut self, table: &toml::Table) {
+        let rate_hz = self.loop_.rate_hz;
+        match self.driver {
+            DriverConfig::Mock => {
+                let s = &mut self.supervisor;
+                if !sets(table, "supervisor.arm_at_start") {
+                    s.arm_at_start = true;
+                }
+                if !sets(table, "supervisor.timing_fault_ticks") {
+                    s.timing_fault_ticks = ticks_within(SIMULATED_TIMING_DEFAULT_S, rate_hz);
+                }
+                if !sets(table, "supervisor.sensor_fail_ticks") {
+                    s.sensor_fail_ticks = ticks_within(BLIND_DRIVE_MAX_S, rate_hz);
+                }
+            }
+            DriverConfig::Serial(_) => {
+                if !sets(table, "loop.pacing") {
+                    self.loop_.pacing = PacingConfig::Device;
+                }
+            }
+        }
+        if !sets(table, "excitation.amplitude_v") {
+            self.excitation.amplitude_v = EXCITATION_SHARE_DEFAULT * self.control.v_max;
+        }
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigFileError> {
+        Self::load_for_rig(path, |_| {})
+    }
+
+    /// [`Config::load`] with the file's rig changed by `rig` (a command
+    /// line's `--driver`) before the defaults follow it.
+    pub fn load_for_rig(
+        path: &Path,
+        rig: impl FnOnce(&mut DriverConfig),
+    ) -> Result<Self, ConfigFileError> {
         let fail = |error| ConfigFileError {
             path: path.to_path_buf(),
             error,
         };
         let text = read_text_file(path, CONFIG_FILE_MAX_BYTES)
             .map_err(|e| fail(ConfigFileProblem::Read(e)))?;
-        Self::from_toml_str(&text).map_err(|e| fail(e.into()))
+        Self::from_toml_str_for_rig(&text, rig).map_err(|e| fail(e.into()))
     }
 
     /// The calibration the daemon starts with, and its hash: the file that
@@ -808,13 +877,7 @@ fn default_named(text: &str, error: ConfigError) -> ConfigError {
         return error;
     };
     let table: toml::Table = toml::from_str(text).unwrap_or_default();
-    let mut parts = key.split('.');
-    let set = parts
-        .next()
-        .and_then(|first| table.get(first))
-        .and_then(|v| parts.try_fold(v, |v, part| v.get(part)))
-        .is_some();
-    let expected = if set {
+    let expected = if sets(&table, &key) {
         expected
     } else {
         format!(
@@ -822,6 +885,32 @@ fn default_named(text: &str, error: ConfigError) -> ConfigError {
         )
     };
     ConfigError::Invalid { key, expected }
+}
+
+/// Whether `table` sets the dotted `key` (`supervisor.timing_fault_ticks`).
+fn sets(table: &toml::Table, key: &str) -> bool {
+    let mut parts = key.split('.');
+    parts
+        .next()
+        .and_then(|first| table.get(first))
+        .and_then(|v| parts.try_fold(v, |v, part| v.get(part)))
+        .is_some()
+}
+
+/// A configuration's TOML error as [`describe_toml_error`] says it, except
+/// that a section written as an array of tables (`[[loop]]`) is named as
+/// the table it is: the configuration has no arrays of tables.
+fn describe_config_toml_error(text: &str, error: &toml::de::Error) -> String {
+    let header = text.lines().enumerate().find_map(|(i, line)| {
+        let name = line.trim().strip_prefix("[[")?.split("]]").next()?.trim();
+        Some((i + 1, name.to_owned()))
+    });
+    match header {
+        Some((line, name)) => format!(
+            "line {line}: [[{name}]]: {name} is a table, written [{name}], not an array of tables"
+        ),
+        None => describe_toml_error(text, error),
+    }
 }
 
 /// One line from a TOML error: `line L, column C: message (in [table])`.
@@ -851,14 +940,16 @@ mod tests {
 
     #[test]
     fn a_default_that_the_files_settings_do_not_fit_is_named_as_the_default() {
-        let e = refusal("[loop]\nrate_hz = 10\n");
+        let e = refusal("[loop]\nrate_hz = 10\n[driver]\nkind = \"serial\"\n");
         assert!(
             e.starts_with("supervisor.sensor_fail_ticks: expected 1 to 1 ticks")
                 && e.ends_with("got 5 (its default: the file does not set it; write supervisor.sensor_fail_ticks for these settings)"),
             "{e}"
         );
         // A value the file sets is refused as it was.
-        let e = refusal("[loop]\nrate_hz = 10\n[supervisor]\nsensor_fail_ticks = 5\n");
+        let e = refusal(
+            "[loop]\nrate_hz = 10\n[supervisor]\nsensor_fail_ticks = 5\n[driver]\nkind = \"serial\"\n",
+        );
         assert!(e.ends_with("got 5"), "{e}");
     }
 
@@ -931,10 +1022,16 @@ mod tests {
     #[test]
     fn a_serial_driver_needs_device_pacing_and_a_port() {
         let serial = "[driver]\nkind = \"serial\"\nport = \"/dev/ttyACM0\"\n";
-        let e = Config::from_toml_str(serial).unwrap_err();
+        // Device pacing is a serial board's default; timer pacing is refused.
+        assert_eq!(
+            Config::from_toml_str(serial).unwrap().loop_.pacing,
+            PacingConfig::Device
+        );
+        let e =
+            Config::from_toml_str(&format!("[loop]\npacing = \"timer\"\n{serial}")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "loop.pacing: expected \"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop) (its default: the file does not set it; write loop.pacing for these settings)"
+            "loop.pacing: expected \"device\" with [driver] kind = \"serial\" (the board's sample clock paces the loop)"
         );
         let c = Config::from_toml_str(&format!("[loop]\npacing = \"device\"\n{serial}")).unwrap();
         let DriverConfig::Serial(s) = &c.driver else {

@@ -81,9 +81,8 @@ fn a_timing_fault_explains_itself_and_the_fallen_body_stands_up_again() {
     std::fs::write(
         &config,
         format!(
-            "{}\n[mock.fault]\nkind = \"stall\"\nstart_s = 1.0\nduration_ms = 300.0\n",
+            "{}\n[supervisor]\ntiming_fault_ticks = 50\n[mock.fault]\nkind = \"stall\"\nstart_s = 1.0\nduration_ms = 300.0\n",
             daq::config::DEFAULT_TOML
-                .replace("timing_fault_ticks = 500", "timing_fault_ticks = 50")
         ),
     )
     .unwrap();

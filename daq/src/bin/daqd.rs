@@ -85,8 +85,17 @@ struct Args {
 }
 
 fn effective_config(args: &Args) -> Result<Config, String> {
+    // A file's defaults follow the rig the command line chooses, as they
+    // would if the file named it.
     let mut config = match &args.config {
-        Some(path) => Config::load(path).map_err(|e| e.to_string())?,
+        Some(path) => Config::load_for_rig(path, |driver| match args.driver.as_deref() {
+            Some("serial") if !matches!(driver, DriverConfig::Serial(_)) => {
+                *driver = DriverConfig::Serial(SerialDriverConfig::default());
+            }
+            Some("mock") => *driver = DriverConfig::Mock,
+            _ => {}
+        })
+        .map_err(|e| e.to_string())?,
         None => Config::embedded_default()?,
     };
     if let Some(name) = &args.scenario {

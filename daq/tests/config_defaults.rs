@@ -1,0 +1,167 @@
+//! One rule for defaults, the same with or without a file: every key a
+//! file does not set follows the rig it drives (`daqd --print-config`
+//! shows the values), and a file's mistakes are named by their section.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn daqd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_daqd"))
+}
+
+fn temp(name: &str, text: &str) -> PathBuf {
+    let path = std::env::temp_dir().join(format!("daqd-defaults-{}-{name}", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `daqd --print-config` with `args`: the printed configuration, parsed.
+fn printed(args: &[&std::ffi::OsStr]) -> toml::Table {
+    let out = daqd().args(args).arg("--print-config").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    toml::from_str(&text).unwrap()
+}
+
+/// The supervisor's rig-dependent values: (arm_at_start, timing_fault_ticks, sensor_fail_ticks).
+fn limits(config: &toml::Table) -> (bool, i64, i64) {
+    let s = &config["supervisor"];
+    (
+        s["arm_at_start"].as_bool().unwrap(),
+        s["timing_fault_ticks"].as_integer().unwrap(),
+        s["sensor_fail_ticks"].as_integer().unwrap(),
+    )
+}
+
+#[test]
+fn a_one_line_file_of_the_mock_gets_the_same_limits_as_no_file() {
+    let without = printed(&[]);
+    assert_eq!(limits(&without), (true, 500, 50));
+    let one = temp("one.toml", "[mock.disturbance]\nkind = \"none\"\n");
+    let with = printed(&["--config".as_ref(), one.as_os_str()]);
+    assert_eq!(limits(&with), limits(&without));
+    assert_eq!(with["mock"]["disturbance"]["kind"].as_str(), Some("none"));
+    // An empty file is the embedded default but for its E2 load.
+    let empty = temp("empty.toml", "");
+    let mut with = printed(&["--config".as_ref(), empty.as_os_str()]);
+    let mut without = without;
+    with["mock"].as_table_mut().unwrap().remove("disturbance");
+    without["mock"]
+        .as_table_mut()
+        .unwrap()
+        .remove("disturbance");
+    assert_eq!(with, without);
+    // The limits are times: at 100 Hz the same half second and 50 ms.
+    let slow = temp(
+        "slow.toml",
+        "[loop]\nrate_hz = 100\n[estimator]\nvelocity_cutoff_hz = 20\n",
+    );
+    assert_eq!(
+        limits(&printed(&["--config".as_ref(), slow.as_os_str()])),
+        (true, 50, 5)
+    );
+    for f in [one, empty, slow] {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+#[test]
+fn a_serial_board_gets_the_labs_limits_and_device_pacing_with_or_without_the_driver_flag() {
+    let serial = temp("serial.toml", "[driver]\nkind = \"serial\"\n");
+    let c = printed(&["--config".as_ref(), serial.as_os_str()]);
+    assert_eq!(limits(&c), (false, 5, 5));
+    assert_eq!(c["loop"]["pacing"].as_str(), Some("device"));
+    // A file of the mock given `--driver serial` is a file of the board.
+    let mock = temp("mock.toml", "[control]\nmode = \"joint\"\n");
+    let c = printed(&[
+        "--config".as_ref(),
+        mock.as_os_str(),
+        "--driver".as_ref(),
+        "serial".as_ref(),
+    ]);
+    assert_eq!(limits(&c), (false, 5, 5));
+    assert_eq!(c["loop"]["pacing"].as_str(), Some("device"));
+    // What the file sets stays as it is.
+    let set = temp(
+        "set.toml",
+        "[driver]\nkind = \"serial\"\n[supervisor]\narm_at_start = true\ntiming_fault_ticks = 20\n",
+    );
+    assert_eq!(
+        limits(&printed(&["--config".as_ref(), set.as_os_str()])),
+        (true, 20, 5)
+    );
+    for f in [serial, mock, set] {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+#[test]
+fn the_excitations_default_amplitude_follows_v_max() {
+    let low = temp("vmax.toml", "[control]\nv_max = 2.8\n");
+    let c = printed(&["--config".as_ref(), low.as_os_str()]);
+    assert_eq!(c["excitation"]["amplitude_v"].as_float(), Some(0.35));
+    assert_eq!(
+        printed(&[])["excitation"]["amplitude_v"].as_float(),
+        Some(3.0)
+    );
+    // Set beyond a quarter of v_max, it is still refused, by its key.
+    let set = temp(
+        "vmax-set.toml",
+        "[control]\nv_max = 2.8\n[excitation]\namplitude_v = 3\n",
+    );
+    let out = daqd()
+        .arg("--config")
+        .arg(&set)
+        .arg("--print-config")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("excitation.amplitude_v: expected a voltage above 0 and at most 0.7 V"),
+        "{err}"
+    );
+    for f in [low, set] {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+#[test]
+fn a_section_written_as_an_array_of_tables_is_named() {
+    for (text, line, name) in [
+        ("[[loop]]\n", 1, "loop"),
+        (
+            "[control]\nmode = \"joint\"\n[[supervisor]]\nramp_s = 0.1\n",
+            3,
+            "supervisor",
+        ),
+        (
+            "[[mock.disturbance]]\nkind = \"none\"\n",
+            1,
+            "mock.disturbance",
+        ),
+    ] {
+        let file = temp("array.toml", text);
+        let out = daqd()
+            .arg("--config")
+            .arg(&file)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {err}");
+        assert_eq!(
+            err.trim_end(),
+            format!(
+                "daqd: {}: line {line}: [[{name}]]: {name} is a table, written [{name}], not an array of tables",
+                file.display()
+            ),
+            "{text}"
+        );
+        let _ = std::fs::remove_file(file);
+    }
+}

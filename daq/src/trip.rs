@@ -45,6 +45,10 @@ pub struct TripCause {
     pub longest_stall_ns: u64,
 }
 
+/// The way out when the angle still reads off once the body stands (an
+/// encoder glitch, counts lost): arm would refuse it for ever.
+const ZERO_ENCODER: &str = "if it then stands but the angle still reads off (an encoder glitch), daqctl zero-encoder before arm";
+
 impl TripCause {
     /// The cause as the health report carries it.
     pub fn from_health(h: &Health) -> Self {
@@ -156,11 +160,11 @@ impl TripCause {
         match (upright, simulated) {
             (true, _) => clear.to_owned(),
             (false, true) => format!(
-                "{clear}; the simulated body lies at {:.0} deg: daqctl stand-up first",
+                "{clear}; the simulated body lies at {:.0} deg: daqctl stand-up first; {ZERO_ENCODER}",
                 q_now.to_degrees()
             ),
             (false, false) => format!(
-                "{clear}; the body lies at {:.0} deg: stand it up by hand first (arm takes |q| <= supervisor.arm_window_deg = {})",
+                "{clear}; the body lies at {:.0} deg: stand it up by hand first (arm takes |q| <= supervisor.arm_window_deg = {}); {ZERO_ENCODER}",
                 q_now.to_degrees(),
                 limits.arm_window_deg
             ),
@@ -249,8 +253,16 @@ mod tests {
             "output off; to go on: daqctl clear-fault, then daqctl arm"
         );
         assert!(
-            TripCause::way_out(1.57, &c, true).ends_with("lies at 90 deg: daqctl stand-up first")
+            TripCause::way_out(1.57, &c, true).contains("lies at 90 deg: daqctl stand-up first; ")
         );
+        // After an encoder glitch the angle reads off while the body stands.
+        for simulated in [true, false] {
+            assert!(
+                TripCause::way_out(0.5, &c, simulated).ends_with(
+                    "if it then stands but the angle still reads off (an encoder glitch), daqctl zero-encoder before arm"
+                )
+            );
+        }
         assert!(TripCause::way_out(-1.57, &c, false).contains("stand it up by hand first"));
     }
 }

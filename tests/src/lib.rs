@@ -153,20 +153,16 @@ pub fn assert_no_gap(states: &[TickState]) {
     }
 }
 
-/// Whether python3 can import `module` (the official package that a test
-/// reads our output with). Where `DAQ_REQUIRE_PYTHON` is set (CI) a missing
-/// one fails the test; elsewhere the test says it skips.
-pub fn python_has(module: &str, pip: &str) -> bool {
+/// python3 must import `module` (the official package that a test reads
+/// our output with): a test without it fails saying how to install it,
+/// never passes unrun.
+pub fn require_python_module(module: &str, pip: &str) {
     let have = std::process::Command::new("python3")
         .args(["-c", &format!("import {module}")])
         .output()
         .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import {module}"
-        );
-        eprintln!("skipped: python3 has no {module} package (pip install {pip})");
-    }
-    have
+    assert!(
+        have,
+        "python3 cannot import {module}: this test reads our output with it; install it with `pip install {pip}` (.ci/run does)"
+    );
 }

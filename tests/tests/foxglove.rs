@@ -5,9 +5,8 @@
 //! nothing of its own; it subscribes to every channel the bridge
 //! advertises and decodes every message by the schema advertised with it.
 //!
-//! CI installs the client (`.ci/run`); there (`CI=true` or
-//! `DAQ_REQUIRE_NODE`) a missing node or package fails these tests.
-//! Elsewhere each test says what is missing and passes without running.
+//! CI installs the client (`.ci/run`); anywhere, a missing node or package
+//! fails these tests with the command that installs it.
 //! The binaries come from the target directory (`cargo test --workspace`
 //! builds them; alone: `cargo build -p daq -p tools --bins`).
 
@@ -65,11 +64,9 @@ fn client_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("foxglove")
 }
 
-/// Whether node and the client's packages are here. Missing under CI, the
-/// test fails saying what is missing; elsewhere it says it skips.
-fn client_ready() -> bool {
-    let required = std::env::var("CI").is_ok_and(|v| v == "true")
-        || std::env::var_os("DAQ_REQUIRE_NODE").is_some();
+/// Node and the client's packages must be here: a test without them fails
+/// saying what is missing and how to install it, never passes unrun.
+fn require_client() {
     let modules = client_dir().join("node_modules");
     let missing = match Command::new("node").arg("--version").output() {
         Err(e) => Some(format!("node cannot be run ({e})")),
@@ -78,16 +75,10 @@ fn client_ready() -> bool {
             .find(|p| !modules.join(p).join("package.json").exists())
             .map(|p| format!("{p} is not installed in {}", modules.display())),
     };
-    match missing {
-        None => true,
-        Some(what) => {
-            assert!(
-                !required,
-                "{what}: npm ci --prefix tests/foxglove (CI requires it)"
-            );
-            eprintln!("skipped: {what} (npm ci --prefix tests/foxglove)");
-            false
-        }
+    if let Some(what) = missing {
+        panic!(
+            "{what}: this test reads daq-foxglove with the official client; install it with `npm ci --prefix tests/foxglove` (.ci/run does)"
+        );
     }
 }
 
@@ -186,9 +177,7 @@ fn channel<'a>(summary: &'a Value, topic: &str) -> &'a Value {
 
 #[test]
 fn every_channel_with_the_recorders_schema_every_tick_at_full_rate_a_disarm_and_the_gains() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-full");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -323,9 +312,7 @@ fn check_parameters(summary: &Value) {
 
 #[test]
 fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-slow");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -399,9 +386,7 @@ fn a_decimated_state_keeps_its_rate_and_no_command_without_the_flag() {
 
 #[test]
 fn a_client_that_stops_reading_costs_the_bridge_and_the_other_clients_nothing() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-stall");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -512,9 +497,7 @@ fn check_disarmed(summary: &Value) {
 
 #[test]
 fn a_disarm_behind_a_flood_of_calls_on_the_same_connection_is_accepted() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-flood");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -538,9 +521,7 @@ fn a_disarm_behind_a_flood_of_calls_on_the_same_connection_is_accepted() {
 
 #[test]
 fn a_disarm_is_accepted_whatever_its_body_or_encoding() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-body");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -567,9 +548,7 @@ fn a_disarm_is_accepted_whatever_its_body_or_encoding() {
 
 #[test]
 fn a_state_rate_at_the_loop_rate_serves_every_tick() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-rate");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -613,18 +592,24 @@ fn an_ipv6_address_is_printed_in_brackets() {
         .read_line(&mut line)
         .expect("a line");
     println!("{line}{}", bridge_log(&log));
+    // A machine without an IPv6 loopback gets the refusal that names the
+    // flags, and an exit that is not 0: that is what is checked there.
     if bridge_log(&log).contains("cannot listen there") {
-        eprintln!("skipped: no IPv6 loopback here");
-        return;
+        println!("no IPv6 loopback here: the refusal is checked instead");
+        assert!(
+            bridge_log(&log).contains("--bind ::1 --port 0: cannot listen there"),
+            "{}",
+            bridge_log(&log)
+        );
+        assert_ne!(child.0.wait().expect("it exits").code(), Some(0));
+    } else {
+        assert!(line.contains("serving ws://[::1]:"), "{line}");
     }
-    assert!(line.contains("serving ws://[::1]:"), "{line}");
 }
 
 #[test]
 fn a_gain_set_from_foxglove_keeps_the_other_gain_daqctl_set() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-gains");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);
@@ -696,9 +681,7 @@ fn a_gain_set_from_foxglove_keeps_the_other_gain_daqctl_set() {
 
 #[test]
 fn a_flood_of_subscriptions_is_summarised_in_the_bridges_log() {
-    if !client_ready() {
-        return;
-    }
+    require_client();
     let prefix = unique_prefix("foxglove-churn");
     let log = BridgeLog::new(&prefix);
     let _daemon = daemon(&prefix);

@@ -5,9 +5,8 @@
 //! client), taken from the page as they stand, run against the daemon.
 //!
 //! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`);
-//! there (`CI=true` or `DAQ_REQUIRE_PYTHON`) a missing python3 or package
-//! fails these tests. Elsewhere each test says what is missing and passes
-//! without running.
+//! anywhere, a missing python3 or package fails these tests with the
+//! command that installs it.
 
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -16,11 +15,10 @@ use daq::config::PacingConfig;
 use daq::ipc::{self, event_kind};
 use tests::{Daemon, daemon_config};
 
-/// Whether python3 with the iceoryx2 0.10 bindings is here. Missing under
-/// CI, the test fails saying what is missing; elsewhere it says it skips.
-fn python_ready() -> bool {
-    let required = std::env::var("CI").is_ok_and(|v| v == "true")
-        || std::env::var_os("DAQ_REQUIRE_PYTHON").is_some();
+/// python3 with the iceoryx2 0.10 bindings must be here: a test without
+/// them fails saying what is missing and how to install it, never passes
+/// unrun.
+fn require_python() {
     let probe = "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))";
     let missing = match Command::new("python3").args(["-c", probe]).output() {
         Err(e) => Some(format!("python3 cannot be run ({e})")),
@@ -36,18 +34,10 @@ fn python_ready() -> bool {
             (!version.starts_with("0.10.")).then(|| format!("iceoryx2 {version} is installed"))
         }
     };
-    match missing {
-        None => true,
-        Some(why) => {
-            assert!(
-                !required,
-                "{why}: these tests need python3 with `pip install iceoryx2==0.10.0` (.ci/run installs it), and CI=true or DAQ_REQUIRE_PYTHON requires them"
-            );
-            eprintln!(
-                "SKIPPED: {why} (pip install iceoryx2==0.10.0); not under CI, so this test passes without running"
-            );
-            false
-        }
+    if let Some(why) = missing {
+        panic!(
+            "{why}: these tests need python3 with `pip install iceoryx2==0.10.0` (.ci/run installs it)"
+        );
     }
 }
 
@@ -75,9 +65,7 @@ fn text(out: &Output) -> (String, String) {
 
 #[test]
 fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() {
-    if !python_ready() {
-        return;
-    }
+    require_python();
     let config = timer_config("python");
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
@@ -108,9 +96,7 @@ fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() 
 /// (every tick printed, ten or so a wake-up: it printed the whole burst).
 #[test]
 fn python_example_prints_exactly_its_count_from_a_burst() {
-    if !python_ready() {
-        return;
-    }
+    require_python();
     let config = timer_config("python-count");
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
@@ -152,9 +138,7 @@ fn python_example_prints_exactly_its_count_from_a_burst() {
 
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
-    if !python_ready() {
-        return;
-    }
+    require_python();
     let config = timer_config("python-first");
     let prefix = config.ipc.prefix.clone();
     let child = Command::new("python3")
@@ -198,9 +182,7 @@ fn doc_program(heading: &str) -> String {
 /// stop event.
 #[test]
 fn the_doc_subscriber_gets_every_tick_in_order_and_the_stop() {
-    if !python_ready() {
-        return;
-    }
+    require_python();
     let program = doc_program("#### A minimal subscriber");
     let config = daemon_config("doc-subscriber");
     let child = Command::new("python3")
@@ -267,9 +249,7 @@ fn doc_command(program: &str, config: &daq::Config, args: &[&str]) -> (String, O
 /// and each accepted one shows as a COMMAND event (E3).
 #[test]
 fn the_doc_command_client_is_answered_and_its_commands_show_as_events() {
-    if !python_ready() {
-        return;
-    }
+    require_python();
     let program = doc_program("#### A minimal command client");
     assert!(
         program.contains(&format!("IPC_VERSION = {}\n", ipc::IPC_VERSION)),

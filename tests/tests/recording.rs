@@ -189,9 +189,7 @@ fn a_file_cut_mid_chunk_still_yields_every_complete_chunk() {
 
 #[test]
 fn the_official_python_reader_decodes_the_file() {
-    if !have_python_mcap() {
-        return;
-    }
+    require_python_mcap();
     let (path, _) = record_run("python", 1.0, false);
     let script = r#"
 import json, sys
@@ -209,10 +207,10 @@ print(len(seqs), seqs[0], seqs[-1], "config" in meta["daqd"])
     let _ = std::fs::remove_file(path);
 }
 
-/// Whether python3 has the official `mcap` package (a missing one fails
-/// the test where DAQ_REQUIRE_PYTHON is set).
-fn have_python_mcap() -> bool {
-    tests::python_has("mcap", "mcap")
+/// python3 must have the official `mcap` package (a missing one fails
+/// the test).
+fn require_python_mcap() {
+    tests::require_python_module("mcap", "mcap");
 }
 
 /// A record of many chunks, written with the logger's own writer: 60 s of
@@ -253,9 +251,7 @@ fn many_chunks(name: &str) -> PathBuf {
 
 #[test]
 fn recover_keeps_every_intact_chunk_around_a_zeroed_one_and_python_verifies_the_copy() {
-    if !have_python_mcap() {
-        return;
-    }
+    require_python_mcap();
     let path = many_chunks("zeroed.mcap");
     let bytes = std::fs::read(&path).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
@@ -409,9 +405,7 @@ fn a_folder_records_into_time_named_split_files_and_keeps_the_total_bounded() {
 
 #[test]
 fn the_official_python_reader_validates_what_daq_experiment_writes() {
-    if !have_python_mcap() {
-        return;
-    }
+    require_python_mcap();
     let out_dir = temp("experiment");
     let _ = std::fs::remove_dir_all(&out_dir);
     tests::run_ok(

@@ -284,6 +284,23 @@ fn command(what: &What) -> Result<Option<Command>, String> {
     }))
 }
 
+/// How long daqctl waits for the daemon before it says it is waiting.
+const WAIT_NOTICE_AFTER: Duration = Duration::from_millis(500);
+
+/// Says on standard error that daqctl waits for the daemon
+/// ([`daq::cli::waiting_on`]) once [`WAIT_NOTICE_AFTER`] has passed without
+/// an answer; dropping what it returns (the answer came) says nothing.
+fn say_if_waiting(config: &Config) -> std::sync::mpsc::Sender<()> {
+    let line = daq::cli::waiting_on("daqctl", &config.ipc);
+    let (answered, wait) = std::sync::mpsc::channel::<()>();
+    std::thread::spawn(move || {
+        if wait.recv_timeout(WAIT_NOTICE_AFTER) == Err(std::sync::mpsc::RecvTimeoutError::Timeout) {
+            eprintln!("{line}");
+        }
+    });
+    answered
+}
+
 /// Disarms through the stop socket. Exit 0 when the loop applied it.
 fn disarm(config: &Config, timeout: Duration) -> ExitCode {
     match ipc::stop::disarm(&config.ipc, timeout) {
@@ -305,11 +322,45 @@ fn disarm(config: &Config, timeout: Duration) -> ExitCode {
     }
 }
 
+/// How long without a tick the stop socket's status counts as a stall, ms.
+const STALLED_AFTER_MS: u64 = 100;
+
+/// The status the stop socket gives when the state service does not: its
+/// subscriber slots all held (`why`), or no tick within the timeout. A
+/// loop that stalls or has not started says so; no answer at all is `why`.
+fn status_from_stop_socket(config: &Config, timeout: Duration, why: String) -> Result<(), String> {
+    let Ok(s) = ipc::stop::status(&config.ipc, timeout) else {
+        return Err(why);
+    };
+    let faults = fault::describe(s.faults);
+    match s.silent_ms {
+        None => Err(format!(
+            "daqd answers on its stop socket, but its loop has not started yet (state {}, faults: {faults})",
+            s.state
+        )),
+        Some(ms) if ms >= STALLED_AFTER_MS => Err(format!(
+            "the loop stalls: daqd answers on its stop socket, but its loop has not ticked for {:.1} s (state {}, faults: {faults}; `daqctl disarm` still reaches it)",
+            ms as f64 * 1e-3,
+            s.state
+        )),
+        Some(ms) => {
+            println!(
+                "state {} faults {faults} (from the stop socket, the loop ticked {ms} ms ago: {why})",
+                s.state
+            );
+            Ok(())
+        }
+    }
+}
+
 fn status(config: &Config, timeout: Duration) -> Result<(), String> {
     let node = ipc::node(&config.ipc, "daqctl").map_err(|e| e.to_string())?;
-    let state = ipc::open_state_subscriber(&node, &config.ipc, 1).map_err(|e| e.to_string())?;
+    let state = match ipc::open_state_subscriber(&node, &config.ipc, 1) {
+        Ok(state) => state,
+        Err(e) => return status_from_stop_socket(config, timeout, e.to_string()),
+    };
     let health = ipc::open_health_subscriber(&node, &config.ipc).map_err(|e| e.to_string())?;
-    eprintln!("{}", daq::cli::waiting_on("daqctl", &config.ipc));
+    let waiting = say_if_waiting(config);
     let deadline = std::time::Instant::now() + timeout;
     let mut last = None;
     while last.is_none() {
@@ -317,14 +368,17 @@ fn status(config: &Config, timeout: Duration) -> Result<(), String> {
             last = Some(*sample.payload());
         }
         if std::time::Instant::now() > deadline {
-            return Err(format!(
+            drop(waiting);
+            let why = format!(
                 "no tick state on {} within {:.1} s: is daqd running?",
                 ipc::service_name(&config.ipc, "state"),
                 timeout.as_secs_f64()
-            ));
+            );
+            return status_from_stop_socket(config, timeout, why);
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    drop(waiting);
     let t = last.unwrap_or_default();
     println!(
         "seq {} state {} faults {} q {:+.3} deg qd {:+.3} rad/s v {:+.3} V pxc {:+.2} mm pxm {:+.2} mm pym {:+.2} mm force {:.2} N calibration {:016x}{}",
@@ -490,10 +544,12 @@ fn main() -> ExitCode {
             }
         };
     };
+    let waiting = say_if_waiting(&config);
     let reply = ipc::node(&config.ipc, "daqctl")
         .and_then(|node| ipc::command_client(&node, &config.ipc).map(|c| (node, c)))
         .map_err(|e| e.to_string())
         .and_then(|(_node, client)| ipc::request(&client, cmd, timeout));
+    drop(waiting);
     match reply {
         Ok(r) => {
             let state = State::from_code(r.state).map_or("?", State::as_str);

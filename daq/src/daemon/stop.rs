@@ -21,7 +21,8 @@ use std::time::{Duration, Instant};
 use super::task::Shared;
 use crate::ipc::IpcConfig;
 use crate::ipc::stop::{
-    DISARM_REQUEST, SOCKET_PATH_MAX, TOO_MANY_CONNECTIONS, accepted_line, socket_path,
+    DISARM_REQUEST, SOCKET_PATH_MAX, STATUS_REQUEST, TOO_MANY_CONNECTIONS, accepted_line,
+    socket_path, status_answer_line,
 };
 use crate::supervisor::State;
 
@@ -223,6 +224,10 @@ fn step(c: &mut Client, shared: &Shared, prefix: &str) -> bool {
     }
     if let Some(end) = c.line.iter().position(|b| *b == b'\n') {
         let request = String::from_utf8_lossy(&c.line[..end]).into_owned();
+        if request.trim_end() == STATUS_REQUEST {
+            reply(&c.stream, &status_line(shared));
+            return false;
+        }
         // `disarm`, or `disarm PREFIX`: prefixes that differ only in / and
         // _ share the socket's path, so a client may say which daemon it
         // means, and a disarm meant for another prefix is not taken here.
@@ -232,8 +237,10 @@ fn step(c: &mut Client, shared: &Shared, prefix: &str) -> bool {
             Some(rest) => rest.strip_prefix(' ').map(str::trim),
             None => None,
         };
+        // N1: a prefix without its trailing `/` is the same prefix.
+        let bare = |p: &'_ str| p.strip_suffix('/').unwrap_or(p).to_owned();
         if let Some(other) = target
-            && other != prefix
+            && bare(other) != bare(prefix)
         {
             reply(
                 &c.stream,
@@ -283,6 +290,20 @@ fn step(c: &mut Client, shared: &Shared, prefix: &str) -> bool {
 /// it).
 fn reply(stream: &UnixStream, text: &str) {
     let _ = (&*stream).write(text.as_bytes());
+}
+
+/// The answer to `status`: the state and faults the loop stored last, and
+/// how long ago it last ticked (`-` before its first tick).
+fn status_line(shared: &Shared) -> String {
+    let (state, faults) = shared.state_now();
+    let state = State::from_code(state).map_or("?", State::as_str);
+    let silent_ms = if shared.running.load(Ordering::Acquire) {
+        let beat = shared.heartbeat_ns.load(Ordering::Relaxed);
+        (rt_loop::monotonic_ns().saturating_sub(beat) / 1_000_000).to_string()
+    } else {
+        "-".to_owned()
+    };
+    status_answer_line(state, faults, &silent_ms)
 }
 
 /// Counts one disarm for the loop; refused while the loop has not started.

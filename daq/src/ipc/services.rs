@@ -593,21 +593,38 @@ pub fn command_client(node: &Node<ipc::Service>, c: &IpcConfig) -> Result<Comman
 /// A client of the command service.
 pub type CommandClient = Client<ipc::Service, Command, (), Reply, ()>;
 
-/// Sends `command` and waits up to `timeout` for the daemon's reply.
+/// How often a request that reached no server (the daemon is starting)
+/// is sent again.
+const RESEND_UNSERVED: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Sends `command` and waits up to `timeout` for the daemon's reply; a
+/// request that reached no server (a daemon still starting) is sent again
+/// every [`RESEND_UNSERVED`] within the same `timeout`.
 pub fn request(
     client: &CommandClient,
     command: Command,
     timeout: std::time::Duration,
 ) -> Result<Reply, String> {
-    let pending = client
-        .send_copy(command)
-        .map_err(|e| format!("cannot send the command: {e:?}"))?;
+    let send = || {
+        client
+            .send_copy(command)
+            .map_err(|e| format!("cannot send the command: {e:?}"))
+    };
+    let mut pending = send()?;
+    let mut sent = std::time::Instant::now();
     let deadline = std::time::Instant::now() + timeout;
     loop {
         match pending.receive() {
             Ok(Some(reply)) => return Ok(*reply.payload()),
             Ok(None) => {}
             Err(e) => return Err(format!("cannot receive the reply: {e:?}")),
+        }
+        if pending.number_of_server_connections() == 0 && sent.elapsed() >= RESEND_UNSERVED {
+            // No server had it: nothing was applied. The one in flight is
+            // dropped before the next is sent (it holds a request slot).
+            drop(pending);
+            pending = send()?;
+            sent = std::time::Instant::now();
         }
         if std::time::Instant::now() > deadline {
             return Err(if pending.number_of_server_connections() == 0 {

@@ -28,6 +28,55 @@ use super::IpcConfig;
 /// The request's line.
 pub const DISARM_REQUEST: &str = "disarm";
 
+/// The request for the loop's state, which no subscriber slot can lock
+/// out: answered `status <state> 0x<faults> <ms since the last tick>`
+/// (`-` before the first tick), at once and without the loop.
+pub const STATUS_REQUEST: &str = "status";
+
+/// The loop's state as the stop socket reports it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StopStatus {
+    /// The supervisor's state's name.
+    pub state: String,
+    /// The latched fault bits.
+    pub faults: u32,
+    /// How long ago the loop last ticked, ms (`None`: not yet started).
+    pub silent_ms: Option<u64>,
+}
+
+/// The answer line to `status`.
+pub fn status_answer_line(state: &str, faults: u32, silent_ms: &str) -> String {
+    format!("status {state} 0x{faults:x} {silent_ms}\n")
+}
+
+/// Asks the daemon of `config` for the loop's state through its stop
+/// socket, within `timeout`.
+pub fn status(config: &IpcConfig, timeout: Duration) -> Result<StopStatus, String> {
+    let path = socket_path(config);
+    let line = exchange(&path, &format!("{STATUS_REQUEST}\n"), timeout)?;
+    let parsed = (|| {
+        let mut words = line.trim_end().strip_prefix("status ")?.split(' ');
+        let state = words.next()?.to_owned();
+        let faults = u32::from_str_radix(words.next()?.strip_prefix("0x")?, 16).ok()?;
+        let silent_ms = match words.next()? {
+            "-" => None,
+            ms => Some(ms.parse().ok()?),
+        };
+        Some(StopStatus {
+            state,
+            faults,
+            silent_ms,
+        })
+    })();
+    parsed.ok_or_else(|| {
+        format!(
+            "{}: an answer this daqctl does not understand: {:?}",
+            path.display(),
+            line.trim_end()
+        )
+    })
+}
+
 /// The longest path a Unix socket takes (`sun_path` less its NUL).
 pub const SOCKET_PATH_MAX: usize = 107;
 
@@ -100,6 +149,18 @@ fn ask_once(
     request: &str,
     timeout: Duration,
 ) -> Result<StopAnswer, String> {
+    let line = exchange(path, request, timeout)?;
+    parse_answer(&line).ok_or_else(|| {
+        format!(
+            "{}: an answer this daqctl does not understand: {:?}",
+            path.display(),
+            line.trim_end()
+        )
+    })
+}
+
+/// One connection: sends `request`, reads the answer's line.
+fn exchange(path: &std::path::Path, request: &str, timeout: Duration) -> Result<String, String> {
     let mut stream = UnixStream::connect(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused => format!(
             "no daqd serves {}: is it running with this [ipc] root and prefix?",
@@ -127,13 +188,7 @@ fn ask_once(
             ),
             _ => io(e),
         })?;
-    parse_answer(&line).ok_or_else(|| {
-        format!(
-            "{}: an answer this daqctl does not understand: {:?}",
-            path.display(),
-            line.trim_end()
-        )
-    })
+    Ok(line)
 }
 
 /// Reads an answer line.

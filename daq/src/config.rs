@@ -676,18 +676,20 @@ impl Config {
     /// text does not set takes the default of the rig it names
     /// ([`Config::fill_rig_defaults`]).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        Self::from_toml_str_for_rig(text, |_| {})
+        Self::from_toml_str_with(text, |_| {})
     }
 
-    /// [`Config::from_toml_str`] with the rig the text names changed by
-    /// `rig` (a command line's `--driver`) before the defaults follow it.
-    pub fn from_toml_str_for_rig(
+    /// [`Config::from_toml_str`] with a command line's flags (`--driver`,
+    /// `--pacing`) applied by `flags` over the text's values, before the
+    /// defaults follow the rig and before the check: a flag wins over the
+    /// file.
+    pub fn from_toml_str_with(
         text: &str,
-        rig: impl FnOnce(&mut DriverConfig),
+        flags: impl FnOnce(&mut Config),
     ) -> Result<Self, ConfigError> {
         let mut config: Config = toml::from_str(text)
             .map_err(|e| ConfigError::Syntax(describe_config_toml_error(text, &e)))?;
-        rig(&mut config.driver);
+        flags(&mut config);
         let table: toml::Table = toml::from_str(text).unwrap_or_default();
         config.fill_rig_defaults(&table);
         config.validate().map_err(|e| default_named(text, e))?;
@@ -732,14 +734,14 @@ impl Config {
 
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigFileError> {
-        Self::load_for_rig(path, |_| {})
+        Self::load_with(path, |_| {})
     }
 
-    /// [`Config::load`] with the file's rig changed by `rig` (a command
-    /// line's `--driver`) before the defaults follow it.
-    pub fn load_for_rig(
+    /// [`Config::load`] with a command line's flags applied by `flags`
+    /// ([`Config::from_toml_str_with`]).
+    pub fn load_with(
         path: &Path,
-        rig: impl FnOnce(&mut DriverConfig),
+        flags: impl FnOnce(&mut Config),
     ) -> Result<Self, ConfigFileError> {
         let fail = |error| ConfigFileError {
             path: path.to_path_buf(),
@@ -747,7 +749,7 @@ impl Config {
         };
         let text = read_text_file(path, CONFIG_FILE_MAX_BYTES)
             .map_err(|e| fail(ConfigFileProblem::Read(e)))?;
-        Self::from_toml_str_for_rig(&text, rig).map_err(|e| fail(e.into()))
+        Self::from_toml_str_with(&text, flags).map_err(|e| fail(e.into()))
     }
 
     /// The calibration the daemon starts with, and its hash: the file that

@@ -58,7 +58,7 @@ fn a_one_line_file_of_the_mock_gets_the_same_limits_as_no_file() {
     // The limits are times: at 100 Hz the same half second and 50 ms.
     let slow = temp(
         "slow.toml",
-        "[loop]\nrate_hz = 100\n[estimator]\nvelocity_cutoff_hz = 20\n",
+        "[loop]\nrate_hz = 100\n[estimator]\nvelocity_cutoff_hz = 20\n[supervisor]\nzmp_ticks = 10\n",
     );
     assert_eq!(
         limits(&printed(&["--config".as_ref(), slow.as_os_str()])),
@@ -94,7 +94,19 @@ fn a_serial_board_gets_the_labs_limits_and_device_pacing_with_or_without_the_dri
         limits(&printed(&["--config".as_ref(), set.as_os_str()])),
         (true, 20, 5)
     );
-    for f in [serial, mock, set] {
+    // A flag wins over the file: `--pacing device` over its `timer`.
+    let timer = temp(
+        "timer.toml",
+        "[loop]\npacing = \"timer\"\n[driver]\nkind = \"serial\"\n",
+    );
+    let c = printed(&[
+        "--config".as_ref(),
+        timer.as_os_str(),
+        "--pacing".as_ref(),
+        "device".as_ref(),
+    ]);
+    assert_eq!(c["loop"]["pacing"].as_str(), Some("device"));
+    for f in [serial, mock, set, timer] {
         let _ = std::fs::remove_file(f);
     }
 }

@@ -238,3 +238,69 @@ fn a_calibration_path_keeps_its_symbolic_link_and_a_non_utf8_one_is_refused_by_n
     assert!(child.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// The README's `daqd ... &` then a command at once: the command waits for
+/// the daemon that is starting (its request, sent before the daemon
+/// served, is sent again), and `status` on a daemon that answers at once
+/// says nothing of waiting.
+#[test]
+fn a_command_right_after_daqd_starts_waits_for_it_and_status_is_quiet() {
+    let prefix = format!("ctl-start-{}/", std::process::id());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "60", "--quiet", "--ipc-prefix", &prefix])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (code, text) = daqctl(&prefix, &["--timeout", "60", "controller", "joint"]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.starts_with("accepted: "), "{text}");
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-prefix", &prefix, "status"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(!err.contains("waiting for daqd"), "{err}");
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+}
+
+/// `status` on a loop that stalls says so (from the stop socket), not "is
+/// daqd running?".
+#[test]
+fn status_on_a_stalled_loop_says_that_the_loop_stalls() {
+    let prefix = format!("ctl-stall-{}/", std::process::id());
+    let config = std::env::temp_dir().join(format!("ctl-stall-{}.toml", std::process::id()));
+    std::fs::write(
+        &config,
+        "[mock.fault]\nkind = \"stall\"\nstart_s = 1.0\nduration_ms = 10000.0\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "60", "--quiet", "--ipc-prefix", &prefix])
+        .arg("--config")
+        .arg(&config)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let text = loop {
+        let (_, text) = daqctl(&prefix, &["--timeout", "0.5", "status"]);
+        if text.contains("the loop stalls") {
+            break text;
+        }
+        assert!(Instant::now() < deadline, "never said to stall: {text}");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(
+        text.contains(
+            "the loop stalls: daqd answers on its stop socket, but its loop has not ticked for "
+        ) && !text.contains("is daqd running?"),
+        "{text}"
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&config);
+}

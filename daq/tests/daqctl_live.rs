@@ -1,18 +1,20 @@
 //! `daqctl echo`, `hz`, `events` and `watch` against a running daemon (the
 //! mock in real time, balancing from the start), each on its own prefix.
 
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
 use serde_json::Value;
 
-/// Kills a child process however the test ends.
+/// Ends a child process however the test ends (SIGTERM first: a daqd
+/// then removes its stop socket).
 struct KillOnDrop(Child);
 
 impl Drop for KillOnDrop {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        common::end_child(&mut self.0);
     }
 }
 

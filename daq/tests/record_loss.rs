@@ -404,6 +404,41 @@ fn daq_log_with_no_daemon_says_so_exits_1_and_leaves_no_file() {
     assert!(!path.exists(), "an empty record blocks its name");
 }
 
+/// daq-log.service stopped before its daemon ever ticked: a stop, exit 0
+/// (systemd would mark exit 1 "failed"), saying that nothing was recorded.
+#[test]
+fn daq_log_stopped_by_signal_before_any_tick_exits_0_and_says_so() {
+    let path = temp("stopped-early.mcap");
+    let _ = std::fs::remove_file(&path);
+    let prefix = format!("loss-{}-early/", std::process::id());
+    let child = daq_log()
+        .args(["record", "--ipc-prefix", &prefix])
+        .arg(&path)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once it waits (its first line), SIGTERM as systemd sends it.
+    let mut child = child;
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut first).unwrap();
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    eprintln!("{first}{rest}");
+    assert_eq!(status.code(), Some(0), "{first}{rest}");
+    assert!(
+        rest.lines().last().is_some_and(|l| l
+            == format!(
+                "daq-log: no tick recorded: no daemon published on `{prefix}` while daq-log ran; the empty record was removed (stopped by signal)"
+            )),
+        "{rest}"
+    );
+    assert!(!path.exists());
+}
+
 #[test]
 fn daq_log_refused_a_subscriber_slot_leaves_no_file() {
     let path = temp("no-slot.mcap");

@@ -311,7 +311,7 @@ fn a_disarm_gets_through_with_every_command_client_slot_held() {
 }
 
 #[test]
-fn with_every_subscriber_slot_held_status_is_refused_at_once_and_a_disarm_gets_through() {
+fn with_every_subscriber_slot_held_status_comes_from_the_stop_socket_and_a_disarm_gets_through() {
     let Driving {
         prefix,
         config,
@@ -342,21 +342,33 @@ fn with_every_subscriber_slot_held_status_is_refused_at_once_and_a_disarm_gets_t
         held_events.len(),
         held_config.len()
     );
-    // A watcher is refused at once, saying which slots and what to do,
-    // instead of waiting.
+    // The operator's status needs no slot: the stop socket gives the
+    // state, and says why it came from there.
     let status = Command::new(env!("CARGO_BIN_EXE_daqctl"))
         .args(["--ipc-prefix", &prefix, "status"])
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&status.stderr);
-    eprintln!("daqctl status: {:?}: {text}", status.status.code());
-    assert_eq!(status.status.code(), Some(2), "{text}");
+    let text = String::from_utf8_lossy(&status.stdout);
+    eprintln!(
+        "daqctl status: {:?}: {text}{}",
+        status.status.code(),
+        String::from_utf8_lossy(&status.stderr)
+    );
+    assert_eq!(status.status.code(), Some(0), "{text}");
     assert!(
-        text.contains("subscriber slots ([ipc] max_subscribers) are taken"),
+        text.starts_with("state balancing faults none (from the stop socket, the loop ticked ")
+            && text.contains("subscriber slots ([ipc] max_subscribers) are taken"),
         "{text}"
     );
-    // The operator's stop needs no slot.
-    daqctl_disarms(&prefix);
+    // The operator's stop needs no slot either; the prefix without its
+    // `/` is the same prefix (N1).
+    let bare = prefix.trim_end_matches('/');
+    let mut socket = std::os::unix::net::UnixStream::connect(ipc::stop::socket_path(&config))
+        .expect("the stop socket");
+    std::io::Write::write_all(&mut socket, format!("disarm {bare}\n").as_bytes()).unwrap();
+    let mut answer = String::new();
+    std::io::Read::read_to_string(&mut socket, &mut answer).unwrap();
+    assert!(answer.starts_with("accepted disabled "), "{answer}");
     drop((held_state, held_health, held_events, held_config));
     let (_, exited, _) = terminate_and_count(&mut child, &subscriber);
     assert!(exited);

@@ -166,3 +166,17 @@ pub fn require_python_module(module: &str, pip: &str) {
         "python3 cannot import {module}: this test reads our output with it; install it with `pip install {pip}` (.ci/run does)"
     );
 }
+
+/// Ends a child a test started as an operator would: SIGTERM, so that a
+/// daqd removes its stop socket from the iceoryx2 root (SIGKILL leaves it
+/// behind), then SIGKILL if it has not ended within 10 s; and reaps it.
+pub fn end_child(child: &mut std::process::Child) {
+    // SAFETY: kill(2) on the pid of our own child, not yet reaped.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while matches!(child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}

@@ -18,13 +18,13 @@ use daq::record::schema;
 use serde_json::Value;
 use tests::{unique_prefix, workspace_binary};
 
-/// Kills a child process however the test ends.
+/// Ends a child process however the test ends (SIGTERM first: a daqd
+/// then removes its stop socket).
 struct KillOnDrop(Child);
 
 impl Drop for KillOnDrop {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        tests::end_child(&mut self.0);
     }
 }
 

@@ -85,14 +85,14 @@ fn stalled_beyond_the_watchdog(
     justified
 }
 
-/// A daemon this test started, killed however the test ends (a failed
-/// assertion before the test's own kill left it running).
+/// A daemon this test started, ended however the test ends (a failed
+/// assertion before the test's own kill left it running): SIGTERM first,
+/// so that it removes its stop socket.
 struct KillOnDrop(std::process::Child);
 
 impl Drop for KillOnDrop {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        tests::end_child(&mut self.0);
     }
 }
 
@@ -346,6 +346,8 @@ fn the_boards_watchdog_opens_the_bridge_when_the_daemon_is_killed() {
     child.0.kill().unwrap();
     let killed = Instant::now();
     child.0.wait().unwrap();
+    // What SIGKILL leaves behind in the iceoryx2 root: its stop socket.
+    let _ = std::fs::remove_file(daq::ipc::stop::socket_path(&config.ipc));
     if before.watchdog_trips > 0 {
         println!(
             "LOADED MACHINE: the board's watchdog tripped before the kill (the longest answer {:.1} ms, limit {watchdog_ms} ms): this run cannot time the kill's trip",

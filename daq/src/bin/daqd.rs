@@ -85,15 +85,20 @@ struct Args {
 }
 
 fn effective_config(args: &Args) -> Result<Config, String> {
-    // A file's defaults follow the rig the command line chooses, as they
-    // would if the file named it.
+    // The rig and the pacing the command line chooses win over the file's,
+    // and a file's defaults follow that rig, as they would if it said it.
     let mut config = match &args.config {
-        Some(path) => Config::load_for_rig(path, |driver| match args.driver.as_deref() {
-            Some("serial") if !matches!(driver, DriverConfig::Serial(_)) => {
-                *driver = DriverConfig::Serial(SerialDriverConfig::default());
+        Some(path) => Config::load_with(path, |file| {
+            match args.driver.as_deref() {
+                Some("serial") if !matches!(file.driver, DriverConfig::Serial(_)) => {
+                    file.driver = DriverConfig::Serial(SerialDriverConfig::default());
+                }
+                Some("mock") => file.driver = DriverConfig::Mock,
+                _ => {}
             }
-            Some("mock") => *driver = DriverConfig::Mock,
-            _ => {}
+            if let Some(pacing) = args.pacing {
+                file.loop_.pacing = pacing;
+            }
         })
         .map_err(|e| e.to_string())?,
         None => Config::embedded_default()?,

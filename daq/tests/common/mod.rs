@@ -61,3 +61,17 @@ pub fn ends_quietly_on_a_closed_pipe(command: &mut Command) {
     assert_ne!(out.status.code(), Some(101), "{command:?}: {stderr}");
     assert!(!stderr.contains("panicked"), "{command:?}: {stderr}");
 }
+
+/// Ends a child a test started as an operator would: SIGTERM, so that a
+/// daqd removes its stop socket from the iceoryx2 root (SIGKILL leaves it
+/// behind), then SIGKILL if it has not ended within 10 s; and reaps it.
+pub fn end_child(child: &mut std::process::Child) {
+    // SAFETY: kill(2) on the pid of our own child, not yet reaped.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while matches!(child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}

@@ -187,7 +187,7 @@ fn run(args: Args) -> Result<(), String> {
                         let _ = std::fs::remove_file(file);
                     }
                 }
-                return Err(format!(
+                let why = format!(
                     "no tick recorded: no daemon published on `{}` while daq-log ran; {}",
                     ipc.prefix,
                     if empty {
@@ -205,7 +205,16 @@ fn run(args: Args) -> Result<(), String> {
                             report.events
                         )
                     }
-                ));
+                );
+                // Stopped (SIGTERM, Ctrl-C) before any tick: the stop it
+                // was asked for, not a failure (systemd's stop of a
+                // daq-log.service whose daemon never ticked ends it
+                // "inactive", not "failed").
+                if stop.load(Ordering::Relaxed) {
+                    eprintln!("daq-log: {why} (stopped by signal)");
+                    return Ok(());
+                }
+                return Err(why);
             }
             Ok(())
         }

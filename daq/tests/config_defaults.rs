@@ -177,3 +177,26 @@ fn a_section_written_as_an_array_of_tables_is_named() {
         let _ = std::fs::remove_file(file);
     }
 }
+
+#[test]
+fn a_prefix_too_long_for_the_stop_socket_names_the_bound_under_its_root() {
+    // 85 bytes with its trailing /: one more than /tmp/iceoryx2 leaves.
+    let prefix = format!("{}/", "p".repeat(84));
+    let out = daqd()
+        .args(["--check", "--probe-seconds", "0", "--ipc-prefix", &prefix])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("ipc.prefix: expected a root and prefix short enough for the stop socket's path, at most 107 bytes")
+            && err.contains(": under the root /tmp/iceoryx2 a prefix has at most 84 bytes, its trailing / included"),
+        "{err}"
+    );
+    let fits = format!("{}/", "p".repeat(83));
+    let out = daqd()
+        .args(["--print-config", "--ipc-prefix", &fits])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

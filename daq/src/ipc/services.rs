@@ -77,14 +77,26 @@ impl IpcConfig {
             "an absolute folder, or empty for iceoryx2's default",
         )?;
         let socket = super::stop::socket_path(self);
+        // The prefix's room under this root: `<root>/<prefix>stop.sock`.
+        let room = super::stop::SOCKET_PATH_MAX as i64
+            - super::stop::root_dir(self).as_os_str().len() as i64
+            - 1
+            - "stop.sock".len() as i64;
         ConfigError::require(
-            "ipc.root",
+            // Under iceoryx2's default root the prefix is what is too long.
+            if self.root.is_empty() {
+                "ipc.prefix"
+            } else {
+                "ipc.root"
+            },
             socket.as_os_str().len() <= super::stop::SOCKET_PATH_MAX,
             &format!(
-                "a root and prefix short enough for the stop socket's path, at most {} bytes (a Unix socket's limit); {} is {}",
+                "a root and prefix short enough for the stop socket's path, at most {} bytes (a Unix socket's limit); {} is {}: under the root {} a prefix has at most {} bytes, its trailing / included",
                 super::stop::SOCKET_PATH_MAX,
                 socket.display(),
-                socket.as_os_str().len()
+                socket.as_os_str().len(),
+                super::stop::root_dir(self).display(),
+                room.max(0)
             ),
         )?;
         ConfigError::range(

@@ -198,5 +198,9 @@ fn a_prefix_too_long_for_the_stop_socket_names_the_bound_under_its_root() {
         .args(["--print-config", "--ipc-prefix", &fits])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

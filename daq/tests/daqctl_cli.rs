@@ -304,3 +304,35 @@ fn status_on_a_stalled_loop_says_that_the_loop_stalls() {
     let _ = child.wait();
     let _ = std::fs::remove_file(&config);
 }
+
+/// After a mock `encoder_glitch` the angle reads off the body's: the way
+/// out `daqctl status` gives names `zero-encoder`.
+#[test]
+fn after_an_encoder_glitch_the_way_out_names_zero_encoder() {
+    let prefix = format!("ctl-glitch-{}/", std::process::id());
+    let config = std::env::temp_dir().join(format!("ctl-glitch-{}.toml", std::process::id()));
+    // 400 counts: 36 deg, beyond the 30 deg angle limit.
+    std::fs::write(
+        &config,
+        "[mock.fault]\nkind = \"encoder_glitch\"\nstart_s = 1.0\ncounts = 400\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daqd"))
+        .args(["--duration", "120", "--quiet", "--ipc-prefix", &prefix])
+        .arg("--config")
+        .arg(&config)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let text = status_until(&prefix, "output off; to go on");
+    assert!(
+        text.contains(
+            "if it then stands but the angle still reads off (an encoder glitch), daqctl zero-encoder before arm"
+        ),
+        "{text}"
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+    let _ = std::fs::remove_file(&config);
+}

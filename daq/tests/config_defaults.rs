@@ -204,3 +204,32 @@ fn a_prefix_too_long_for_the_stop_socket_names_the_bound_under_its_root() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Two users on one machine: `--ipc-root` gives daqd (and daqctl) a root
+/// of one's own without a configuration file.
+#[test]
+fn ipc_root_on_the_command_line_sets_the_root_and_a_relative_one_is_refused() {
+    let root = std::env::temp_dir().join(format!("daqd-root-{}", std::process::id()));
+    let c = printed(&["--ipc-root".as_ref(), root.as_os_str()]);
+    assert_eq!(c["ipc"]["root"].as_str(), root.to_str());
+    let out = daqd()
+        .args(["--print-config", "--ipc-root", "relative/root"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--ipc-root: ipc.root: expected an absolute folder"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
+        .args(["--ipc-root", "relative/root", "status"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("daqctl: --ipc-root: ipc.root: expected an absolute folder"),
+        "{err}"
+    );
+}

@@ -31,6 +31,9 @@ struct Args {
     /// IPC service prefix (overrides the configuration's).
     #[arg(long, value_name = "PREFIX")]
     ipc_prefix: Option<String>,
+    /// iceoryx2's root folder (overrides the configuration's `[ipc] root`): the daemon's.
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<String>,
     /// How long to wait for the answer, s.
     #[arg(long, default_value_t = 2.0)]
     timeout: f64,
@@ -497,13 +500,16 @@ fn main() -> ExitCode {
     if let Some(prefix) = &args.ipc_prefix {
         config.ipc.prefix = prefix.clone();
     }
+    if let Some(root) = &args.ipc_root {
+        config.ipc.root = root.clone();
+    }
     // The prefixes daqd takes, and no other: a prefix it refuses names no
     // daemon (the wait for its reply would say only "is daqd running?").
     if let Err(e) = config.ipc.validate() {
-        let from = if args.ipc_prefix.is_some() {
-            "--ipc-prefix: "
-        } else {
-            ""
+        let from = match (&args.ipc_prefix, &args.ipc_root) {
+            (Some(_), _) => "--ipc-prefix: ",
+            (None, Some(_)) => "--ipc-root: ",
+            (None, None) => "",
         };
         eprintln!("daqctl: {from}{e}");
         return ExitCode::from(2);

@@ -73,6 +73,10 @@ struct Args {
     /// Override the IPC service prefix (`[ipc] prefix`).
     #[arg(long, value_name = "PREFIX")]
     ipc_prefix: Option<String>,
+    /// Override iceoryx2's root folder (`[ipc] root`; absolute; default /tmp/iceoryx2), e.g. a
+    /// folder of one's own when another user's daqd holds the default one.
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<String>,
     /// Do not print the once-a-second status line.
     #[arg(long, short)]
     quiet: bool,
@@ -163,6 +167,13 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     }
     if let Some(prefix) = &args.ipc_prefix {
         config.ipc.prefix = prefix.clone();
+    }
+    if let Some(root) = &args.ipc_root {
+        config.ipc.root = root.clone();
+        config
+            .ipc
+            .validate()
+            .map_err(|e| format!("--ipc-root: {e}"))?;
     }
     // A year of ticks at most: beyond it the tick count is not exact.
     const DURATION_MAX_S: f64 = 366.0 * 86_400.0;

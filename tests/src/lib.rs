@@ -153,20 +153,30 @@ pub fn assert_no_gap(states: &[TickState]) {
     }
 }
 
-/// Whether python3 can import `module` (the official package that a test
-/// reads our output with). Where `DAQ_REQUIRE_PYTHON` is set (CI) a missing
-/// one fails the test; elsewhere the test says it skips.
-pub fn python_has(module: &str, pip: &str) -> bool {
+/// python3 must import `module` (the official package that a test reads
+/// our output with): a test without it fails saying how to install it,
+/// never passes unrun.
+pub fn require_python_module(module: &str, pip: &str) {
     let have = std::process::Command::new("python3")
         .args(["-c", &format!("import {module}")])
         .output()
         .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var_os("DAQ_REQUIRE_PYTHON").is_none(),
-            "DAQ_REQUIRE_PYTHON is set but python3 cannot import {module}"
-        );
-        eprintln!("skipped: python3 has no {module} package (pip install {pip})");
+    assert!(
+        have,
+        "python3 cannot import {module}: this test reads our output with it; install it with `pip install {pip}` (.ci/run does)"
+    );
+}
+
+/// Ends a child a test started as an operator would: SIGTERM, so that a
+/// daqd removes its stop socket from the iceoryx2 root (SIGKILL leaves it
+/// behind), then SIGKILL if it has not ended within 10 s; and reaps it.
+pub fn end_child(child: &mut std::process::Child) {
+    // SAFETY: kill(2) on the pid of our own child, not yet reaped.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while matches!(child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    have
+    let _ = child.kill();
+    let _ = child.wait();
 }

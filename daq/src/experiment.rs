@@ -217,9 +217,21 @@ pub enum ExperimentError {
     /// The configuration was refused.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// The `[mock]` section could not build the simulated rig.
+    #[error(transparent)]
+    Mock(#[from] drivers::mock::MockConfigError),
     /// The mock rig failed (it does not, unless a fault scenario says so).
     #[error(transparent)]
     Driver(#[from] DriverError),
+}
+
+impl From<crate::lockstep::LockstepError> for ExperimentError {
+    fn from(e: crate::lockstep::LockstepError) -> Self {
+        match e {
+            crate::lockstep::LockstepError::Config(e) => Self::Config(e),
+            crate::lockstep::LockstepError::Mock(e) => Self::Mock(e),
+        }
+    }
 }
 
 impl Experiment {

@@ -22,10 +22,11 @@ pub mod observer;
 pub mod record;
 pub mod stack;
 pub mod supervisor;
+pub mod tick;
 pub mod trip;
 pub mod voltage;
 pub mod zmp;
 
 pub use config::{Config, ConfigError};
-pub use lockstep::{Lockstep, LockstepTick};
+pub use lockstep::{Lockstep, LockstepError, LockstepTick};
 pub use stack::{ControlStack, Reading, TickOutput};

@@ -1,5 +1,8 @@
-//! The mock rig and the control stack wired tick by tick in virtual time: as
-//! fast as the CPU allows, deterministic, for simulation and tests.
+//! The mock rig and the daemon's own tick ([`crate::tick::TickCore`]: the
+//! control stack and the supervisor) wired tick by tick in virtual time: as
+//! fast as the CPU allows, deterministic, for simulation and tests. The
+//! supervisor is armed in the first tick with no ramp, so the output is on
+//! from the first tick (while nothing trips).
 //!
 //! ```
 //! let config = daq::Config::default();
@@ -8,11 +11,25 @@
 //! assert_eq!(tick.tick, 0);
 //! ```
 
-use drivers::mock::{GroundTruth, MockRig};
-use drivers::{DriverError, Encoder, LoadCells, VoltageOutput};
+use drivers::DriverError;
+use drivers::mock::{GroundTruth, MockConfigError, MockRig};
+use rt_loop::TickInfo;
 
 use crate::config::{Config, ConfigError};
+use crate::ipc::TickState;
 use crate::stack::{ControlStack, Reading, TickOutput};
+use crate::tick::{Start, TickCore};
+
+/// Why a lockstep run could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    /// The configuration was refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The `[mock]` section could not build the simulated rig.
+    #[error(transparent)]
+    Mock(#[from] MockConfigError),
+}
 
 /// One tick of a lockstep run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,13 +44,15 @@ pub struct LockstepTick {
     pub out: TickOutput,
     /// What really happened at the readings' instant.
     pub truth: GroundTruth,
+    /// The tick as the daemon would have published it.
+    pub state: TickState,
 }
 
-/// Mock rig plus control stack in virtual time.
+/// Mock rig plus the daemon's tick in virtual time.
 #[derive(Debug, Clone)]
 pub struct Lockstep {
     rig: MockRig,
-    stack: ControlStack,
+    core: TickCore,
     dt: f64,
     period_ns: u64,
     tick: u64,
@@ -42,37 +61,45 @@ pub struct Lockstep {
 impl Lockstep {
     /// A run of `config` from its initial state, output enabled from the
     /// first tick.
-    pub fn new(config: &Config) -> Result<Self, ConfigError> {
+    pub fn new(config: &Config) -> Result<Self, LockstepError> {
         config.validate()?;
-        let rig = MockRig::new(&config.mock).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+        let rig = MockRig::new(&config.mock)?;
         Ok(Self {
             rig,
-            stack: ControlStack::new(config),
+            core: TickCore::new(config.clone(), Start::Balancing, 0),
             dt: config.loop_.period(),
             period_ns: config.loop_.period_ns(),
             tick: 0,
         })
     }
 
-    /// Reads, computes, writes, and moves the plant on by one period.
+    /// Reads, computes, supervises, writes, and moves the plant on by one
+    /// period. A failed read ends the run with its error.
     pub fn step(&mut self) -> Result<LockstepTick, DriverError> {
-        let mut reading = Reading {
-            counts: self.rig.read_counts()?,
-            ..Reading::default()
+        let info = TickInfo {
+            index: self.tick,
+            deadline_ns: self.tick * self.period_ns,
+            ..TickInfo::default()
         };
-        self.rig.read_raw(&mut reading.cells)?;
-        let truth = self.rig.truth();
-        let mut out = self.stack.step(&reading);
-        let applied = self.rig.set_voltage(out.voltage.volts)?;
-        if applied != out.voltage.volts {
-            self.stack.override_applied(&mut out, Some(applied));
+        let (sensors_ok, error) = self.core.read(&mut self.rig);
+        if let Some(e) = error {
+            return Err(e);
         }
+        let truth = self.rig.truth();
+        self.core.board_faults(&self.rig);
+        let mut pending = self.core.step(sensors_ok);
+        let verdict = self.core.supervise(&info, &pending);
+        let written = self.core.write(&mut self.rig, verdict, &mut pending);
+        let state = self
+            .core
+            .state(&self.rig, &info, info.deadline_ns, &pending, written, false);
         let tick = LockstepTick {
             tick: self.tick,
             time: truth.time,
-            reading,
-            out,
+            reading: self.core.reading(),
+            out: pending.out,
             truth,
+            state,
         };
         self.rig.advance_ns(self.period_ns);
         self.tick += 1;
@@ -101,11 +128,57 @@ impl Lockstep {
 
     /// The control stack.
     pub fn stack(&self) -> &ControlStack {
-        &self.stack
+        self.core.stack()
+    }
+
+    /// The tick it steps (its supervisor and configuration).
+    pub fn core(&self) -> &TickCore {
+        &self.core
     }
 
     /// The tick period, s.
     pub fn period(&self) -> f64 {
         self.dt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ipc::flags;
+    use crate::supervisor::State;
+
+    #[test]
+    fn an_experiments_ticks_carry_its_controller_and_compensation_flags() {
+        for (name, compensation, operational) in [
+            ("e1", false, false),
+            ("e2", true, false),
+            ("e3", true, true),
+        ] {
+            let config = crate::experiment::find(name)
+                .unwrap()
+                .configure(&Config::default());
+            let mut sim = Lockstep::new(&config).unwrap();
+            let first = sim.step().unwrap().state;
+            assert_eq!(
+                first.flags & flags::COMPENSATION != 0,
+                compensation,
+                "{name}"
+            );
+            assert_eq!(first.flags & flags::OPERATIONAL != 0, operational, "{name}");
+            assert_eq!(first.flags & flags::OUTPUT_ENABLED, flags::OUTPUT_ENABLED);
+            assert_eq!(first.state, State::Balancing as u32, "{name}");
+        }
+    }
+
+    #[test]
+    fn a_refused_mock_section_is_a_typed_error_naming_its_key() {
+        let mut config = Config::default();
+        config.mock.q0_deg = f64::NAN;
+        match Lockstep::new(&config) {
+            Err(LockstepError::Config(e)) => assert!(e.to_string().contains("q0_deg"), "{e}"),
+            Err(other) => panic!("refused as {other:?}, not by the configuration's check"),
+            Ok(_) => panic!("a NaN q0_deg was taken"),
+        }
     }
 }

@@ -18,8 +18,7 @@ fn realistic_ticks() -> Vec<TickState> {
     let config = find("e3").unwrap().configure(&Config::default());
     let mut sim = Lockstep::new(&config).unwrap();
     let mut ticks = Vec::with_capacity(15_000);
-    sim.run(15.0, |t| ticks.push(tools::tick::from_lockstep(t, &config)))
-        .unwrap();
+    sim.run(15.0, |t| ticks.push(t.state)).unwrap();
     ticks
 }
 

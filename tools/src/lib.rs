@@ -8,4 +8,4 @@ pub mod csv;
 pub mod monitor;
 pub mod plot;
 pub mod report;
-pub mod tick;
+pub mod resim;

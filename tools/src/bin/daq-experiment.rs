@@ -6,17 +6,18 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::Parser;
 use daq::Config;
-use daq::experiment::{Experiment, experiments, find};
+use daq::experiment::{Experiment, Summary, experiments, find};
+use daq::ipc::TickState;
 use daq::record::{Recorder, Split};
+use tools::csv;
 use tools::plot::{Figure, draw_file};
 use tools::report::{ScenarioReport, to_json, to_markdown};
-use tools::{csv, tick};
 
 /// Play the paper's experiments on the simulated rig.
 #[derive(Debug, Parser)]
@@ -62,19 +63,36 @@ fn run(args: Args) -> anyhow::Result<bool> {
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
-    let chosen: Vec<Experiment> = match args.scenario.as_str() {
+    let chosen = chosen(&args.scenario)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the folder", args.out.display()))?;
+    refuse_existing(&args, &chosen)?;
+    let mut runs = Vec::new();
+    for e in chosen {
+        let (states, summary) = record_scenario(&e, &base, &args.out)?;
+        let report = report_scenario(&e, &e.configure(&base), &states, summary, &args.out)?;
+        runs.push((e, report));
+    }
+    write_summaries(&args.out, &runs)?;
+    Ok(runs.iter().all(|(_, r)| r.checks.iter().all(|c| c.pass)))
+}
+
+/// The experiments `scenario` names (e1, e2, e3 or all).
+fn chosen(scenario: &str) -> anyhow::Result<Vec<Experiment>> {
+    Ok(match scenario {
         "all" => experiments().into_iter().collect(),
         name => match find(name) {
             Some(e) => vec![e],
             None => bail!("unknown scenario `{name}`: expected e1, e2, e3 or all"),
         },
-    };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the folder", args.out.display()))?;
-    // A record is never replaced unasked, not even a simulation's: the
-    // file could be anything (the CSV, figure and summaries are derived,
-    // made again on every run).
-    for e in &chosen {
+    })
+}
+
+/// A record is never replaced unasked, not even a simulation's: the file
+/// could be anything (the CSV, figure and summaries are derived, made
+/// again on every run).
+fn refuse_existing(args: &Args, chosen: &[Experiment]) -> anyhow::Result<()> {
+    for e in chosen {
         let mcap_path = args.out.join(format!("{}.mcap", e.name));
         if mcap_path.exists() && !args.overwrite {
             bail!(
@@ -83,114 +101,143 @@ fn run(args: Args) -> anyhow::Result<bool> {
             );
         }
     }
-    let mut runs = Vec::new();
-    for e in chosen {
-        let csv_path = args.out.join(format!("{}.csv", e.name));
-        let mcap_path = args.out.join(format!("{}.mcap", e.name));
-        let png_path = args.out.join(format!("{}.png", e.name));
-        let mut out = BufWriter::new(
-            File::create(&csv_path)
-                .with_context(|| format!("{}: cannot create", csv_path.display()))?,
-        );
-        csv::write_header(&mut out)?;
-        // Asked for with --overwrite (checked above).
-        if mcap_path.exists() {
-            std::fs::remove_file(&mcap_path)
-                .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
-        }
-        let mut recorder = Recorder::create(&mcap_path, Split::default())?;
-        let config = e.configure(&base);
-        recorder.set_metadata(BTreeMap::from([
-            ("config".to_owned(), config.to_toml()),
-            (
-                "calibration".to_owned(),
-                toml::to_string_pretty(&config.calibration).unwrap_or_default(),
-            ),
-            ("experiment".to_owned(), format!("{}: {}", e.name, e.title)),
-            (
-                "daemon_version".to_owned(),
-                env!("CARGO_PKG_VERSION").to_owned(),
-            ),
-        ]))?;
-        let mut states = Vec::new();
-        let mut failure: Option<anyhow::Error> = None;
-        let summary = e.run(&base, |t| {
-            let s = tick::from_lockstep(t, &config);
-            if failure.is_none() {
-                failure = csv::write_row(&mut out, &s, 0)
-                    .map_err(|err| {
-                        anyhow::Error::new(err)
-                            .context(format!("{}: cannot write", csv_path.display()))
-                    })
-                    .and_then(|()| recorder.state(&s).map_err(anyhow::Error::new))
-                    .err();
-            }
-            states.push(s);
-        })?;
-        if let Some(err) = failure {
-            return Err(err);
-        }
-        out.flush()
-            .with_context(|| format!("{}: cannot write", csv_path.display()))?;
-        // The run ended at its duration, as a daemon's `--duration` says it
-        // (docs/ipc.md, E4): readers then know the record is whole to its end.
-        if let Some(last) = states.last() {
-            recorder.event(&daq::ipc::Event {
-                version: daq::ipc::IPC_VERSION,
-                kind: daq::ipc::event_kind::STOP,
-                seq: 1,
-                time_ns: last.time_ns,
-                tick_seq: last.seq,
-                state: last.state,
-                faults: last.faults,
-                code: daq::ipc::stop_code::DURATION,
-                reserved: 0,
-            })?;
-        }
-        recorder.finish()?;
-        let title = format!(
-            "{}: {} (simulated, lockstep)",
-            e.name.to_uppercase(),
-            e.title
-        );
-        draw_file(
-            &png_path,
-            &Figure {
-                states: &states,
-                half_base: config.model.half_base(),
-                title: &title,
-                notes: &[tools::annotate::setup(&config)],
-                marks: &[],
-            },
-        )
-        .map_err(anyhow::Error::msg)?;
-        let checks = e.checks(&summary);
-        let verdict = if checks.iter().all(|c| c.pass) {
-            "reproduced"
-        } else {
-            "NOT reproduced"
-        };
-        println!(
-            "{}: |q|max {:6.2} deg, q_ss {:5.2} deg, |p_xc|max {:5.2} mm, |p_xm|max {:5.2} mm, |v|max {:5.2} V  -> {verdict}",
-            e.name,
-            summary.q_max_deg,
-            summary.q_ss_deg,
-            summary.pxc_max_m * 1e3,
-            summary.pxm_max_m * 1e3,
-            summary.v_max
-        );
-        runs.push((e, ScenarioReport { summary, checks }));
+    Ok(())
+}
+
+/// Runs `e` on `base` in lockstep, writing its CSV and its MCAP record
+/// into `out`; returns its ticks and figures.
+fn record_scenario(
+    e: &Experiment,
+    base: &Config,
+    out: &Path,
+) -> anyhow::Result<(Vec<TickState>, Summary)> {
+    let csv_path = out.join(format!("{}.csv", e.name));
+    let mcap_path = out.join(format!("{}.mcap", e.name));
+    let mut csv_out = BufWriter::new(
+        File::create(&csv_path)
+            .with_context(|| format!("{}: cannot create", csv_path.display()))?,
+    );
+    csv::write_header(&mut csv_out)?;
+    // Asked for with --overwrite (checked before).
+    if mcap_path.exists() {
+        std::fs::remove_file(&mcap_path)
+            .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
     }
+    let mut recorder = Recorder::create(&mcap_path, Split::default())?;
+    let config = e.configure(base);
+    recorder.set_metadata(metadata(e, &config))?;
+    let mut states = Vec::new();
+    let mut failure: Option<anyhow::Error> = None;
+    let summary = e.run(base, |t| {
+        let s = t.state;
+        if failure.is_none() {
+            failure = csv::write_row(&mut csv_out, &s, 0)
+                .map_err(|err| {
+                    anyhow::Error::new(err).context(format!("{}: cannot write", csv_path.display()))
+                })
+                .and_then(|()| recorder.state(&s).map_err(anyhow::Error::new))
+                .err();
+        }
+        states.push(s);
+    })?;
+    if let Some(err) = failure {
+        return Err(err);
+    }
+    csv_out
+        .flush()
+        .with_context(|| format!("{}: cannot write", csv_path.display()))?;
+    // The run ended at its duration, as a daemon's `--duration` says it
+    // (docs/ipc.md, E4): readers then know the record is whole to its end.
+    if let Some(last) = states.last() {
+        recorder.event(&daq::ipc::Event {
+            version: daq::ipc::IPC_VERSION,
+            kind: daq::ipc::event_kind::STOP,
+            seq: 1,
+            time_ns: last.time_ns,
+            tick_seq: last.seq,
+            state: last.state,
+            faults: last.faults,
+            code: daq::ipc::stop_code::DURATION,
+            reserved: 0,
+        })?;
+    }
+    recorder.finish()?;
+    Ok((states, summary))
+}
+
+/// The record's metadata: the configuration run, its calibration, the
+/// experiment, the version.
+fn metadata(e: &Experiment, config: &Config) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("config".to_owned(), config.to_toml()),
+        (
+            "calibration".to_owned(),
+            toml::to_string_pretty(&config.calibration).unwrap_or_default(),
+        ),
+        ("experiment".to_owned(), format!("{}: {}", e.name, e.title)),
+        (
+            "daemon_version".to_owned(),
+            env!("CARGO_PKG_VERSION").to_owned(),
+        ),
+    ])
+}
+
+/// Draws `e`'s figure into `out`, checks its figures against the paper's
+/// and prints the verdict line.
+fn report_scenario(
+    e: &Experiment,
+    config: &Config,
+    states: &[TickState],
+    summary: Summary,
+    out: &Path,
+) -> anyhow::Result<ScenarioReport> {
+    let png_path = out.join(format!("{}.png", e.name));
+    let title = format!(
+        "{}: {} (simulated, lockstep)",
+        e.name.to_uppercase(),
+        e.title
+    );
+    draw_file(
+        &png_path,
+        &Figure {
+            states,
+            half_base: config.model.half_base(),
+            title: &title,
+            notes: &[tools::annotate::setup(config)],
+            marks: &[],
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
+    let checks = e.checks(&summary);
+    let verdict = if checks.iter().all(|c| c.pass) {
+        "reproduced"
+    } else {
+        "NOT reproduced"
+    };
+    println!(
+        "{}: |q|max {:6.2} deg, q_ss {:5.2} deg, |p_xc|max {:5.2} mm, |p_xm|max {:5.2} mm, |v|max {:5.2} V  -> {verdict}",
+        e.name,
+        summary.q_max_deg,
+        summary.q_ss_deg,
+        summary.pxc_max_m * 1e3,
+        summary.pxm_max_m * 1e3,
+        summary.v_max
+    );
+    Ok(ScenarioReport { summary, checks })
+}
+
+/// summary.json and summary.md beside the paper's figures.
+fn write_summaries(out: &Path, runs: &[(Experiment, ScenarioReport)]) -> anyhow::Result<()> {
     let by_name: BTreeMap<String, ScenarioReport> = runs
         .iter()
         .map(|(e, r)| (e.name.to_owned(), r.clone()))
         .collect();
-    let json_path = args.out.join("summary.json");
+    let json_path = out.join("summary.json");
     std::fs::write(&json_path, to_json(&by_name))
         .with_context(|| format!("{}: cannot write", json_path.display()))?;
-    let md_path = args.out.join("summary.md");
-    std::fs::write(&md_path, to_markdown(&runs))
+    let md_path = out.join("summary.md");
+    std::fs::write(&md_path, to_markdown(runs))
         .with_context(|| format!("{}: cannot write", md_path.display()))?;
     println!("wrote {} and {}", json_path.display(), md_path.display());
-    Ok(runs.iter().all(|(_, r)| r.checks.iter().all(|c| c.pass)))
+    Ok(())
 }

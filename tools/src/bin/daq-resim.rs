@@ -12,7 +12,6 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::Parser;
 use daq::Config;
-use daq::config::PacingConfig;
 use daq::ipc::TickState;
 use daq::record::{Recorder, Split, read_recording};
 use tools::csv;
@@ -83,8 +82,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             Ok(true)
         }
         (None, Some(d)) => {
-            let device = inputs.config.loop_.pacing == PacingConfig::Device;
-            println!("{n} ticks re-simulated: {}", describe(&d, device));
+            println!("{n} ticks re-simulated: {}", describe(&d));
             Ok(false)
         }
         (Some(path), None) => {
@@ -98,24 +96,19 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             println!(
                 "{n} ticks re-simulated with {}: first differs from the record at {}",
                 path.display(),
-                describe(&d, false)
+                describe(&d)
             );
             Ok(true)
         }
     }
 }
 
-/// The first difference in words; `device`: the run was device-paced,
-/// whose missing samples the record does not carry.
-fn describe(d: &Difference, device: bool) -> String {
-    let mut text = format!(
+/// The first difference in words.
+fn describe(d: &Difference) -> String {
+    format!(
         "tick seq {} differs first, in {}: recorded {}, re-simulated {}",
         d.seq, d.field, d.recorded, d.replayed
-    );
-    if device && matches!(d.field, "state" | "faults" | "warnings") {
-        text.push_str(" (the run was device-paced: the record does not carry which ticks' samples were missing, which the supervisor counts as missed deadlines)");
-    }
-    text
+    )
 }
 
 fn write_csv(path: &Path, ticks: &[TickState]) -> anyhow::Result<()> {

@@ -13,6 +13,7 @@ mod rig;
 use daq::control::ControllerMode;
 use daq::daemon::commands::Request;
 use daq::ipc::{TickState, command_kind, flags};
+use daq::supervisor::warning;
 use daq::tick::TickCore;
 use daq::tick::TickInfo;
 
@@ -39,13 +40,16 @@ pub fn resimulate(inputs: &Inputs, faithful: bool) -> Vec<TickState> {
         // A tick that skipped deadlines follows one that overran; the
         // executor counts the overruns in a row the same way.
         streak = if recorded.skipped > 0 { streak + 1 } else { 0 };
+        // A missing device sample is carried by the one trace it leaves:
+        // the overrun warning of a tick that skipped nothing.
+        let sample_missing = recorded.warnings & warning::OVERRUN != 0 && recorded.skipped == 0;
         let info = TickInfo {
             index: recorded.tick,
             deadline_ns: recorded.time_ns,
             latency_ns: u64::from(recorded.wake_latency_ns),
             skipped: u64::from(recorded.skipped),
             consecutive_overruns: streak,
-            sample_missing: false,
+            sample_missing,
             last_work_ns: u64::from(recorded.work_ns),
         };
         let (sensors_ok, _) = core.read(&mut rig);

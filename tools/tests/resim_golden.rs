@@ -97,10 +97,37 @@ fn daq_resim_says_identical_and_names_the_first_difference() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{text}");
     assert!(
-        text.contains("first differs from the record at tick seq"),
+        text.contains("; the first difference from the record: tick seq 1 in "),
         "{text}"
     );
     let rows = std::fs::read_to_string(&csv).unwrap().lines().count();
     assert_eq!(rows, 1 + own.ticks.len(), "header and one row a tick");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_lockstep_runners_record_re_simulates_bit_for_bit() {
+    // What daq-experiment writes: the lockstep runner's ticks, its
+    // configuration and the `experiment` key (armed from the first tick).
+    let e = daq::experiment::find("e3").unwrap();
+    let config = e.configure(&daq::Config::default());
+    let dir = std::env::temp_dir().join(format!("resim-lockstep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("e3.mcap");
+    let mut recorder = daq::record::Recorder::create(&path, daq::record::Split::default()).unwrap();
+    recorder
+        .set_metadata(std::collections::BTreeMap::from([
+            ("config".to_owned(), config.to_toml()),
+            ("experiment".to_owned(), "e3: test".to_owned()),
+        ]))
+        .unwrap();
+    let mut sim = daq::Lockstep::new(&config).unwrap();
+    sim.run(1.5, |t| recorder.state(&t.state).unwrap()).unwrap();
+    recorder.finish().unwrap();
+    let rec = read_recording(&path, false).unwrap();
+    let inputs = gather(&path, &rec, None).unwrap();
+    assert_eq!(inputs.ticks.len(), 1500);
+    let replayed = resimulate(&inputs, true);
+    assert_eq!(first_difference(&inputs.ticks, &replayed), None);
     std::fs::remove_dir_all(&dir).unwrap();
 }

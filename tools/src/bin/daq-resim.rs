@@ -82,7 +82,10 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             Ok(true)
         }
         (None, Some(d)) => {
-            println!("{n} ticks re-simulated: {}", describe(&d));
+            println!(
+                "{n} ticks re-simulated: the first that differs is {}",
+                describe(&d)
+            );
             Ok(false)
         }
         (Some(path), None) => {
@@ -94,7 +97,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         }
         (Some(path), Some(d)) => {
             println!(
-                "{n} ticks re-simulated with {}: first differs from the record at {}",
+                "{n} ticks re-simulated with {}; the first difference from the record: {}",
                 path.display(),
                 describe(&d)
             );
@@ -106,7 +109,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
 /// The first difference in words.
 fn describe(d: &Difference) -> String {
     format!(
-        "tick seq {} differs first, in {}: recorded {}, re-simulated {}",
+        "tick seq {} in {}: recorded {}, re-simulated {}",
         d.seq, d.field, d.recorded, d.replayed
     )
 }

@@ -158,27 +158,6 @@ impl TickCore {
         &self.applied[..self.n_applied]
     }
 
-    /// One whole tick with no commands: read, board faults, step,
-    /// supervise, write, and the tick's state at `now_ns` (the lockstep
-    /// runner and re-simulation). A failed read is counted and supervised
-    /// as in the daemon, and its error returned after the tick completed.
-    pub fn run(
-        &mut self,
-        rig: &mut dyn Rig,
-        info: &TickInfo,
-        now_ns: u64,
-    ) -> (TickState, Option<drivers::DriverError>) {
-        let (sensors_ok, error) = self.read(rig);
-        self.board_faults(rig);
-        let mut pending = self.step(sensors_ok);
-        let verdict = self.supervise(info, &pending);
-        let written = self.write(rig, verdict, &mut pending);
-        (
-            self.state(rig, info, now_ns, &pending, written, false),
-            error,
-        )
-    }
-
     /// The tick's [`TickState`] at `now_ns`, numbered (the one place a
     /// tick's state is built); `recorder_failed` sets its flag.
     pub fn state(

@@ -62,7 +62,11 @@ fn another_configuration_differs_from_the_first_tick_it_changes() {
     let d = first_difference(&own.ticks, &replayed).expect("doubled kp changes the output");
     // u follows the gain from the first tick the body is off upright (the
     // sensors, so q, are the record's on both sides).
-    let moved = own.ticks.iter().find(|t| t.q != 0.0).expect("E2 moves the body");
+    let moved = own
+        .ticks
+        .iter()
+        .find(|t| t.q != 0.0)
+        .expect("E2 moves the body");
     assert_eq!((d.seq, d.field), (moved.seq, "u"), "{d:?}");
 }
 

@@ -8,6 +8,7 @@ use rt_loop::{LoopStats, Pacing};
 use super::{HEALTH_PERIOD_NS, RigTask, Status};
 use crate::daemon::relay::Outgoing;
 use crate::ipc::{Event, Health, IPC_VERSION, TickState, event_kind, flags};
+use crate::tick::COMMANDS_PER_TICK;
 
 impl RigTask {
     /// Publishes the tick's state, then its events: the commands applied
@@ -18,8 +19,11 @@ impl RigTask {
             self.publish_failures += 1;
         }
         self.last = *tick;
-        for i in 0..self.core.applied().len() {
-            let kind = self.core.applied()[i];
+        // A copy on the stack: the events are numbered by the task.
+        let mut kinds = [0u32; COMMANDS_PER_TICK + 1];
+        let n = self.core.applied().len();
+        kinds[..n].copy_from_slice(self.core.applied());
+        for &kind in &kinds[..n] {
             self.publish_event(event_kind::COMMAND, kind, now);
         }
         let state = self.core.supervisor().state();

@@ -30,8 +30,9 @@ pub mod config;
 pub mod daemon;
 pub mod experiment;
 pub mod lockstep;
+pub mod tick;
 pub mod toml_file;
 
 pub use config::{Config, receive_config};
 pub use daq_core::ConfigError;
-pub use lockstep::{Lockstep, LockstepTick};
+pub use lockstep::{Lockstep, LockstepError, LockstepTick};

@@ -32,3 +32,67 @@ pub fn check_writable(path: &std::path::Path) -> std::io::Result<()> {
         .open(path)
         .map(drop)
 }
+
+/// The longest time a flag takes, a year of seconds: a `Duration` from
+/// more seconds than that is no use to a run, and from far more it panics.
+pub const SECONDS_MAX: f64 = 366.0 * 86_400.0;
+
+/// Checks the number given to `flag`: finite and within `range`, or one
+/// message naming the flag, what was `expected` (e.g. "seconds above 0 and
+/// at most 3600") and the value given. Every binary's numeric flags go
+/// through it, so none panics on NaN, inf or a value a conversion refuses.
+pub fn number_in(
+    flag: &str,
+    value: f64,
+    range: impl std::ops::RangeBounds<f64>,
+    expected: &str,
+) -> Result<f64, String> {
+    if value.is_finite() && range.contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!(
+            "{flag}: expected {expected}, got {}",
+            crate::config::readable(value)
+        ))
+    }
+}
+
+/// The range of a flag's seconds: above 0, at most `max` (inclusive).
+pub fn above_zero(max: f64) -> (std::ops::Bound<f64>, std::ops::Bound<f64>) {
+    (
+        std::ops::Bound::Excluded(0.0),
+        std::ops::Bound::Included(max),
+    )
+}
+
+/// The seconds given to `flag` as a `Duration`: above 0 and at most
+/// [`SECONDS_MAX`], or one message naming the flag (see [`number_in`]).
+pub fn seconds(flag: &str, value: f64) -> Result<std::time::Duration, String> {
+    let s = number_in(
+        flag,
+        value,
+        above_zero(SECONDS_MAX),
+        "seconds above 0 and at most a year",
+    )?;
+    Ok(std::time::Duration::from_secs_f64(s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_out_of_range_or_not_finite_are_refused_by_flag() {
+        for bad in [f64::NAN, f64::INFINITY, -1.0, 0.0, 1e300] {
+            let e = seconds("--duration", bad).unwrap_err();
+            assert!(
+                e.starts_with("--duration: expected seconds above 0 and at most a year, got "),
+                "{e}"
+            );
+        }
+        assert_eq!(seconds("--duration", 1.5).unwrap().as_millis(), 1500);
+        assert_eq!(seconds("--duration", 1e-300).unwrap().as_nanos(), 0);
+        assert_eq!(number_in("--p", 1.0, 0.0..=1.0, "p").unwrap(), 1.0);
+        assert!(number_in("--p", 1.5, 0.0..=1.0, "p").is_err());
+    }
+}

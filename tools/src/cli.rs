@@ -73,7 +73,13 @@ pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
     if value * scale < 1.0 || value.is_nan() {
         return Err(format!("`{text}`: at least 1 s"));
     }
-    Ok(std::time::Duration::from_secs_f64(value * scale))
+    daq::cli::number_in(
+        &format!("`{text}`"),
+        value * scale,
+        1.0..=daq::cli::SECONDS_MAX,
+        "1 s to a year (366 days)",
+    )
+    .map(std::time::Duration::from_secs_f64)
 }
 
 /// The support polygon's half width recorded in a file's metadata (its
@@ -100,5 +106,17 @@ mod tests {
         assert_eq!(parse_duration("10m").unwrap().as_secs(), 600);
         assert_eq!(parse_duration("90").unwrap().as_secs(), 90);
         assert!(parse_duration("abc").is_err());
+        for huge in [
+            "100000000000000000000",
+            "99999999999999999999h",
+            "367d",
+            "8785h",
+        ] {
+            let e = parse_duration(huge).unwrap_err();
+            assert!(
+                e.contains("1 s to a year") || e.contains("unknown unit"),
+                "{e}"
+            );
+        }
     }
 }

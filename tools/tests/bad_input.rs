@@ -134,7 +134,7 @@ fn daq_board_sim_refuses_bad_options_by_name() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert_eq!(err.lines().count(), 1, "{args:?}: one line: {err}");
         assert!(
             err.starts_with(&format!("daq-board-sim: {message}")),

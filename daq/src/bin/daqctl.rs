@@ -158,16 +158,9 @@ enum What {
 
 /// A `--duration` in seconds: above 0, at most a year.
 fn duration(seconds: Option<f64>) -> Result<Option<Duration>, String> {
-    match seconds {
-        None => Ok(None),
-        Some(s) if s.is_finite() && s > 0.0 && s <= 31_536_000.0 => {
-            Ok(Some(Duration::from_secs_f64(s)))
-        }
-        Some(s) => Err(format!(
-            "--duration: expected seconds above 0 and at most a year, got {}",
-            daq::config::readable(s)
-        )),
-    }
+    seconds
+        .map(|s| daq::cli::seconds("--duration", s))
+        .transpose()
 }
 
 /// Runs `echo`, `hz`, `events` or `watch`; `None` for the other commands.
@@ -205,12 +198,12 @@ fn live(config: &Config, what: &What) -> Option<Result<(), String>> {
                 duration: s,
             } => {
                 watch::check_fields(fields)?;
-                if !(rate.is_finite() && *rate > 0.0 && *rate <= 1000.0) {
-                    return Err(format!(
-                        "--rate: expected refreshes a second above 0 and at most 1000, got {}",
-                        daq::config::readable(*rate)
-                    ));
-                }
+                daq::cli::number_in(
+                    "--rate",
+                    *rate,
+                    0.01..=1000.0,
+                    "refreshes a second from 0.01 to 1000",
+                )?;
                 let follow = follow::Follow::open(config, follow::Topic::State, duration(*s)?)?;
                 watch::watch(&follow, fields, *rate);
             }
@@ -454,14 +447,18 @@ fn main() -> ExitCode {
         eprintln!("daqctl: {from}{e}");
         return ExitCode::from(2);
     }
-    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
-        eprintln!(
-            "daqctl: --timeout: expected seconds above 0 and at most 3600, got {}",
-            daq::config::readable(args.timeout)
-        );
-        return ExitCode::from(2);
-    }
-    let timeout = Duration::from_secs_f64(args.timeout);
+    let timeout = match daq::cli::number_in(
+        "--timeout",
+        args.timeout,
+        daq::cli::above_zero(3600.0),
+        "seconds above 0 and at most 3600",
+    ) {
+        Ok(s) => Duration::from_secs_f64(s),
+        Err(e) => {
+            eprintln!("daqctl: {e}");
+            return ExitCode::from(2);
+        }
+    };
     if matches!(args.what, What::Disarm) {
         return disarm(&config, timeout);
     }

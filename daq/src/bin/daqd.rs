@@ -152,13 +152,15 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     }
     // A year of ticks at most: beyond it the tick count is not exact.
     const DURATION_MAX_S: f64 = 366.0 * 86_400.0;
-    if let Some(d) = args.duration
-        && !(d.is_finite() && d > 0.0 && d <= DURATION_MAX_S)
-    {
-        return Err(format!(
-            "--duration: expected a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped), got {}",
-            daq::config::readable(d)
-        ));
+    if let Some(d) = args.duration {
+        daq::cli::number_in(
+            "--duration",
+            d,
+            daq::cli::above_zero(DURATION_MAX_S),
+            &format!(
+                "a number of seconds above 0 and at most {DURATION_MAX_S} (a year; without --duration it runs until stopped)"
+            ),
+        )?;
     }
     if args.wait_for_subscribers > config.ipc.max_subscribers {
         return Err(format!(

@@ -9,6 +9,7 @@
 //! daqd --driver serial --port /tmp/daq-board
 //! ```
 
+use std::ops::Bound;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -16,6 +17,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use daq::cli::SECONDS_MAX;
 use daq::{Config, experiment};
 use drivers::board_sim::{BoardSim, BoardSimConfig, SimCounters, WireFaults};
 use drivers::protocol::PROTOCOL_VERSION;
@@ -97,21 +99,36 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
         ("--hangup-at", args.hangup_at),
         ("--duration", args.duration),
     ] {
-        if let Some(v) = value
-            && !(v.is_finite() && v >= 0.0)
-        {
-            return Err(format!(
-                "{name}: expected a number of seconds >= 0, got {v}"
-            ));
+        if let Some(v) = value {
+            daq::cli::number_in(
+                name,
+                v,
+                0.0..=SECONDS_MAX,
+                "a number of seconds from 0 to a year",
+            )?;
         }
     }
-    if let Some(a) = args.current_limit
-        && !(a.is_finite() && a > 0.0)
+    if let Some(ms) = args.stall_ms
+        && !(1..=3_600_000).contains(&ms)
     {
         return Err(format!(
-            "--current-limit: expected a current > 0 A, got {a}"
+            "--stall-ms: expected 1 to 3600000 ms (an hour), got {ms}"
         ));
     }
+    if let Some(a) = args.current_limit {
+        daq::cli::number_in(
+            "--current-limit",
+            a,
+            (Bound::Excluded(0.0), Bound::Unbounded),
+            "a current > 0 A",
+        )?;
+    }
+    daq::cli::number_in(
+        "--clock-ppm",
+        args.clock_ppm,
+        -100_000.0..=100_000.0,
+        "-100000 to 100000 ppm",
+    )?;
     let rate = config.loop_.rate_hz.round();
     if !(10.0..=10_000.0).contains(&rate) {
         return Err(format!(
@@ -172,7 +189,7 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             eprintln!("daq-board-sim: {e}");
-            return ExitCode::FAILURE;
+            return ExitCode::from(2);
         }
     };
     let stop = match tools::cli::stop_flag() {

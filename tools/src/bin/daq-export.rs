@@ -33,12 +33,12 @@ struct Args {
     to: Option<f64>,
 }
 
-fn run(args: Args) -> Result<usize, String> {
+/// The flags' own checks, before the recording is read: a refusal is a
+/// usage error (exit 2).
+fn check_flags(args: &Args) -> Result<(), String> {
     for (name, v) in [("--from", args.from), ("--to", args.to)] {
-        if let Some(v) = v
-            && !(v.is_finite() && v >= 0.0)
-        {
-            return Err(format!("{name}: expected seconds >= 0, got {v}"));
+        if let Some(v) = v {
+            daq::cli::number_in(name, v, 0.0.., "seconds >= 0")?;
         }
     }
     if let (Some(a), Some(b)) = (args.from, args.to)
@@ -46,6 +46,10 @@ fn run(args: Args) -> Result<usize, String> {
     {
         return Err(format!("--to {b} is before --from {a}"));
     }
+    Ok(())
+}
+
+fn run(args: Args) -> Result<usize, String> {
     let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
     let Some(first) = rec.states.first() else {
         return Err(format!(
@@ -95,7 +99,12 @@ fn run(args: Args) -> Result<usize, String> {
 
 fn main() -> ExitCode {
     tools::cli::end_quietly_on_a_closed_pipe();
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Err(e) = check_flags(&args) {
+        eprintln!("daq-export: {e}");
+        return ExitCode::from(2);
+    }
+    match run(args) {
         Ok(rows) => {
             eprintln!("daq-export: {rows} rows");
             ExitCode::SUCCESS

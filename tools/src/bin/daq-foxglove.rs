@@ -5,7 +5,6 @@ use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::Parser;
 use tools::bridge::{self, Options};
@@ -49,22 +48,18 @@ struct Args {
 }
 
 fn options(args: Args) -> Result<Options, String> {
-    if let Some(hz) = args.state_rate
-        && !(hz.is_finite() && hz > 0.0 && hz <= 10_000.0)
-    {
-        return Err(format!(
-            "--state-rate: expected ticks a second above 0 and at most 10000, got {}",
-            daq::config::readable(hz)
-        ));
+    if let Some(hz) = args.state_rate {
+        daq::cli::number_in(
+            "--state-rate",
+            hz,
+            0.01..=10_000.0,
+            "ticks a second from 0.01 to 10000",
+        )?;
     }
-    if let Some(s) = args.duration
-        && !(s.is_finite() && s > 0.0 && s <= 31_536_000.0)
-    {
-        return Err(format!(
-            "--duration: expected seconds above 0 and at most a year, got {}",
-            daq::config::readable(s)
-        ));
-    }
+    let duration = args
+        .duration
+        .map(|s| daq::cli::seconds("--duration", s))
+        .transpose()?;
     if !(16..=65_536).contains(&args.client_backlog) {
         return Err(format!(
             "--client-backlog: expected messages from 16 to 65536, got {}",
@@ -77,7 +72,7 @@ fn options(args: Args) -> Result<Options, String> {
         port: args.port,
         state_rate_hz: args.state_rate,
         allow_commands: args.allow_commands,
-        duration: args.duration.map(Duration::from_secs_f64),
+        duration,
         client_backlog: args.client_backlog,
     })
 }

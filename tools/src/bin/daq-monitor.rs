@@ -92,7 +92,14 @@ fn run(args: Args) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Some(s) = args.duration
+        && let Err(e) = daq::cli::seconds("--duration", s)
+    {
+        eprintln!("daq-monitor: {e}");
+        return ExitCode::from(2);
+    }
+    match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("daq-monitor: {e}");

@@ -44,13 +44,26 @@ struct Args {
 /// How often the publishers look for new subscribers.
 const CONNECTION_UPDATE: Duration = Duration::from_millis(10);
 
-fn run(args: Args) -> Result<(usize, f64), String> {
-    if !(args.speed.is_finite() && args.speed >= 0.0) {
-        return Err(format!(
-            "--speed: expected a factor >= 0, got {}",
-            args.speed
-        ));
+/// The fastest and the slowest pace `--speed` takes besides 0: a tick's
+/// wait at a slower one would outlast any run (and, far slower, not fit a
+/// `Duration`).
+const SPEED_RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e6;
+
+/// `--speed`: 0 (as fast as possible) or within [`SPEED_RANGE`]; a
+/// refusal is a usage error (exit 2).
+fn check_speed(speed: f64) -> Result<f64, String> {
+    if speed == 0.0 {
+        return Ok(speed);
     }
+    daq::cli::number_in(
+        "--speed",
+        speed,
+        SPEED_RANGE,
+        "0 (as fast as possible) or a factor from 0.001 to 1000000",
+    )
+}
+
+fn run(args: Args) -> Result<(usize, f64), String> {
     let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
     if rec.states.is_empty() {
         return Err(format!(
@@ -146,7 +159,17 @@ fn run(args: Args) -> Result<(usize, f64), String> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Err(e) = check_speed(args.speed) {
+        eprintln!("daq-replay: {e}");
+        return ExitCode::from(2);
+    }
+    if args.speed == 0.0 && args.wait_for_subscribers == 0 {
+        eprintln!(
+            "daq-replay: --speed 0 without --wait-for-subscribers: nothing waits for a subscriber, so one that reads slower than the replay (a recorder) loses ticks; add --wait-for-subscribers N for every tick"
+        );
+    }
+    match run(args) {
         Ok((sent, secs)) => {
             eprintln!("daq-replay: {sent} ticks in {secs:.2} s");
             ExitCode::SUCCESS

@@ -21,10 +21,39 @@ pub fn waiting_on(program: &str, ipc: &crate::ipc::IpcConfig) -> String {
     )
 }
 
+/// Refuses an output path that exists as a FIFO, a socket, a directory or
+/// a block device: opening a FIFO to write waits for a reader (for ever if
+/// none comes), and none of them holds a file. A regular file or a
+/// character device (/dev/null, a terminal) is taken.
+pub fn check_output_kind(path: &std::path::Path) -> std::io::Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    let t = meta.file_type();
+    let kind = if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_block_device() {
+        "a block device"
+    } else {
+        return Ok(());
+    };
+    Err(std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("exists as {kind}: expected a regular file or a new one"),
+    ))
+}
+
 /// Opens (creating it if need be, keeping what it holds) the file a
 /// program writes only at its end, a summary or a report, so that one it
-/// could not write is known at its start, not after the run.
+/// could not write is known at its start, not after the run; a FIFO or
+/// another kind that holds no file is refused first ([`check_output_kind`]).
 pub fn check_writable(path: &std::path::Path) -> std::io::Result<()> {
+    check_output_kind(path)?;
     std::fs::OpenOptions::new()
         .write(true)
         .create(true)

@@ -46,6 +46,9 @@ fn check_flags(args: &Args) -> Result<(), String> {
     {
         return Err(format!("--to {b} is before --from {a}"));
     }
+    if let Some(p) = args.output.as_ref().filter(|p| p.as_os_str() != "-") {
+        daq::cli::check_output_kind(p).map_err(|e| format!("-o {}: {e}", p.display()))?;
+    }
     Ok(())
 }
 

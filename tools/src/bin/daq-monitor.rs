@@ -34,10 +34,10 @@ struct Args {
 }
 
 fn run(args: Args) -> Result<(), String> {
+    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
     if !std::io::stdout().is_terminal() {
         return Err("standard output is not a terminal: run daq-monitor in a terminal".into());
     }
-    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
     let node = ipc::node(&ipc_config, "daq_monitor").map_err(|e| e.to_string())?;
     let state = ipc::open_state_subscriber(&node, &ipc_config, ipc_config.state_buffer)
         .map_err(|e| e.to_string())?;

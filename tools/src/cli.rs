@@ -44,7 +44,11 @@ fn number_and_unit<'a>(text: &'a str, what: &str) -> Result<(f64, &'a str), Stri
     Ok((value, unit))
 }
 
-/// Parses a size like `500M`, `2G`, `64k` or a plain number of bytes.
+/// The largest size a flag takes, 1 PiB.
+const SIZE_MAX: f64 = (1u64 << 50) as f64;
+
+/// Parses a size like `500M`, `2G`, `64k` or a plain number of bytes,
+/// from 1M to 1 PiB.
 pub fn parse_size(text: &str) -> Result<u64, String> {
     let (value, unit) = number_and_unit(text, "a size like 500M, 2G or 1048576")?;
     let scale = match unit.to_ascii_lowercase().as_str() {
@@ -57,6 +61,10 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
     let bytes = value * scale;
     if bytes < 1024.0 * 1024.0 {
         return Err(format!("`{text}`: at least 1M"));
+    }
+    // Beyond any disk (and, far beyond, beyond u64).
+    if bytes > SIZE_MAX {
+        return Err(format!("`{text}`: at most 1048576G (1 PiB)"));
     }
     Ok(bytes as u64)
 }
@@ -103,6 +111,11 @@ mod tests {
         assert_eq!(parse_size("1G").unwrap(), 1 << 30);
         assert!(parse_size("12").unwrap_err().contains("at least 1M"));
         assert!(parse_size("5X").unwrap_err().contains("unknown unit"));
+        assert!(
+            parse_size("100000000000000000000")
+                .unwrap_err()
+                .contains("at most")
+        );
         assert_eq!(parse_duration("10m").unwrap().as_secs(), 600);
         assert_eq!(parse_duration("90").unwrap().as_secs(), 90);
         assert!(parse_duration("abc").is_err());

@@ -456,6 +456,13 @@ fn main() -> ExitCode {
         }
         return ExitCode::from(2);
     }
+    if let Some(path) = &args.record
+        && let Err(e) = std::fs::symlink_metadata(path)
+        && e.kind() != std::io::ErrorKind::NotFound
+    {
+        eprintln!("daqd: --record {}: cannot be used: {e}", path.display());
+        return ExitCode::from(2);
+    }
     if let Some(path) = &args.record {
         let folder = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,

@@ -123,6 +123,12 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
             "a current > 0 A",
         )?;
     }
+    if !(1..=32_767).contains(&args.pwm_max) {
+        return Err(format!(
+            "--pwm-max: expected 1 to 32767, got {}",
+            args.pwm_max
+        ));
+    }
     daq::cli::number_in(
         "--clock-ppm",
         args.clock_ppm,
@@ -147,6 +153,13 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
             .replace("drop_rate", "--drop-rate")
             .replace("garbage_per_s", "--garbage-per-s")
     })?;
+    // More bursts than sample periods would be nothing but garbage.
+    daq::cli::number_in(
+        "--garbage-per-s",
+        args.garbage_per_s,
+        0.0..=10_000.0,
+        "bursts a second from 0 to 10000",
+    )?;
     Ok(BoardSimConfig {
         rate_hz: rate as u16,
         pwm_max: args.pwm_max,

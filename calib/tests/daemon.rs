@@ -472,3 +472,35 @@ fn against_a_replay_a_plan_that_needs_commands_is_refused_at_its_start() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The plans shipped under examples/calibration.
+fn shipped_plan(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/calibration")
+        .join(name)
+}
+
+#[test]
+fn the_shipped_mock_plan_calibrates_the_mock_end_to_end() {
+    let daemon = Daemon::start(config("shipped", false));
+    let out = daemon.path("cal.toml");
+    let result = daemon.calib(&shipped_plan("mock-plan.toml"), &out, &["--load"]);
+    let err = stderr(&result);
+    assert!(result.status.success(), "{err}");
+    let (cal, _) = daq::calibration::CalibrationFile::load(&out).unwrap();
+    for (i, g) in cal.cells.gain.iter().enumerate() {
+        let truth = daemon.config.mock.cells.gain[i];
+        let off = (g - truth) / truth;
+        assert!(
+            off.abs() < 0.01,
+            "cell {i}: gain {g} against the mock's {truth}: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_shipped_lab_plan_is_a_valid_plan_with_the_interactive_placements() {
+    let plan = calib::plan::Plan::load(&shipped_plan("lab-plan.toml")).unwrap();
+    assert!(!plan.mock);
+    assert_eq!(plan.placements, calib::plan::Plan::default_placements());
+}

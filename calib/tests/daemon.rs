@@ -504,3 +504,30 @@ fn the_shipped_lab_plan_is_a_valid_plan_with_the_interactive_placements() {
     assert!(!plan.mock);
     assert_eq!(plan.placements, calib::plan::Plan::default_placements());
 }
+
+#[test]
+fn an_answer_on_a_piped_stdin_ends_the_prompt_line() {
+    use std::io::Write;
+    let daemon = Daemon::start(config("piped", false));
+    let out = daemon.path("cal.toml");
+    // One Enter, then the end of input: the first prompt is answered, the
+    // second refused.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+        .arg("-o")
+        .arg(&out)
+        .args(["--ipc-prefix", &daemon.config.ipc.prefix])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"\n").unwrap();
+    let result = child.wait_with_output().unwrap();
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(err.contains("no answer: standard input ended"), "{err}");
+    assert!(err.matches("then press Enter").count() >= 2, "{err}");
+    assert!(
+        !err.contains("then press Enter daq-calib:"),
+        "an answered prompt and the next message on one line: {err}"
+    );
+}

@@ -11,7 +11,7 @@
 //! (3) per-cell gains by least squares, with residuals; (4) optionally the
 //! rig back on the plate: its weight against (m1+m2) g and its mount point.
 
-use std::io::{BufRead, Write};
+use std::io::{BufRead, IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -139,7 +139,14 @@ impl Run {
                     "no answer: standard input ended at the prompt for {step} (run with --plan FILE to calibrate without prompts)"
                 ))
             }
-            Ok(_) => Ok(()),
+            Ok(_) => {
+                // A terminal echoes the Enter; a pipe does not: end the
+                // prompt's line so the next message starts its own.
+                if !std::io::stdin().is_terminal() {
+                    eprintln!();
+                }
+                Ok(())
+            }
             Err(e) => {
                 eprintln!();
                 Err(format!(

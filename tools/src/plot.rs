@@ -304,12 +304,38 @@ pub fn format_of(path: &Path) -> Result<Format, String> {
     }
 }
 
+/// The name a figure is written under before it is renamed to `path`:
+/// `.NAME.part` beside it.
+fn partial_name(path: &Path) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "figure".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.part"))
+}
+
 /// Draws `fig` into `path`, PNG or SVG by its extension ([`format_of`]):
 /// drawn in memory, then written, so that a write that fails (a full
-/// disk, a read-only folder) is said as the system says it.
+/// disk, a read-only folder) is said as the system says it. It is written
+/// under a temporary name and renamed, so that an interrupt or a failure
+/// never leaves a partial (or empty) figure under `path`.
 pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
+    let format = format_of(path)?;
+    let part = partial_name(path);
+    let written = draw_into(&part, format, fig, path).and_then(|()| {
+        std::fs::rename(&part, path)
+            .map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
+    });
+    if written.is_err() {
+        let _ = std::fs::remove_file(&part);
+    }
+    written
+}
+
+/// Draws `fig` in memory and writes it to `file`; `path`, the figure's
+/// own name, is the one its errors give.
+fn draw_into(file: &Path, format: Format, fig: &Figure<'_>, path: &Path) -> Result<(), String> {
     const SIZE: (u32, u32) = (1200, 1400);
-    let written = match format_of(path)? {
+    let written = match format {
         Format::Svg => {
             let mut text = String::new();
             draw(
@@ -317,7 +343,7 @@ pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
                 fig,
             )
             .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
-            std::fs::write(path, text).map_err(|e| e.to_string())
+            std::fs::write(file, text).map_err(|e| e.to_string())
         }
         Format::Png => {
             let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
@@ -327,7 +353,7 @@ pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
             )
             .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
             image::save_buffer_with_format(
-                path,
+                file,
                 &pixels,
                 SIZE.0,
                 SIZE.1,
@@ -341,4 +367,44 @@ pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
         }
     };
     written.map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figure_of(states: &[TickState]) -> Figure<'_> {
+        Figure {
+            states,
+            half_base: 0.1,
+            title: "t",
+            notes: &[],
+            marks: &[],
+        }
+    }
+
+    #[test]
+    fn a_figure_is_written_whole_under_its_name_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("plot-partial-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let states: Vec<TickState> = (0..100)
+            .map(|i| TickState {
+                seq: i,
+                time_ns: i * 1_000_000,
+                ..TickState::default()
+            })
+            .collect();
+        let good = dir.join("fig.svg");
+        draw_file(&good, &figure_of(&states)).unwrap();
+        assert!(std::fs::metadata(&good).unwrap().len() > 0);
+        assert!(!partial_name(&good).exists(), "the temporary name is gone");
+        // A folder in the figure's place: the rename fails, and neither a
+        // partial figure nor the temporary file is left.
+        let taken = dir.join("taken.svg");
+        std::fs::create_dir_all(&taken).unwrap();
+        let e = draw_file(&taken, &figure_of(&states)).unwrap_err();
+        assert!(e.contains("taken.svg: cannot write the figure"), "{e}");
+        assert!(taken.is_dir() && !partial_name(&taken).exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

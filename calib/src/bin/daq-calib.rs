@@ -21,7 +21,7 @@ use calib::safety::{
     check_not_driven, check_verifiable, check_weight, drives, fault_names, state_name,
 };
 use calib::session::{Average, CommandError, INTERRUPTED, Session, check_interrupted};
-use calib::solver::{Geometry, Placement, Prediction, Readings, Tare, check_plan, solve};
+use calib::solver::{Geometry, Placement, Prediction, Readings, Solution, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
 use daq::calibration::{CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord};
@@ -308,17 +308,38 @@ fn steps(
     // A replayed record's state is the recorded daemon's: nothing can
     // disarm it, and a refusal says so.
     let served = run.session.commands_served();
-    let not_driven = |tick: &daq::ipc::TickState, what: &str| {
-        check_not_driven(tick, what).map_err(|e| {
-            if served {
-                e
-            } else {
-                format!(
-                    "{e} (nothing serves commands on this prefix: a replayed record shows the recorded rig driven here)"
-                )
-            }
-        })
-    };
+    let (tare, was_driving) = tare_step(run, served)?;
+    let placements = placement_steps(run, served)?;
+    // (3) Solve.
+    let solution = solve(&geometry, &tare, &placements).map_err(|e| e.to_string())?;
+    report_solution(&solution, &placements);
+    let mount = verify_step(run, args, daemon, &geometry, &solution, was_driving)?;
+    Ok(calibration_file(
+        &geometry,
+        &solution,
+        &tare,
+        &placements,
+        mount,
+    ))
+}
+
+/// [`check_not_driven`], saying when nothing serves commands (a replayed
+/// record shows the recorded rig driven).
+fn not_driven(served: bool, tick: &daq::ipc::TickState, what: &str) -> Result<(), String> {
+    check_not_driven(tick, what).map_err(|e| {
+        if served {
+            e
+        } else {
+            format!(
+                "{e} (nothing serves commands on this prefix: a replayed record shows the recorded rig driven here)"
+            )
+        }
+    })
+}
+
+/// Step 1: the tare, the motor not driven; with whether the daemon was
+/// driving the motor at the start.
+fn tare_step(run: &mut Run, served: bool) -> Result<(Tare, bool), String> {
     // (1) Tare, the motor not driven.
     let start = run.session.latest()?;
     let was_driving = drives(&start);
@@ -340,21 +361,27 @@ fn steps(
     )?;
     // The operator has answered: the rig may be off the plate.
     run.touched = true;
-    not_driven(&run.session.latest()?, "tare")?;
+    not_driven(served, &run.session.latest()?, "tare")?;
     let tare_avg = run.average("tare (plate empty)")?;
-    not_driven(&tare_avg.last, "tare")?;
+    not_driven(served, &tare_avg.last, "tare")?;
     tare_avg.check("tare", run.plan.adc_bits, run.plan.max_noise_counts)?;
     eprintln!(
         "daq-calib: tare: mean {:?} counts, spread {:.1?} counts",
         tare_avg.mean.map(|m| m.round()),
         tare_avg.std
     );
-    let tare = Tare {
-        mean: tare_avg.mean,
-        std: tare_avg.std,
-        samples: tare_avg.samples,
-    };
+    Ok((
+        Tare {
+            mean: tare_avg.mean,
+            std: tare_avg.std,
+            samples: tare_avg.samples,
+        },
+        was_driving,
+    ))
+}
 
+/// Step 2: the plan's placements, each averaged.
+fn placement_steps(run: &mut Run, served: bool) -> Result<Vec<Placement>, String> {
     // (2) Placements.
     let planned: Vec<PlannedPlacement> = run.plan.placements.clone();
     let mut placements = Vec::new();
@@ -378,9 +405,9 @@ fn steps(
         )?;
         let what = format!("{} g at ({:+}, {:+}) mm", p.mass_g, p.x_mm, p.y_mm);
         let step = format!("placement {} ({what})", k + 1);
-        not_driven(&run.session.latest()?, &step)?;
+        not_driven(served, &run.session.latest()?, &step)?;
         let avg = run.average(&what)?;
-        not_driven(&avg.last, &step)?;
+        not_driven(served, &avg.last, &step)?;
         avg.check(&step, run.plan.adc_bits, run.plan.max_noise_counts)?;
         placements.push(Placement {
             mass_kg: p.mass_g * 1e-3,
@@ -398,9 +425,11 @@ fn steps(
             )?;
         }
     }
+    Ok(placements)
+}
 
-    // (3) Solve.
-    let solution = solve(&geometry, &tare, &placements).map_err(|e| e.to_string())?;
+/// Step 3's figures: the gains and the residuals per placement.
+fn report_solution(solution: &Solution, placements: &[Placement]) {
     eprintln!("daq-calib: gains (N per count):");
     for i in 0..4 {
         eprintln!(
@@ -423,43 +452,61 @@ fn steps(
             r.cop_error_mm
         );
     }
+}
 
+/// On the mock, before the verification: a latched fault cleared, the
+/// body stood up and, once at rest, armed.
+fn stand_up_and_arm(run: &mut Run, daemon: &Config) -> Result<(), String> {
+    // A fault the simulated rig latched (a loaded host's stall
+    // trips the timing check) is cleared and said; one during the
+    // verification refuses it below.
+    let now = run.session.latest()?;
+    if now.faults != 0 {
+        run.mock(Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0))?;
+        eprintln!(
+            "daq-calib: cleared the simulated rig's latched fault ({}) before the verification (the mock)",
+            fault_names(now.faults)
+        );
+    }
+    run.mock(Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0))?;
+    // The body jumps from lying to upright: the estimator's
+    // filtered rate spikes, and an arm before it settles latches
+    // the rate limit. Arm once the published state shows it at
+    // rest upright for 100 ms of the ticks' own clock.
+    let rest = calib::session::Rest::new(
+        daemon.supervisor.arm_window_deg.to_radians(),
+        REST_QD,
+        100_000_000,
+    );
+    run.session
+        .wait_at_rest(rest, Duration::from_secs(3))
+        .map_err(|e| {
+            format!("verification refused after the stand-up: {e}; not armed (the mock)")
+        })?;
+    run.mock(Command::new(command_kind::ARM, 0.0, 0.0, 0.0))?;
+    run.armed = true;
+    eprintln!(
+        "daq-calib: stood the simulated body up and armed it to balance for the verification"
+    );
+    Ok(())
+}
+
+/// Step 4: the rig on the plate, its weight checked and its mount point
+/// measured (or, without the verification, the rig put back).
+fn verify_step(
+    run: &mut Run,
+    args: &Args,
+    daemon: &Config,
+    geometry: &Geometry,
+    solution: &Solution,
+    was_driving: bool,
+) -> Result<MountRecord, String> {
     // (4) Verify with the rig on the plate.
     let mut mount = MountRecord::default();
     if run.plan.verify {
         run.mock(Command::new(command_kind::RIG_ON_PLATE, 1.0, 0.0, 0.0))?;
         if run.plan.mock {
-            // A fault the simulated rig latched (a loaded host's stall
-            // trips the timing check) is cleared and said; one during the
-            // verification refuses it below.
-            let now = run.session.latest()?;
-            if now.faults != 0 {
-                run.mock(Command::new(command_kind::CLEAR_FAULT, 0.0, 0.0, 0.0))?;
-                eprintln!(
-                    "daq-calib: cleared the simulated rig's latched fault ({}) before the verification (the mock)",
-                    fault_names(now.faults)
-                );
-            }
-            run.mock(Command::new(command_kind::STAND_UP, 0.0, 0.0, 0.0))?;
-            // The body jumps from lying to upright: the estimator's
-            // filtered rate spikes, and an arm before it settles latches
-            // the rate limit. Arm once the published state shows it at
-            // rest upright for 100 ms of the ticks' own clock.
-            let rest = calib::session::Rest::new(
-                daemon.supervisor.arm_window_deg.to_radians(),
-                REST_QD,
-                100_000_000,
-            );
-            run.session
-                .wait_at_rest(rest, Duration::from_secs(3))
-                .map_err(|e| {
-                    format!("verification refused after the stand-up: {e}; not armed (the mock)")
-                })?;
-            run.mock(Command::new(command_kind::ARM, 0.0, 0.0, 0.0))?;
-            run.armed = true;
-            eprintln!(
-                "daq-calib: stood the simulated body up and armed it to balance for the verification"
-            );
+            stand_up_and_arm(run, daemon)?;
         }
         run.prompt(
             "step 4, the verification",
@@ -482,8 +529,8 @@ fn steps(
             f64::INFINITY,
         )?;
         let on_plate = calib::solver::mount(
-            &geometry,
-            &solution,
+            geometry,
+            solution,
             // A balancing rig's readings move together: the batches'
             // uncertainty of each mean, as a spread over the samples.
             &Readings {
@@ -539,7 +586,18 @@ fn steps(
             "put the rig back on the plate",
         )?;
     }
-    Ok(CalibrationFile {
+    Ok(mount)
+}
+
+/// The calibration file of the steps' results.
+fn calibration_file(
+    geometry: &Geometry,
+    solution: &Solution,
+    tare: &Tare,
+    placements: &[Placement],
+    mount: MountRecord,
+) -> CalibrationFile {
+    CalibrationFile {
         version: 1,
         date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
         cells: CellsRecord {
@@ -566,7 +624,7 @@ fn steps(
                 cop_error_mm: r.cop_error_mm,
             })
             .collect(),
-    })
+    }
 }
 
 extern "C" fn on_interrupt(_: libc::c_int) {

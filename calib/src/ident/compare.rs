@@ -225,6 +225,26 @@ pub fn compare(dir: &Path) -> Result<String, String> {
             100.0 * (got - tv) / tv
         );
     }
+    experiments_table(
+        &mut out,
+        &truth,
+        [
+            ("Table 1", table1),
+            ("identified, scale from the cells", id.identified.model),
+            ("identified, scale from Table 1's m2 l", by_m2_l),
+            ("truth", true_model(&truth)),
+        ],
+    )?;
+    Ok(out)
+}
+
+/// The comparison's third table: E1-E3 on the mock of `truth` with each
+/// labelled `[model]`.
+fn experiments_table(
+    out: &mut String,
+    truth: &PlantParams,
+    models: [(&str, NominalModel); 4],
+) -> Result<(), String> {
     let _ = writeln!(
         out,
         "\nE1-E3 on that mock with each `[model]` (lockstep, `daq-ident --compare`):\n\n\
@@ -232,13 +252,8 @@ pub fn compare(dir: &Path) -> Result<String, String> {
          |---|---|---:|---:|---:|---:|---:|---:|---:|"
     );
     for name in ["e1", "e2", "e3"] {
-        for (label, model) in [
-            ("Table 1", table1),
-            ("identified, scale from the cells", id.identified.model),
-            ("identified, scale from Table 1's m2 l", by_m2_l),
-            ("truth", true_model(&truth)),
-        ] {
-            let r = run_experiment(name, &truth, &model)?;
+        for (label, model) in &models {
+            let r = run_experiment(name, truth, model)?;
             let _ = writeln!(
                 out,
                 "| {} | {label} | {:.2} | {:+.2} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} |",
@@ -253,5 +268,5 @@ pub fn compare(dir: &Path) -> Result<String, String> {
             );
         }
     }
-    Ok(out)
+    Ok(())
 }

@@ -205,13 +205,11 @@ fn excited(t: &TickState) -> bool {
     t.flags & flags::EXCITED != 0 && t.flags & flags::OUTPUT_ENABLED != 0
 }
 
-/// The excited stretches of `recording`, each at least `min_stretch_s`
-/// long (shorter ones cannot fill a segment of the fit and are left out).
-pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Excited, DataError> {
+/// The configuration a record carries, with its tick period, s; refused
+/// when absent or unreadable, without an excited tick, or when the ticks'
+/// rate is not the configured one.
+fn checked_config(recording: &Recording) -> Result<(Config, f64), DataError> {
     let states = &recording.states;
-    if states.is_empty() {
-        return Err(DataError::NoStates);
-    }
     let text = recording
         .metadata
         .get("config")
@@ -231,6 +229,48 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
             configured_hz: config.loop_.rate_hz,
         });
     }
+    Ok((config, dt))
+}
+
+/// Adds an excited tick's angle (mid-count), voltage and, where the
+/// measured ZMP is valid, the cells' moment and weight to `s`.
+fn push_tick(s: &mut Stretch, t: &TickState, count_rad: f64) {
+    s.q.push(t.q + 0.5 * count_rad);
+    s.v.push(t.v_applied);
+    let weight: f64 = t.cell_force.iter().sum();
+    let valid = t.flags & flags::ZMP_MEASURED_VALID != 0 && t.pxm.is_finite() && weight.is_finite();
+    s.moment.push(if valid { t.pxm * weight } else { f64::NAN });
+    s.weight.push(if valid { weight } else { f64::NAN });
+}
+
+/// The break after excited tick `t`, if `next` does not follow it: a gap
+/// or a skipped deadline ends the stretch (the angle cannot be simulated
+/// through ticks whose voltage is unknown, or held longer than a period).
+/// `t` is the stretch's last (its voltage is applied after the stretch's
+/// last angle, so it is never used).
+fn break_after(t: &TickState, next: Option<&TickState>) -> Option<Break> {
+    match next {
+        Some(n) if n.seq != t.seq + 1 => Some(Break::Gap {
+            after: t.seq,
+            next: n.seq,
+        }),
+        Some(n) if excited(n) && n.tick != t.tick + 1 => Some(Break::Skipped {
+            seq: t.seq,
+            from: t.tick,
+            to: n.tick,
+        }),
+        _ => None,
+    }
+}
+
+/// The excited stretches of `recording`, each at least `min_stretch_s`
+/// long (shorter ones cannot fill a segment of the fit and are left out).
+pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Excited, DataError> {
+    let states = &recording.states;
+    if states.is_empty() {
+        return Err(DataError::NoStates);
+    }
+    let (config, dt) = checked_config(recording)?;
     let count_rad = std::f64::consts::TAU / f64::from(config.estimator.counts_per_rev);
     let mut stretches = Vec::new();
     let mut breaks = Vec::new();
@@ -266,30 +306,8 @@ pub fn excited_stretches(recording: &Recording, min_stretch_s: f64) -> Result<Ex
             moment: Vec::new(),
             weight: Vec::new(),
         });
-        s.q.push(t.q + 0.5 * count_rad);
-        s.v.push(t.v_applied);
-        let weight: f64 = t.cell_force.iter().sum();
-        let valid =
-            t.flags & flags::ZMP_MEASURED_VALID != 0 && t.pxm.is_finite() && weight.is_finite();
-        s.moment.push(if valid { t.pxm * weight } else { f64::NAN });
-        s.weight.push(if valid { weight } else { f64::NAN });
-        // A gap or a skipped deadline ends the stretch: the angle cannot
-        // be simulated through ticks whose voltage is unknown, or held
-        // longer than a period. This tick is its last (its voltage is
-        // applied after the stretch's last angle, so it is never used).
-        let broken = match next {
-            Some(n) if n.seq != t.seq + 1 => Some(Break::Gap {
-                after: t.seq,
-                next: n.seq,
-            }),
-            Some(n) if excited(n) && n.tick != t.tick + 1 => Some(Break::Skipped {
-                seq: t.seq,
-                from: t.tick,
-                to: n.tick,
-            }),
-            _ => None,
-        };
-        if let Some(b) = broken {
+        push_tick(s, t, count_rad);
+        if let Some(b) = break_after(t, next) {
             breaks.push(b);
             stretches.extend(current.take().map(|s| (s, after_break, true)));
             after_break = true;

@@ -472,3 +472,62 @@ fn against_a_replay_a_plan_that_needs_commands_is_refused_at_its_start() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The plans shipped under examples/calibration.
+fn shipped_plan(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/calibration")
+        .join(name)
+}
+
+#[test]
+fn the_shipped_mock_plan_calibrates_the_mock_end_to_end() {
+    let daemon = Daemon::start(config("shipped", false));
+    let out = daemon.path("cal.toml");
+    let result = daemon.calib(&shipped_plan("mock-plan.toml"), &out, &["--load"]);
+    let err = stderr(&result);
+    assert!(result.status.success(), "{err}");
+    let (cal, _) = daq::calibration_file::CalibrationFile::load(&out).unwrap();
+    for (i, g) in cal.cells.gain.iter().enumerate() {
+        let truth = daemon.config.mock.cells.gain[i];
+        let off = (g - truth) / truth;
+        assert!(
+            off.abs() < 0.01,
+            "cell {i}: gain {g} against the mock's {truth}: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_shipped_lab_plan_is_a_valid_plan_with_the_interactive_placements() {
+    let plan = calib::plan::Plan::load(&shipped_plan("lab-plan.toml")).unwrap();
+    assert!(!plan.mock);
+    assert_eq!(plan.placements, calib::plan::Plan::default_placements());
+}
+
+#[test]
+fn an_answer_on_a_piped_stdin_ends_the_prompt_line() {
+    use std::io::Write;
+    let daemon = Daemon::start(config("piped", false));
+    let out = daemon.path("cal.toml");
+    // One Enter, then the end of input: the first prompt is answered, the
+    // second refused.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_daq-calib"))
+        .arg("-o")
+        .arg(&out)
+        .args(["--ipc-prefix", &daemon.config.ipc.prefix])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"\n").unwrap();
+    let result = child.wait_with_output().unwrap();
+    let err = stderr(&result);
+    assert_eq!(result.status.code(), Some(1), "{err}");
+    assert!(err.contains("no answer: standard input ended"), "{err}");
+    assert!(err.matches("then press Enter").count() >= 2, "{err}");
+    assert!(
+        !err.contains("then press Enter daq-calib:"),
+        "an answered prompt and the next message on one line: {err}"
+    );
+}

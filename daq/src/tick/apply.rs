@@ -72,7 +72,7 @@ impl TickCore {
             }
             Request::SetController(mode) => {
                 self.config.control.mode = mode;
-                self.stack.select(&self.config, mode);
+                self.stack.select(&self.config.control, mode);
                 Outcome::Accepted(match mode {
                     ControllerMode::Joint => "joint controller",
                     ControllerMode::Operational => "operational controller",
@@ -127,7 +127,7 @@ impl TickCore {
             }
         }
         if self.stack.controller().mode() == mode {
-            self.stack.select(&self.config, mode);
+            self.stack.select(&self.config.control, mode);
         }
         Outcome::Accepted("gains set")
     }

@@ -68,7 +68,7 @@ impl TickCore {
         }
         if let Some(e) = experiment {
             self.config.control.mode = e.mode;
-            self.stack.select(&self.config, e.mode);
+            self.stack.select(&self.config.control, e.mode);
             self.stack.set_compensation(e.compensation);
         }
         Outcome::Accepted("scenario started")

@@ -9,6 +9,7 @@
 //! daqd --driver serial --port /tmp/daq-board
 //! ```
 
+use std::ops::Bound;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -16,6 +17,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use daq::cli::SECONDS_MAX;
 use daq::{Config, experiment};
 use drivers::board_sim::{BoardSim, BoardSimConfig, SimCounters, WireFaults};
 use drivers::protocol::PROTOCOL_VERSION;
@@ -97,21 +99,42 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
         ("--hangup-at", args.hangup_at),
         ("--duration", args.duration),
     ] {
-        if let Some(v) = value
-            && !(v.is_finite() && v >= 0.0)
-        {
-            return Err(format!(
-                "{name}: expected a number of seconds >= 0, got {v}"
-            ));
+        if let Some(v) = value {
+            daq::cli::number_in(
+                name,
+                v,
+                0.0..=SECONDS_MAX,
+                "a number of seconds from 0 to a year",
+            )?;
         }
     }
-    if let Some(a) = args.current_limit
-        && !(a.is_finite() && a > 0.0)
+    if let Some(ms) = args.stall_ms
+        && !(1..=3_600_000).contains(&ms)
     {
         return Err(format!(
-            "--current-limit: expected a current > 0 A, got {a}"
+            "--stall-ms: expected 1 to 3600000 ms (an hour), got {ms}"
         ));
     }
+    if let Some(a) = args.current_limit {
+        daq::cli::number_in(
+            "--current-limit",
+            a,
+            (Bound::Excluded(0.0), Bound::Unbounded),
+            "a current > 0 A",
+        )?;
+    }
+    if !(1..=32_767).contains(&args.pwm_max) {
+        return Err(format!(
+            "--pwm-max: expected 1 to 32767, got {}",
+            args.pwm_max
+        ));
+    }
+    daq::cli::number_in(
+        "--clock-ppm",
+        args.clock_ppm,
+        -100_000.0..=100_000.0,
+        "-100000 to 100000 ppm",
+    )?;
     let rate = config.loop_.rate_hz.round();
     if !(10.0..=10_000.0).contains(&rate) {
         return Err(format!(
@@ -130,6 +153,13 @@ fn board_config(args: &Args) -> Result<BoardSimConfig, String> {
             .replace("drop_rate", "--drop-rate")
             .replace("garbage_per_s", "--garbage-per-s")
     })?;
+    // More bursts than sample periods would be nothing but garbage.
+    daq::cli::number_in(
+        "--garbage-per-s",
+        args.garbage_per_s,
+        0.0..=10_000.0,
+        "bursts a second from 0 to 10000",
+    )?;
     Ok(BoardSimConfig {
         rate_hz: rate as u16,
         pwm_max: args.pwm_max,
@@ -180,7 +210,7 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             eprintln!("daq-board-sim: {e}");
-            return ExitCode::FAILURE;
+            return ExitCode::from(2);
         }
     };
     let stop = match tools::cli::stop_flag() {

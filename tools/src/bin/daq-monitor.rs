@@ -34,10 +34,10 @@ struct Args {
 }
 
 fn run(args: Args) -> Result<(), String> {
+    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
     if !std::io::stdout().is_terminal() {
         return Err("standard output is not a terminal: run daq-monitor in a terminal".into());
     }
-    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
     let node = ipc::node(&ipc_config, "daq_monitor").map_err(|e| e.to_string())?;
     let state = ipc::open_state_subscriber(&node, &ipc_config, ipc_config.state_buffer)
         .map_err(|e| e.to_string())?;
@@ -92,7 +92,14 @@ fn run(args: Args) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Some(s) = args.duration
+        && let Err(e) = daq::cli::seconds("--duration", s)
+    {
+        eprintln!("daq-monitor: {e}");
+        return ExitCode::from(2);
+    }
+    match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("daq-monitor: {e}");

@@ -147,6 +147,9 @@ static PROGRAMS: &[Program] = &[
             num("--cpu", COUNT),
             num("--probe-seconds", COUNT),
             other("--ipc-prefix"),
+            // The root's checks (ownership, mode, a relative path) are
+            // daq/tests/access.rs's.
+            other("--ipc-root"),
             num("--wait-for-subscribers", COUNT),
         ],
     },
@@ -181,6 +184,7 @@ static PROGRAMS: &[Program] = &[
         flags: &[
             path("--config", &[]),
             other("--ipc-prefix"),
+            other("--ipc-root"),
             num("--timeout", ABOVE_ZERO),
         ],
     },
@@ -360,7 +364,7 @@ static PROGRAMS: &[Program] = &[
             other("--scenario"),
             // The emulator's own row (the link never replaces a user's
             // file): tests of daq-board-sim --link.
-            other("--link"),
+            path("--link", &[]),
             num("--flip-rate", FROM_ZERO),
             num("--garbage-per-s", FROM_ZERO),
             num("--drop-rate", FROM_ZERO),
@@ -404,6 +408,18 @@ static PROGRAMS: &[Program] = &[
             other("--scale"),
             // Only for a record without a configuration: refused first.
             other("--config"),
+        ],
+    },
+    Program {
+        bin: "daq-resim",
+        sub: None,
+        args: &["<RECORD>"],
+        quick: &[],
+        flags: &[
+            path("<RECORD>", &[]),
+            path("--config", &[]),
+            path("--csv", &[]),
+            path("--output", &[]),
         ],
     },
 ];

@@ -1,0 +1,34 @@
+"""The mock rig in lockstep from Python: the daemon's control stack and the
+simulated rig tick by tick in virtual time (``daq::Lockstep``), for
+parameter sweeps without a daemon."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pandas as pd
+
+from . import _native
+from ._ticks import ticks_frame
+
+
+def lockstep(config: str | dict[str, Any] | None = None, seconds: float = 5.0,
+             scenario: str | None = None) -> pd.DataFrame:
+    """Runs the mock rig for ``seconds`` of virtual time and returns its
+    ticks as the CSV export's columns (``t_s``, ``q_rad``, ``pxc_m``, ...).
+
+    ``config`` is daqd's configuration as TOML text or as a dict of the
+    same tables (``{"control": {"joint": {"kp": 0.05}}}``); keys left out
+    take their defaults, and a bad key or value raises ``ValueError``
+    naming it. ``scenario`` (``none``, ``e1``, ``e2``, ``e3``) sets up one
+    of the paper's experiments first, as ``daqctl scenario`` does.
+    ``attrs['config']`` holds the effective configuration (TOML).
+    """
+    if isinstance(config, dict):
+        raw = _native.lockstep(seconds, None, json.dumps(config), scenario)
+    else:
+        raw = _native.lockstep(seconds, config, None, scenario)
+    frame = ticks_frame(raw["ticks"])
+    frame.attrs["config"] = raw["config"]
+    return frame

@@ -1,0 +1,133 @@
+"""read_record against every kind of file the tools write: a daemon's own
+record, a split series, a recovered copy, a record with a restart, a
+damaged chunk, a cut file, a file that is not MCAP; the ticks as the CSV
+export's columns and values."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import balance_rig as br
+from conftest import Daemon, binary, run, unique_prefix
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> Path:
+    """A 3 s lockstep run recorded by the daemon's own recorder."""
+    tmp = tmp_path_factory.mktemp("rec")
+    path = tmp / "run.mcap"
+    d = Daemon(tmp, "record", "lockstep", 3.0, ["--record", str(path)])
+    assert d.wait() == 0, d.output()
+    return path
+
+
+def test_a_record_reads_as_the_csv_export_columns_and_values(recorded, tmp_path):
+    rec = br.read_record(recorded)
+    csv = run(binary("daq-export"), recorded).stdout
+    exported = pd.read_csv(io.StringIO(csv))
+    assert list(rec.ticks.columns) == list(exported.columns) == list(br.CSV_COLUMNS)
+    assert len(rec.ticks) == len(exported) == 3001  # the output-off tick too (D5)
+    for column in exported.columns:
+        np.testing.assert_allclose(rec.ticks[column].to_numpy(dtype=float),
+                                   exported[column].to_numpy(dtype=float), atol=1e-6, equal_nan=True,
+                                   err_msg=column)
+    assert rec.loss.ticks_missing == 0 and rec.loss.runs == 1 and rec.loss.damaged == []
+    assert rec.loss.first_seq == 1 and rec.loss.last_seq == 3001 == rec.loss.daemon_last_seq
+    assert len(rec.health) == 3 and list(rec.health["seq"]) == [1, 2, 3]
+    assert 4 in set(rec.events["kind"])  # the stop event (E4)
+    assert rec.config["loop"]["pacing"] == "lockstep"
+    assert "daemon_version" in rec.metadata
+
+
+def test_a_damaged_chunk_is_refused_unless_read_past(recorded, tmp_path):
+    data = bytearray(recorded.read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(br.DamagedRecordError) as refused:
+        br.read_record(damaged)
+    assert str(damaged) in str(refused.value) and "damaged" in str(refused.value)
+    # daq-export refuses it too.
+    assert run(binary("daq-export"), damaged, check=False).returncode != 0
+    rec = br.read_record(damaged, lenient=True)
+    assert rec.loss.damaged_chunks >= 1 and rec.loss.damaged
+    assert 0 < len(rec.ticks) < 3001
+    assert rec.loss.ticks_missing > 0
+
+
+def test_a_cut_file_is_refused_and_its_recovered_copy_reads_whole(recorded, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(recorded.read_bytes()[: recorded.stat().st_size * 2 // 3])
+    with pytest.raises(br.TruncatedRecordError) as refused:
+        br.read_record(cut)
+    assert str(cut) in str(refused.value) and "truncated" in str(refused.value)
+    partial = br.read_record(cut, lenient=True)
+    assert partial.loss.truncated and len(partial.ticks) > 0
+    saved = tmp_path / "saved.mcap"
+    run(binary("daq-log"), "recover", cut, saved)
+    rec = br.read_record(saved)
+    assert len(rec.ticks) == len(partial.ticks)
+    assert rec.loss.truncated is None and rec.loss.damaged == []
+    # Its end was cut: the ticks after its last are counted lacking.
+    assert rec.loss.last_seq < 3001
+
+
+def test_not_mcap_and_missing_files_name_the_file(tmp_path):
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a record\n" * 10)
+    with pytest.raises(br.NotMcapError, match="not an MCAP file"):
+        br.read_record(text)
+    with pytest.raises(FileNotFoundError, match="nothing-here.mcap"):
+        br.read_record(tmp_path / "nothing-here.mcap")
+    with pytest.raises(br.RecordError, match="not a regular file"):
+        br.read_record(tmp_path)
+
+
+def test_a_split_series_reads_file_by_file_without_counting_the_earlier_files_as_lacking(tmp_path):
+    prefix = unique_prefix("split")
+    out = tmp_path / "sp.mcap"
+    logger = subprocess.Popen(
+        [str(binary("daq-log")), "record", str(out), "--ipc-prefix", prefix, "--split-size", "200K"],
+        stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)
+    d = Daemon(tmp_path, "split", "lockstep", 8.0, ["--wait-for-subscribers", "1"], prefix=prefix)
+    assert d.wait() == 0, d.output()
+    logger.send_signal(2)
+    _, err = logger.communicate(timeout=60)
+    files = sorted(tmp_path.glob("sp*.mcap"))
+    assert len(files) >= 2, (files, err)
+    total = 0
+    for f in files:
+        rec = br.read_record(f)
+        total += len(rec.ticks)
+        if f != files[-1]:
+            assert rec.loss.ticks_missing == 0, (f, rec.loss)
+    assert total == 8001
+
+
+def test_a_record_with_a_restart_goes_on_in_a_new_file(tmp_path):
+    prefix = unique_prefix("restart")
+    out = tmp_path / "rs.mcap"
+    logger = subprocess.Popen([str(binary("daq-log")), "record", str(out), "--ipc-prefix", prefix],
+                              stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)
+    for run_no in range(2):
+        d = Daemon(tmp_path, f"restart{run_no}", "lockstep", 1.0, ["--wait-for-subscribers", "1"],
+                   prefix=prefix)
+        assert d.wait() == 0, d.output()
+    time.sleep(0.5)
+    logger.send_signal(2)
+    _, err = logger.communicate(timeout=60)
+    files = sorted(tmp_path.glob("rs*.mcap"))
+    assert len(files) == 2, (files, err)
+    runs = [br.read_record(f) for f in files]
+    for rec in runs:
+        assert rec.loss.first_seq == 1 and rec.loss.last_seq == 1001 and rec.loss.ticks_missing == 0
+        assert rec.loss.runs == 1

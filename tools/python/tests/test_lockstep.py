@@ -24,11 +24,11 @@ def test_e1_holds_the_body_leaning_and_e2_compensates_it():
 
 
 def test_the_same_configuration_runs_the_same_ticks_as_toml_or_as_a_dict():
-    a = br.lockstep("[control.joint]\nkp = 0.06\nkv = 0.003\n", seconds=1.0)
-    b = br.lockstep({"control": {"joint": {"kp": 0.06, "kv": 0.003}}}, seconds=1.0)
+    a = br.lockstep("[control.joint]\nkp = 0.06\nkv = 0.003\n", seconds=6.0, scenario="e1")
+    b = br.lockstep({"control": {"joint": {"kp": 0.06, "kv": 0.003}}}, seconds=6.0, scenario="e1")
     np.testing.assert_array_equal(a["q_rad"], b["q_rad"])
     assert "kp = 0.06" in a.attrs["config"]
-    c = br.lockstep(seconds=1.0)
+    c = br.lockstep(seconds=6.0, scenario="e1")
     assert not np.array_equal(a["q_rad"], c["q_rad"])
 
 

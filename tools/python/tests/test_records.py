@@ -28,6 +28,18 @@ def recorded(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def chunked(tmp_path_factory) -> Path:
+    """A 4 s run in timer pacing recorded by the daemon's own recorder: a
+    chunk a second, so that one can be damaged and the file cut between."""
+    tmp = tmp_path_factory.mktemp("chunked")
+    path = tmp / "timer.mcap"
+    d = Daemon(tmp, "chunked", "timer", 4.0, ["--record", str(path)])
+    assert d.wait() == 0, d.output()
+    assert br.read_record(path).loss.chunks >= 3
+    return path
+
+
 def test_a_record_reads_as_the_csv_export_columns_and_values(recorded, tmp_path):
     rec = br.read_record(recorded)
     csv = run(binary("daq-export"), recorded).stdout
@@ -46,8 +58,9 @@ def test_a_record_reads_as_the_csv_export_columns_and_values(recorded, tmp_path)
     assert "daemon_version" in rec.metadata
 
 
-def test_a_damaged_chunk_is_refused_unless_read_past(recorded, tmp_path):
-    data = bytearray(recorded.read_bytes())
+def test_a_damaged_chunk_is_refused_unless_read_past(chunked, tmp_path):
+    whole = br.read_record(chunked)
+    data = bytearray(chunked.read_bytes())
     data[len(data) // 3] ^= 0xFF
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(bytes(data))
@@ -58,13 +71,14 @@ def test_a_damaged_chunk_is_refused_unless_read_past(recorded, tmp_path):
     assert run(binary("daq-export"), damaged, check=False).returncode != 0
     rec = br.read_record(damaged, lenient=True)
     assert rec.loss.damaged_chunks >= 1 and rec.loss.damaged
-    assert 0 < len(rec.ticks) < 3001
+    assert 0 < len(rec.ticks) < len(whole.ticks)
     assert rec.loss.ticks_missing > 0
 
 
-def test_a_cut_file_is_refused_and_its_recovered_copy_reads_whole(recorded, tmp_path):
+def test_a_cut_file_is_refused_and_its_recovered_copy_reads_whole(chunked, tmp_path):
+    whole = br.read_record(chunked)
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(recorded.read_bytes()[: recorded.stat().st_size * 2 // 3])
+    cut.write_bytes(chunked.read_bytes()[: chunked.stat().st_size * 2 // 3])
     with pytest.raises(br.TruncatedRecordError) as refused:
         br.read_record(cut)
     assert str(cut) in str(refused.value) and "truncated" in str(refused.value)
@@ -75,8 +89,10 @@ def test_a_cut_file_is_refused_and_its_recovered_copy_reads_whole(recorded, tmp_
     rec = br.read_record(saved)
     assert len(rec.ticks) == len(partial.ticks)
     assert rec.loss.truncated is None and rec.loss.damaged == []
-    # Its end was cut: the ticks after its last are counted lacking.
-    assert rec.loss.last_seq < 3001
+    # Its end was cut with the stop event: the copy cannot tell how far the
+    # daemon ran on (docs/ipc.md D5), the whole file can.
+    assert rec.loss.last_seq < whole.loss.last_seq == whole.loss.daemon_last_seq
+    assert rec.loss.daemon_last_seq is None
 
 
 def test_not_mcap_and_missing_files_name_the_file(tmp_path):
@@ -94,10 +110,11 @@ def test_a_split_series_reads_file_by_file_without_counting_the_earlier_files_as
     prefix = unique_prefix("split")
     out = tmp_path / "sp.mcap"
     logger = subprocess.Popen(
-        [str(binary("daq-log")), "record", str(out), "--ipc-prefix", prefix, "--split-size", "200K"],
+        [str(binary("daq-log")), "record", str(out), "--ipc-prefix", prefix, "--split-size", "1M"],
         stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
-    d = Daemon(tmp_path, "split", "lockstep", 8.0, ["--wait-for-subscribers", "1"], prefix=prefix)
+    assert logger.poll() is None, logger.communicate()
+    d = Daemon(tmp_path, "split", "lockstep", 40.0, ["--wait-for-subscribers", "1"], prefix=prefix)
     assert d.wait() == 0, d.output()
     logger.send_signal(2)
     _, err = logger.communicate(timeout=60)
@@ -109,7 +126,7 @@ def test_a_split_series_reads_file_by_file_without_counting_the_earlier_files_as
         total += len(rec.ticks)
         if f != files[-1]:
             assert rec.loss.ticks_missing == 0, (f, rec.loss)
-    assert total == 8001
+    assert total == 40001
 
 
 def test_a_record_with_a_restart_goes_on_in_a_new_file(tmp_path):
@@ -118,6 +135,7 @@ def test_a_record_with_a_restart_goes_on_in_a_new_file(tmp_path):
     logger = subprocess.Popen([str(binary("daq-log")), "record", str(out), "--ipc-prefix", prefix],
                               stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
+    assert logger.poll() is None, logger.communicate()
     for run_no in range(2):
         d = Daemon(tmp_path, f"restart{run_no}", "lockstep", 1.0, ["--wait-for-subscribers", "1"],
                    prefix=prefix)

@@ -42,6 +42,8 @@ lock_memory = false
 
 [supervisor]
 timing_fault_ticks = 50
+arm_at_start = false
+ramp_s = 0.0
 """
 
 

@@ -8,7 +8,7 @@ import time
 import pytest
 
 import balance_rig as br
-from conftest import BASE_CONFIG, binary, unique_prefix, wait_for_commands
+from conftest import unique_prefix, wait_for_commands
 
 
 def refused(call, *words: str) -> br.RefusedError:
@@ -20,58 +20,70 @@ def refused(call, *words: str) -> br.RefusedError:
     return e.value
 
 
+def wait_state(rig, name: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while rig.status().state_name != name:
+        assert time.monotonic() < deadline, f"not {name} within {timeout} s: {rig.status()}"
+        time.sleep(0.05)
+
+
 def test_every_command_is_answered_accepted_or_refused_with_the_daemons_reason(timer_daemon, tmp_path):
     rig = br.Rig(timer_daemon.prefix)
     wait_for_commands(rig)
-    # gains, controller, compensation
+    assert rig.status().state_name == "disabled"
+    # Disabled: what needs the output off is accepted, what needs it on refused.
+    assert rig.zero_encoder().reason == "encoder zeroed here"
+    assert rig.stand_up().accepted
+    refused(lambda: rig.clear_fault(), "no fault is latched")
+    refused(lambda: rig.excite(True), "only while the rig balances")
+    refused(lambda: rig.excite(False), "no excitation runs")
+    # The mock's plate.
+    assert rig.place_mass(0.1, 0.01, 0.0).reason == "mass placed"
+    refused(lambda: rig.place_mass(0.1, 5.0, 0.0), "within 0.2 m of the centre")
+    assert rig.clear_masses().reason == "masses removed"
+    assert rig.rig_on_plate(False).accepted and rig.rig_on_plate(True).accepted
+    # Gains, controller, compensation, scenario.
     assert rig.gains("joint", 0.05, 0.003).accepted
     refused(lambda: rig.gains("joint", 5, 0.003), "kp = 5 is outside its bounds [0.005, 0.2]")
-    assert rig.controller("operational").accepted
-    assert rig.controller("joint").accepted
+    assert rig.controller("operational").accepted and rig.controller("joint").accepted
     with pytest.raises(ValueError, match="mode: expected 'joint' or 'operational'"):
         rig.controller("sideways")  # type: ignore[arg-type]
     assert rig.compensation(False).accepted and rig.compensation(True).accepted
-    # scenario
     assert rig.scenario("none").accepted
     refused(lambda: rig.scenario("e9"), "unknown scenario `e9`")
-    # zero-encoder needs the output disabled: refused while balancing.
-    refused(lambda: rig.zero_encoder())
-    # excite: only while balancing; accepted now, then stopped.
-    assert rig.status().state_name == "balancing"
-    assert rig.excite(True).accepted and rig.excite(False).accepted
-    # the mock's plate
-    assert rig.place_mass(0.1, 0.01, 0.0).accepted
-    assert rig.clear_masses().accepted
-    assert rig.rig_on_plate(True).accepted
-    # stand-up needs the output off: refused while balancing.
-    refused(lambda: rig.stand_up())
-    # load-calibration: a bad file is refused naming it.
+    # A calibration file that is not one is refused, naming it.
     bad = tmp_path / "bad-calibration.toml"
     bad.write_text("this is = not [a calibration\n")
-    refused(lambda: rig.load_calibration(bad), str(bad))
-    # disarm (the stop socket), then what needs the output off.
-    reply = rig.disarm()
-    assert reply.accepted and reply.state in ("disabled", "FAULT") and "output off" in reply.reason
-    refused(lambda: rig.excite(True))
-    assert rig.zero_encoder().accepted
-    assert rig.stand_up().accepted
-    assert rig.clear_fault().accepted or True  # nothing latched: the daemon says so either way
-    # arm: accepted upright; then a fault latched by a fall refuses it.
+    refused(lambda: rig.load_calibration(bad), "bad-calibration.toml")
+    # Armed: the other way round.
     assert rig.arm().accepted
-    assert rig.disarm().accepted
+    refused(lambda: rig.arm(), "already armed")
+    refused(lambda: rig.zero_encoder(), "only while disabled")
+    refused(lambda: rig.stand_up(), "disarm first")
+    wait_state(rig, "balancing")
+    assert rig.excite(True).accepted and rig.excite(False).accepted
+    # Disarm on the stop socket: the output off.
+    reply = rig.disarm()
+    assert reply.accepted and reply.state == "disabled" and reply.reason == "disarmed: output off"
     status = rig.status()
-    assert status.state_name in ("disabled", "FAULT") and status.v_applied == 0.0
+    assert status.state_name == "disabled" and status.v_applied == 0.0
 
 
-def test_arm_is_refused_with_a_fault_latched_and_clear_fault_clears_it(timer_daemon):
+def test_a_fault_refuses_arm_until_it_is_cleared(timer_daemon):
     rig = br.Rig(timer_daemon.prefix)
     wait_for_commands(rig)
-    # Off the plate, the body falls (the output off): arm is refused.
-    rig.disarm()
-    time.sleep(1.5)
+    # The weakest gains against E1's load and then the output off: the body
+    # falls past the angle limit.
+    assert rig.arm().accepted
+    wait_state(rig, "balancing")
+    rig.gains("joint", 0.005, 0.0)
+    rig.compensation(False)
+    rig.scenario("e1")
+    wait_state(rig, "FAULT", timeout=30.0)
     e = refused(lambda: rig.arm())
-    assert e.reply.state in ("disabled", "FAULT")
+    assert e.reply.state == "FAULT" and e.reply.faults != 0
     assert rig.clear_fault().accepted
+    assert rig.status().state_name == "disabled"
     assert rig.stand_up().accepted
     assert rig.arm().accepted
 

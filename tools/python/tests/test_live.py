@@ -17,7 +17,7 @@ def test_status_and_health_are_dataclasses_of_the_daemons_figures(timer_daemon):
     wait_for_commands(rig)
     s = rig.status()
     assert isinstance(s, br.TickState) and s.version == 4 and s.seq > 0
-    assert s.state_name == "balancing" and len(s.cell_force) == 4
+    assert s.state_name == "disabled" and len(s.cell_force) == 4 and s.v_applied == 0.0
     h = rig.health()
     assert isinstance(h, br.Health) and h.seq >= 1 and h.ticks >= 1 and len(h.wake_us) == 4
     assert sum(h.wake_log2_us) == h.ticks - h.missing_samples  # docs/ipc.md H2

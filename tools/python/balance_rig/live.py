@@ -132,7 +132,8 @@ class Event:
     reserved: int
 
 
-def _of(cls: type, d: dict[str, Any]) -> Any:
+def payload_of(cls: type, d: dict[str, Any]) -> Any:
+    """A payload's dataclass from its JSON object (the recorder's encoding)."""
     names = {f.name for f in fields(cls)}
     return cls(**{k: v for k, v in d.items() if k in names})
 

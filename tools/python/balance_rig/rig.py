@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 from . import _native
-from .live import Capture, Event, Health, Subscription, TickState, _of
+from ._ticks import ticks_array
+from .live import Capture, Event, Health, Subscription, TickState, payload_of
 
 #: Command kinds by daqctl's name for them (docs/ipc.md, "Command"), from the daemon's code.
 KINDS: dict[str, int] = dict(_native.COMMAND_KINDS)
@@ -154,8 +155,6 @@ class Rig:
             raise _native.NoDaemonError(
                 f"no tick state on {self.prefix}state within {timeout:.1f} s: is daqd running? "
                 f"(prefix {self.prefix}, iceoryx2 root {self.root or '/tmp/iceoryx2'})")
-        from ._ticks import ticks_array
-
         return TickState.from_record(ticks_array(raw)[-1])
 
     def health(self, timeout: float = 2.5) -> Health:
@@ -166,11 +165,11 @@ class Rig:
             raise _native.NoDaemonError(
                 f"no health report on {self.prefix}health within {timeout:.1f} s: is daqd running? "
                 f"(prefix {self.prefix}, iceoryx2 root {self.root or '/tmp/iceoryx2'})")
-        return _of(Health, reports[-1])
+        return payload_of(Health, reports[-1])
 
     def events(self, timeout: float = 0.5) -> list[Event]:
         """The events the service keeps (the latest few), oldest first."""
-        return [_of(Event, e) for e in json.loads(
+        return [payload_of(Event, e) for e in json.loads(
             _native.Reports("events", self.prefix, self.root).receive(timeout))]
 
     def subscribe(self, buffer: int = 1024) -> Subscription:

@@ -174,8 +174,8 @@ impl Capture {
             }
             Running::File(thread) => {
                 let report = py.detach(|| thread.finish()).map_err(RigError::new_err)?;
-                let json = serde_json::to_string(&report)
-                    .map_err(|e| RigError::new_err(e.to_string()))?;
+                let json =
+                    serde_json::to_string(&report).map_err(|e| RigError::new_err(e.to_string()))?;
                 d.set_item("report", json)?;
             }
             Running::Done => return Err(RigError::new_err("this capture has already finished")),

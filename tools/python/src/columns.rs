@@ -33,7 +33,9 @@ fn column<'py>(
     let raw = |i: usize| move |s: &TickState| s.cell_raw[i];
     Ok(match name {
         "seq" => each(py, states, |s| s.seq),
-        "t_s" => each(py, states, |s| s.time_ns.saturating_sub(t0_ns) as f64 * 1e-9),
+        "t_s" => each(py, states, |s| {
+            s.time_ns.saturating_sub(t0_ns) as f64 * 1e-9
+        }),
         "state" => each(py, states, |s| s.state),
         "faults" => each(py, states, |s| s.faults),
         "counts" => each(py, states, |s| s.counts),

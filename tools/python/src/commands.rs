@@ -104,9 +104,8 @@ impl Client {
     ) -> PyResult<(bool, &'static str, u32, String)> {
         let timeout = seconds("timeout", timeout)?;
         let command = match text {
-            Some(t) => {
-                Command::with_text(kind, t).map_err(|e| PyValueError::new_err(format!("{t}: {e}")))?
-            }
+            Some(t) => Command::with_text(kind, t)
+                .map_err(|e| PyValueError::new_err(format!("{t}: {e}")))?,
             None => Command::new(kind, a, b, c),
         };
         // With the GIL held: iceoryx2's ports may not cross threads (and
@@ -145,12 +144,9 @@ pub fn disarm(
     let timeout = seconds("timeout", timeout)?;
     let answer = py.detach(|| stop::disarm(&config, timeout));
     match answer {
-        Ok(stop::StopAnswer::Accepted { state, faults }) => Ok((
-            true,
-            state,
-            faults,
-            "disarmed: output off".to_owned(),
-        )),
+        Ok(stop::StopAnswer::Accepted { state, faults }) => {
+            Ok((true, state, faults, "disarmed: output off".to_owned()))
+        }
         Ok(stop::StopAnswer::Refused(reason)) => Ok((false, String::new(), 0, reason)),
         Err(e) => Err(NoDaemonError::new_err(e)),
     }

@@ -56,7 +56,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RefusedError", py.get_type::<RefusedError>())?;
     m.add("RecordError", py.get_type::<RecordError>())?;
     m.add("NotMcapError", py.get_type::<NotMcapError>())?;
-    m.add("TruncatedRecordError", py.get_type::<TruncatedRecordError>())?;
+    m.add(
+        "TruncatedRecordError",
+        py.get_type::<TruncatedRecordError>(),
+    )?;
     m.add("DamagedRecordError", py.get_type::<DamagedRecordError>())?;
     Ok(())
 }

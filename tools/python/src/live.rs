@@ -31,10 +31,7 @@ pub fn tick_bytes(s: &TickState) -> &[u8] {
     // only, with no padding (docs/ipc.md; daq/tests/ipc_layout.rs checks
     // every offset): each of its bytes is initialised.
     unsafe {
-        std::slice::from_raw_parts(
-            std::ptr::from_ref(s).cast::<u8>(),
-            size_of::<TickState>(),
-        )
+        std::slice::from_raw_parts(std::ptr::from_ref(s).cast::<u8>(), size_of::<TickState>())
     }
 }
 

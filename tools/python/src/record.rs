@@ -63,7 +63,10 @@ pub fn loss<'py>(py: Python<'py>, rec: &Recording) -> PyResult<Bound<'py, PyDict
     d.set_item("text", report.coverage_text())?;
     let damaged: Vec<String> = rec.damage.iter().map(ToString::to_string).collect();
     d.set_item("damaged", damaged)?;
-    let chunks = rec.damage.iter().filter(|x| matches!(x.part, Part::Chunk(_)));
+    let chunks = rec
+        .damage
+        .iter()
+        .filter(|x| matches!(x.part, Part::Chunk(_)));
     d.set_item("damaged_chunks", chunks.count())?;
     d.set_item("truncated", rec.truncated.clone())?;
     d.set_item("not_read", rec.left_out.clone())?;

@@ -1,10 +1,11 @@
-//! `docs/ipc.md` from outside this project's code, through the official
-//! iceoryx2 Python bindings: the shipped example reads the live state
-//! whether it starts before or after the daemon, and the doc's own
-//! conformance programs (a minimal subscriber and a minimal command
-//! client), taken from the page as they stand, run against the daemon.
+//! `docs/ipc.md` from Python: the shipped example (on the balance_rig
+//! package) reads the live state whether it starts before or after the
+//! daemon, and the doc's own conformance programs (a minimal subscriber
+//! and a minimal command client, through the official iceoryx2 Python
+//! bindings), taken from the page as they stand, run against the daemon.
 //!
-//! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`);
+//! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`)
+//! and the package (`tools/python/ci.sh install`);
 //! there (`CI=true` or `DAQ_REQUIRE_PYTHON`) a missing python3 or package
 //! fails these tests. Elsewhere each test says what is missing and passes
 //! without running.
@@ -51,6 +52,40 @@ fn python_ready() -> bool {
     }
 }
 
+/// Whether python3 has the balance_rig package the example runs on
+/// (`pip install ./tools/python`; `.ci/run` installs it before the tests).
+/// Missing under CI, the test fails saying so; elsewhere it says it skips.
+fn package_ready() -> bool {
+    let required = std::env::var("CI").is_ok_and(|v| v == "true")
+        || std::env::var_os("DAQ_REQUIRE_PYTHON").is_some();
+    let out = Command::new("python3")
+        .args(["-c", "import balance_rig"])
+        .current_dir(std::env::temp_dir())
+        .output();
+    let missing = match out {
+        Err(e) => Some(format!("python3 cannot be run ({e})")),
+        Ok(out) if !out.status.success() => Some(format!(
+            "python3 cannot import balance_rig ({})",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        )),
+        Ok(_) => None,
+    };
+    let Some(why) = missing else {
+        return true;
+    };
+    assert!(
+        !required,
+        "{why}: the example needs `pip install ./tools/python` (.ci/run installs it), and CI=true or DAQ_REQUIRE_PYTHON requires it"
+    );
+    eprintln!(
+        "SKIPPED: {why} (pip install ./tools/python); not under CI, so this test passes without running"
+    );
+    false
+}
+
 const EXAMPLE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../examples/python/live_state.py"
@@ -75,7 +110,7 @@ fn text(out: &Output) -> (String, String) {
 
 #[test]
 fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() {
-    if !python_ready() {
+    if !package_ready() {
         return;
     }
     let config = timer_config("python");
@@ -108,7 +143,7 @@ fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() 
 /// (every tick printed, ten or so a wake-up: it printed the whole burst).
 #[test]
 fn python_example_prints_exactly_its_count_from_a_burst() {
-    if !python_ready() {
+    if !package_ready() {
         return;
     }
     let config = timer_config("python-count");
@@ -152,7 +187,7 @@ fn python_example_prints_exactly_its_count_from_a_burst() {
 
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
-    if !python_ready() {
+    if !package_ready() {
         return;
     }
     let config = timer_config("python-first");

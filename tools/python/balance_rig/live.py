@@ -143,10 +143,12 @@ class Subscription:
     or take batches as NumPy structured arrays (:data:`TICK_DTYPE`) with
     :meth:`receive` and :meth:`last`. ``lost`` counts the ticks missed
     (a ``seq`` gap, docs/ipc.md D5); ``restarts`` the times ``seq`` went
-    back (the daemon restarted)."""
+    back (the daemon restarted). The service is opened, never created
+    (docs/ipc.md O1), waiting up to ``wait`` s for the daemon to create it;
+    none by then raises :class:`NoDaemonError`."""
 
-    def __init__(self, prefix: str = "rig/", root: str = "", buffer: int = 1024) -> None:
-        self._stream = _native.StateStream(prefix, root, buffer)
+    def __init__(self, prefix: str = "rig/", root: str = "", buffer: int = 1024, wait: float = 0.0) -> None:
+        self._stream = _native.StateStream(prefix, root, buffer, wait)
 
     def receive(self, max: int = 65536, timeout: float = 0.0) -> np.ndarray:
         """The ticks that came, up to ``max``, waiting up to ``timeout`` s

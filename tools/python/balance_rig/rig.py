@@ -144,7 +144,7 @@ class Rig:
     def status(self, timeout: float = 2.0) -> TickState:
         """The latest tick state. No tick within ``timeout`` s raises
         :class:`NoDaemonError`."""
-        stream = _native.StateStream(self.prefix, self.root, 1)
+        stream = _native.StateStream(self.prefix, self.root, 1, timeout)
         raw = stream.receive(1, timeout)
         while True:
             newer = stream.receive(1, 0.0)
@@ -172,9 +172,10 @@ class Rig:
         return [payload_of(Event, e) for e in json.loads(
             _native.Reports("events", self.prefix, self.root).receive(timeout))]
 
-    def subscribe(self, buffer: int = 1024) -> Subscription:
-        """A subscription to the tick state (``buffer`` ticks at most)."""
-        return Subscription(self.prefix, self.root, buffer)
+    def subscribe(self, buffer: int = 1024, wait: float = 0.0) -> Subscription:
+        """A subscription to the tick state (``buffer`` ticks at most),
+        waiting up to ``wait`` s for the daemon's service to appear."""
+        return Subscription(self.prefix, self.root, buffer, wait)
 
     def capture(self, path: str | os.PathLike[str] | None = None, buffer: int = 1024,
                 split_size: int | None = None) -> Capture:

@@ -10,12 +10,14 @@ use daq::ipc::{self, Event, Health, IpcConfig, TickState};
 use iceoryx2::node::Node;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc::Service;
+use iceoryx2::prelude::ServiceName;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
 use crate::commands::{ipc_config, seconds, whereabouts};
-use crate::errors::RigError;
+use crate::errors::{NoDaemonError, RigError};
 
 /// How long a wait sleeps between looks at the port: well under a tick.
 const POLL: Duration = Duration::from_micros(200);
@@ -80,21 +82,39 @@ pub struct StateStream {
 #[pymethods]
 impl StateStream {
     /// Subscribes to `prefix`'s state with a buffer of `buffer` ticks (at
-    /// most the daemon's `[ipc] state_buffer`). A lockstep daemon that
-    /// waits for subscribers counts this one from here (docs/ipc.md D3:
-    /// call `receive` soon).
+    /// most the daemon's `[ipc] state_buffer`), waiting up to `wait` s for
+    /// the daemon to create the service: it is opened, never created
+    /// (docs/ipc.md O1: a service a client created has the client's
+    /// settings, and the daemon would refuse it). No service by then
+    /// raises `NoDaemonError`. A lockstep daemon that waits for
+    /// subscribers counts this one from here (D3: call `receive` soon).
     #[new]
-    #[pyo3(signature = (prefix = "rig/", root = "", buffer = 1024))]
-    fn new(prefix: &str, root: &str, buffer: usize) -> PyResult<Self> {
+    #[pyo3(signature = (prefix = "rig/", root = "", buffer = 1024, wait = 0.0))]
+    fn new(py: Python<'_>, prefix: &str, root: &str, buffer: usize, wait: f64) -> PyResult<Self> {
         let config = ipc_config(prefix, root)?;
         if buffer == 0 {
             return Err(PyValueError::new_err(
                 "buffer: expected at least 1 tick, got 0",
             ));
         }
+        let deadline = Instant::now() + wait_for(wait)?;
         let node = open_node(&config)?;
-        let subscriber = ipc::open_state_subscriber(&node, &config, buffer)
-            .map_err(|e| RigError::new_err(e.to_string()))?;
+        let subscriber = loop {
+            match open_state(&node, &config, buffer)? {
+                Some(subscriber) => break subscriber,
+                None if Instant::now() < deadline => {
+                    py.check_signals()?;
+                    py.detach(|| std::thread::sleep(Duration::from_millis(20)));
+                }
+                None => {
+                    return Err(NoDaemonError::new_err(format!(
+                        "no daqd publishes {}: is it running? ({})",
+                        ipc::service_name(&config, "state"),
+                        whereabouts(&config)
+                    )));
+                }
+            }
+        };
         Ok(Self {
             config,
             subscriber,
@@ -171,6 +191,34 @@ impl StateStream {
     fn last_seq(&self) -> Option<u64> {
         self.count.last_seq
     }
+}
+
+/// Opens the state service (`None` while it does not exist) and
+/// subscribes to it with `buffer` samples, at most the service's own.
+fn open_state(
+    node: &Node<Service>,
+    config: &IpcConfig,
+    buffer: usize,
+) -> PyResult<Option<ipc::StateSubscriber>> {
+    let full = ipc::service_name(config, "state");
+    let fail = |e: String| RigError::new_err(format!("{full}: {e}"));
+    let name = ServiceName::new(&full).map_err(|e| fail(format!("{e:?}")))?;
+    let service = match node
+        .service_builder(&name)
+        .publish_subscribe::<TickState>()
+        .open()
+    {
+        Ok(service) => service,
+        Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
+        Err(e) => return Err(fail(format!("{e:?}"))),
+    };
+    let most = service.static_config().subscriber_max_buffer_size();
+    service
+        .subscriber_builder()
+        .buffer_size(buffer.min(most))
+        .create()
+        .map(Some)
+        .map_err(|e| fail(format!("{e:?}")))
 }
 
 /// A wait's `timeout`: 0 or more seconds, at most an hour.

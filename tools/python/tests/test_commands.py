@@ -95,7 +95,7 @@ def test_no_daemon_raises_naming_the_prefix():
         rig.arm()
     with pytest.raises(br.NoDaemonError, match="stop.sock"):
         rig.disarm()
-    with pytest.raises(br.NoDaemonError, match=f"no tick state on {prefix}state"):
+    with pytest.raises(br.NoDaemonError, match=f"no daqd publishes {prefix}state"):
         rig.status(timeout=0.3)
     with pytest.raises(br.NoDaemonError, match=f"no health report on {prefix}health"):
         rig.health(timeout=0.3)

@@ -170,11 +170,18 @@ class Subscription:
             have += len(part)
         return np.concatenate(parts) if parts else ticks_array(b"")
 
-    def __iter__(self) -> Iterator[TickState]:
+    def ticks(self, timeout: float = 10.0) -> Iterator[TickState]:
+        """Each tick as it comes, as a :class:`TickState`; ends when none
+        comes for ``timeout`` s (the daemon stopped)."""
         while True:
-            batch = self.receive(timeout=3600.0)
+            batch = self.receive(timeout=timeout)
+            if len(batch) == 0:
+                return
             for r in batch:
                 yield TickState.from_record(r)
+
+    def __iter__(self) -> Iterator[TickState]:
+        return self.ticks()
 
     @property
     def lost(self) -> int:

@@ -11,6 +11,7 @@ use iceoryx2::node::Node;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc::Service;
 use iceoryx2::prelude::ServiceName;
+use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;

@@ -28,7 +28,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 DAQD = Path(os.environ.get("DAQ_BIN_DIR", REPO / "target" / "debug")) / "daqd"
-CONFIG = '[loop]\npacing = "{pacing}"\npriority = 0\nlock_memory = false\n[supervisor]\ntiming_fault_ticks = 50\n'
+CONFIG = '[loop]\npacing = "{pacing}"\npriority = 0\nlock_memory = false\n[supervisor]\ntiming_fault_ticks = 1000\n'
 
 READ_OURS = """
 import resource, sys, time

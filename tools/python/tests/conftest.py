@@ -32,8 +32,8 @@ def unique_prefix(test: str) -> str:
     return f"pytest-{test}-{os.getpid()}-{next(_counter)}/"
 
 
-#: A daemon for a loaded test machine: no real-time asks, timing faults
-#: only after 50 missed deadlines in a row.
+#: A daemon for a loaded test machine: no real-time asks, a timing fault
+#: only after a second of missed deadlines in a row (the mock's most).
 BASE_CONFIG = """
 [loop]
 pacing = "{pacing}"
@@ -41,7 +41,7 @@ priority = 0
 lock_memory = false
 
 [supervisor]
-timing_fault_ticks = 50
+timing_fault_ticks = 1000
 arm_at_start = false
 ramp_s = 0.0
 """

@@ -40,7 +40,7 @@ def test_a_subscription_in_timer_pacing_takes_consecutive_ticks(timer_daemon):
 def test_a_lockstep_subscription_waited_for_gets_every_tick_and_the_stop(tmp_path):
     d = Daemon(tmp_path, "lockstep-sub", "lockstep", 2.0, ["--wait-for-subscribers", "1"])
     rig = br.Rig(d.prefix)
-    sub = rig.subscribe(buffer=1024)
+    sub = rig.subscribe(buffer=1024, wait=30.0)  # opened once daqd has made it (O1)
     ticks = sub.last(2001, timeout=30.0)
     assert d.wait() == 0, d.output()
     assert list(ticks["seq"]) == list(range(1, 2002)) and sub.lost == 0

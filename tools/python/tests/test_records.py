@@ -58,10 +58,25 @@ def test_a_record_reads_as_the_csv_export_columns_and_values(recorded, tmp_path)
     assert "daemon_version" in rec.metadata
 
 
+def chunk_offsets(data: bytes) -> list[tuple[int, int]]:
+    """Where each Chunk record's body is in an MCAP file: (start, length),
+    walking its records (opcode u8, length u64 LE) from after the magic."""
+    chunks, at = [], 8
+    while at + 9 <= len(data):
+        opcode, length = data[at], int.from_bytes(data[at + 1 : at + 9], "little")
+        if opcode == 0x06:
+            chunks.append((at + 9, length))
+        if opcode == 0x02:  # the footer
+            break
+        at += 9 + length
+    return chunks
+
+
 def test_a_damaged_chunk_is_refused_unless_read_past(chunked, tmp_path):
     whole = br.read_record(chunked)
     data = bytearray(chunked.read_bytes())
-    data[len(data) // 3] ^= 0xFF
+    start, length = chunk_offsets(bytes(data))[1]
+    data[start + length // 2] ^= 0xFF  # in the second chunk's compressed records
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(bytes(data))
     with pytest.raises(br.DamagedRecordError) as refused:

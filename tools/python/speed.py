@@ -10,7 +10,7 @@
    at 1 kHz: ticks lost (gaps) and the worst delay from a tick's time to
    its arrival in Python (both CLOCK_MONOTONIC).
 
-    python3 tools/python/speed.py [--minutes 10] [--live-seconds 60]
+    python3 tools/python/speed.py [--minutes 10] [--live-seconds 60] [--record FILE]
 
 Needs the workspace's daqd ($DAQ_BIN_DIR, else target/debug) and
 ``pip install mcap``. Figures go to standard output.
@@ -135,6 +135,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="the record's length (default 10)")
     parser.add_argument("--live-seconds", type=float, default=60.0, help="the live measurement's (default 60)")
+    parser.add_argument("--record", type=Path, help="read this record instead of making one")
     args = parser.parse_args()
     if not args.minutes > 0:
         parser.error(f"--minutes: expected minutes above 0, got {args.minutes}")
@@ -143,7 +144,9 @@ def main() -> int:
     if not DAQD.is_file():
         sys.exit(f"speed.py: {DAQD} is not built (cargo build --workspace, or set DAQ_BIN_DIR)")
     with tempfile.TemporaryDirectory(prefix="balance-rig-speed-") as tmp:
-        path = record(args.minutes, Path(tmp))
+        path = args.record if args.record else record(args.minutes, Path(tmp))
+        if args.record:
+            print(f"record: {path}, {path.stat().st_size / 1e6:.1f} MB")
         for name, program in (("balance_rig.read_record", READ_OURS), ("mcap + json.loads", READ_MCAP)):
             ticks, seconds, cpu, rss = measure(program, path)
             print(f"read: {name}: {ticks} ticks into a DataFrame in {seconds:.2f} s ({cpu:.2f} s of CPU), "

@@ -141,6 +141,8 @@ def main() -> int:
         parser.error(f"--minutes: expected minutes above 0, got {args.minutes}")
     if not args.live_seconds > 0:
         parser.error(f"--live-seconds: expected seconds above 0, got {args.live_seconds}")
+    if args.record and not args.record.is_file():
+        parser.error(f"--record: expected a record file, got {args.record} (no such file)")
     if not DAQD.is_file():
         sys.exit(f"speed.py: {DAQD} is not built (cargo build --workspace, or set DAQ_BIN_DIR)")
     with tempfile.TemporaryDirectory(prefix="balance-rig-speed-") as tmp:

@@ -10,7 +10,7 @@
    at 1 kHz: ticks lost (gaps) and the worst delay from a tick's time to
    its arrival in Python (both CLOCK_MONOTONIC).
 
-    python3 tools/python/speed.py [--minutes 10] [--live-seconds 60] [--record FILE]
+    python3 tools/python/bench/speed.py [--minutes 10] [--live-seconds 60] [--record FILE] [--only read|live]
 
 Needs the workspace's daqd ($DAQ_BIN_DIR, else target/debug) and
 ``pip install mcap``. Figures go to standard output.
@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DAQD = Path(os.environ.get("DAQ_BIN_DIR", REPO / "target" / "debug")) / "daqd"
 CONFIG = '[loop]\npacing = "{pacing}"\npriority = 0\nlock_memory = false\n[supervisor]\ntiming_fault_ticks = 1000\n'
 
@@ -136,6 +136,7 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="the record's length (default 10)")
     parser.add_argument("--live-seconds", type=float, default=60.0, help="the live measurement's (default 60)")
     parser.add_argument("--record", type=Path, help="read this record instead of making one")
+    parser.add_argument("--only", choices=("read", "live"), help="measure only this")
     args = parser.parse_args()
     if not args.minutes > 0:
         parser.error(f"--minutes: expected minutes above 0, got {args.minutes}")
@@ -146,15 +147,22 @@ def main() -> int:
     if not DAQD.is_file():
         sys.exit(f"speed.py: {DAQD} is not built (cargo build --workspace, or set DAQ_BIN_DIR)")
     with tempfile.TemporaryDirectory(prefix="balance-rig-speed-") as tmp:
-        path = args.record if args.record else record(args.minutes, Path(tmp))
-        if args.record:
-            print(f"record: {path}, {path.stat().st_size / 1e6:.1f} MB")
-        for name, program in (("balance_rig.read_record", READ_OURS), ("mcap + json.loads", READ_MCAP)):
-            ticks, seconds, cpu, rss = measure(program, path)
-            print(f"read: {name}: {ticks} ticks into a DataFrame in {seconds:.2f} s ({cpu:.2f} s of CPU), "
-                  f"{ticks / seconds:,.0f} ticks/s ({ticks / cpu:,.0f} per CPU second), peak RSS {rss:.0f} MB")
-        live(args.live_seconds, Path(tmp))
+        if args.only != "live":
+            read(args, Path(tmp))
+        if args.only != "read":
+            live(args.live_seconds, Path(tmp))
     return 0
+
+
+def read(args: argparse.Namespace, tmp: Path) -> None:
+    """The record, read both ways."""
+    path = args.record if args.record else record(args.minutes, tmp)
+    if args.record:
+        print(f"record: {path}, {path.stat().st_size / 1e6:.1f} MB")
+    for name, program in (("balance_rig.read_record", READ_OURS), ("mcap + json.loads", READ_MCAP)):
+        ticks, seconds, cpu, rss = measure(program, path)
+        print(f"read: {name}: {ticks} ticks into a DataFrame in {seconds:.2f} s ({cpu:.2f} s of CPU), "
+              f"{ticks / seconds:,.0f} ticks/s ({ticks / cpu:,.0f} per CPU second), peak RSS {rss:.0f} MB")
 
 
 if __name__ == "__main__":

@@ -3,12 +3,14 @@ as a pandas DataFrame."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from . import _native
+
+if TYPE_CHECKING:  # pandas is imported when a DataFrame is made: a live script starts sooner
+    import pandas as pd
 
 #: ``rig::TickState`` (docs/ipc.md, "TickState"): each field at its offset,
 #: the host's byte order, 224 bytes. ``align=True`` lays it out as the
@@ -63,6 +65,8 @@ def ticks_array(raw: bytes) -> np.ndarray:
 def ticks_frame(columns: dict[str, Any], t0_ns: int = 0) -> pd.DataFrame:
     """The CSV columns built in Rust as a DataFrame; ``attrs['t0_ns']`` is
     the time of ``t_s = 0``."""
+    import pandas as pd
+
     frame = pd.DataFrame(columns, columns=list(CSV_COLUMNS), copy=False)
     frame.attrs["t0_ns"] = t0_ns
     return frame

@@ -8,12 +8,13 @@ import json
 import os
 import tomllib
 from dataclasses import dataclass, field
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from . import _native
 from ._ticks import ticks_frame
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,8 @@ class Record:
 
 def messages_frame(text: str) -> pd.DataFrame:
     """A JSON list of payloads (the recorder's encoding) as a DataFrame."""
+    import pandas as pd
+
     rows = json.loads(text)
     return pd.DataFrame(rows) if rows else pd.DataFrame()
 

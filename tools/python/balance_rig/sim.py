@@ -5,12 +5,13 @@ parameter sweeps without a daemon."""
 from __future__ import annotations
 
 import json
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from . import _native
 from ._ticks import ticks_frame
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def lockstep(config: str | dict[str, Any] | None = None, seconds: float = 5.0,

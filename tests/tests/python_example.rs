@@ -1,12 +1,12 @@
-//! `docs/ipc.md` from outside this project's code, through the official
-//! iceoryx2 Python bindings: the shipped example reads the live state
-//! whether it starts before or after the daemon, and the doc's own
-//! conformance programs (a minimal subscriber and a minimal command
-//! client), taken from the page as they stand, run against the daemon.
+//! `docs/ipc.md` from Python: the shipped example (on the balance_rig
+//! package) reads the live state whether it starts before or after the
+//! daemon, and the doc's own conformance programs (a minimal subscriber
+//! and a minimal command client, through the official iceoryx2 Python
+//! bindings), taken from the page as they stand, run against the daemon.
 //!
-//! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`);
-//! anywhere, a missing python3 or package fails these tests with the
-//! command that installs it.
+//! CI installs the bindings (`pip install iceoryx2==0.10.0`, `.ci/run`)
+//! and the package (`tools/python/ci.sh install`); anywhere, a missing
+//! python3 or package fails these tests with the command that installs it.
 
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -41,6 +41,30 @@ fn require_python() {
     }
 }
 
+/// Fails, with the command that installs it, unless python3 has the
+/// balance_rig package the example runs on (`pip install ./tools/python`;
+/// `.ci/run` installs it before the tests).
+fn require_package() {
+    let out = Command::new("python3")
+        .args(["-c", "import balance_rig"])
+        .current_dir(std::env::temp_dir())
+        .output();
+    let missing = match out {
+        Err(e) => Some(format!("python3 cannot be run ({e})")),
+        Ok(out) if !out.status.success() => Some(format!(
+            "python3 cannot import balance_rig ({})",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        )),
+        Ok(_) => None,
+    };
+    if let Some(why) = missing {
+        panic!("{why}: the example needs `pip install ./tools/python` (.ci/run installs it)");
+    }
+}
+
 const EXAMPLE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../examples/python/live_state.py"
@@ -65,7 +89,7 @@ fn text(out: &Output) -> (String, String) {
 
 #[test]
 fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() {
-    require_python();
+    require_package();
     let config = timer_config("python");
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
@@ -96,7 +120,7 @@ fn python_example_started_after_the_daemon_prints_the_live_state_without_loss() 
 /// (every tick printed, ten or so a wake-up: it printed the whole burst).
 #[test]
 fn python_example_prints_exactly_its_count_from_a_burst() {
-    require_python();
+    require_package();
     let config = timer_config("python-count");
     let prefix = config.ipc.prefix.clone();
     let daemon = Daemon::start(config, 20.0);
@@ -138,7 +162,7 @@ fn python_example_prints_exactly_its_count_from_a_burst() {
 
 #[test]
 fn python_example_started_before_the_daemon_waits_for_it_and_does_not_stop_it() {
-    require_python();
+    require_package();
     let config = timer_config("python-first");
     let prefix = config.ipc.prefix.clone();
     let child = Command::new("python3")

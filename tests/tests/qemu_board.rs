@@ -171,7 +171,14 @@ fn daqd() -> Command {
 fn check_names_the_board(pty: &Path) {
     let out = tests::run_ok(
         daqd()
-            .args(["--check", "--probe-seconds", "0", "--driver", "serial", "--port"])
+            .args([
+                "--check",
+                "--probe-seconds",
+                "0",
+                "--driver",
+                "serial",
+                "--port",
+            ])
             .arg(pty),
     );
     let text = String::from_utf8_lossy(&out.stdout);
@@ -180,7 +187,11 @@ fn check_names_the_board(pty: &Path) {
         pty.display()
     );
     let line = text.lines().find(|l| l.contains(&want));
-    println!("daqd --check: {}", line.unwrap_or_else(|| panic!("no '{want}' in {text}")).trim());
+    println!(
+        "daqd --check: {}",
+        line.unwrap_or_else(|| panic!("no '{want}' in {text}"))
+            .trim()
+    );
 }
 
 /// What a daqd run against the board wrote with --summary-json.
@@ -194,10 +205,15 @@ fn link_figures(json: &serde_json::Value) -> (f64, u64) {
     let ticks = json["ticks"].as_f64().unwrap();
     let rate = ticks / json["wall_s"].as_f64().unwrap();
     let link = &json["link"];
-    let errors = ["crc_errors", "framing_errors", "lost_samples", "late_samples"]
-        .iter()
-        .map(|k| link[k].as_u64().unwrap())
-        .sum();
+    let errors = [
+        "crc_errors",
+        "framing_errors",
+        "lost_samples",
+        "late_samples",
+    ]
+    .iter()
+    .map(|k| link[k].as_u64().unwrap())
+    .sum();
     println!(
         "daqd saw {ticks} samples in {:.1} s: {rate:.1} per s; link: {} frames, {} CRC errors, {} framing errors, {} lost and {} late samples, board clock {:+.0} ppm; sample wait p50 {:.0} us max {:.1} ms, tick work p99 {:.0} us",
         json["wall_s"].as_f64().unwrap(),
@@ -254,7 +270,10 @@ fn balances_for_30_s(pty: &Path, prefix: &str) {
     }
     // QEMU keeps 970-1000 SysTicks a wall second with its core in WFI
     // and drops late ones; a starved QEMU fewer: the figure is printed.
-    assert!(rate > 0.0 && json["link"]["frames"].as_u64().unwrap() > 1000, "{json}");
+    assert!(
+        rate > 0.0 && json["link"]["frames"].as_u64().unwrap() > 1000,
+        "{json}"
+    );
     println!("balanced 30 s on the QEMU board: {rate:.1} samples/s, {errors} link errors");
 }
 
@@ -292,7 +311,13 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
             Message::Fault(f) => Some((*at, *f)),
             _ => None,
         })
-        .unwrap_or_else(|| panic!("no FAULT after the kill: {} samples, the last {:?}", samples().count(), samples().last()));
+        .unwrap_or_else(|| {
+            panic!(
+                "no FAULT after the kill: {} samples, the last {:?}",
+                samples().count(),
+                samples().last()
+            )
+        });
     assert_eq!(report.code, fault_code::WATCHDOG, "{report:?}");
     assert!(report.detail >= 50, "{report:?}");
     let driving_before = samples()
@@ -324,10 +349,11 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
 }
 
 fn daqctl(prefix: &str, command: &str) -> String {
-    let out = tests::run_ok(
-        Command::new(tests::workspace_binary("daqctl"))
-            .args(["--ipc-prefix", prefix, command]),
-    );
+    let out = tests::run_ok(Command::new(tests::workspace_binary("daqctl")).args([
+        "--ipc-prefix",
+        prefix,
+        command,
+    ]));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -349,8 +375,14 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
     );
     std::thread::sleep(Duration::from_secs(3));
     let before = daqctl(prefix, "status");
-    assert!(before.contains("FAULT"), "the latched trip did not show: {before}");
-    println!("daqd after the kill, on a new session: {}", before.lines().next().unwrap_or(""));
+    assert!(
+        before.contains("FAULT"),
+        "the latched trip did not show: {before}"
+    );
+    println!(
+        "daqd after the kill, on a new session: {}",
+        before.lines().next().unwrap_or("")
+    );
     println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
     println!("arm: {}", daqctl(prefix, "arm").trim());
     std::thread::sleep(Duration::from_secs(2));
@@ -373,7 +405,10 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
 #[ignore = "needs the QEMU firmware: bash drivers/firmware/build.sh"]
 fn daqd_drives_the_firmware_on_an_emulated_cortex_m() {
     let (_qemu, pty) = start_qemu();
-    println!("QEMU lm3s6965evb with the firmware, UART0 on {}", pty.display());
+    println!(
+        "QEMU lm3s6965evb with the firmware, UART0 on {}",
+        pty.display()
+    );
     version_refusal_and_answer_latency(&pty);
     check_names_the_board(&pty);
     balances_for_30_s(&pty, &tests::unique_prefix("qemu-balance"));

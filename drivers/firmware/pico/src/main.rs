@@ -15,7 +15,9 @@ mod bridge;
 mod quadrature;
 
 use daq_board::protocol::Message;
-use daq_board::{Board, BoardConfig, CellAdc, Clock, CurrentSense, HBridge, Outbox, Quadrature, SensorFailed};
+use daq_board::{
+    Board, BoardConfig, CellAdc, Clock, CurrentSense, HBridge, Outbox, Quadrature, SensorFailed,
+};
 use embedded_hal::digital::OutputPin;
 use embedded_hal_0_2::adc::OneShot;
 use rp2040_hal::adc::{Adc, AdcPin};
@@ -137,7 +139,12 @@ fn main() -> ! {
         panic!("the clocks did not start")
     };
     let sio = Sio::new(pac.SIO);
-    let pins = rp2040_hal::gpio::Pins::new(pac.IO_BANK0, pac.PADS_BANK0, sio.gpio_bank0, &mut pac.RESETS);
+    let pins = rp2040_hal::gpio::Pins::new(
+        pac.IO_BANK0,
+        pac.PADS_BANK0,
+        sio.gpio_bank0,
+        &mut pac.RESETS,
+    );
 
     // The bridge first, opened: GP6 PWM (slice 3 A, 125 MHz / 2 / 4096 =
     // 15.3 kHz), GP7 INA, GP8 INB, GP9 enable.
@@ -157,8 +164,14 @@ fn main() -> ! {
 
     // The encoder: A on GP2, B on GP3, counted by PIO0's state machine 0.
     let (mut pio0, sm0, _, _, _) = pac.PIO0.split(&mut pac.RESETS);
-    let _a = pins.gpio2.into_function::<FunctionPio0>().into_pull_type::<PullUp>();
-    let _b = pins.gpio3.into_function::<FunctionPio0>().into_pull_type::<PullUp>();
+    let _a = pins
+        .gpio2
+        .into_function::<FunctionPio0>()
+        .into_pull_type::<PullUp>();
+    let _b = pins
+        .gpio3
+        .into_function::<FunctionPio0>()
+        .into_pull_type::<PullUp>();
     let encoder = quadrature::PioQuadrature::start(&mut pio0, sm0, 2);
 
     // The ADC: SPI0 on GP16 (MISO, its DOUT), GP18 (SCK), GP19 (MOSI,
@@ -185,10 +198,18 @@ fn main() -> ! {
     let Ok(mut sense_pin) = AdcPin::new(pins.gpio26.into_floating_input()) else {
         unreachable!("GP26 is ADC0")
     };
-    let sense = move || -> u16 { OneShot::<Adc, u16, _>::read(&mut adc, &mut sense_pin).unwrap_or(u16::MAX) };
+    let sense = move || -> u16 {
+        OneShot::<Adc, u16, _>::read(&mut adc, &mut sense_pin).unwrap_or(u16::MAX)
+    };
 
     let timer = Timer::new(pac.TIMER, &mut pac.RESETS, &clocks);
-    let mut parts = Parts { encoder, cells, bridge, sense, timer };
+    let mut parts = Parts {
+        encoder,
+        cells,
+        bridge,
+        sense,
+        timer,
+    };
 
     let usb_bus = UsbBusAllocator::new(rp2040_hal::usb::UsbBus::new(
         pac.USBCTRL_REGS,
@@ -198,10 +219,11 @@ fn main() -> ! {
         &mut pac.RESETS,
     ));
     let mut serial = SerialPort::new(&usb_bus);
-    let Ok(builder) = UsbDeviceBuilder::new(&usb_bus, USB_VID_PID).strings(&[StringDescriptors::default()
-        .manufacturer("balance-rig")
-        .product("DAQ board")
-        .serial_number("2040-0001")])
+    let Ok(builder) =
+        UsbDeviceBuilder::new(&usb_bus, USB_VID_PID).strings(&[StringDescriptors::default()
+            .manufacturer("balance-rig")
+            .product("DAQ board")
+            .serial_number("2040-0001")])
     else {
         unreachable!("one language's strings")
     };

@@ -3,9 +3,7 @@
 //! UART0 as the outbox.
 
 use daq_board::protocol::Message;
-use daq_board::{
-    CellAdc, Clock, CurrentSense, Event, HBridge, Outbox, Quadrature, SensorFailed,
-};
+use daq_board::{CellAdc, Clock, CurrentSense, Event, HBridge, Outbox, Quadrature, SensorFailed};
 
 use crate::clock::SampleClock;
 use crate::rig::{Drive, Rig};
@@ -64,7 +62,8 @@ impl CellAdc for SimulatedRig {
 
 impl HBridge for SimulatedRig {
     fn drive(&mut self, duty: i16) {
-        self.rig.set_drive(Drive::Duty(f64::from(duty) / self.pwm_max));
+        self.rig
+            .set_drive(Drive::Duty(f64::from(duty) / self.pwm_max));
     }
 
     fn open(&mut self) {

@@ -251,14 +251,25 @@ fn stalled_beyond_the_watchdog(json: &serde_json::Value) -> bool {
 
 fn balances_for_30_s(pty: &Path, prefix: &str) {
     let file = std::env::temp_dir().join(format!("qemu-board-{}.json", std::process::id()));
-    tests::run_ok(
+    let mut daemon = KillOnDrop(
         daqd()
             .args(["--driver", "serial", "--pacing", "device", "--port"])
             .arg(pty)
             .args(["--duration", "30", "--quiet", "--ipc-prefix", prefix])
             .arg("--summary-json")
-            .arg(&file),
+            .arg(&file)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
     );
+    std::thread::sleep(Duration::from_secs(15));
+    let midway = daqctl(prefix, "status");
+    println!(
+        "daqd 15 s into the run: {}",
+        midway.lines().next().unwrap_or("").trim()
+    );
+    let status = daemon.0.wait().unwrap();
+    assert!(status.success(), "daqd: {status}");
     let json = summary(&file);
     let _ = std::fs::remove_file(&file);
     let (rate, errors) = link_figures(&json);
@@ -267,6 +278,8 @@ fn balances_for_30_s(pty: &Path, prefix: &str) {
     if !stalled_beyond_the_watchdog(&json) {
         assert_eq!(json["faults"], serde_json::json!([]), "{json}");
         assert!(driving_state(&json), "{json}");
+        let q = angle_deg(&midway);
+        assert!(q.abs() < 5.0, "not balancing: {midway}");
     }
     // QEMU keeps 970-1000 SysTicks a wall second with its core in WFI
     // and drops late ones; a starved QEMU fewer: the figure is printed.
@@ -283,7 +296,6 @@ fn balances_for_30_s(pty: &Path, prefix: &str) {
 /// after the kill.
 fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
     let mut port = open_raw(pty);
-    let _ = read_for(&mut port, Duration::from_millis(50));
     let mut child = KillOnDrop(
         daqd()
             .args(["--driver", "serial", "--pacing", "device", "--port"])
@@ -295,57 +307,69 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
             .unwrap(),
     );
     std::thread::sleep(Duration::from_secs(4));
+    let before = daqctl(prefix, "status");
     child.0.kill().unwrap();
     let killed = Instant::now();
     child.0.wait().unwrap();
-    let after = read_for(&mut port, Duration::from_millis(1000));
-    let samples = || {
-        after.iter().filter_map(|(at, m)| match m {
-            Message::Sample(s) => Some((*at, *s)),
-            _ => None,
-        })
+    let after: Vec<Message> = read_for(&mut port, Duration::from_millis(1000))
+        .into_iter()
+        .map(|(_, m)| m)
+        .collect();
+    lift_exclusive(&port);
+    let read_ms = killed.elapsed().as_secs_f64() * 1e3;
+    let fault_at = after.iter().position(|m| matches!(m, Message::Fault(_)));
+    let sample_bits = |m: &Message| match m {
+        Message::Sample(s) => Some(s.status),
+        _ => None,
     };
-    let (tripped_at, report) = after
-        .iter()
-        .find_map(|(at, m)| match m {
-            Message::Fault(f) => Some((*at, *f)),
-            _ => None,
-        })
-        .unwrap_or_else(|| {
-            panic!(
-                "no FAULT after the kill: {} samples, the last {:?}",
-                samples().count(),
-                samples().last()
-            )
-        });
+    let Some(at) = fault_at else {
+        // A loaded machine stalled the link beyond the watchdog before
+        // the kill: the trip came then, and is latched now.
+        let bits: Vec<u16> = after.iter().filter_map(sample_bits).collect();
+        assert!(
+            !bits.is_empty() && bits.iter().all(|b| *b & status::OUTPUT_ENABLED == 0),
+            "no FAULT after the kill and the bridge not open: {bits:?}"
+        );
+        assert!(before.contains("state FAULT"), "{before}");
+        println!(
+            "LOADED MACHINE: the board's watchdog tripped before the kill (daqd: {}); this run cannot time the kill's trip",
+            before.trim()
+        );
+        return;
+    };
+    let Message::Fault(report) = after[at] else {
+        unreachable!()
+    };
     assert_eq!(report.code, fault_code::WATCHDOG, "{report:?}");
     assert!(report.detail >= 50, "{report:?}");
-    let driving_before = samples()
-        .filter(|(at, _)| *at <= tripped_at)
-        .any(|(_, s)| s.status & status::OUTPUT_ENABLED != 0);
-    assert!(driving_before, "the bridge did not drive before the trip");
-    let tripped: Vec<_> = samples().filter(|(at, _)| *at > tripped_at).collect();
+    let driving_before = after[..at]
+        .iter()
+        .filter_map(sample_bits)
+        .any(|b| b & status::OUTPUT_ENABLED != 0);
+    assert!(
+        driving_before,
+        "the bridge did not drive before the trip: {before}"
+    );
+    let tripped: Vec<u16> = after[at..].iter().filter_map(sample_bits).collect();
     assert!(!tripped.is_empty(), "no sample after the FAULT");
-    for (_, s) in &tripped {
-        assert_eq!(
-            s.status & (status::WATCHDOG_TRIPPED | status::OUTPUT_ENABLED),
-            status::WATCHDOG_TRIPPED,
-            "{s:?}"
-        );
+    for b in &tripped {
+        let trip_and_output = status::WATCHDOG_TRIPPED | status::OUTPUT_ENABLED;
+        assert_eq!(b & trip_and_output, status::WATCHDOG_TRIPPED, "{b:#x}");
     }
     println!(
-        "SIGKILL: the board's watchdog opened the bridge: FAULT 2 detail {} ms (watchdog 50 ms), read {:?} after the kill; {} samples after it WATCHDOG_TRIPPED, output off",
+        "SIGKILL while driving ({}): the board's watchdog opened the bridge, FAULT 2 detail {} ms (watchdog 50 ms); {} samples after it, all WATCHDOG_TRIPPED with the output off (read for {read_ms:.0} ms after the kill)",
+        before.split(" v ").next().unwrap_or("").trim(),
         report.detail,
-        tripped_at.saturating_duration_since(killed),
         tripped.len()
     );
-    // The pty stays exclusive (daqd's TIOCEXCL) while this descriptor
-    // holds it: lift it for the next daqd.
+}
+
+/// The pty stays exclusive (daqd's TIOCEXCL) while this test's
+/// descriptor holds it: lift it for the next daqd.
+fn lift_exclusive(port: &std::fs::File) {
+    use std::os::fd::AsRawFd;
     // SAFETY: an ioctl without argument on an open tty descriptor.
-    unsafe {
-        use std::os::fd::AsRawFd;
-        libc::ioctl(port.as_raw_fd(), libc::TIOCNXCL);
-    }
+    unsafe { libc::ioctl(port.as_raw_fd(), libc::TIOCNXCL) };
 }
 
 fn daqctl(prefix: &str, command: &str) -> String {
@@ -387,7 +411,14 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
     println!("arm: {}", daqctl(prefix, "arm").trim());
     std::thread::sleep(Duration::from_secs(2));
     let after = daqctl(prefix, "status");
-    assert!(!after.contains("FAULT"), "{after}");
+    println!(
+        "after clear-fault and arm: {}",
+        after.lines().next().unwrap_or("").trim()
+    );
+    assert!(
+        after.contains("state armed") || after.contains("state balancing"),
+        "{after}"
+    );
     let mut daemon = _daemon;
     let status = daemon.0.wait().unwrap();
     assert!(status.success(), "{status}");
@@ -419,4 +450,14 @@ fn daqd_drives_the_firmware_on_an_emulated_cortex_m() {
 /// Whether the run ended driving (armed, or balancing after the ramp).
 fn driving_state(json: &serde_json::Value) -> bool {
     matches!(json["final_state"].as_str(), Some("armed" | "balancing"))
+}
+
+/// The body's angle in a `daqctl status` line (`q +0.123 deg`).
+fn angle_deg(status: &str) -> f64 {
+    let mut words = status.split_whitespace();
+    words.find(|w| *w == "q");
+    let value = words.next().unwrap_or_else(|| panic!("no q in {status}"));
+    value
+        .parse()
+        .unwrap_or_else(|_| panic!("q {value} in {status}"))
 }

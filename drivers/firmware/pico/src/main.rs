@@ -32,7 +32,7 @@ use usbd_serial::SerialPort;
 /// The second-stage boot loader for the Pico's W25Q080 flash.
 #[unsafe(link_section = ".boot2")]
 #[used]
-pub static BOOT2: [u8; 256] = rp2040_boot2::BOOT_LOADER_W25Q080;
+pub static BOOT2_FIRMWARE: [u8; 256] = rp2040_boot2::BOOT_LOADER_W25Q080;
 
 /// The Pico's crystal, Hz.
 const XOSC_HZ: u32 = 12_000_000;
@@ -149,12 +149,12 @@ fn main() -> ! {
     // The bridge first, opened: GP6 PWM (slice 3 A, 125 MHz / 2 / 4096 =
     // 15.3 kHz), GP7 INA, GP8 INB, GP9 enable.
     let mut slices = rp2040_hal::pwm::Slices::new(pac.PWM, &mut pac.RESETS);
-    let pwm = &mut slices.pwm3;
+    let mut pwm = slices.pwm3;
     pwm.set_div_int(2);
     pwm.set_top(CONFIG.pwm_max);
     pwm.enable();
     let mut channel = pwm.channel_a;
-    channel.output_to(pins.gpio6);
+    let _pwm_pin = channel.output_to(pins.gpio6);
     let bridge = bridge::Vnh5019::new(
         channel,
         pins.gpio7.into_push_pull_output(),
@@ -234,7 +234,7 @@ fn main() -> ! {
     };
     // The RP2040's own watchdog: a firmware that hangs resets the chip,
     // which leaves the bridge's enable pin to its pull-down (open).
-    watchdog.start(50.millis());
+    watchdog.start(50_000.micros());
     run(&mut board, &mut parts, &mut usb, &mut serial, &mut watchdog)
 }
 
@@ -254,12 +254,12 @@ fn run<B: usb_device::bus::UsbBus>(
         watchdog.feed();
         if usb.poll(&mut [&mut *serial]) {
             if let Ok(n) = serial.read(&mut bytes) {
-                board.on_bytes(&bytes[..n], parts, &mut UsbWire(serial));
+                board.on_bytes(&bytes[..n], parts, &mut UsbWire(&mut *serial));
             }
         }
         if parts.now_low().wrapping_sub(next) as i32 >= 0 {
             next = next.wrapping_add(period_us);
-            board.period(parts, &mut UsbWire(serial));
+            board.period(parts, &mut UsbWire(&mut *serial));
         }
     }
 }

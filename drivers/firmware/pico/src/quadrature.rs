@@ -15,8 +15,8 @@ use pio::{
     Assembler, InSource, JmpCondition, MovDestination, MovOperation, MovSource, OutDestination,
 };
 use rp2040_hal::pio::{
-    PIO, PIOBuilder, PIOExt, Rx, ShiftDirection, StateMachineIndex, UninitStateMachine,
-    ValidStateMachine,
+    PIO, PIOBuilder, PIOExt, Running, Rx, ShiftDirection, StateMachine, StateMachineIndex,
+    UninitStateMachine, ValidStateMachine,
 };
 
 /// What a change from state `old` to `new` does (index `old << 2 | new`).
@@ -79,6 +79,7 @@ fn program() -> pio::Program<32> {
 
 /// The running quadrature counter.
 pub struct PioQuadrature<SM: ValidStateMachine> {
+    _sm: StateMachine<SM, Running>,
     rx: Rx<SM>,
 }
 
@@ -96,8 +97,10 @@ impl<P: PIOExt, I: StateMachineIndex> PioQuadrature<(P, I)> {
             .out_shift_direction(ShiftDirection::Right)
             .autopush(false)
             .build(sm);
-        sm.start();
-        Self { rx }
+        Self {
+            _sm: sm.start(),
+            rx,
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! between (QEMU keeps 970-1000 ticks per wall second that way, and drops
 //! late ticks when the guest busy-polls).
 
-use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use core::sync::atomic::{AtomicU32, Ordering};
 
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
@@ -12,24 +12,29 @@ use cortex_m::peripheral::syst::SystClkSource;
 const CORE_HZ: u32 = 12_500_000;
 /// The sample rate, Hz.
 pub const RATE_HZ: u32 = 1000;
-/// Core cycles per microsecond.
-const CYCLES_PER_US: u32 = CORE_HZ / 1_000_000;
+/// The sample period, us.
+const PERIOD_US: u32 = 1_000_000 / RATE_HZ;
 const RELOAD: u32 = CORE_HZ / RATE_HZ - 1;
 
-/// Milliseconds since start, counted by the SysTick exception.
-static TICKS: AtomicU32 = AtomicU32::new(0);
-/// Set by each tick, taken by the main loop: a sample is due.
-static DUE: AtomicBool = AtomicBool::new(false);
+/// Ticks the SysTick exception counted and the main loop has not taken.
+static PENDING: AtomicU32 = AtomicU32::new(0);
 
 /// The SysTick exception's work.
 pub fn on_tick() {
-    TICKS.fetch_add(1, Ordering::Relaxed);
-    DUE.store(true, Ordering::Release);
+    PENDING.fetch_add(1, Ordering::Release);
 }
 
-/// The running sample clock.
+/// At most this many late periods are caught up at once (a guest held
+/// off its CPU for longer loses the rest, as a board whose loop overran).
+const CATCH_UP: u32 = 20;
+
+/// The running sample clock. Its time is the sample instants': each
+/// period taken advances it by one period, so that a sample's timestamp
+/// is its tick's instant even when the period is taken late (QEMU's
+/// guest, held off the host's CPU, takes several ticks at once).
 pub struct SampleClock {
-    syst: SYST,
+    _syst: SYST,
+    instant_us: u32,
 }
 
 impl SampleClock {
@@ -40,42 +45,34 @@ impl SampleClock {
         syst.clear_current();
         syst.enable_interrupt();
         syst.enable_counter();
-        Self { syst }
-    }
-
-    /// Whether a tick came since the last call (one sample is due; ticks
-    /// that came while a sample was still due are QEMU's late ticks, lost
-    /// as a real board's would be when its loop overran).
-    pub fn take_due(&mut self) -> bool {
-        DUE.swap(false, Ordering::Acquire)
-    }
-
-    /// Whether a tick came that [`Self::take_due`] has not taken.
-    pub fn is_due(&self) -> bool {
-        DUE.load(Ordering::Acquire)
-    }
-
-    /// Microseconds since start (wraps after 71 minutes).
-    pub fn now_us(&self) -> u32 {
-        loop {
-            let ms = TICKS.load(Ordering::Acquire);
-            let left = SYST::get_current();
-            if TICKS.load(Ordering::Acquire) == ms && !self.syst.has_wrapped_pending() {
-                let into = (RELOAD - left.min(RELOAD)) / CYCLES_PER_US;
-                return ms.wrapping_mul(1000).wrapping_add(into);
-            }
+        Self {
+            _syst: syst,
+            instant_us: 0,
         }
     }
-}
 
-trait WrapPending {
-    fn has_wrapped_pending(&self) -> bool;
-}
+    /// Whether a tick came that [`Self::take_periods`] has not taken.
+    pub fn is_due(&self) -> bool {
+        PENDING.load(Ordering::Acquire) != 0
+    }
 
-impl WrapPending for SYST {
-    /// Whether SysTick wrapped and its exception has not run yet (the
-    /// count would then be a period behind the counter).
-    fn has_wrapped_pending(&self) -> bool {
-        cortex_m::peripheral::SCB::is_pendst_pending()
+    /// Takes the ticks that came: how many periods to run now (at most
+    /// [`CATCH_UP`]; the clock passes over the rest).
+    pub fn take_periods(&mut self) -> u32 {
+        let ticks = PENDING.swap(0, Ordering::Acquire);
+        let lost = ticks.saturating_sub(CATCH_UP);
+        self.instant_us = self.instant_us.wrapping_add(lost.wrapping_mul(PERIOD_US));
+        ticks - lost
+    }
+
+    /// Advances the clock to the next period's instant.
+    pub fn next_instant(&mut self) {
+        self.instant_us = self.instant_us.wrapping_add(PERIOD_US);
+    }
+
+    /// The current period's instant, us since start (wraps after 71
+    /// minutes).
+    pub fn now_us(&self) -> u32 {
+        self.instant_us
     }
 }

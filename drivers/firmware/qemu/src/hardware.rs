@@ -31,14 +31,16 @@ impl SimulatedRig {
         self.clock.is_due()
     }
 
-    /// Whether a sample period began since the last call.
-    pub fn take_due(&mut self) -> bool {
-        self.clock.take_due()
+    /// How many sample periods are due (see [`SampleClock::take_periods`]).
+    pub fn take_periods(&mut self) -> u32 {
+        self.clock.take_periods()
     }
 
-    /// Integrates the rig over the period that just ended.
+    /// Integrates the rig over the period that just ended and moves the
+    /// clock to the new period's instant.
     pub fn advance_period(&mut self) {
         self.rig.advance_period();
+        self.clock.next_instant();
     }
 
     /// Stands the body up, held until the bridge drives (each session).

@@ -65,7 +65,7 @@ fn main() -> ! {
         if wire.take_session() {
             hw.stand_up();
         }
-        if hw.take_due() {
+        for _ in 0..hw.take_periods() {
             hw.advance_period();
             board.period(&mut hw, &mut wire);
         }

@@ -1,7 +1,7 @@
 //! The simulated rig inside the QEMU board, in place of the encoder, the
 //! four load cells and the H-bridge: the paper's Eq. 12 plant (body 2 on
 //! its direct-drive motor, Table 1's parameters as in the host's mock,
-//! drivers/src/mock/plant.rs), integrated with RK4 at 0.1 ms under the
+//! drivers/src/mock/plant.rs), integrated with RK4 at 1 ms under the
 //! bridge's voltage held over each 1 ms period, and the ground reaction
 //! (Eq. 6, 9) spread over the four cells. Simpler than the host's mock: a
 //! smoothed Coulomb friction (no stiction), no disturbance, no end stop
@@ -22,8 +22,10 @@ const KA: f64 = 0.037;
 const KB: f64 = 0.037;
 const FC: f64 = 0.0024;
 const FV: f64 = 1e-6;
-/// The rate below which Coulomb friction fades in linearly, rad/s.
-const FC_SMOOTH: f64 = 1e-3;
+/// The rate below which Coulomb friction fades in linearly, rad/s (its
+/// slope, fc / this over the inertia, 76 /s, keeps the 1 ms RK4 step
+/// stable).
+const FC_SMOOTH: f64 = 0.05;
 /// The bridge's supply, V: the full duty's voltage.
 const SUPPLY_V: f64 = 24.0;
 /// Where the body lies on the floor, rad from upright.
@@ -41,8 +43,10 @@ const NOISE: f64 = 60.0;
 /// The lean each session starts from, rad (about 1.1 degrees): held there
 /// until the bridge first drives, as an operator holds the body.
 pub const START_LEAN: f64 = 0.02;
-/// RK4 steps per 1 ms period.
-const SUBSTEPS: u32 = 10;
+/// RK4 steps per 1 ms period: one is accurate for this plant (its
+/// fastest time constant is 0.16 s) and keeps the soft-float work of a
+/// period small.
+const SUBSTEPS: u32 = 1;
 
 /// What the bridge does to the armature over a period.
 #[derive(Clone, Copy, PartialEq, Debug)]

@@ -148,7 +148,7 @@ fn main() -> ! {
 
     // The bridge first, opened: GP6 PWM (slice 3 A, 125 MHz / 2 / 4096 =
     // 15.3 kHz), GP7 INA, GP8 INB, GP9 enable.
-    let mut slices = rp2040_hal::pwm::Slices::new(pac.PWM, &mut pac.RESETS);
+    let slices = rp2040_hal::pwm::Slices::new(pac.PWM, &mut pac.RESETS);
     let mut pwm = slices.pwm3;
     pwm.set_div_int(2);
     pwm.set_top(CONFIG.pwm_max);

@@ -44,7 +44,11 @@ fn image() -> PathBuf {
 /// pty's path (QEMU prints `char device redirected to /dev/pts/N`).
 fn start_qemu() -> (KillOnDrop, PathBuf) {
     let image = image();
-    let child = Command::new("qemu-system-arm")
+    // Niced up (as root; nice runs it at its own niceness otherwise) so
+    // that a machine busy with builds does not starve the emulated board
+    // of the CPU it needs to keep its 1 kHz (a real board has its own).
+    let child = Command::new("nice")
+        .args(["-n", "-10", "qemu-system-arm"])
         .args(["-M", "lm3s6965evb", "-cpu", "cortex-m3", "-nographic"])
         .args(["-monitor", "none", "-serial", "pty", "-kernel"])
         .arg(&image)
@@ -200,7 +204,8 @@ fn summary(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
-/// The run's sample rate as daqd saw it and its link's counted errors.
+/// The run's sample rate as daqd saw it and its link's counted errors
+/// (CRC, framing, lost samples; late ones are printed apart).
 fn link_figures(json: &serde_json::Value) -> (f64, u64) {
     let ticks = json["ticks"].as_f64().unwrap();
     let rate = ticks / json["wall_s"].as_f64().unwrap();
@@ -373,12 +378,17 @@ fn lift_exclusive(port: &std::fs::File) {
 }
 
 fn daqctl(prefix: &str, command: &str) -> String {
-    let out = tests::run_ok(Command::new(tests::workspace_binary("daqctl")).args([
-        "--ipc-prefix",
-        prefix,
-        command,
-    ]));
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    let out = Command::new(tests::workspace_binary("daqctl"))
+        .args(["--ipc-prefix", prefix, command])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "daqctl {command}: {}{text}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
 }
 
 /// A new daqd finds the trip still latched (a new session keeps it, B2),
@@ -408,6 +418,8 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
         before.lines().next().unwrap_or("")
     );
     println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
+    // daqd ignores a trip bit for 10 samples after its CLEAR_FAULT (H6).
+    std::thread::sleep(Duration::from_millis(500));
     println!("arm: {}", daqctl(prefix, "arm").trim());
     std::thread::sleep(Duration::from_secs(2));
     let after = daqctl(prefix, "status");

@@ -377,6 +377,19 @@ fn lift_exclusive(port: &std::fs::File) {
     unsafe { libc::ioctl(port.as_raw_fd(), libc::TIOCNXCL) };
 }
 
+/// daqctl's answer, accepted or refused.
+fn try_daqctl(prefix: &str, command: &str) -> String {
+    let out = Command::new(tests::workspace_binary("daqctl"))
+        .args(["--ipc-prefix", prefix, command])
+        .output()
+        .unwrap();
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
 fn daqctl(prefix: &str, command: &str) -> String {
     let out = Command::new(tests::workspace_binary("daqctl"))
         .args(["--ipc-prefix", prefix, command])
@@ -417,10 +430,24 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
         "daqd after the kill, on a new session: {}",
         before.lines().next().unwrap_or("")
     );
-    println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
-    // daqd ignores a trip bit for 10 samples after its CLEAR_FAULT (H6).
-    std::thread::sleep(Duration::from_millis(500));
-    println!("arm: {}", daqctl(prefix, "arm").trim());
+    // daqd ignores a trip bit for 10 samples after its CLEAR_FAULT (H6);
+    // samples still in flight from before it (QEMU's late ones) can
+    // re-latch the fault: the operator clears again, as at the rig.
+    let mut tries = 0;
+    let armed = loop {
+        tries += 1;
+        println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
+        std::thread::sleep(Duration::from_millis(500));
+        let arm = try_daqctl(prefix, "arm");
+        println!("arm: {}", arm.trim());
+        if arm.starts_with("accepted") || tries == 5 {
+            break arm;
+        }
+    };
+    assert!(
+        armed.starts_with("accepted"),
+        "not armed after {tries} clears: {armed}"
+    );
     std::thread::sleep(Duration::from_secs(2));
     let after = daqctl(prefix, "status");
     println!(

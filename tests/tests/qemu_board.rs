@@ -142,11 +142,18 @@ fn hello(version: u16) -> Message {
 /// hello (the wire's round trip through QEMU, in the board's 1 ms loop).
 fn version_refusal_and_answer_latency(pty: &Path) {
     let mut port = open_raw(pty);
+    // QEMU names its pty before the guest runs: wait for the board.
+    let up = Instant::now();
+    while read_answer(&mut port, Duration::from_millis(200)).is_empty() {
+        assert!(
+            up.elapsed() < Duration::from_secs(20),
+            "the board never answered a HOST_HELLO"
+        );
+    }
     let mut latencies = Vec::new();
     for _ in 0..20 {
         let sent = Instant::now();
-        send(&mut port, &hello(2));
-        let got = read_for(&mut port, Duration::from_millis(150));
+        let got = read_answer(&mut port, Duration::from_secs(2));
         let Some((at, Message::BoardHello(h))) = got.first() else {
             panic!("no BOARD_HELLO answered a HOST_HELLO of version 2: {got:?}");
         };
@@ -166,6 +173,20 @@ fn version_refusal_and_answer_latency(pty: &Path) {
         latencies[latencies.len() / 2],
         latencies[latencies.len() - 1]
     );
+}
+
+/// Sends a HOST_HELLO of version 2 and reads the board's answer: until
+/// two frames came (BOARD_HELLO, FAULT 5) or `limit` passed, then 50 ms
+/// more for anything else it sends.
+fn read_answer(port: &mut std::fs::File, limit: Duration) -> Vec<(Instant, Message)> {
+    send(port, &hello(2));
+    let end = Instant::now() + limit;
+    let mut got = Vec::new();
+    while got.len() < 2 && Instant::now() < end {
+        got.extend(read_for(port, Duration::from_millis(5)));
+    }
+    got.extend(read_for(port, Duration::from_millis(50)));
+    got
 }
 
 fn daqd() -> Command {

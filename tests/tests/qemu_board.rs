@@ -319,8 +319,8 @@ fn balances_for_30_s(pty: &Path, prefix: &str) {
 /// daqd drives; it is SIGKILLed; the board's watchdog opens the bridge
 /// on its own and reports it. The test holds the pty open from before
 /// daqd starts (reading nothing) so that it reads what the board sends
-/// after the kill.
-fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
+/// after the kill. Returns whether the board's watchdog trip is latched.
+fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) -> bool {
     let mut port = open_raw(pty);
     let mut child = KillOnDrop(
         daqd()
@@ -358,10 +358,10 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
         );
         assert!(before.contains("state FAULT"), "{before}");
         println!(
-            "LOADED MACHINE: the board's watchdog tripped before the kill (daqd: {}); this run cannot time the kill's trip",
+            "LOADED MACHINE: daqd had latched a fault before the kill, so nothing drove when it was killed (daqd: {}); this run cannot time the kill's trip",
             before.trim()
         );
-        return;
+        return bits.iter().any(|b| b & status::WATCHDOG_TRIPPED != 0);
     };
     let Message::Fault(report) = after[at] else {
         unreachable!()
@@ -388,6 +388,7 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) {
         report.detail,
         tripped.len()
     );
+    true
 }
 
 /// The pty stays exclusive (daqd's TIOCEXCL) while this test's
@@ -428,7 +429,7 @@ fn daqctl(prefix: &str, command: &str) -> String {
 /// A new daqd finds the trip still latched (a new session keeps it, B2),
 /// latches its own fault and drives nothing; the operator's clear-fault
 /// sends CLEAR_FAULT and arm drives again.
-fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
+fn clear_fault_and_rearm(pty: &Path, prefix: &str, tripped: bool) {
     let file = std::env::temp_dir().join(format!("qemu-board-rearm-{}.json", std::process::id()));
     let _daemon = KillOnDrop(
         daqd()
@@ -444,7 +445,7 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str) {
     std::thread::sleep(Duration::from_secs(3));
     let before = daqctl(prefix, "status");
     assert!(
-        before.contains("FAULT"),
+        before.contains("state FAULT") || !tripped,
         "the latched trip did not show: {before}"
     );
     println!(
@@ -503,8 +504,9 @@ fn daqd_drives_the_firmware_on_an_emulated_cortex_m() {
     version_refusal_and_answer_latency(&pty);
     check_names_the_board(&pty);
     balances_for_30_s(&pty, &tests::unique_prefix("qemu-balance"));
-    watchdog_opens_the_bridge_when_daqd_is_killed(&pty, &tests::unique_prefix("qemu-kill"));
-    clear_fault_and_rearm(&pty, &tests::unique_prefix("qemu-rearm"));
+    let tripped =
+        watchdog_opens_the_bridge_when_daqd_is_killed(&pty, &tests::unique_prefix("qemu-kill"));
+    clear_fault_and_rearm(&pty, &tests::unique_prefix("qemu-rearm"), tripped);
 }
 
 /// Whether the run ended driving (armed, or balancing after the ramp).

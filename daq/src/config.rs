@@ -54,7 +54,6 @@ pub const SIMULATED_TIMING_DEFAULT_S: f64 = 0.5;
 /// of the paper's 24 V; half the quarter it may be set to).
 pub const EXCITATION_SHARE_DEFAULT: f64 = 0.125;
 
-
 /// The largest stack the loop's thread may prefault, KiB: half the 2 MiB
 /// stack Rust gives a thread (prefaulting 8 MiB overflowed it and aborted
 /// daqd).

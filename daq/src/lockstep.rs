@@ -16,10 +16,10 @@ use drivers::mock::{GroundTruth, MockConfigError, MockRig};
 use rt_loop::TickInfo;
 
 use crate::config::Config;
-use daq_core::ConfigError;
-use daq_ipc::TickState;
-use daq_core::stack::{ControlStack, Reading, TickOutput};
 use crate::tick::{Start, TickCore};
+use daq_core::ConfigError;
+use daq_core::stack::{ControlStack, Reading, TickOutput};
+use daq_ipc::TickState;
 
 /// Why a lockstep run could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -146,8 +146,8 @@ impl Lockstep {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use daq_ipc::flags;
     use daq_core::supervisor::State;
+    use daq_ipc::flags;
 
     #[test]
     fn an_experiments_ticks_carry_its_controller_and_compensation_flags() {

@@ -4,7 +4,7 @@
 # and prints each image's size. Installs the Debian packages it needs
 # (Debian's own Rust, which ships the library source build-std compiles
 # `core` from; the ARM linker; QEMU) when they are missing.
-# See docs/board.md and ../shared FIRMWARE-TOOLCHAIN notes in the docs.
+# See docs/board.md ("How CI builds it").
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"

@@ -261,7 +261,8 @@ fn link_figures(json: &serde_json::Value) -> (f64, u64) {
 /// watchdog (a shared VM under load does; a lab PC must not), as
 /// tests/tests/serial_board.rs judges the emulator's runs.
 fn stalled_beyond_the_watchdog(json: &serde_json::Value) -> bool {
-    let limits = u64::from(daq_core::supervisor::fault::OUTPUT | daq_core::supervisor::fault::TIMING);
+    let limits =
+        u64::from(daq_core::supervisor::fault::OUTPUT | daq_core::supervisor::fault::TIMING);
     let limits = limits | u64::from(daq_core::supervisor::fault::SENSOR);
     let bits = json["fault_bits"].as_u64().unwrap();
     let waited_ms = json["wake_latency_us"]["max"].as_f64().unwrap() * 1e-3;

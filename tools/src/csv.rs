@@ -9,7 +9,7 @@ use daq_ipc::TickState;
 /// cannot be misread (`_s` seconds, `_rad`, `_rad_s` rad/s, `_N_m` newton
 /// metres, `_V` volts, `_m` metres, `_N` newtons, `_us` microseconds;
 /// `_raw` ADC counts); `counts` are encoder counts, `flags` and `faults`
-/// the bits of docs/ipc.md (`TickState`). README.md ("CSV columns") lists
+/// the bits of docs/ipc.md (`TickState`). docs/recording.md ("CSV columns") lists
 /// every column.
 pub const HEADER: &str = "seq,t_s,state,faults,counts,q_rad,qd_rad_s,u_N_m,tau_hat_N_m,v_cmd_V,v_applied_V,\
 pxc_m,pxm_m,pym_m,cell0_N,cell1_N,cell2_N,cell3_N,cell0_raw,cell1_raw,cell2_raw,cell3_raw,\
@@ -92,7 +92,7 @@ mod tests {
         assert!(row.contains(",,"), "NaN is an empty cell: {row}");
     }
 
-    /// The unit suffixes a column may end in, as README.md lists them.
+    /// The unit suffixes a column may end in, as docs/recording.md lists them.
     const SUFFIXES: [&str; 9] = [
         "_s", "_rad", "_rad_s", "_N_m", "_V", "_m", "_N", "_us", "_raw",
     ];
@@ -112,15 +112,16 @@ mod tests {
         }
     }
 
-    /// The columns README.md's "CSV columns" table names (`cell0_N` ...
+    /// The columns docs/recording.md's "CSV columns" table names (`cell0_N` ...
     /// `cell3_N` stands for the four).
     fn readme_columns() -> Vec<String> {
-        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
-            .expect("README.md beside the workspace");
+        let readme =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/recording.md"))
+                .expect("docs/recording.md beside the workspace");
         let section = readme
-            .split("\n### CSV columns\n")
+            .split("\n## CSV columns\n")
             .nth(1)
-            .expect("README.md has a `### CSV columns` section");
+            .expect("docs/recording.md has a `## CSV columns` section");
         let mut names = Vec::new();
         for row in section.lines().take_while(|l| !l.starts_with('#')) {
             let Some(first) = row.strip_prefix("| `") else {

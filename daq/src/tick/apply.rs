@@ -5,10 +5,10 @@ use drivers::Rig;
 
 use super::simulated::{clear_masses, place_mass, rig_on_plate};
 use super::{COMMANDS_PER_TICK, Pending, TickCore};
-use daq_core::control::ControllerMode;
 use crate::daemon::commands::{Outcome, Request};
-use daq_ipc::command_kind;
+use daq_core::control::ControllerMode;
 use daq_core::supervisor::{ArmRefusal, State};
+use daq_ipc::command_kind;
 
 impl TickCore {
     /// Applies `request` in this tick; an accepted one is counted in

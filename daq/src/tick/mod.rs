@@ -18,10 +18,10 @@ pub use rt_loop::TickInfo;
 use crate::config::Config;
 use daq_core::control::ControllerMode;
 use daq_core::excitation::Excitation;
-use daq_ipc::{IPC_VERSION, TickState, flags};
 use daq_core::stack::{ControlStack, Reading, TickOutput};
-use daq_core::supervisor::{Supervisor, SupervisorConfig};
 use daq_core::supervisor::TripCause;
+use daq_core::supervisor::{Supervisor, SupervisorConfig};
+use daq_ipc::{IPC_VERSION, TickState, flags};
 
 /// Commands the loop holds queued, and applies at most, in one tick.
 pub const COMMANDS_PER_TICK: usize = 32;

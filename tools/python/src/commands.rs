@@ -4,8 +4,8 @@
 
 use std::time::Duration;
 
-use daq_ipc::{self as ipc, Command, IpcConfig, stop};
 use daq_core::supervisor::State;
+use daq_ipc::{self as ipc, Command, IpcConfig, stop};
 use iceoryx2::node::Node;
 use iceoryx2::prelude::ipc::Service;
 use pyo3::exceptions::PyValueError;

@@ -24,7 +24,7 @@ use tools::report::{ScenarioReport, to_json, to_markdown};
 #[command(
     version,
     about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures",
-    long_about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures.\n\nEach scenario's CSV has the columns of README.md's \"CSV columns\"; summary.json and summary.md set the simulation beside the paper, with why they differ. Exit 0 when every check passes, 1 when one fails, 2 when a run cannot be made."
+    long_about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures.\n\nEach scenario's CSV has the columns of docs/recording.md's \"CSV columns\"; summary.json and summary.md set the simulation beside the paper, with why they differ. Exit 0 when every check passes, 1 when one fails, 2 when a run cannot be made."
 )]
 struct Args {
     /// Which experiment: e1, e2, e3 or all.

@@ -17,7 +17,7 @@ use tools::csv;
 #[command(
     version,
     about = "Exports a recording's ticks as CSV: one row per tick, every column's unit in its name",
-    long_about = "Exports a recording's ticks as CSV: one row per tick, every column's unit in its name.\n\n    daq-export run.mcap -o run.csv [--from 2.5] [--to 10]\n\nThe columns and their units are README.md's \"CSV columns\" (`_N_m` newton metres, `_V` volts, `_rad_s` rad/s, ...)."
+    long_about = "Exports a recording's ticks as CSV: one row per tick, every column's unit in its name.\n\n    daq-export run.mcap -o run.csv [--from 2.5] [--to 10]\n\nThe columns and their units are docs/recording.md's \"CSV columns\" (`_N_m` newton metres, `_V` volts, `_rad_s` rad/s, ...)."
 )]
 struct Args {
     /// The recording (MCAP).

@@ -31,7 +31,7 @@ struct Args {
     /// Another configuration to compute with, instead of the record's own.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Write the re-simulated ticks as CSV (README's CSV columns).
+    /// Write the re-simulated ticks as CSV (docs/recording.md's CSV columns).
     #[arg(long, conflicts_with = "output")]
     csv: Option<PathBuf>,
     /// Write the re-simulated ticks as an MCAP record (never over a file).

@@ -7,12 +7,12 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use daq_core::control::ControllerMode;
-use daq_ipc::{TickState, command_kind, event_kind, flags};
-use daq_record::Recording;
-use daq_core::supervisor::fault;
 use daq::tick::Start;
 use daq::{Config, ConfigError};
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::fault;
+use daq_ipc::{TickState, command_kind, event_kind, flags};
+use daq_record::Recording;
 use drivers::BoardFaults;
 
 /// Why a record cannot be re-simulated; every message names the file.

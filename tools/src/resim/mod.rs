@@ -10,12 +10,12 @@ mod compare;
 mod inputs;
 mod rig;
 
-use daq_core::control::ControllerMode;
 use daq::daemon::commands::Request;
-use daq_ipc::{TickState, command_kind, flags};
-use daq_core::supervisor::warning;
 use daq::tick::TickCore;
 use daq::tick::TickInfo;
+use daq_core::control::ControllerMode;
+use daq_core::supervisor::warning;
+use daq_ipc::{TickState, command_kind, flags};
 
 pub use compare::{Difference, first_difference};
 pub use inputs::{Inputs, ResimError, gather};

@@ -18,9 +18,9 @@ pub use shared::{CommandIn, CommandOut, Shared, Status, StopReason, TaskOutput};
 
 use super::relay::{Outgoing, Relay};
 use crate::config::Config;
-use daq_ipc::{Health, TickState, event_kind, stop_code};
-use daq_core::supervisor::State;
 use crate::tick::{COMMANDS_PER_TICK, Pending, Start, TickCore};
+use daq_core::supervisor::State;
+use daq_ipc::{Health, TickState, event_kind, stop_code};
 
 /// The health report's period on the loop's clock, ns.
 const HEALTH_PERIOD_NS: u64 = 1_000_000_000;

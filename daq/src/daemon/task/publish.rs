@@ -1,15 +1,15 @@
 //! What the task says on the bus: the tick's state and its events, the
 //! health once a second, the last sample of a run.
 
-use std::sync::atomic::Ordering;
 use daq_ipc::TripCauseInHealth;
+use std::sync::atomic::Ordering;
 
 use rt_loop::{LoopStats, Pacing};
 
 use super::{HEALTH_PERIOD_NS, RigTask, Status};
 use crate::daemon::relay::Outgoing;
-use daq_ipc::{Event, Health, IPC_VERSION, TickState, event_kind, flags};
 use crate::tick::COMMANDS_PER_TICK;
+use daq_ipc::{Event, Health, IPC_VERSION, TickState, event_kind, flags};
 
 impl RigTask {
     /// Publishes the tick's state, then its events: the commands applied

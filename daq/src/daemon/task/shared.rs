@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use crossbeam::queue::ArrayQueue;
 
 use crate::daemon::commands::{Outcome, Request};
-use daq_ipc::{Health, TickState};
-use daq_core::supervisor::State;
 use crate::tick::COMMANDS_PER_TICK;
+use daq_core::supervisor::State;
+use daq_ipc::{Health, TickState};
 
 /// A command token and its request, housekeeping to loop.
 pub type CommandIn = ArrayQueue<(u64, Request)>;

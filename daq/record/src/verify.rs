@@ -151,6 +151,14 @@ pub(crate) fn open(path: &Path) -> Result<Bytes, ReadError> {
     Ok(bytes)
 }
 
+/// Where the walk over the data section goes after a record.
+enum Step {
+    /// On to the record at this offset.
+    Next(usize),
+    /// The walk ends; whether at a data end record found on the way.
+    End(bool),
+}
+
 /// What [`scan`] hands over, in file order.
 pub(crate) enum Item<'a> {
     Metadata(records::Metadata),
@@ -437,144 +445,176 @@ impl<'a, E, V: FnMut(Item<'a>) -> Result<(), E>> Scanner<'a, V> {
     /// Walks the data section from `pos`. Returns whether it ended at a
     /// data end record found on the way (the footer being unreadable).
     fn walk(&mut self, mut pos: usize, whole: bool) -> Result<bool, E> {
-        let limit = self.limit;
-        while pos < limit {
-            let header = if limit - pos >= PREFIX {
-                prefix(self.bytes, pos)
-            } else {
-                None
-            };
-            let Some((opcode, len)) = header else {
-                self.lost_tail(pos, whole, false, "a record cut short".into());
-                return Ok(false);
-            };
-            let known = (op::HEADER..=op::DATA_END).contains(&opcode) || opcode >= 0x80;
-            let end = end_of(pos, len, limit);
-            let Some(end) = end.filter(|_| known) else {
-                let reason = if known {
-                    format!(
-                        "a record (opcode {opcode:#04x}) claims {len} bytes, {} remain",
-                        limit - pos - PREFIX
-                    )
-                } else {
-                    format!("no record starts here (opcode {opcode:#04x})")
-                };
-                if opcode == op::CHUNK {
-                    // A chunk whose length is wrong: still a chunk, counted
-                    // and named as one.
-                    self.chunk_no += 1;
-                    let next = self
-                        .indexed_end(pos)
-                        .or_else(|| self.resync(pos + 1, limit));
-                    if let Some(next) = next {
-                        self.damaged_chunk(pos, next - pos, false, reason);
-                        pos = next;
-                        continue;
-                    }
-                } else if let Some(next) = self.resync(pos + 1, limit) {
-                    self.damage(Part::Bytes, pos, next - pos, reason);
-                    pos = next;
-                    continue;
-                }
-                self.lost_tail(pos, whole, known, reason);
-                return Ok(false);
-            };
-            if opcode != op::MESSAGE_INDEX {
-                self.counting = None;
+        while pos < self.limit {
+            match self.step(pos, whole)? {
+                Step::Next(next) => pos = next,
+                Step::End(at_data_end) => return Ok(at_data_end),
             }
-            let body = &self.bytes[pos + PREFIX..end];
-            match opcode {
-                op::CHUNK => {
-                    self.chunk_no += 1;
-                    match decode_chunk(&self.bytes[pos..end], self.bytes.len()) {
-                        Ok(chunk) => self.chunk(pos, chunk)?,
-                        Err(reason) => {
-                            // A length grown by the damage would swallow the
-                            // chunks after it: one that starts inside this
-                            // one's span ends it.
-                            let next = self
-                                .indexed_end(pos)
-                                .filter(|&e| e <= end)
-                                .or_else(|| self.resync(pos + 1, end))
-                                .unwrap_or(end);
-                            self.damaged_chunk(pos, next - pos, next == end, reason);
-                            pos = next;
-                            continue;
-                        }
-                    }
-                }
-                op::MESSAGE_INDEX => {
-                    if let Some(i) = self.counting
-                        && let Some(Record::MessageIndex(index)) = parse(opcode, body)
-                    {
-                        *self.out.damage[i].messages.get_or_insert(0) += index.records.len() as u64;
-                    }
-                }
-                op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => {
-                    match parse(opcode, body) {
-                        Some(Record::Metadata(_)) if self.data_ok == Some(false) => {
-                            self.left_out[0] += 1;
-                        }
-                        Some(Record::Metadata(m)) => (self.visit)(Item::Metadata(m))?,
-                        Some(Record::Message { .. }) if self.data_ok == Some(false) => {
-                            self.loose_dropped += 1;
-                        }
-                        Some(Record::Message { header, data }) => {
-                            self.message(pos, header, data)?
-                        }
-                        Some(record) => self.define(record),
-                        None => self.damage(
-                            Part::Bytes,
-                            pos,
-                            end - pos,
-                            format!("a record (opcode {opcode:#04x}) that does not parse"),
-                        ),
-                    }
-                }
-                // An attachment's own CRC vouches for it, where one is stored.
-                op::ATTACHMENT => match attachment(body) {
-                    Ok(_) if self.data_ok == Some(false) && body.ends_with(&[0; 4]) => {
-                        self.left_out[1] += 1;
-                    }
-                    Ok(a) => (self.visit)(Item::Attachment(a))?,
-                    Err(reason) => self.damage(Part::Attachment, pos, end - pos, reason),
-                },
-                op::FOOTER => {
-                    if !whole {
-                        self.damage(
-                            Part::Summary,
-                            pos,
-                            self.bytes.len() - pos,
-                            "a footer where the data end record should be".into(),
-                        );
-                    }
-                    return Ok(true);
-                }
-                op::DATA_END => {
-                    if !whole {
-                        // Finished, but the footer is unreadable.
-                        self.limit = pos;
-                        self.data_crc(data_section_crc(self.bytes, pos), pos);
-                        if end < self.bytes.len() {
-                            self.damage(
-                                Part::Summary,
-                                end,
-                                self.bytes.len() - end,
-                                "no valid footer at the end of the file".into(),
-                            );
-                        } else {
-                            self.out.truncated = Some(
-                                "cut short after the data section (no summary, no footer)".into(),
-                            );
-                        }
-                    }
-                    return Ok(true);
-                }
-                _ => {}
-            }
-            pos = end;
         }
         Ok(false)
+    }
+
+    /// The record at `pos`: read, or skipped as damage up to the next one.
+    fn step(&mut self, pos: usize, whole: bool) -> Result<Step, E> {
+        let limit = self.limit;
+        let header = if limit - pos >= PREFIX {
+            prefix(self.bytes, pos)
+        } else {
+            None
+        };
+        let Some((opcode, len)) = header else {
+            self.lost_tail(pos, whole, false, "a record cut short".into());
+            return Ok(Step::End(false));
+        };
+        let known = (op::HEADER..=op::DATA_END).contains(&opcode) || opcode >= 0x80;
+        match end_of(pos, len, limit).filter(|_| known) {
+            Some(end) => self.record(pos, opcode, end, whole),
+            None => Ok(self.unframed(pos, opcode, len, known, whole)),
+        }
+    }
+
+    /// A record whose opcode is unknown or whose length runs past the
+    /// data section: damage up to the next record found, or the lost tail.
+    fn unframed(&mut self, pos: usize, opcode: u8, len: u64, known: bool, whole: bool) -> Step {
+        let limit = self.limit;
+        let reason = if known {
+            format!(
+                "a record (opcode {opcode:#04x}) claims {len} bytes, {} remain",
+                limit - pos - PREFIX
+            )
+        } else {
+            format!("no record starts here (opcode {opcode:#04x})")
+        };
+        if opcode == op::CHUNK {
+            // A chunk whose length is wrong: still a chunk, counted and
+            // named as one.
+            self.chunk_no += 1;
+            let next = self
+                .indexed_end(pos)
+                .or_else(|| self.resync(pos + 1, limit));
+            if let Some(next) = next {
+                self.damaged_chunk(pos, next - pos, false, reason);
+                return Step::Next(next);
+            }
+        } else if let Some(next) = self.resync(pos + 1, limit) {
+            self.damage(Part::Bytes, pos, next - pos, reason);
+            return Step::Next(next);
+        }
+        self.lost_tail(pos, whole, known, reason);
+        Step::End(false)
+    }
+
+    /// A whole record from `pos` to `end`, by its opcode.
+    fn record(&mut self, pos: usize, opcode: u8, end: usize, whole: bool) -> Result<Step, E> {
+        if opcode != op::MESSAGE_INDEX {
+            self.counting = None;
+        }
+        let body = &self.bytes[pos + PREFIX..end];
+        match opcode {
+            op::CHUNK => return self.chunk_record(pos, end),
+            op::MESSAGE_INDEX => {
+                if let Some(i) = self.counting
+                    && let Some(Record::MessageIndex(index)) = parse(opcode, body)
+                {
+                    *self.out.damage[i].messages.get_or_insert(0) += index.records.len() as u64;
+                }
+            }
+            op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => {
+                self.loose_record(pos, opcode, end)?;
+            }
+            // An attachment's own CRC vouches for it, where one is stored.
+            op::ATTACHMENT => match attachment(body) {
+                Ok(_) if self.data_ok == Some(false) && body.ends_with(&[0; 4]) => {
+                    self.left_out[1] += 1;
+                }
+                Ok(a) => (self.visit)(Item::Attachment(a))?,
+                Err(reason) => self.damage(Part::Attachment, pos, end - pos, reason),
+            },
+            op::FOOTER => {
+                if !whole {
+                    self.damage(
+                        Part::Summary,
+                        pos,
+                        self.bytes.len() - pos,
+                        "a footer where the data end record should be".into(),
+                    );
+                }
+                return Ok(Step::End(true));
+            }
+            op::DATA_END => {
+                if !whole {
+                    self.data_end_without_footer(pos, end);
+                }
+                return Ok(Step::End(true));
+            }
+            _ => {}
+        }
+        Ok(Step::Next(end))
+    }
+
+    /// A chunk record: its messages, or the damage up to where the next
+    /// chunk starts (a length grown by the damage would swallow the chunks
+    /// after it: one that starts inside this one's span ends it).
+    fn chunk_record(&mut self, pos: usize, end: usize) -> Result<Step, E> {
+        self.chunk_no += 1;
+        match decode_chunk(&self.bytes[pos..end], self.bytes.len()) {
+            Ok(chunk) => {
+                self.chunk(pos, chunk)?;
+                Ok(Step::Next(end))
+            }
+            Err(reason) => {
+                let next = self
+                    .indexed_end(pos)
+                    .filter(|&e| e <= end)
+                    .or_else(|| self.resync(pos + 1, end))
+                    .unwrap_or(end);
+                self.damaged_chunk(pos, next - pos, next == end, reason);
+                Ok(Step::Next(next))
+            }
+        }
+    }
+
+    /// A schema, channel, message or metadata record outside any chunk
+    /// (left out when the data section's CRC fails: nothing vouches for it).
+    fn loose_record(&mut self, pos: usize, opcode: u8, end: usize) -> Result<(), E> {
+        let body = &self.bytes[pos + PREFIX..end];
+        match parse(opcode, body) {
+            Some(Record::Metadata(_)) if self.data_ok == Some(false) => {
+                self.left_out[0] += 1;
+            }
+            Some(Record::Metadata(m)) => (self.visit)(Item::Metadata(m))?,
+            Some(Record::Message { .. }) if self.data_ok == Some(false) => {
+                self.loose_dropped += 1;
+            }
+            Some(Record::Message { header, data }) => self.message(pos, header, data)?,
+            Some(record) => self.define(record),
+            None => self.damage(
+                Part::Bytes,
+                pos,
+                end - pos,
+                format!("a record (opcode {opcode:#04x}) that does not parse"),
+            ),
+        }
+        Ok(())
+    }
+
+    /// The data end record of a file whose footer is unreadable: the data
+    /// section ends here, its CRC is checked, and what follows is damage or
+    /// a recording cut short after its data.
+    fn data_end_without_footer(&mut self, pos: usize, end: usize) {
+        self.limit = pos;
+        self.data_crc(data_section_crc(self.bytes, pos), pos);
+        if end < self.bytes.len() {
+            self.damage(
+                Part::Summary,
+                end,
+                self.bytes.len() - end,
+                "no valid footer at the end of the file".into(),
+            );
+        } else {
+            self.out.truncated =
+                Some("cut short after the data section (no summary, no footer)".into());
+        }
     }
 
     /// Nothing readable from `pos` to the end of the data section. In a

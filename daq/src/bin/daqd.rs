@@ -424,14 +424,7 @@ fn main() -> ExitCode {
     if args.check || args.print_config {
         daq::cli::end_quietly_on_a_closed_pipe();
     }
-    // What the helper threads report (the serial link's reconnections, and
-    // why one failed) goes to stderr, the journal under systemd. The loop's
-    // thread never logs.
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    init_logging();
     let config = match effective_config(&args) {
         Ok(c) => c,
         Err(e) => {
@@ -462,50 +455,77 @@ fn main() -> ExitCode {
         eprintln!("daqd: {e}");
         return ExitCode::from(2);
     }
-    // A record is evidence: an existing file is refused here, by check and
-    // start alike (the recorder refuses it again when it creates the file).
     if let Some(path) = &args.record
-        && let Ok(found) = std::fs::symlink_metadata(path)
+        && let Err(e) = check_record_path(path)
     {
-        if found.is_file() {
-            eprintln!(
-                "daqd: --record {}: exists: a record is never overwritten (remove it yourself, or name another file)",
-                path.display()
-            );
-        } else {
-            // A device, a folder, a link: never advise removing it.
-            eprintln!(
-                "daqd: --record {}: exists and is not a regular file: expected a new file (name another)",
-                path.display()
-            );
-        }
+        eprintln!("daqd: {e}");
         return ExitCode::from(2);
-    }
-    if let Some(path) = &args.record
-        && let Err(e) = std::fs::symlink_metadata(path)
-        && e.kind() != std::io::ErrorKind::NotFound
-    {
-        eprintln!("daqd: --record {}: cannot be used: {e}", path.display());
-        return ExitCode::from(2);
-    }
-    if let Some(path) = &args.record {
-        let folder = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => std::path::Path::new("."),
-        };
-        if !folder.is_dir() {
-            eprintln!(
-                "daqd: --record {}: no folder {}: expected a new file in an existing folder",
-                path.display(),
-                folder.display()
-            );
-            return ExitCode::from(2);
-        }
     }
     if args.check {
         return check(&config, &calibration, args.probe_seconds);
     }
-    let options = RunOptions {
+    // A summary that could not be written is known now, not after the run.
+    if let Some(path) = &args.summary_json
+        && let Err(e) = daq::cli::check_writable(path)
+    {
+        eprintln!("daqd: --summary-json {}: cannot write: {e}", path.display());
+        return ExitCode::from(2);
+    }
+    let options = run_options(&args, &config, calibration);
+    run_and_report(config, &options, args.summary_json.as_deref())
+}
+
+/// What the helper threads report (the serial link's reconnections, and
+/// why one failed) goes to stderr, the journal under systemd. The loop's
+/// thread never logs.
+fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+}
+
+/// `--record`'s file, refused here by check and start alike: a record is
+/// evidence, so an existing file is refused (the recorder refuses it again
+/// when it creates the file), and so is a path in no folder.
+fn check_record_path(path: &std::path::Path) -> Result<(), String> {
+    match std::fs::symlink_metadata(path) {
+        Ok(found) if found.is_file() => {
+            return Err(format!(
+                "--record {}: exists: a record is never overwritten (remove it yourself, or name another file)",
+                path.display()
+            ));
+        }
+        // A device, a folder, a link: never advise removing it.
+        Ok(_) => {
+            return Err(format!(
+                "--record {}: exists and is not a regular file: expected a new file (name another)",
+                path.display()
+            ));
+        }
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(format!("--record {}: cannot be used: {e}", path.display()));
+        }
+        Err(_) => {}
+    }
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if !folder.is_dir() {
+        return Err(format!(
+            "--record {}: no folder {}: expected a new file in an existing folder",
+            path.display(),
+            folder.display()
+        ));
+    }
+    Ok(())
+}
+
+/// The run the command line asks for.
+fn run_options(args: &Args, config: &Config, calibration: (CellCalibration, u64)) -> RunOptions {
+    RunOptions {
         duration_s: args.duration,
         status_lines: !args.quiet,
         wait_for_subscribers: args.wait_for_subscribers,
@@ -517,14 +537,18 @@ fn main() -> ExitCode {
             duration: None,
         }),
         calibration: Some(calibration),
-    };
-    // A summary that could not be written is known now, not after the run.
-    if let Some(path) = &args.summary_json
-        && let Err(e) = daq::cli::check_writable(path)
-    {
-        eprintln!("daqd: --summary-json {}: cannot write: {e}", path.display());
-        return ExitCode::from(2);
     }
+}
+
+/// Runs the daemon with its lines through the console thread, then prints
+/// its summary (and writes it to `summary_json`): exit 0, or 1 for a run
+/// that failed, a record that failed or a summary that could not be
+/// written.
+fn run_and_report(
+    config: Config,
+    options: &RunOptions,
+    summary_json: Option<&std::path::Path>,
+) -> ExitCode {
     // The console thread runs off the loop's CPU too (the run keeps the
     // threads it starts off it as well).
     let _off_loop_cpu = config.loop_.cpu.map(rt_loop::keep_off_cpu);
@@ -537,7 +561,7 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let result = run(config, &options, |line| console.line(line));
+    let result = run(config, options, |line| console.line(line));
     let code = match &result {
         // A failed record is a failed run, once the summary is out.
         Ok(summary) if summary.record_error.is_some() => {
@@ -553,7 +577,7 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     };
-    let summary_written = match (&result, &args.summary_json) {
+    let summary_written = match (&result, summary_json) {
         (Ok(summary), Some(path)) => std::fs::write(path, summary.to_json())
             .map_err(|e| {
                 format!(

@@ -15,22 +15,35 @@ use daq::config::PacingConfig;
 use daq_ipc::{self as ipc, event_kind};
 use tests::{Daemon, daemon_config};
 
+/// What python3 prints running `probe` (from the temporary folder, so that
+/// an import finds the installed package, not a source folder), or why it
+/// could not: python3 missing, or `module` not importable.
+fn python_probe(probe: &str, module: &str) -> Result<String, String> {
+    let out = Command::new("python3")
+        .args(["-c", probe])
+        .current_dir(std::env::temp_dir())
+        .output()
+        .map_err(|e| format!("python3 cannot be run ({e})"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "python3 cannot import {module} ({})",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ));
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).trim().to_owned())
+}
+
 /// python3 with the iceoryx2 0.10 bindings must be here: a test without
 /// them fails saying what is missing and how to install it, never passes
 /// unrun.
 fn require_python() {
     let probe = "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))";
-    let missing = match Command::new("python3").args(["-c", probe]).output() {
-        Err(e) => Some(format!("python3 cannot be run ({e})")),
-        Ok(out) if !out.status.success() => Some(format!(
-            "python3 cannot import iceoryx2 ({})",
-            String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-        )),
-        Ok(out) => {
-            let version = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    let missing = match python_probe(probe, "iceoryx2") {
+        Err(why) => Some(why),
+        Ok(version) => {
             (!version.starts_with("0.10.")).then(|| format!("iceoryx2 {version} is installed"))
         }
     };
@@ -45,22 +58,7 @@ fn require_python() {
 /// balance_rig package the example runs on (`pip install ./tools/python`;
 /// `.ci/run` installs it before the tests).
 fn require_package() {
-    let out = Command::new("python3")
-        .args(["-c", "import balance_rig"])
-        .current_dir(std::env::temp_dir())
-        .output();
-    let missing = match out {
-        Err(e) => Some(format!("python3 cannot be run ({e})")),
-        Ok(out) if !out.status.success() => Some(format!(
-            "python3 cannot import balance_rig ({})",
-            String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-        )),
-        Ok(_) => None,
-    };
-    if let Some(why) = missing {
+    if let Err(why) = python_probe("import balance_rig", "balance_rig") {
         panic!("{why}: the example needs `pip install ./tools/python` (.ci/run installs it)");
     }
 }

@@ -152,7 +152,7 @@ impl Plan {
             problem,
         };
         let plan: Plan =
-            toml::from_str(text).map_err(|e| fail(daq::config::describe_toml_error(text, &e)))?;
+            toml::from_str(text).map_err(|e| fail(daq::toml_file::describe_toml_error(text, &e)))?;
         if !(1..=1_000_000).contains(&plan.samples) {
             return Err(fail(format!(
                 "samples = {}: expected 1 to 1000000",

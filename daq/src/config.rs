@@ -42,7 +42,7 @@ use crate::calibration_file::{CalibrationError, CalibrationFile};
 /// configuration printed by `--print-config` is under 5 KiB).
 pub const CONFIG_FILE_MAX_BYTES: u64 = 1 << 20;
 
-pub use crate::toml_file::{describe_toml_error, read_text_file};
+use crate::toml_file::{describe_toml_error, read_text_file};
 
 /// The simulated rig's default tolerance of missed deadlines in a row, s
 /// (`supervisor.timing_fault_ticks` when the file does not set it): half

@@ -140,16 +140,18 @@ fn run(config: &Config, seconds: f64, script: Vec<(u64, Action)>) -> Run {
     let (relay, publisher) =
         relay::start(&config.ipc, usize::from(lockstep), None, lockstep).unwrap();
     let shared = Arc::new(Shared::new());
-    let task = RigTask::new(TaskParts {
-        rig: build_rig(config).unwrap(),
-        config: config.clone(),
-        relay,
-        shared: Arc::clone(&shared),
-        duration_s: Some(seconds),
-        rt_granted: 0,
-        calibration_hash: 0,
-        recorder_failure: None,
-    });
+    let task = RigTask::new(
+        TaskParts {
+            rig: build_rig(config).unwrap(),
+            config: config.clone(),
+            relay,
+            shared: Arc::clone(&shared),
+            duration_s: Some(seconds),
+            calibration_hash: 0,
+            recorder_failure: None,
+        },
+        0,
+    );
     let scripted = Scripted {
         task,
         shared,

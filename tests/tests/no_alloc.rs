@@ -167,16 +167,18 @@ fn measure(
     let state_sub = ipc::open_state_subscriber(&sub_node, &config.ipc, 64).unwrap();
     let health_sub = ipc::open_health_subscriber(&sub_node, &config.ipc).unwrap();
     let events_sub = ipc::open_events_subscriber(&sub_node, &config.ipc).unwrap();
-    let task = RigTask::new(TaskParts {
-        rig: build_rig(config).unwrap(),
-        config: config.clone(),
-        relay,
-        shared: Arc::clone(&shared),
-        duration_s: Some(seconds),
-        rt_granted: 0,
-        calibration_hash: 0,
-        recorder_failure: None,
-    });
+    let task = RigTask::new(
+        TaskParts {
+            rig: build_rig(config).unwrap(),
+            config: config.clone(),
+            relay,
+            shared: Arc::clone(&shared),
+            duration_s: Some(seconds),
+            calibration_hash: 0,
+            recorder_failure: None,
+        },
+        0,
+    );
     let measured = Measured {
         task,
         shared,

@@ -63,7 +63,6 @@ pub fn run(
         relay,
         shared: Arc::clone(&shared),
         duration_s: options.duration_s,
-        rt_granted: 0,
         calibration_hash,
         recorder_failure: recorder_failure.clone(),
     };
@@ -187,10 +186,7 @@ fn start_services(
 fn spawn_loop(config: &Config, parts: TaskParts) -> Result<Running<TaskOutput>, RunError> {
     let running = spawn(executor_config(config), move |rt| {
         signals::unblock_in_this_thread();
-        Ok(RigTask::new(TaskParts {
-            rt_granted: rt_bits(rt),
-            ..parts
-        }))
+        Ok(RigTask::new(parts, rt_bits(rt)))
     })?;
     Ok(running)
 }

@@ -63,8 +63,6 @@ pub struct TaskParts {
     pub shared: Arc<Shared>,
     /// Stop after this many seconds.
     pub duration_s: Option<f64>,
-    /// The real-time grants (bits as in `Health::rt_granted`).
-    pub rt_granted: u32,
     /// Hash of the calibration in force at start (0: the configuration's).
     pub calibration_hash: u64,
     /// The daemon's own recorder's failure (0: none; see
@@ -73,8 +71,10 @@ pub struct TaskParts {
 }
 
 impl RigTask {
-    /// Builds the task. Arms at once if the configuration says so.
-    pub fn new(parts: TaskParts) -> Self {
+    /// Builds the task, on the loop's thread once it knows the real-time
+    /// grants it got (`rt_granted`, bits as in `Health::rt_granted`). Arms
+    /// at once if the configuration says so.
+    pub fn new(parts: TaskParts, rt_granted: u32) -> Self {
         let config = parts.config;
         Self {
             rig: parts.rig,
@@ -92,7 +92,7 @@ impl RigTask {
             last_faults: 0,
             publish_failures: 0,
             disarms_applied: 0,
-            rt_granted: parts.rt_granted,
+            rt_granted,
             recorder_failure: parts.recorder_failure,
             recorder_failed: false,
             last: TickState::default(),

@@ -11,7 +11,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use daq_ipc::{Health, TickState};
 use daq_record::{Recorder, Split};
@@ -96,9 +96,17 @@ fn chunk_data(bytes: &[u8], offset: usize) -> usize {
     offset + 41 + name + 8
 }
 
-/// Runs a tool with a time limit: a tool that hangs (on a FIFO, say) is
-/// killed and the test fails.
+/// Runs a tool to its end. A tool that opens a FIFO among its arguments to
+/// read it (and so would wait there for a writer forever) fails the test:
+/// while it runs, the FIFO is probed with a non-blocking open for writing,
+/// which succeeds exactly when a reader has it open.
 fn run(exe: &str, args: &[&std::ffi::OsStr]) -> Output {
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let fifos: Vec<&Path> = args
+        .iter()
+        .map(Path::new)
+        .filter(|p| std::fs::metadata(p).is_ok_and(|m| m.file_type().is_fifo()))
+        .collect();
     let mut child = Command::new(exe)
         .args(args)
         .stdin(Stdio::null())
@@ -106,18 +114,25 @@ fn run(exe: &str, args: &[&std::ffi::OsStr]) -> Output {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(20);
     loop {
         if child.try_wait().unwrap().is_some() {
             return child.wait_with_output().unwrap();
         }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "{exe} {args:?} did not finish within 20 s: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+        for fifo in &fifos {
+            let writer = std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(libc::O_NONBLOCK)
+                .open(fifo);
+            if writer.is_ok() {
+                drop(writer);
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!(
+                    "{exe} {args:?} opened the FIFO {} to read it: {}",
+                    fifo.display(),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
         }
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -395,7 +410,7 @@ fn recover_on_garbage_length_fields_keeps_the_rest_and_allocates_nothing_wild() 
 }
 
 #[test]
-fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
+fn info_and_export_refuse_a_fifo_a_device_and_a_folder_without_reading_them() {
     let fifo = temp("fifo.mcap");
     let _ = std::fs::remove_file(&fifo);
     let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
@@ -409,7 +424,6 @@ fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
         (folder.as_path(), "a directory"),
     ];
     for (file, kind) in cases {
-        let started = Instant::now();
         let outs = [
             ("daq-log", daq_log(&[os("info"), file.as_os_str()])),
             (
@@ -434,11 +448,6 @@ fn info_and_export_refuse_a_fifo_a_device_and_a_folder_at_once() {
                 "{name}: {err}"
             );
         }
-        assert!(
-            started.elapsed() < Duration::from_secs(10),
-            "at once: {:?}",
-            started.elapsed()
-        );
     }
     let _ = std::fs::remove_file(fifo);
     let _ = std::fs::remove_dir(folder);

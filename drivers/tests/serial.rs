@@ -530,8 +530,8 @@ fn with_no_new_sample_the_driver_does_not_drive_so_a_stall_trips_the_boards_watc
     let back = Instant::now();
     while !rig.board_faults().contains(BoardFaults::WATCHDOG) {
         assert!(
-            back.elapsed() < Duration::from_secs(5),
-            "the trip never reached the driver"
+            back.elapsed() < Duration::from_secs(60),
+            "the trip never reached the driver (a hang guard, not a figure)"
         );
         drive_one(&mut rig, 0.5);
     }

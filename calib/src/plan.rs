@@ -151,8 +151,8 @@ impl Plan {
             path: path.to_owned(),
             problem,
         };
-        let plan: Plan =
-            toml::from_str(text).map_err(|e| fail(daq::toml_file::describe_toml_error(text, &e)))?;
+        let plan: Plan = toml::from_str(text)
+            .map_err(|e| fail(daq::toml_file::describe_toml_error(text, &e)))?;
         if !(1..=1_000_000).contains(&plan.samples) {
             return Err(fail(format!(
                 "samples = {}: expected 1 to 1000000",

@@ -318,6 +318,13 @@ impl Config {
         Self::from_toml_str(DEFAULT_TOML).map_err(|e| format!("embedded default: {e}"))
     }
 
+    /// [`Config::embedded_default`] with a command line's flags applied as
+    /// [`Config::from_toml_str_with`] applies them: the defaults then
+    /// follow the rig the flags choose.
+    pub fn embedded_default_with(flags: impl FnOnce(&mut Config)) -> Result<Self, String> {
+        Self::from_toml_str_with(DEFAULT_TOML, flags).map_err(|e| format!("embedded default: {e}"))
+    }
+
     /// Parses and validates a configuration from TOML text; every key the
     /// text does not set takes the default of the rig it names
     /// ([`Config::fill_rig_defaults`]).

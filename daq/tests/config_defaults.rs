@@ -111,6 +111,25 @@ fn a_serial_board_gets_the_labs_limits_and_device_pacing_with_or_without_the_dri
     }
 }
 
+/// Without a file, `--driver serial` is the demo against daq-board-sim:
+/// the 50 ms limits and watchdog of docs/configuration.md's one exception,
+/// but a board is never armed at start, file or no file: an operator arms.
+#[test]
+fn a_serial_board_without_a_file_is_not_armed_at_start() {
+    let c = printed(&["--driver".as_ref(), "serial".as_ref()]);
+    assert_eq!(limits(&c), (false, 50, 50));
+    assert_eq!(c["driver"]["watchdog_ms"].as_integer(), Some(50));
+    assert_eq!(c["loop"]["pacing"].as_str(), Some("device"));
+    // A flag is checked as the file's value would be.
+    let out = daqd()
+        .args(["--driver", "serial", "--pacing", "timer", "--print-config"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("loop.pacing: expected \"device\""), "{err}");
+}
+
 #[test]
 fn the_excitations_default_amplitude_follows_v_max() {
     let low = temp("vmax.toml", "[control]\nv_max = 2.8\n");

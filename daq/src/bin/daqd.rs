@@ -90,52 +90,15 @@ struct Args {
 
 fn effective_config(args: &Args) -> Result<Config, String> {
     // The rig and the pacing the command line chooses win over the file's,
-    // and a file's defaults follow that rig, as they would if it said it.
+    // and the defaults follow that rig, as they would if the file said it:
+    // with a file and without one alike (docs/configuration.md).
+    let rig_flags = |config: &mut Config| rig_from_flags(args, config);
     let mut config = match &args.config {
-        Some(path) => Config::load_with(path, |file| {
-            match args.driver.as_deref() {
-                Some("serial") if !matches!(file.driver, DriverConfig::Serial(_)) => {
-                    file.driver = DriverConfig::Serial(SerialDriverConfig::default());
-                }
-                Some("mock") => file.driver = DriverConfig::Mock,
-                _ => {}
-            }
-            if let Some(pacing) = args.pacing {
-                file.loop_.pacing = pacing;
-            }
-        })
-        .map_err(|e| e.to_string())?,
-        None => Config::embedded_default()?,
+        Some(path) => Config::load_with(path, rig_flags).map_err(|e| e.to_string())?,
+        None => Config::embedded_default_with(rig_flags)?,
     };
     if let Some(name) = &args.scenario {
         config = experiment::scenario(&config, name).map_err(|e| format!("--scenario: {e}"))?;
-    }
-    match args.driver.as_deref() {
-        Some("serial") => {
-            if !matches!(config.driver, DriverConfig::Serial(_)) {
-                let mut serial = SerialDriverConfig::default();
-                // The embedded default is the demo against daq-board-sim on
-                // an ordinary kernel: the board's watchdog tolerates what its
-                // supervisor limits do (50 ms); a file of one's own keeps 5.
-                if args.config.is_none() {
-                    serial.watchdog_ms = (daq_core::plant::BLIND_DRIVE_MAX_S * 1e3) as u16;
-                    // The mock's half second of missed deadlines is for a
-                    // simulated body; a board drives a real bridge: the
-                    // most a real rig may be set to.
-                    config.supervisor.timing_fault_ticks = config
-                        .supervisor
-                        .timing_fault_ticks
-                        .min(daq_core::plant::ticks_within(
-                            daq_core::plant::BLIND_DRIVE_MAX_S,
-                            config.loop_.rate_hz,
-                        ));
-                }
-                config.driver = DriverConfig::Serial(serial);
-            }
-            config.loop_.pacing = PacingConfig::Device;
-        }
-        Some(_) => config.driver = DriverConfig::Mock,
-        None => {}
     }
     if let Some(port) = &args.port {
         let DriverConfig::Serial(serial) = &mut config.driver else {
@@ -145,9 +108,6 @@ fn effective_config(args: &Args) -> Result<Config, String> {
             );
         };
         serial.port = port.clone();
-    }
-    if let Some(pacing) = args.pacing {
-        config.loop_.pacing = pacing;
     }
     if let Some(controller) = &args.controller {
         config.control.mode = if controller == "operational" {
@@ -198,6 +158,43 @@ fn effective_config(args: &Args) -> Result<Config, String> {
         None => e.to_string(),
     })?;
     Ok(config)
+}
+
+/// `--driver` and `--pacing` over a configuration's text, before its
+/// defaults follow the rig. `--driver serial` paces by the board's clock
+/// (`--pacing` still wins). Without a file it is the demo against
+/// daq-board-sim on an ordinary kernel: the supervisor's read and deadline
+/// limits and the board's watchdog are the most a real rig may be set to
+/// (50 ms), not the lab's 5 ms (docs/configuration.md, the one exception).
+fn rig_from_flags(args: &Args, config: &mut Config) {
+    match args.driver.as_deref() {
+        Some("serial") => {
+            if !matches!(config.driver, DriverConfig::Serial(_)) {
+                config.driver = DriverConfig::Serial(SerialDriverConfig::default());
+            }
+            config.loop_.pacing = PacingConfig::Device;
+            if args.config.is_none() {
+                demo_board_limits(config);
+            }
+        }
+        Some(_) => config.driver = DriverConfig::Mock,
+        None => {}
+    }
+    if let Some(pacing) = args.pacing {
+        config.loop_.pacing = pacing;
+    }
+}
+
+/// The demo's limits against daq-board-sim: 50 ms of failed reads and of
+/// missed deadlines, and a 50 ms board watchdog.
+fn demo_board_limits(config: &mut Config) {
+    let blind = daq_core::plant::BLIND_DRIVE_MAX_S;
+    let ticks = daq_core::plant::ticks_within(blind, config.loop_.rate_hz);
+    config.supervisor.timing_fault_ticks = ticks;
+    config.supervisor.sensor_fail_ticks = ticks;
+    if let DriverConfig::Serial(serial) = &mut config.driver {
+        serial.watchdog_ms = (blind * 1e3) as u16;
+    }
 }
 
 /// The calibration the start takes, by the function the daemon's start

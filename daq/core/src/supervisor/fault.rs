@@ -34,7 +34,7 @@ pub const NAMES: [(u32, &str); 9] = [
     (BOARD, "board fault"),
 ];
 
-/// The bits a board's latched faults trip (README, "Safety"): a failed
+/// The bits a board's latched faults trip (docs/safety.md): a failed
 /// encoder or ADC is a sensor failure, an overcurrent or a watchdog
 /// trip an output failure, anything else a board fault.
 pub const fn from_board(board: drivers::BoardFaults) -> u32 {

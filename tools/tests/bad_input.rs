@@ -232,3 +232,19 @@ fn a_figure_named_neither_png_nor_svg_is_refused_by_name() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+#[test]
+fn a_closed_pipe_ends_the_board_emulator_quietly() {
+    // `daq-board-sim | head -1`, the pipe closed before its first line.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_daq-board-sim"))
+        .args(["--duration", "0.5", "--quiet"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(101), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

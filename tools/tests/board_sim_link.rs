@@ -86,3 +86,50 @@ fn a_stale_link_of_an_earlier_emulator_is_replaced_and_removed_at_exit() {
         "the emulator's own link is gone at exit"
     );
 }
+
+#[test]
+fn the_link_of_a_running_emulator_is_refused_and_kept() {
+    let link = temp("running");
+    let _ = std::fs::remove_file(&link);
+    let mut first = Command::new(env!("CARGO_BIN_EXE_daq-board-sim"))
+        .arg("--link")
+        .arg(&link)
+        .args(["--duration", "600", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pty = loop {
+        if let Ok(target) = std::fs::read_link(&link) {
+            break target;
+        }
+        assert!(
+            first.try_wait().unwrap().is_none(),
+            "the first emulator ended"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let out = board_sim(&link, &["--duration", "0.1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert!(
+        err.starts_with(&format!(
+            "daq-board-sim: --link {}: is the link of a running daq-board-sim (to {}",
+            link.display(),
+            pty.display()
+        )),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_link(&link).unwrap(),
+        pty,
+        "the first's link kept"
+    );
+    // SAFETY: kill(2) of our own child, by its id.
+    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
+    assert!(first.wait().unwrap().success());
+    assert!(
+        std::fs::symlink_metadata(&link).is_err(),
+        "removed by its owner"
+    );
+}

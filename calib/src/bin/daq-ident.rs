@@ -52,6 +52,7 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    daq::cli::end_quietly_on_a_closed_pipe();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -81,14 +81,19 @@ impl Drop for Pty {
 }
 
 /// Whether the emulator may (re)place its link at `path`: nothing is there,
-/// or a symbolic link to a pty (`/dev/pts/...`, as an emulator before this
-/// one made it). Anything else (a file, a folder, another link) is the
-/// user's, and is kept.
+/// or a dangling symbolic link to a pty (`/dev/pts/...`, as an emulator
+/// that was killed left it). A link to a pty that exists is a running
+/// emulator's (or its pty now serves another program): refused, as is
+/// anything else (a file, a folder, another link), which is the user's.
 pub fn check_link(path: &Path) -> Result<(), String> {
     match std::fs::symlink_metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
         Err(e) => Err(format!("cannot look at it: {e}")),
         Ok(m) if m.file_type().is_symlink() => match std::fs::read_link(path) {
+            Ok(target) if target.starts_with("/dev/pts/") && target.exists() => Err(format!(
+                "is the link of a running daq-board-sim (to {}, a pty in use); stop that one first, or give another path",
+                target.display()
+            )),
             Ok(target) if target.starts_with("/dev/pts/") => Ok(()),
             Ok(target) => Err(format!(
                 "exists and is a link to {}, not one daq-board-sim made (a link to a pty, /dev/pts/N); it is kept",

@@ -198,6 +198,7 @@ fn status(t: f64, c: &SimCounters) -> String {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    tools::cli::end_quietly_on_a_closed_pipe();
     // A path that is not the emulator's own link is the user's: refused
     // before anything is opened, the file kept (a usage error).
     if let Some(link) = &args.link

@@ -93,6 +93,7 @@ fn run(args: Args) -> Result<(), String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    tools::cli::end_quietly_on_a_closed_pipe();
     if let Some(s) = args.duration
         && let Err(e) = daq::cli::seconds("--duration", s)
     {

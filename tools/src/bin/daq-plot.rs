@@ -79,6 +79,7 @@ fn run(args: Args) -> Result<PathBuf, String> {
 }
 
 fn main() -> ExitCode {
+    tools::cli::end_quietly_on_a_closed_pipe();
     match run(Args::parse()) {
         Ok(out) => {
             eprintln!("daq-plot: wrote {}", out.display());

@@ -160,6 +160,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    tools::cli::end_quietly_on_a_closed_pipe();
     if let Err(e) = check_speed(args.speed) {
         eprintln!("daq-replay: {e}");
         return ExitCode::from(2);

@@ -40,6 +40,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    tools::cli::end_quietly_on_a_closed_pipe();
     match run(&Args::parse()) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),

@@ -4,8 +4,9 @@
 //! is refused with a message that says permission; a member of the
 //! daemon's group and root can disarm it through the stop socket.
 //!
-//! The tests that switch users need root (CI runs as root); elsewhere they
-//! say so and do nothing.
+//! The tests that switch users need root: they are `#[ignore]`d with that
+//! reason and named `as_root_...`; .ci/run runs them as root
+//! (`cargo test --workspace -- --ignored as_root_`).
 
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
@@ -18,13 +19,13 @@ use daq_ipc::{self as ipc, flags};
 /// The unprivileged user the tests switch to.
 const NOBODY: u32 = 65534;
 
-fn is_root() -> bool {
+/// Fails the test, naming why, unless it runs as root.
+fn require_root() {
     // SAFETY: geteuid cannot fail.
-    let root = unsafe { libc::geteuid() } == 0;
-    if !root {
-        eprintln!("skipped: switching users needs root");
-    }
-    root
+    assert!(
+        unsafe { libc::geteuid() } == 0,
+        "switching users needs root: run this test as root (.ci/run does)"
+    );
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -156,10 +157,9 @@ fn output(command: &mut Command) -> (Option<i32>, String) {
 }
 
 #[test]
-fn a_root_another_user_owns_or_others_may_write_is_refused() {
-    if !is_root() {
-        return;
-    }
+#[ignore = "needs root (switching users): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_a_root_another_user_owns_or_others_may_write_is_refused() {
+    require_root();
     let root = temp("foreign-root");
     std::fs::create_dir_all(&root).unwrap();
     chown(&root, NOBODY);
@@ -218,10 +218,9 @@ fn a_state_service_created_with_other_settings_is_refused() {
 }
 
 #[test]
-fn an_outsider_is_refused_with_permission_and_a_group_member_can_disarm() {
-    if !is_root() {
-        return;
-    }
+#[ignore = "needs root (switching users): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_an_outsider_is_refused_with_permission_and_a_group_member_can_disarm() {
+    require_root();
     let prefix = format!("access-{}-group/", std::process::id());
     let mut c = Config::default().ipc;
     c.prefix = prefix.clone();
@@ -262,10 +261,9 @@ fn an_outsider_is_refused_with_permission_and_a_group_member_can_disarm() {
 }
 
 #[test]
-fn root_disarms_a_daemon_that_runs_as_another_user() {
-    if !is_root() {
-        return;
-    }
+#[ignore = "needs root (switching users): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_root_disarms_a_daemon_that_runs_as_another_user() {
+    require_root();
     let root = temp("nobody-root");
     std::fs::create_dir_all(&root).unwrap();
     chown(&root, NOBODY);

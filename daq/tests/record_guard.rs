@@ -49,10 +49,9 @@ fn a_second_record_onto_the_same_path_is_refused_and_the_first_kept() {
 }
 
 #[test]
-fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summary() {
-    let Some(disk) = common::SmallTmpfs::mount("guard-full", "64k") else {
-        return;
-    };
+#[ignore = "needs root (a small tmpfs to fill): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summary() {
+    let disk = common::SmallTmpfs::mount("guard-full", "64k");
     let dir = disk.path().to_path_buf();
     let summary = std::env::temp_dir().join(format!("guard-{}-full.json", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_daqd"))
@@ -116,10 +115,9 @@ fn a_record_onto_a_full_disk_says_enospc_while_running_and_still_writes_the_summ
 }
 
 #[test]
-fn a_summary_json_on_a_full_disk_is_named_with_enospc_and_the_run_fails() {
-    let Some(disk) = common::SmallTmpfs::mount("guard-fullsum", "4k") else {
-        return;
-    };
+#[ignore = "needs root (a small tmpfs to fill): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_a_summary_json_on_a_full_disk_is_named_with_enospc_and_the_run_fails() {
+    let disk = common::SmallTmpfs::mount("guard-fullsum", "4k");
     let dir = disk.path().to_path_buf();
     // The disk's one block taken: the summary file can be created, not
     // written.

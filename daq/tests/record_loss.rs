@@ -323,10 +323,9 @@ fn a_recorder_that_stops_reading_before_a_lockstep_daemon_stops_counts_what_came
 }
 
 #[test]
-fn daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
-    let Some(disk) = common::SmallTmpfs::mount("loss-full", "64k") else {
-        return;
-    };
+#[ignore = "needs root (a small tmpfs to fill): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_daq_log_onto_a_full_disk_reports_what_it_recorded_and_what_it_lacks() {
+    let disk = common::SmallTmpfs::mount("loss-full", "64k");
     let dir = disk.path().to_path_buf();
     let prefix = format!("loss-{}-full/", std::process::id());
     let json = temp("full.json");

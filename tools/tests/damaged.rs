@@ -508,12 +508,10 @@ fn recover_does_not_re_sign_metadata_the_data_section_crc_no_longer_vouches_for(
 }
 
 #[test]
-fn recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
+#[ignore = "needs root (a small tmpfs to fill): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_recover_plot_and_export_onto_a_full_disk_say_enospc_and_leave_no_partial_output() {
     let path = record("full.mcap");
-    let Some(disk) = common::SmallTmpfs::mount("damaged-full-disk", "64k") else {
-        let _ = std::fs::remove_file(path);
-        return;
-    };
+    let disk = common::SmallTmpfs::mount("damaged-full-disk", "64k");
     let dir = disk.path();
     let saved = dir.join("saved.mcap");
     let out = daq_log(&[os("recover"), path.as_os_str(), saved.as_os_str()]);
@@ -704,11 +702,10 @@ fn recover_of_a_file_cut_before_its_first_chunk_refuses_and_writes_nothing() {
 /// failed is held, though no sync succeeded after it), and counts the
 /// ticks received beyond it as lost: never "lacks at least 0".
 #[test]
-fn a_record_that_fails_on_a_full_disk_reports_what_its_files_hold() {
+#[ignore = "needs root (a small tmpfs to fill): .ci/run runs it as root, cargo test -- --ignored as_root"]
+fn as_root_a_record_that_fails_on_a_full_disk_reports_what_its_files_hold() {
     use std::io::Write;
-    let Some(disk) = common::SmallTmpfs::mount("damaged-fail-held", "200k") else {
-        return;
-    };
+    let disk = common::SmallTmpfs::mount("damaged-fail-held", "200k");
     let dir = disk.path();
     let mut found_beyond_the_sync = false;
     for free_kb in (24..=120u64).step_by(4) {

@@ -11,27 +11,26 @@ pub struct SmallTmpfs(PathBuf);
 
 impl SmallTmpfs {
     /// A tmpfs of `size` (mount's `size=`, e.g. `64k`) on a new folder
-    /// `name` (made unique by this process's id) in the temporary folder;
-    /// `None`, with the reason printed, when this is not root or the mount
-    /// fails: the test then skips.
-    pub fn mount(name: &str, size: &str) -> Option<Self> {
+    /// `name` (made unique by this process's id) in the temporary folder.
+    /// Needs root: the tests that use it are `#[ignore]`d with the reason
+    /// and named `as_root_...`; run otherwise, they fail naming it.
+    pub fn mount(name: &str, size: &str) -> Self {
         // SAFETY: geteuid cannot fail.
-        if unsafe { libc::geteuid() } != 0 {
-            eprintln!("skipped: mounting a small tmpfs needs root");
-            return None;
-        }
+        assert!(
+            unsafe { libc::geteuid() } == 0,
+            "mounting a small tmpfs needs root: run this test as root (.ci/run does)"
+        );
         let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mounted = Command::new("mount")
             .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
             .arg(&dir)
             .status();
-        if !mounted.is_ok_and(|s| s.success()) {
-            eprintln!("skipped: cannot mount a tmpfs here");
+        if !mounted.as_ref().is_ok_and(|st| st.success()) {
             let _ = std::fs::remove_dir(&dir);
-            return None;
+            panic!("mount -t tmpfs on {} failed: {mounted:?}", dir.display());
         }
-        Some(Self(dir))
+        Self(dir)
     }
 
     /// Where it is mounted.

@@ -10,6 +10,44 @@ pub fn end_quietly_on_a_closed_pipe() {
     }
 }
 
+/// Where the daemon's services are, the flags every program that talks to
+/// it over IPC takes alike (`#[command(flatten)]`); each wins over the
+/// configuration file's `[ipc]` (docs/command-line.md).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct IpcFlags {
+    /// IPC service prefix (overrides the configuration's `[ipc] prefix`; default rig/): the daemon's.
+    #[arg(long, value_name = "PREFIX")]
+    pub ipc_prefix: Option<String>,
+    /// iceoryx2's root folder (overrides the configuration's `[ipc] root`; absolute; default this
+    /// user's /tmp/iceoryx2-<uid>): the daemon's.
+    #[arg(long, value_name = "DIR")]
+    pub ipc_root: Option<String>,
+}
+
+impl IpcFlags {
+    /// Puts the flags given into `ipc` (the configuration file's, or the
+    /// defaults), the root first: a root or prefix daqd would refuse is
+    /// refused here, naming its flag.
+    pub fn apply(&self, ipc: &mut daq_ipc::IpcConfig) -> Result<(), String> {
+        if let Some(root) = &self.ipc_root {
+            ipc.root = root.clone();
+            ipc.validate().map_err(|e| format!("--ipc-root: {e}"))?;
+        }
+        if let Some(prefix) = &self.ipc_prefix {
+            ipc.prefix = prefix.clone();
+            ipc.validate().map_err(|e| format!("--ipc-prefix: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// The flags alone, against the defaults: what every program refuses
+    /// before it starts, exit 2 (a root and prefix that fit each other but
+    /// not the configuration file's are refused once the file is read).
+    pub fn check(&self) -> Result<(), String> {
+        self.apply(&mut daq_ipc::IpcConfig::default())
+    }
+}
+
 /// The line a program that subscribes to the daemon prints before it
 /// waits (on standard error): the services' prefix and the iceoryx2 root,
 /// which must both be the daemon's (docs/ipc.md, N1 and N2).
@@ -17,7 +55,7 @@ pub fn waiting_on(program: &str, ipc: &daq_ipc::IpcConfig) -> String {
     format!(
         "{program}: waiting for daqd on prefix {} (iceoryx2 root {})",
         ipc.prefix_dir(),
-        daq_ipc::stop::root_dir(ipc).display()
+        daq_ipc::root::root_dir(ipc).display()
     )
 }
 

@@ -180,8 +180,11 @@ fn a_section_written_as_an_array_of_tables_is_named() {
 
 #[test]
 fn a_prefix_too_long_for_the_stop_socket_names_the_bound_under_its_root() {
-    // 85 bytes with its trailing /: one more than /tmp/iceoryx2 leaves.
-    let prefix = format!("{}/", "p".repeat(84));
+    // Under this user's default root /tmp/iceoryx2-<uid> (docs/ipc.md N1):
+    // 107 - its length - 10 bytes; one more is refused.
+    let root = daq_ipc::root::default_root();
+    let room = 107 - root.as_os_str().len() - 10;
+    let prefix = format!("{}/", "p".repeat(room));
     let out = daqd()
         .args(["--check", "--probe-seconds", "0", "--ipc-prefix", &prefix])
         .output()
@@ -189,11 +192,14 @@ fn a_prefix_too_long_for_the_stop_socket_names_the_bound_under_its_root() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("ipc.prefix: expected a root and prefix short enough for the stop socket's path, at most 107 bytes")
-            && err.contains(": under the root /tmp/iceoryx2 a prefix has at most 84 bytes, its trailing / included"),
+        err.contains("--ipc-prefix: ipc.prefix: expected a root and prefix short enough for the stop socket's path, at most 107 bytes")
+            && err.contains(&format!(
+                ": under the root {} a prefix has at most {room} bytes, its trailing / included",
+                root.display()
+            )),
         "{err}"
     );
-    let fits = format!("{}/", "p".repeat(83));
+    let fits = format!("{}/", "p".repeat(room - 1));
     let out = daqd()
         .args(["--print-config", "--ipc-prefix", &fits])
         .output()

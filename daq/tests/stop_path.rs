@@ -665,7 +665,10 @@ fn the_python_stop_socket_client_of_docs_ipc_md_disarms_the_daemon() {
     let prefix = prefix("doc");
     let config = ipc_config(&prefix);
     let path = ipc::stop::socket_path(&config);
-    let program = program.replace("/tmp/iceoryx2/rig_stop.sock", &path.display().to_string());
+    let program = program.replace(
+        "f\"/tmp/iceoryx2-{os.geteuid()}/rig_stop.sock\"",
+        &format!("{:?}", path.display().to_string()),
+    );
     assert!(program.contains(&path.display().to_string()), "{program}");
     let node = ipc::node(&config, "stop_test").unwrap();
     let subscriber = ipc::open_state_subscriber(&node, &config, 1024).unwrap();

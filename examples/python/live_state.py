@@ -23,7 +23,7 @@ def main() -> int:
     parser.add_argument("--ipc-prefix", "--prefix", dest="prefix", default=os.environ.get("DAQ_IPC_PREFIX", "rig/"),
                         help="daqd's [ipc] prefix (default: $DAQ_IPC_PREFIX, else rig/)")
     parser.add_argument("--ipc-root", dest="root", default=os.environ.get("DAQ_IPC_ROOT", ""),
-                        help="daqd's [ipc] root (default: $DAQ_IPC_ROOT, else iceoryx2's /tmp/iceoryx2)")
+                        help="daqd's [ipc] root (default: $DAQ_IPC_ROOT, else this user's /tmp/iceoryx2-<uid>, as daqd's)")
     parser.add_argument("--count", type=int, default=0, help="stop after N lines (0: run until Ctrl-C)")
     parser.add_argument("--every", type=int, default=100, help="print one line every N ticks")
     parser.add_argument("--timeout", type=float, default=10.0, help="give up after this many seconds without a sample")
@@ -41,7 +41,7 @@ def main() -> int:
     try:
         ticks = rig.subscribe()
     except br.NoDaemonError:
-        print(f"waiting for daqd on {rig.prefix}state (iceoryx2 root {args.root or '/tmp/iceoryx2'}) ...",
+        print(f"waiting for daqd on {rig.prefix}state (iceoryx2 root {rig.root_dir}) ...",
               file=sys.stderr, flush=True)
         try:
             ticks = rig.subscribe(wait=args.timeout)

@@ -262,6 +262,8 @@ static PROGRAMS: &[Program] = &[
             num("--duration", &[]),
             path("--config", &[]),
             other("--ipc-prefix"),
+            // The root's own checks: tools/tests/bad_input.rs, daq/tests/access.rs.
+            other("--ipc-root"),
             // A report replaces the file of its name (documented).
             path("--report-json", &[Regular, DevNull]),
         ],
@@ -313,6 +315,8 @@ static PROGRAMS: &[Program] = &[
             num("--wait-for-subscribers", COUNT),
             path("--config", &[]),
             other("--ipc-prefix"),
+            // The root's own checks: tools/tests/bad_input.rs, daq/tests/access.rs.
+            other("--ipc-root"),
         ],
     },
     Program {
@@ -323,6 +327,8 @@ static PROGRAMS: &[Program] = &[
         flags: &[
             path("--config", &[]),
             other("--ipc-prefix"),
+            // The root's own checks: tools/tests/bad_input.rs, daq/tests/access.rs.
+            other("--ipc-root"),
             other("--bind"),
             num("--port", COUNT),
             num("--state-rate", &[]),
@@ -339,6 +345,8 @@ static PROGRAMS: &[Program] = &[
         flags: &[
             path("--config", &[]),
             other("--ipc-prefix"),
+            // The root's own checks: tools/tests/bad_input.rs, daq/tests/access.rs.
+            other("--ipc-root"),
             num("--duration", ABOVE_ZERO),
         ],
     },
@@ -392,6 +400,8 @@ static PROGRAMS: &[Program] = &[
             path("--plan", &[]),
             path("--config", &[]),
             other("--ipc-prefix"),
+            // The root's own checks: tools/tests/bad_input.rs, daq/tests/access.rs.
+            other("--ipc-root"),
         ],
     },
     Program {

@@ -7,17 +7,16 @@ use std::sync::atomic::AtomicBool;
 use daq::Config;
 use daq_ipc::IpcConfig;
 
+pub use daq::cli::IpcFlags;
+
 /// Where the daemon's services are: `[ipc]` of its configuration file (or
-/// the defaults), with the prefix overridden if given.
-pub fn ipc_config(config: Option<&Path>, prefix: Option<&str>) -> Result<IpcConfig, String> {
+/// the defaults), with the root and prefix the flags give.
+pub fn ipc_config(config: Option<&Path>, flags: &IpcFlags) -> Result<IpcConfig, String> {
     let mut ipc = match config {
         Some(path) => Config::load(path).map_err(|e| e.to_string())?.ipc,
         None => IpcConfig::default(),
     };
-    if let Some(p) = prefix {
-        ipc.prefix = p.to_owned();
-        ipc.validate().map_err(|e| format!("--ipc-prefix: {e}"))?;
-    }
+    flags.apply(&mut ipc)?;
     Ok(ipc)
 }
 

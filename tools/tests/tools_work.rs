@@ -1,12 +1,14 @@
 //! `daq-export`, `daq-plot` and `daq-replay` on a good recording: the rows,
 //! the figure and the republished samples are all there, and the recorded
-//! configuration reaches a subscriber that comes after the replay began.
+//! configuration reaches a subscriber that comes after the replay began; a
+//! record of a replay is the original run's, marked a replay.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use daq_ipc::replay::ReplayOrigin;
 use daq_ipc::{self as ipc, IpcConfig, TickState, flags};
 use daq_record::{Recorder, Split};
 
@@ -199,7 +201,69 @@ fn replay_announces_the_recorded_configuration_to_a_subscriber_that_comes_later(
         std::thread::sleep(Duration::from_millis(5));
     };
     assert!(child.wait().unwrap().success());
-    assert_eq!(announced.toml(), config);
+    // The record's configuration, after the replay's mark (a TOML comment).
+    let text = announced.toml();
+    let (origin, toml) = ReplayOrigin::split(&text);
+    assert_eq!(toml, config);
+    assert_eq!(origin.unwrap().file, path.display().to_string());
     assert_eq!(announced.calibration_hash, 0xab);
     let _ = std::fs::remove_file(path);
+}
+
+/// daq-log recording a replay writes the replayed run's metadata: its
+/// start, its daemon's version and calibration hash, and a `replay` key
+/// that says it is a replay of that file (docs/recording.md).
+#[test]
+fn a_record_of_a_replay_carries_the_original_start_and_says_it_is_a_replay() {
+    let original_start = "2021-03-04T05:06:07.890Z";
+    let path = recording_with(
+        "replayed.mcap",
+        Some(BTreeMap::from([
+            ("config".to_owned(), daq::Config::default().to_toml()),
+            ("calibration_hash".to_owned(), "00000000000000cd".to_owned()),
+            ("daemon_version".to_owned(), "0.0.7".to_owned()),
+            ("wall_clock_start".to_owned(), original_start.to_owned()),
+            ("wall_clock_start_unix_s".to_owned(), "1614834367.890".to_owned()),
+        ])),
+    );
+    let out = temp("record-of-replay.mcap");
+    let prefix = format!("replay-record-{}/", std::process::id());
+    let mut log = Command::new(env!("CARGO_BIN_EXE_daq-log"))
+        .args(["record", "--ipc-prefix", &prefix])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Every tick to the recorder it waited for, as fast as it goes.
+    let replay = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+        .arg(&path)
+        .args(["--speed", "0", "--wait-for-subscribers", "1"])
+        .args(["--ipc-prefix", &prefix])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    // The replay is done: stop the logger as an operator would.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(log.id() as i32, libc::SIGINT) };
+    let logged = log.wait().unwrap();
+    assert!(logged.success());
+    let rec = daq_record::read_recording(&out, false).unwrap();
+    assert_eq!(rec.states.len(), 3000);
+    let m = &rec.metadata;
+    assert_eq!(m["wall_clock_start"], original_start);
+    assert_eq!(m["wall_clock_start_unix_s"], "1614834367.890");
+    assert_eq!(m["daemon_version"], "0.0.7");
+    assert_eq!(m["calibration_hash"], "00000000000000cd");
+    assert_eq!(m["config"], daq::Config::default().to_toml());
+    let replay: serde_json::Value = serde_json::from_str(&m["replay"]).unwrap();
+    assert_eq!(replay["file"], path.display().to_string());
+    assert_eq!(replay["replayer_version"], env!("CARGO_PKG_VERSION"));
+    let replayed_at = replay["wall_clock_start"].as_str().unwrap();
+    assert_ne!(replayed_at, original_start);
+    let _ = std::fs::remove_file(path);
+    let _ = std::fs::remove_file(out);
 }

@@ -24,6 +24,7 @@ use calib::session::{Average, CommandError, INTERRUPTED, Session, check_interrup
 use calib::solver::{Geometry, Placement, Prediction, Readings, Solution, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
+use daq::cli::IpcFlags;
 use daq::calibration_file::{
     CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord,
 };
@@ -57,9 +58,8 @@ struct Args {
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
-    /// IPC service prefix.
-    #[arg(long)]
-    ipc_prefix: Option<String>,
+    #[command(flatten)]
+    ipc: IpcFlags,
 }
 
 struct Run {
@@ -659,9 +659,7 @@ fn run(args: Args) -> Result<(), String> {
         Some(path) => Config::load(path).map_err(|e| e.to_string())?.ipc,
         None => IpcConfig::default(),
     };
-    if let Some(p) = &args.ipc_prefix {
-        ipc.prefix = p.clone();
-    }
+    args.ipc.apply(&mut ipc)?;
     let file = calibrate(&args, &ipc)?;
     std::fs::write(&args.output, file.to_toml())
         .map_err(|e| format!("{}: cannot write: {e}", args.output.display()))?;
@@ -681,7 +679,12 @@ fn run(args: Args) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Err(e) = args.ipc.check() {
+        eprintln!("daq-calib: {e}");
+        return ExitCode::from(2);
+    }
+    match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("daq-calib: {e}");

@@ -17,6 +17,7 @@
 //! ([`Delivery`], docs/ipc.md).
 
 mod payload;
+pub mod replay;
 pub mod root;
 mod services;
 pub mod stop;

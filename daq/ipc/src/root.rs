@@ -1,5 +1,13 @@
-//! The iceoryx2 root folder: whether the daemon may trust it, and why a
-//! tool cannot use it.
+//! The iceoryx2 root folder: which one (the same rule in every program),
+//! whether the daemon may trust it, and why a tool cannot use it.
+//!
+//! Every program of the workspace resolves the root by [`root_dir`]: the
+//! configured `[ipc] root`, else [`default_root`], `/tmp/iceoryx2-<uid>`,
+//! one per user (docs/ipc.md, N2), and tells iceoryx2 so (its own default,
+//! `/tmp/iceoryx2`, is shared by every user of the machine). Each root gets
+//! its own name prefix for iceoryx2's shared-memory segments
+//! ([`segment_prefix`]): they live in `/dev/shm` whatever the root, so two
+//! roots serving the same service names would otherwise meet there.
 //!
 //! Whoever can write the root can create the daemon's services before it
 //! does, with settings of their own, and publish fake ticks beside it (a
@@ -16,10 +24,49 @@
 //! the key to change, instead of iceoryx2's `InternalError`.
 
 use std::os::unix::fs::MetadataExt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::IpcConfig;
-use super::stop::root_dir;
+
+/// The default root's name before the user's id: `/tmp/iceoryx2-<uid>`.
+pub const DEFAULT_ROOT_STEM: &str = "/tmp/iceoryx2-";
+
+/// The iceoryx2 root when `[ipc] root` is empty: `/tmp/iceoryx2-<uid>`,
+/// the effective user's. It depends on the user alone (not on the
+/// session's environment), so every program that user runs, from a
+/// terminal, over ssh, from cron or under `sudo -u`, finds the same one.
+pub fn default_root() -> PathBuf {
+    PathBuf::from(format!("{DEFAULT_ROOT_STEM}{}", euid()))
+}
+
+/// The iceoryx2 root this configuration uses: `[ipc] root`, else
+/// [`default_root`].
+pub fn root_dir(config: &IpcConfig) -> PathBuf {
+    if config.root.is_empty() {
+        default_root()
+    } else {
+        PathBuf::from(&config.root)
+    }
+}
+
+/// The prefix of the names of iceoryx2's shared-memory segments under this
+/// configuration's root: `iox2_`, the 64-bit FNV-1a hash of the root's
+/// path (trailing `/` and doubled `/` dropped) in 16 lower-case hex digits,
+/// and `_`. The segments live in `/dev/shm`, outside the root, named by
+/// this prefix and the service: without it a daemon under a second root
+/// would find the first root's segments of the same services (and be
+/// refused, or refuse the other user's).
+pub fn segment_prefix(config: &IpcConfig) -> String {
+    let root: PathBuf = root_dir(config).components().collect();
+    let hash = root
+        .as_os_str()
+        .as_encoded_bytes()
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+    format!("iox2_{hash:016x}_")
+}
 
 /// Service files looked at, at most (a root holds a few dozen).
 const FILES_CHECKED: usize = 10_000;
@@ -152,6 +199,26 @@ pub fn explain(config: &IpcConfig, reason: &str) -> String {
 mod tests {
     use super::*;
     use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn the_default_root_is_this_users_and_each_root_has_its_own_segments() {
+        let me = IpcConfig::default();
+        assert_eq!(root_dir(&me), PathBuf::from(format!("/tmp/iceoryx2-{}", euid())));
+        let other = IpcConfig {
+            root: "/run/daqd/iceoryx2".into(),
+            ..IpcConfig::default()
+        };
+        assert_eq!(root_dir(&other), PathBuf::from("/run/daqd/iceoryx2"));
+        assert_ne!(segment_prefix(&me), segment_prefix(&other));
+        // The same folder however spelt.
+        let slashed = IpcConfig {
+            root: "/run//daqd/iceoryx2/".into(),
+            ..IpcConfig::default()
+        };
+        assert_eq!(segment_prefix(&slashed), segment_prefix(&other));
+        // FNV-1a 64 of "/run/daqd/iceoryx2", as docs/ipc.md's Python computes it.
+        assert_eq!(segment_prefix(&other), "iox2_1eb64e1709402304_");
+    }
 
     #[test]
     fn a_root_others_may_write_is_refused_and_ones_own_is_trusted() {

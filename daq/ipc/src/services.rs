@@ -18,7 +18,8 @@ pub struct IpcConfig {
     /// Prefix of every service name.
     pub prefix: String,
     /// iceoryx2's root folder for its service files (under systemd: the
-    /// unit's RuntimeDirectory). Empty: iceoryx2's default (/tmp/iceoryx2).
+    /// unit's RuntimeDirectory). Empty: this user's, `/tmp/iceoryx2-<uid>`
+    /// ([`crate::root::default_root`]).
     pub root: String,
     /// Largest buffer a state subscriber may ask for, samples (1024 = 1 s).
     pub state_buffer: usize,
@@ -71,19 +72,20 @@ impl IpcConfig {
             "a non-empty name of letters, digits and / _ - . (at most 200), its parts not starting with `.` and not with `/` (e.g. `rig/` or `lab/rig-a/`)",
             self.prefix.as_str(),
         )?;
-        ConfigError::require(
+        ConfigError::range(
             "ipc.root",
             self.root.is_empty() || self.root.starts_with('/'),
-            "an absolute folder, or empty for iceoryx2's default",
+            "an absolute folder, or empty for this user's default, /tmp/iceoryx2-<uid>",
+            self.root.as_str(),
         )?;
         let socket = super::stop::socket_path(self);
         // The prefix's room under this root: `<root>/<prefix>stop.sock`.
         let room = super::stop::SOCKET_PATH_MAX as i64
-            - super::stop::root_dir(self).as_os_str().len() as i64
+            - super::root::root_dir(self).as_os_str().len() as i64
             - 1
             - "stop.sock".len() as i64;
         ConfigError::require(
-            // Under iceoryx2's default root the prefix is what is too long.
+            // Under the default root the prefix is what is too long.
             if self.root.is_empty() {
                 "ipc.prefix"
             } else {
@@ -95,7 +97,7 @@ impl IpcConfig {
                 super::stop::SOCKET_PATH_MAX,
                 socket.display(),
                 socket.as_os_str().len(),
-                super::stop::root_dir(self).display(),
+                super::root::root_dir(self).display(),
                 room.max(0)
             ),
         )?;
@@ -234,11 +236,15 @@ fn name(config: &IpcConfig, leaf: &str) -> Result<ServiceName, IpcError> {
 pub fn node(config: &IpcConfig, node_name: &str) -> Result<Node<ipc::Service>, IpcError> {
     set_log_level(LogLevel::Error);
     let mut ice = Config::global_config().clone();
-    if !config.root.is_empty() {
-        let root =
-            Path::new(config.root.as_bytes()).map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
-        ice.global.set_root_path(&root);
-    }
+    // Always told: iceoryx2's own default root is every user's, and its
+    // segments' names in /dev/shm are this root's own.
+    let root_dir = super::root::root_dir(config);
+    let root = Path::new(root_dir.as_os_str().as_encoded_bytes())
+        .map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
+    ice.global.set_root_path(&root);
+    let prefix = super::root::segment_prefix(config);
+    ice.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
     let node_name = NodeName::new(node_name).map_err(|e| fail("node name")(format!("{e:?}")))?;
     let node = NodeBuilder::new()
         .name(&node_name)

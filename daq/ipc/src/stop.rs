@@ -5,7 +5,7 @@
 //! every slot (a crashed script, a hostile one) would make `daqctl disarm`
 //! fail while the rig keeps driving. The stop socket is a Unix stream socket
 //! in the iceoryx2 root (`<root>/<prefix, '/' as '_'>stop.sock`, e.g.
-//! `/tmp/iceoryx2/rig_stop.sock`): any number of clients may connect, the
+//! `/tmp/iceoryx2-1000/rig_stop.sock`): any number of clients may connect, the
 //! daemon serves it on a thread that does nothing else, and the loop reads
 //! the request from an atomic counter every tick. It takes one request,
 //! `disarm`, and answers one line. Its file mode (0660) admits the daemon's
@@ -80,21 +80,9 @@ pub fn status(config: &IpcConfig, timeout: Duration) -> Result<StopStatus, Strin
 /// The longest path a Unix socket takes (`sun_path` less its NUL).
 pub const SOCKET_PATH_MAX: usize = 107;
 
-/// iceoryx2's root folder when `[ipc] root` is empty.
-pub const DEFAULT_ROOT: &str = "/tmp/iceoryx2";
-
-/// The iceoryx2 root this configuration uses.
-pub fn root_dir(config: &IpcConfig) -> PathBuf {
-    PathBuf::from(if config.root.is_empty() {
-        DEFAULT_ROOT
-    } else {
-        config.root.as_str()
-    })
-}
-
 /// Where the daemon of `config` serves its stop socket.
 pub fn socket_path(config: &IpcConfig) -> PathBuf {
-    root_dir(config).join(format!(
+    super::root::root_dir(config).join(format!(
         "{}stop.sock",
         config.prefix_dir().replace('/', "_")
     ))
@@ -232,7 +220,7 @@ mod tests {
         let mut c = IpcConfig::default();
         assert_eq!(
             socket_path(&c),
-            PathBuf::from("/tmp/iceoryx2/rig_stop.sock")
+            crate::root::default_root().join("rig_stop.sock")
         );
         c.root = "/run/daqd/iceoryx2".into();
         c.prefix = "lab/a/".into();

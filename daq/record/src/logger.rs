@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use daq_core::calibration::CellCalibration;
+use daq_ipc::replay::ReplayOrigin;
 use daq_ipc::{self as ipc, IpcConfig};
 
 use crate::error::RecordError;
@@ -33,11 +34,16 @@ pub struct LogOptions {
 }
 
 /// The `daqd` metadata record from the daemon's announced configuration.
+/// A replay's announcement (`daq_ipc::replay`) makes it a record of the
+/// replayed run: the run's own start (and experiment), and a `replay` key
+/// saying it is a replay, of what, and when it was recorded
+/// (docs/recording.md, "A record of a replay").
 fn metadata(
-    config_toml: &str,
+    announced: &str,
     daemon_version: &str,
     calibration_hash: u64,
 ) -> BTreeMap<String, String> {
+    let (origin, config_toml) = ReplayOrigin::split(announced);
     // The `[calibration]` in force as the daemon serialises it: read from
     // the announced configuration's table (the configuration's own type is
     // the daemon's, a layer above).
@@ -51,7 +57,14 @@ fn metadata(
     let unix = now
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64());
-    BTreeMap::from([
+    let start = [
+        (
+            "wall_clock_start".to_owned(),
+            humantime::format_rfc3339_millis(now).to_string(),
+        ),
+        ("wall_clock_start_unix_s".to_owned(), format!("{unix:.3}")),
+    ];
+    let mut m = BTreeMap::from([
         ("config".to_owned(), config_toml.to_owned()),
         ("calibration".to_owned(), calibration),
         (
@@ -63,12 +76,27 @@ fn metadata(
             "logger_version".to_owned(),
             env!("CARGO_PKG_VERSION").to_owned(),
         ),
-        (
-            "wall_clock_start".to_owned(),
-            humantime::format_rfc3339_millis(now).to_string(),
-        ),
-        ("wall_clock_start_unix_s".to_owned(), format!("{unix:.3}")),
-    ])
+    ]);
+    match origin {
+        None => m.extend(start),
+        Some(origin) => {
+            let replay = serde_json::json!({
+                "file": origin.file,
+                "replayer_version": origin.replayer_version,
+                "wall_clock_start": start[0].1,
+                "wall_clock_start_unix_s": start[1].1,
+            });
+            m.insert("replay".to_owned(), replay.to_string());
+            // The original's start and experiment, and nothing else.
+            m.extend(
+                origin
+                    .original
+                    .into_iter()
+                    .filter(|(k, _)| ReplayOrigin::CARRIED.contains(&k.as_str())),
+            );
+        }
+    }
+    m
 }
 
 /// Records until `stop` is set (then drains what is buffered) or the

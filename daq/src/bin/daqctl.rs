@@ -29,12 +29,8 @@ struct Args {
     /// The daemon's configuration file (for its `[ipc]` settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
-    /// IPC service prefix (overrides the configuration's).
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// iceoryx2's root folder (overrides the configuration's `[ipc] root`): the daemon's.
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<String>,
+    #[command(flatten)]
+    ipc: daq::cli::IpcFlags,
     /// How long to wait for the answer, s.
     #[arg(long, default_value_t = 2.0)]
     timeout: f64,
@@ -491,21 +487,11 @@ fn main() -> ExitCode {
         },
         None => Config::default(),
     };
-    if let Some(prefix) = &args.ipc_prefix {
-        config.ipc.prefix = prefix.clone();
-    }
-    if let Some(root) = &args.ipc_root {
-        config.ipc.root = root.clone();
-    }
-    // The prefixes daqd takes, and no other: a prefix it refuses names no
-    // daemon (the wait for its reply would say only "is daqd running?").
-    if let Err(e) = config.ipc.validate() {
-        let from = match (&args.ipc_prefix, &args.ipc_root) {
-            (Some(_), _) => "--ipc-prefix: ",
-            (None, Some(_)) => "--ipc-root: ",
-            (None, None) => "",
-        };
-        eprintln!("daqctl: {from}{e}");
+    // The roots and prefixes daqd takes, and no other: one it refuses
+    // names no daemon (the wait for its reply would say only "is daqd
+    // running?").
+    if let Err(e) = args.ipc.apply(&mut config.ipc) {
+        eprintln!("daqctl: {e}");
         return ExitCode::from(2);
     }
     let timeout = match daq::cli::number_in(
@@ -573,7 +559,7 @@ fn main() -> ExitCode {
             eprintln!(
                 "daqctl: {e} (prefix {}, iceoryx2 root {})",
                 config.ipc.prefix_dir(),
-                daq_ipc::stop::root_dir(&config.ipc).display()
+                daq_ipc::root::root_dir(&config.ipc).display()
             );
             ExitCode::from(2)
         }

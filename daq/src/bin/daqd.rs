@@ -70,13 +70,8 @@ struct Args {
     /// Write the run's summary as JSON to this file at exit.
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
-    /// Override the IPC service prefix (`[ipc] prefix`).
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// Override iceoryx2's root folder (`[ipc] root`; absolute; default /tmp/iceoryx2), e.g. a
-    /// folder of one's own when another user's daqd holds the default one.
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<String>,
+    #[command(flatten)]
+    ipc: daq::cli::IpcFlags,
     /// Do not print the once-a-second status line.
     #[arg(long, short)]
     quiet: bool,
@@ -165,16 +160,7 @@ fn effective_config(args: &Args) -> Result<Config, String> {
     if args.require_rt {
         config.loop_.require_rt = true;
     }
-    if let Some(prefix) = &args.ipc_prefix {
-        config.ipc.prefix = prefix.clone();
-    }
-    if let Some(root) = &args.ipc_root {
-        config.ipc.root = root.clone();
-        config
-            .ipc
-            .validate()
-            .map_err(|e| format!("--ipc-root: {e}"))?;
-    }
+    args.ipc.apply(&mut config.ipc)?;
     // A year of ticks at most: beyond it the tick count is not exact.
     const DURATION_MAX_S: f64 = 366.0 * 86_400.0;
     if let Some(d) = args.duration {
@@ -372,7 +358,7 @@ fn check(config: &Config, (_, hash): &(CellCalibration, u64), probe_seconds: f64
     // A root that is not there yet is the start's to create, as the
     // daemon's user (under systemd in its RuntimeDirectory): made by a
     // check run as root it would be root's, and the daemon would refuse it.
-    let root = daq_ipc::stop::root_dir(&config.ipc);
+    let root = daq_ipc::root::root_dir(&config.ipc);
     if std::fs::symlink_metadata(&root).is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound) {
         match root_creatable(&root) {
             Ok(parent) => println!(

@@ -52,7 +52,8 @@ class Rig:
     """The daemon (``daqd``) at an IPC prefix.
 
     ``Rig(prefix="rig/", root="")`` names it as ``daqctl --ipc-prefix``
-    does (``root``: its ``[ipc] root``, empty for /tmp/iceoryx2). Every
+    does (``root``: its ``[ipc] root``, empty for this user's default,
+    /tmp/iceoryx2-<uid>, the one daqd takes without a flag). Every
     command returns the daemon's :class:`Reply`; a refusal raises
     :class:`RefusedError` carrying the daemon's reason; no daemon raises
     :class:`NoDaemonError` naming the prefix. ``disarm`` goes through the
@@ -68,6 +69,12 @@ class Rig:
 
     def __repr__(self) -> str:
         return f"Rig(prefix={self.prefix!r}, root={self.root!r})"
+
+    @property
+    def root_dir(self) -> str:
+        """The iceoryx2 root this rig is looked for under, as daqd resolves
+        ``root``: itself, or when empty this user's ``/tmp/iceoryx2-<uid>``."""
+        return _native.root_dir(self.root)
 
     def _send(self, name: str, a: float = 0.0, b: float = 0.0, c: float = 0.0,
               text: str | None = None) -> Reply:
@@ -154,7 +161,7 @@ class Rig:
         if not raw:
             raise _native.NoDaemonError(
                 f"no tick state on {self.prefix}state within {timeout:.1f} s: is daqd running? "
-                f"(prefix {self.prefix}, iceoryx2 root {self.root or '/tmp/iceoryx2'})")
+                f"(prefix {self.prefix}, iceoryx2 root {self.root_dir})")
         return TickState.from_record(ticks_array(raw)[-1])
 
     def health(self, timeout: float = 2.5) -> Health:
@@ -164,7 +171,7 @@ class Rig:
         if not reports:
             raise _native.NoDaemonError(
                 f"no health report on {self.prefix}health within {timeout:.1f} s: is daqd running? "
-                f"(prefix {self.prefix}, iceoryx2 root {self.root or '/tmp/iceoryx2'})")
+                f"(prefix {self.prefix}, iceoryx2 root {self.root_dir})")
         return payload_of(Health, reports[-1])
 
     def events(self, timeout: float = 0.5) -> list[Event]:

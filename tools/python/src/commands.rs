@@ -14,7 +14,7 @@ use pyo3::prelude::*;
 use crate::errors::{NoDaemonError, RigError};
 
 /// The `[ipc]` settings of the daemon at `prefix` under iceoryx2 root
-/// `root` (empty: iceoryx2's default), checked as daqd checks its own: a
+/// `root` (empty: this user's default, `/tmp/iceoryx2-<uid>`), checked as daqd checks its own: a
 /// prefix daqd refuses names no daemon.
 pub fn ipc_config(prefix: &str, root: &str) -> PyResult<IpcConfig> {
     let config = IpcConfig {
@@ -33,7 +33,7 @@ pub fn whereabouts(config: &IpcConfig) -> String {
     format!(
         "prefix {}, iceoryx2 root {}",
         config.prefix_dir(),
-        stop::root_dir(config).display()
+        daq_ipc::root::root_dir(config).display()
     )
 }
 
@@ -43,6 +43,19 @@ pub fn whereabouts(config: &IpcConfig) -> String {
 #[pyo3(signature = (prefix, root = ""))]
 pub fn check_prefix(prefix: &str, root: &str) -> PyResult<()> {
     ipc_config(prefix, root).map(|_| ())
+}
+
+/// The iceoryx2 root that `root` names, as every program of the workspace
+/// resolves it (`daq_ipc::root::root_dir`): `root` itself, or when empty
+/// this user's default, `/tmp/iceoryx2-<uid>`.
+#[pyfunction]
+#[pyo3(signature = (root = ""))]
+pub fn root_dir(root: &str) -> String {
+    let config = IpcConfig {
+        root: root.to_owned(),
+        ..IpcConfig::default()
+    };
+    daq_ipc::root::root_dir(&config).display().to_string()
 }
 
 /// The name of a supervisor state code, as daqctl prints it.

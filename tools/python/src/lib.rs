@@ -42,6 +42,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<commands::Client>()?;
     m.add_function(wrap_pyfunction!(commands::disarm, m)?)?;
     m.add_function(wrap_pyfunction!(commands::check_prefix, m)?)?;
+    m.add_function(wrap_pyfunction!(commands::root_dir, m)?)?;
     m.add_class::<live::StateStream>()?;
     m.add_class::<live::Reports>()?;
     m.add_class::<capture::Capture>()?;

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use tools::bridge::{self, Options};
-use tools::cli::{ipc_config, stop_flag};
+use tools::cli::{IpcFlags, ipc_config, stop_flag};
 
 /// Serve daqd live to Foxglove.
 #[derive(Debug, Parser)]
@@ -21,9 +21,8 @@ struct Args {
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
-    /// IPC service prefix.
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
+    #[command(flatten)]
+    ipc: IpcFlags,
     /// The address to listen on (loopback: the protocol has no authentication).
     #[arg(long, default_value = "127.0.0.1", value_name = "ADDRESS")]
     bind: IpAddr,
@@ -67,7 +66,7 @@ fn options(args: Args) -> Result<Options, String> {
         ));
     }
     Ok(Options {
-        ipc: ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?,
+        ipc: ipc_config(args.config.as_deref(), &args.ipc)?,
         bind: args.bind,
         port: args.port,
         state_rate_hz: args.state_rate,

@@ -12,7 +12,7 @@ use std::sync::atomic::Ordering;
 use clap::{Parser, Subcommand};
 use daq_ipc::IpcConfig;
 use daq_record::{LogOptions, Part, Split, read_recording, record, recover};
-use tools::cli::{ipc_config, parse_duration, parse_size, stop_flag};
+use tools::cli::{IpcFlags, ipc_config, parse_duration, parse_size, stop_flag};
 
 /// Record daqd to MCAP.
 #[derive(Debug, Parser)]
@@ -58,9 +58,8 @@ enum What {
         /// The daemon's configuration file (for its [ipc] settings).
         #[arg(long, short)]
         config: Option<PathBuf>,
-        /// IPC service prefix.
-        #[arg(long)]
-        ipc_prefix: Option<String>,
+        #[command(flatten)]
+        ipc: IpcFlags,
         /// Write what was recorded as JSON to this file at exit.
         #[arg(long, value_name = "FILE")]
         report_json: Option<PathBuf>,
@@ -88,10 +87,10 @@ fn run(args: Args) -> Result<(), String> {
             keep_total,
             duration,
             config,
-            ipc_prefix,
+            ipc,
             report_json,
         } => {
-            let ipc = ipc_config(config.as_deref(), ipc_prefix.as_deref())?;
+            let ipc = ipc_config(config.as_deref(), &ipc)?;
             // A report that could not be written is known now, not after
             // the recording.
             if let Some(path) = &report_json {
@@ -397,6 +396,7 @@ fn info(file: &Path) -> Result<(), String> {
         "logger_version",
         "wall_clock_start",
         "calibration_hash",
+        "replay",
     ] {
         if let Some(v) = rec.metadata.get(key) {
             println!("  {key}: {v}");
@@ -425,7 +425,14 @@ fn info(file: &Path) -> Result<(), String> {
 
 fn main() -> ExitCode {
     tools::cli::end_quietly_on_a_closed_pipe();
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let What::Record { ipc, .. } = &args.what
+        && let Err(e) = ipc.check()
+    {
+        eprintln!("daq-log: {e}");
+        return ExitCode::from(2);
+    }
+    match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("daq-log: {e}");

@@ -11,7 +11,7 @@ use clap::Parser;
 use crossterm::event::{self, Event, KeyCode, KeyModifiers};
 use daq::Config;
 use daq_ipc as ipc;
-use tools::cli::ipc_config;
+use tools::cli::{IpcFlags, ipc_config};
 use tools::monitor::{MonitorState, draw};
 
 /// Watch daqd live.
@@ -25,16 +25,15 @@ struct Args {
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
-    /// IPC service prefix.
-    #[arg(long)]
-    ipc_prefix: Option<String>,
+    #[command(flatten)]
+    ipc: IpcFlags,
     /// Quit by itself after this many seconds.
     #[arg(long)]
     duration: Option<f64>,
 }
 
 fn run(args: Args) -> Result<(), String> {
-    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
+    let ipc_config = ipc_config(args.config.as_deref(), &args.ipc)?;
     if !std::io::stdout().is_terminal() {
         return Err("standard output is not a terminal: run daq-monitor in a terminal".into());
     }
@@ -93,9 +92,10 @@ fn run(args: Args) -> Result<(), String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    if let Some(s) = args.duration
-        && let Err(e) = daq::cli::seconds("--duration", s)
-    {
+    if let Err(e) = args.ipc.check().and(
+        args.duration
+            .map_or(Ok(()), |s| daq::cli::seconds("--duration", s).map(drop)),
+    ) {
         eprintln!("daq-monitor: {e}");
         return ExitCode::from(2);
     }

@@ -2,7 +2,7 @@
 //! the recorded pace or faster, so that the calibration tool, the monitor
 //! and the logger run against it as against a live daemon.
 //!
-//!     daq-replay run.mcap [--speed 2] [--ipc-prefix rig/]
+//!     daq-replay run.mcap [--speed 2] [--ipc-prefix rig/] [--ipc-root DIR]
 //!
 //! It takes the daemon's place: with a daemon running on the same prefix it
 //! is refused (each service admits one publisher).
@@ -13,16 +13,17 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use daq_ipc::{self as ipc, ConfigText};
+use daq_ipc::replay::ReplayOrigin;
+use daq_ipc::{self as ipc, CONFIG_TEXT_MAX, ConfigText};
 use daq_record::read_recording;
-use tools::cli::{ipc_config, stop_flag};
+use tools::cli::{IpcFlags, ipc_config, stop_flag};
 
 /// Replay a recording on the IPC services.
 #[derive(Debug, Parser)]
 #[command(
     version,
     about = "Republishes a recording on the daemon's IPC services, in the daemon's place, at the recorded pace or faster",
-    long_about = "Republishes a recording on the daemon's IPC services, in the daemon's place, at the recorded pace or faster.\n\n    daq-replay run.mcap [--speed 2] [--ipc-prefix rig/]\n\nThe calibration tool, the monitor and the logger run against it as against a live daemon. With a daemon running on the same prefix it is refused (each service admits one publisher)."
+    long_about = "Republishes a recording on the daemon's IPC services, in the daemon's place, at the recorded pace or faster.\n\n    daq-replay run.mcap [--speed 2] [--ipc-prefix rig/] [--ipc-root DIR]\n\nThe calibration tool, the monitor and the logger run against it as against a live daemon; its configuration is announced marked as a replay, so that a record of it keeps the original run's start and daemon version (docs/recording.md). With a daemon running on the same prefix it is refused (each service admits one publisher)."
 )]
 struct Args {
     /// The recording (MCAP).
@@ -36,9 +37,8 @@ struct Args {
     /// The daemon's configuration file (for its [ipc] settings).
     #[arg(long, short)]
     config: Option<PathBuf>,
-    /// IPC service prefix.
-    #[arg(long)]
-    ipc_prefix: Option<String>,
+    #[command(flatten)]
+    ipc: IpcFlags,
 }
 
 /// How often the publishers look for new subscribers.
@@ -63,6 +63,43 @@ fn check_speed(speed: f64) -> Result<f64, String> {
     )
 }
 
+/// Announces the record's configuration as its daemon did: with its
+/// calibration hash and its daemon's version, marked as a replay of `file`
+/// with the record's start (`daq_ipc::replay`), so that a recorder of the
+/// replay says whose run it holds (docs/recording.md).
+fn announce(
+    services: &ipc::Services,
+    file: &std::path::Path,
+    metadata: &std::collections::BTreeMap<String, String>,
+    text: &str,
+) -> Result<(), String> {
+    // The calibration hash the record was taken with, as the daemon
+    // announced it (hex in the metadata; 0, the defaults', if absent).
+    let hash = metadata
+        .get("calibration_hash")
+        .and_then(|h| u64::from_str_radix(h, 16).ok())
+        .unwrap_or(0);
+    // A record of a replay is replayed as its original: its mark goes,
+    // the original's start (in its metadata) stays.
+    let (_, toml) = ReplayOrigin::split(text);
+    let marked = ReplayOrigin::of(&file.display().to_string(), metadata).mark(toml);
+    if marked.len() > CONFIG_TEXT_MAX {
+        return Err(format!(
+            "{}: its configuration with the replay's mark is {} bytes, more than an announcement holds ({CONFIG_TEXT_MAX})",
+            file.display(),
+            marked.len()
+        ));
+    }
+    let mut announce = Box::new(ConfigText::new(&marked, hash));
+    if let Some(v) = metadata.get("daemon_version") {
+        announce.daemon_version = ipc::to_fixed(v);
+    }
+    if let Ok(sample) = services.config.loan_uninit() {
+        let _ = sample.write_payload(*announce).send();
+    }
+    Ok(())
+}
+
 fn run(args: Args) -> Result<(usize, f64), String> {
     let rec = read_recording(&args.file, false).map_err(|e| e.to_string())?;
     if rec.states.is_empty() {
@@ -71,7 +108,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
             args.file.display()
         ));
     }
-    let ipc_config = ipc_config(args.config.as_deref(), args.ipc_prefix.as_deref())?;
+    let ipc_config = ipc_config(args.config.as_deref(), &args.ipc)?;
     let stop = stop_flag()?;
     let node = ipc::node(&ipc_config, "daq_replay").map_err(|e| e.to_string())?;
     // As fast as it goes, to subscribers it waited for: each gets every
@@ -84,17 +121,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
     let services =
         ipc::Services::create(&node, &ipc_config, delivery).map_err(|e| e.to_string())?;
     if let Some(text) = rec.metadata.get("config") {
-        // The calibration hash the record was taken with, as the daemon
-        // announced it (hex in the metadata; 0, the defaults', if absent).
-        let hash = rec
-            .metadata
-            .get("calibration_hash")
-            .and_then(|h| u64::from_str_radix(h, 16).ok())
-            .unwrap_or(0);
-        let announce = Box::new(ConfigText::new(text, hash));
-        if let Ok(sample) = services.config.loan_uninit() {
-            let _ = sample.write_payload(*announce).send();
-        }
+        announce(&services, &args.file, &rec.metadata, text)?;
     }
     // A subscriber that comes later gets the configuration (history 1)
     // only once the publisher looks for it, as the daemon's relay does.
@@ -160,7 +187,7 @@ fn run(args: Args) -> Result<(usize, f64), String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    if let Err(e) = check_speed(args.speed) {
+    if let Err(e) = check_speed(args.speed).and(args.ipc.check()) {
         eprintln!("daq-replay: {e}");
         return ExitCode::from(2);
     }

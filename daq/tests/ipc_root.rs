@@ -20,7 +20,10 @@ fn daqd(root: Option<&Path>, prefix: &str) -> Child {
     if let Some(root) = root {
         c.arg("--ipc-root").arg(root);
     }
-    c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+    c.stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 fn daqctl(root: Option<&Path>, prefix: &str, args: &[&str]) -> Output {

@@ -11,7 +11,10 @@ use tests::workspace_binary;
 const PROGRAMS: [(&str, &[&str]); 7] = [
     ("daqd", &["--check", "--probe-seconds", "0"]),
     ("daqctl", &["--timeout", "0.3", "status"]),
-    ("daq-log", &["record", "/nonexistent/never.mcap", "--duration", "1"]),
+    (
+        "daq-log",
+        &["record", "/nonexistent/never.mcap", "--duration", "1"],
+    ),
     ("daq-monitor", &["--duration", "0.3"]),
     ("daq-replay", &["/nonexistent/never.mcap"]),
     ("daq-foxglove", &["--duration", "0.2", "--port", "0"]),

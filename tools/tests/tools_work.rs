@@ -223,7 +223,10 @@ fn a_record_of_a_replay_carries_the_original_start_and_says_it_is_a_replay() {
             ("calibration_hash".to_owned(), "00000000000000cd".to_owned()),
             ("daemon_version".to_owned(), "0.0.7".to_owned()),
             ("wall_clock_start".to_owned(), original_start.to_owned()),
-            ("wall_clock_start_unix_s".to_owned(), "1614834367.890".to_owned()),
+            (
+                "wall_clock_start_unix_s".to_owned(),
+                "1614834367.890".to_owned(),
+            ),
         ])),
     );
     let out = temp("record-of-replay.mcap");

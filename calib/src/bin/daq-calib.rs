@@ -24,10 +24,10 @@ use calib::session::{Average, CommandError, INTERRUPTED, Session, check_interrup
 use calib::solver::{Geometry, Placement, Prediction, Readings, Solution, Tare, check_plan, solve};
 use clap::Parser;
 use daq::Config;
-use daq::cli::IpcFlags;
 use daq::calibration_file::{
     CalibrationFile, CellsRecord, MountRecord, PlacementRecord, TareRecord,
 };
+use daq::cli::IpcFlags;
 use daq_ipc::{Command, IpcConfig, command_kind};
 use indicatif::{ProgressBar, ProgressStyle};
 

@@ -73,7 +73,10 @@ mod tests {
     #[test]
     fn a_marked_configuration_reads_back_and_stays_the_same_toml() {
         let metadata = BTreeMap::from([
-            ("wall_clock_start".to_owned(), "2025-01-02T03:04:05.678Z".to_owned()),
+            (
+                "wall_clock_start".to_owned(),
+                "2025-01-02T03:04:05.678Z".to_owned(),
+            ),
             ("config".to_owned(), "not carried".to_owned()),
         ]);
         let origin = ReplayOrigin::of("run.mcap", &metadata);
@@ -87,6 +90,9 @@ mod tests {
         assert_eq!(ReplayOrigin::split(&marked), (Some(origin), toml));
         assert_eq!(ReplayOrigin::split(toml), (None, toml));
         let unreadable = format!("{MARK}{{\n{toml}");
-        assert_eq!(ReplayOrigin::split(&unreadable), (None, unreadable.as_str()));
+        assert_eq!(
+            ReplayOrigin::split(&unreadable),
+            (None, unreadable.as_str())
+        );
     }
 }

@@ -4,10 +4,7 @@
 //! Every program of the workspace resolves the root by [`root_dir`]: the
 //! configured `[ipc] root`, else [`default_root`], `/tmp/iceoryx2-<uid>`,
 //! one per user (docs/ipc.md, N2), and tells iceoryx2 so (its own default,
-//! `/tmp/iceoryx2`, is shared by every user of the machine). Each root gets
-//! its own name prefix for iceoryx2's shared-memory segments
-//! ([`segment_prefix`]): they live in `/dev/shm` whatever the root, so two
-//! roots serving the same service names would otherwise meet there.
+//! `/tmp/iceoryx2`, is shared by every user of the machine).
 //!
 //! Whoever can write the root can create the daemon's services before it
 //! does, with settings of their own, and publish fake ticks beside it (a
@@ -47,25 +44,6 @@ pub fn root_dir(config: &IpcConfig) -> PathBuf {
     } else {
         PathBuf::from(&config.root)
     }
-}
-
-/// The prefix of the names of iceoryx2's shared-memory segments under this
-/// configuration's root: `iox2_`, the 64-bit FNV-1a hash of the root's
-/// path (trailing `/` and doubled `/` dropped) in 16 lower-case hex digits,
-/// and `_`. The segments live in `/dev/shm`, outside the root, named by
-/// this prefix and the service: without it a daemon under a second root
-/// would find the first root's segments of the same services (and be
-/// refused, or refuse the other user's).
-pub fn segment_prefix(config: &IpcConfig) -> String {
-    let root: PathBuf = root_dir(config).components().collect();
-    let hash = root
-        .as_os_str()
-        .as_encoded_bytes()
-        .iter()
-        .fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-        });
-    format!("iox2_{hash:016x}_")
 }
 
 /// Service files looked at, at most (a root holds a few dozen).
@@ -201,23 +179,17 @@ mod tests {
     use std::os::unix::fs::PermissionsExt;
 
     #[test]
-    fn the_default_root_is_this_users_and_each_root_has_its_own_segments() {
+    fn the_default_root_is_this_users_and_a_configured_one_is_taken_as_given() {
         let me = IpcConfig::default();
-        assert_eq!(root_dir(&me), PathBuf::from(format!("/tmp/iceoryx2-{}", euid())));
+        assert_eq!(
+            root_dir(&me),
+            PathBuf::from(format!("/tmp/iceoryx2-{}", euid()))
+        );
         let other = IpcConfig {
             root: "/run/daqd/iceoryx2".into(),
             ..IpcConfig::default()
         };
         assert_eq!(root_dir(&other), PathBuf::from("/run/daqd/iceoryx2"));
-        assert_ne!(segment_prefix(&me), segment_prefix(&other));
-        // The same folder however spelt.
-        let slashed = IpcConfig {
-            root: "/run//daqd/iceoryx2/".into(),
-            ..IpcConfig::default()
-        };
-        assert_eq!(segment_prefix(&slashed), segment_prefix(&other));
-        // FNV-1a 64 of "/run/daqd/iceoryx2", as docs/ipc.md's Python computes it.
-        assert_eq!(segment_prefix(&other), "iox2_1eb64e1709402304_");
     }
 
     #[test]

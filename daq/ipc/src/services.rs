@@ -236,15 +236,12 @@ fn name(config: &IpcConfig, leaf: &str) -> Result<ServiceName, IpcError> {
 pub fn node(config: &IpcConfig, node_name: &str) -> Result<Node<ipc::Service>, IpcError> {
     set_log_level(LogLevel::Error);
     let mut ice = Config::global_config().clone();
-    // Always told: iceoryx2's own default root is every user's, and its
-    // segments' names in /dev/shm are this root's own.
+    // Always told: iceoryx2's own default root (and an iceoryx2.toml's)
+    // is every user's, ours is this user's.
     let root_dir = super::root::root_dir(config);
     let root = Path::new(root_dir.as_os_str().as_encoded_bytes())
         .map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
     ice.global.set_root_path(&root);
-    let prefix = super::root::segment_prefix(config);
-    ice.global.prefix =
-        FileName::new(prefix.as_bytes()).map_err(|e| fail("ipc.root")(format!("{e:?}")))?;
     let node_name = NodeName::new(node_name).map_err(|e| fail("node name")(format!("{e:?}")))?;
     let node = NodeBuilder::new()
         .name(&node_name)

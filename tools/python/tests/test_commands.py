@@ -3,6 +3,7 @@ in timer pacing; the errors without a daemon or with a bad prefix."""
 
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
@@ -116,3 +117,11 @@ def test_a_wrong_prefix_finds_no_daemon(timer_daemon):
         other.gains("joint", 0.05, 0.003)
     with pytest.raises(br.NoDaemonError):
         other.disarm()
+
+
+def test_the_default_root_is_this_users_the_one_daqd_takes_without_a_flag(timer_daemon):
+    # docs/ipc.md N2: /tmp/iceoryx2-<uid>; timer_daemon runs daqd without --ipc-root.
+    rig = br.Rig(timer_daemon.prefix)
+    assert rig.root_dir == f"/tmp/iceoryx2-{os.geteuid()}"
+    assert rig.status().state_name in br.STATES
+    assert br.Rig(root="/run/daqd/iceoryx2").root_dir == "/run/daqd/iceoryx2"

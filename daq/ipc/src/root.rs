@@ -1,5 +1,10 @@
-//! The iceoryx2 root folder: whether the daemon may trust it, and why a
-//! tool cannot use it.
+//! The iceoryx2 root folder: which one (the same rule in every program),
+//! whether the daemon may trust it, and why a tool cannot use it.
+//!
+//! Every program of the workspace resolves the root by [`root_dir`]: the
+//! configured `[ipc] root`, else [`default_root`], `/tmp/iceoryx2-<uid>`,
+//! one per user (docs/ipc.md, N2), and tells iceoryx2 so (its own default,
+//! `/tmp/iceoryx2`, is shared by every user of the machine).
 //!
 //! Whoever can write the root can create the daemon's services before it
 //! does, with settings of their own, and publish fake ticks beside it (a
@@ -16,10 +21,30 @@
 //! the key to change, instead of iceoryx2's `InternalError`.
 
 use std::os::unix::fs::MetadataExt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::IpcConfig;
-use super::stop::root_dir;
+
+/// The default root's name before the user's id: `/tmp/iceoryx2-<uid>`.
+pub const DEFAULT_ROOT_STEM: &str = "/tmp/iceoryx2-";
+
+/// The iceoryx2 root when `[ipc] root` is empty: `/tmp/iceoryx2-<uid>`,
+/// the effective user's. It depends on the user alone (not on the
+/// session's environment), so every program that user runs, from a
+/// terminal, over ssh, from cron or under `sudo -u`, finds the same one.
+pub fn default_root() -> PathBuf {
+    PathBuf::from(format!("{DEFAULT_ROOT_STEM}{}", euid()))
+}
+
+/// The iceoryx2 root this configuration uses: `[ipc] root`, else
+/// [`default_root`].
+pub fn root_dir(config: &IpcConfig) -> PathBuf {
+    if config.root.is_empty() {
+        default_root()
+    } else {
+        PathBuf::from(&config.root)
+    }
+}
 
 /// Service files looked at, at most (a root holds a few dozen).
 const FILES_CHECKED: usize = 10_000;
@@ -152,6 +177,20 @@ pub fn explain(config: &IpcConfig, reason: &str) -> String {
 mod tests {
     use super::*;
     use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn the_default_root_is_this_users_and_a_configured_one_is_taken_as_given() {
+        let me = IpcConfig::default();
+        assert_eq!(
+            root_dir(&me),
+            PathBuf::from(format!("/tmp/iceoryx2-{}", euid()))
+        );
+        let other = IpcConfig {
+            root: "/run/daqd/iceoryx2".into(),
+            ..IpcConfig::default()
+        };
+        assert_eq!(root_dir(&other), PathBuf::from("/run/daqd/iceoryx2"));
+    }
 
     #[test]
     fn a_root_others_may_write_is_refused_and_ones_own_is_trusted() {

@@ -9,3 +9,4 @@ pub mod monitor;
 pub mod plot;
 pub mod report;
 pub mod resim;
+pub mod whole;

@@ -10,11 +10,18 @@ use std::sync::Once;
 
 use daq_ipc::{TickState, flags};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::annotate::{Mark, MarkKind};
+use crate::whole::partial_name;
+
+pub mod axis;
+pub mod labels;
+
+use labels::Rect;
 
 /// DejaVu Sans (see `assets/DejaVuSans-LICENSE.txt`): bundled so that no
 /// system font library is needed.
@@ -43,9 +50,6 @@ pub struct Figure<'a> {
     pub marks: &'a [Mark],
 }
 
-/// At most this many marks are labelled (all are drawn).
-const LABELLED_MARKS: usize = 40;
-
 /// A mark's colour.
 fn mark_color(kind: MarkKind) -> RGBColor {
     match kind {
@@ -72,22 +76,6 @@ fn series(
         .collect()
 }
 
-fn range(all: &[&[(f64, f64)]], floor: f64) -> (f64, f64) {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for s in all {
-        for (_, v) in s.iter() {
-            lo = lo.min(*v);
-            hi = hi.max(*v);
-        }
-    }
-    if !lo.is_finite() {
-        return (-floor, floor);
-    }
-    let pad = ((hi - lo) * 0.08).max(floor);
-    (lo - pad, hi + pad)
-}
-
 type Area<'a, DB> = DrawingArea<DB, Shift>;
 
 /// One line of a panel: its legend, colour and points.
@@ -112,7 +100,9 @@ fn panel<DB: DrawingBackend>(
     let mut all: Vec<&[(f64, f64)]> = lines.iter().map(|l| l.2).collect();
     let extra_points: Vec<(f64, f64)> = extra_y.iter().map(|y| (0.0, *y)).collect();
     all.push(&extra_points);
-    let (lo, hi) = range(&all, 1e-6);
+    let (lo, hi) = axis::value_range(&all, 1e-3);
+    let decimals = axis::tick_decimals(&axis::ticks(lo, hi));
+    let y_format = |v: &f64| axis::tick_label(*v, decimals);
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 20))
         .margin(8)
@@ -124,6 +114,8 @@ fn panel<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("t [s]")
         .y_desc(y_label)
+        .y_labels(axis::Y_LABELS)
+        .y_label_formatter(&y_format)
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -159,32 +151,8 @@ fn panel<DB: DrawingBackend>(
             .map_err(|e| e.to_string())?;
     }
     if marks.labelled {
-        // Labels in four rows from the top, so that marks close together
-        // (arming, then balancing 0.2 s later) do not write over each
-        // other.
-        let rows = 4;
-        let step = (hi - lo) / 14.0;
-        for (i, mark) in marks.marks.iter().take(LABELLED_MARKS).enumerate() {
-            // A label near the right edge ends at its line, under the
-            // legend (upper right: a row a line of it, and its frame).
-            let (anchor, below) = if mark.t_s > 0.7 * t_end {
-                (HPos::Right, lines.len() as f64 + 1.0)
-            } else {
-                (HPos::Left, 0.0)
-            };
-            let y = hi - step * (0.3 + below + (i % rows) as f64);
-            let style = ("sans-serif", 14)
-                .into_font()
-                .color(&mark_color(mark.kind))
-                .pos(Pos::new(anchor, VPos::Top));
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    format!(" {} ", mark.label),
-                    (mark.t_s, y),
-                    style,
-                )))
-                .map_err(|e| e.to_string())?;
-        }
+        let legends: Vec<&str> = lines.iter().map(|l| l.0).collect();
+        draw_labels(area, &chart, marks.marks, &legends)?;
     }
     chart
         .configure_series_labels()
@@ -194,6 +162,91 @@ fn panel<DB: DrawingBackend>(
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(|e| e.to_string())
+}
+
+/// The font of the marks' labels and of the legend.
+const LABEL_FONT: (&str, u32) = ("sans-serif", 14);
+
+/// The legend's box in the panel (`SeriesLabelPosition::UpperRight`, as
+/// plotters lays it out: its lines at 1.25 times the font size, a 30 px
+/// sample of each line, 10 px margins, 5 px from the corner), with a few
+/// pixels to spare, relative to `area`.
+fn legend_box<DB: DrawingBackend>(area: &Area<'_, DB>, plot: Rect, legends: &[&str]) -> Rect {
+    let font = TextStyle::from(LABEL_FONT.into_font());
+    let widest = legends
+        .iter()
+        .filter_map(|l| area.estimate_text_size(l, &font).ok())
+        .map(|(w, _)| w as i32)
+        .max()
+        .unwrap_or(0);
+    let w = widest + 30 + 20 + 4;
+    let h = (legends.len() as f64 * f64::from(LABEL_FONT.1) * 1.25).ceil() as i32 + 20 + 4;
+    Rect {
+        x0: plot.x1 - 5 - w,
+        y0: plot.y0,
+        x1: plot.x1,
+        y1: plot.y0 + 5 + h,
+    }
+}
+
+/// Writes the marks' labels in the first panel, each beside its line and
+/// staggered in rows so that none overlaps another or the legend
+/// ([`labels::layout`]); the labels that find no row are counted in one
+/// line at the panel's bottom left.
+fn draw_labels<DB: DrawingBackend>(
+    area: &Area<'_, DB>,
+    chart: &ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    marks: &[Mark],
+    legends: &[&str],
+) -> Result<(), String> {
+    let (base_x, base_y) = area.get_base_pixel();
+    let (xr, yr) = chart.plotting_area().get_pixel_range();
+    let plot = Rect {
+        x0: xr.start - base_x,
+        y0: yr.start - base_y,
+        x1: xr.end - base_x,
+        y1: yr.end - base_y,
+    };
+    let font = TextStyle::from(LABEL_FONT.into_font());
+    let texts: Vec<String> = marks.iter().map(|m| format!(" {} ", m.label)).collect();
+    let sizes: Vec<(i32, i32)> = texts
+        .iter()
+        .map(|t| {
+            let (w, h) = area.estimate_text_size(t, &font).unwrap_or((0, 0));
+            (w as i32, h as i32)
+        })
+        .collect();
+    let xs: Vec<i32> = marks
+        .iter()
+        .map(|m| chart.backend_coord(&(m.t_s, 0.0)).0 - base_x)
+        .collect();
+    let boxes = labels::layout(&xs, &sizes, plot, &[legend_box(area, plot, legends)]);
+    for ((mark, text), found) in marks.iter().zip(&texts).zip(&boxes) {
+        if let Some(b) = found {
+            let color = mark_color(mark.kind);
+            // A pale backing, so a label over a trace still reads.
+            area.draw(&Rectangle::new(
+                [(b.x0, b.y0), (b.x1, b.y1)],
+                WHITE.mix(0.75).filled(),
+            ))
+            .map_err(|e| e.to_string())?;
+            let style = font.color(&color).pos(Pos::new(HPos::Left, VPos::Top));
+            area.draw(&Text::new(text.as_str(), (b.x0, b.y0), style))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    let left_out = boxes.iter().filter(|b| b.is_none()).count();
+    if left_out > 0 {
+        let style = font.color(&BLACK).pos(Pos::new(HPos::Left, VPos::Bottom));
+        let text = format!(" {left_out} marks too close to label (their lines are drawn) ");
+        area.draw(&Text::new(
+            text,
+            (plot.x0 + labels::GAP, plot.y1 - labels::GAP),
+            style,
+        ))
+        .map_err(|e| e.to_string())?;
+    }
+    Ok(())
 }
 
 fn draw<DB: DrawingBackend>(root: &Area<'_, DB>, fig: &Figure<'_>) -> Result<(), String> {
@@ -304,15 +357,6 @@ pub fn format_of(path: &Path) -> Result<Format, String> {
     }
 }
 
-/// The name a figure is written under before it is renamed to `path`:
-/// `.NAME.part` beside it.
-fn partial_name(path: &Path) -> std::path::PathBuf {
-    let name = path
-        .file_name()
-        .map_or_else(|| "figure".into(), |n| n.to_string_lossy().into_owned());
-    path.with_file_name(format!(".{name}.part"))
-}
-
 /// Draws `fig` into `path`, PNG or SVG by its extension ([`format_of`]):
 /// drawn in memory, then written, so that a write that fails (a full
 /// disk, a read-only folder) is said as the system says it. It is written
@@ -321,14 +365,12 @@ fn partial_name(path: &Path) -> std::path::PathBuf {
 pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
     let format = format_of(path)?;
     let part = partial_name(path);
-    let written = draw_into(&part, format, fig, path).and_then(|()| {
-        std::fs::rename(&part, path)
-            .map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
-    });
-    if written.is_err() {
-        let _ = std::fs::remove_file(&part);
-    }
-    written
+    draw_into(&part, format, fig, path)
+        .inspect_err(|_| crate::whole::discard(path))
+        .and_then(|()| {
+            crate::whole::commit(path)
+                .map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
+        })
 }
 
 /// Draws `fig` in memory and writes it to `file`; `path`, the figure's

@@ -18,13 +18,14 @@ use daq_record::{Recorder, Split};
 use tools::csv;
 use tools::plot::{Figure, draw_file};
 use tools::report::{ScenarioReport, to_json, to_markdown};
+use tools::whole::{self, Interrupt, partial_name};
 
 /// Play the paper's experiments on the simulated rig.
 #[derive(Debug, Parser)]
 #[command(
     version,
     about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures",
-    long_about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures.\n\nEach scenario's CSV has the columns of docs/recording.md's \"CSV columns\"; summary.json and summary.md set the simulation beside the paper, with why they differ. Exit 0 when every check passes, 1 when one fails, 2 when a run cannot be made."
+    long_about = "Plays the paper's experiments E1-E3 on the simulated rig in lockstep and writes, per scenario, a CSV trace, an MCAP record, a figure and a summary beside the paper's figures.\n\nEach scenario's CSV has the columns of docs/recording.md's \"CSV columns\"; summary.json and summary.md set the simulation beside the paper, with why they differ. Every file is written under a temporary name (.NAME.part) and renamed when whole. Exit 0 when every check passes, 1 when one fails, 2 when a run cannot be made; on SIGINT (130) or SIGTERM (143) it finishes the file it is writing (a figure, a summary) or removes the scenario it is running, and says which files it kept."
 )]
 struct Args {
     /// Which experiment: e1, e2, e3 or all.
@@ -43,13 +44,30 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(all_pass) => {
-            if all_pass {
-                ExitCode::SUCCESS
+    let args = Args::parse();
+    let interrupt = match Interrupt::install() {
+        Ok(i) => i,
+        Err(e) => {
+            eprintln!("daq-experiment: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut kept = Vec::new();
+    match run(&args, &interrupt, &mut kept) {
+        Ok(Ended::Done { all_pass: true }) => ExitCode::SUCCESS,
+        Ok(Ended::Done { all_pass: false }) => ExitCode::from(1),
+        Ok(Ended::Interrupted { during }) => {
+            let (signal, code) = interrupt.signal().unwrap_or(("a signal", 130));
+            let kept = if kept.is_empty() {
+                "nothing".to_owned()
             } else {
-                ExitCode::from(1)
-            }
+                kept.iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            eprintln!("daq-experiment: {signal} while {during}; kept {kept}");
+            ExitCode::from(code)
         }
         Err(e) => {
             eprintln!("daq-experiment: {e:#}");
@@ -58,7 +76,18 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(args: Args) -> anyhow::Result<bool> {
+/// How a run ended, when no error stopped it.
+enum Ended {
+    /// Every chosen scenario ran; whether every check passed.
+    Done { all_pass: bool },
+    /// SIGINT or SIGTERM came; what was being done then, and what became
+    /// of its file ("running e2: its partial CSV and record removed").
+    Interrupted { during: String },
+}
+
+/// Runs the chosen scenarios, adding each file to `kept` once it is whole
+/// under its name; an interrupt ends the run at the next file boundary.
+fn run(args: &Args, interrupt: &Interrupt, kept: &mut Vec<PathBuf>) -> anyhow::Result<Ended> {
     let base = match &args.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
@@ -66,15 +95,41 @@ fn run(args: Args) -> anyhow::Result<bool> {
     let chosen = chosen(&args.scenario)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the folder", args.out.display()))?;
-    refuse_existing(&args, &chosen)?;
+    refuse_existing(args, &chosen)?;
     let mut runs = Vec::new();
     for e in chosen {
-        let (states, summary) = record_scenario(&e, &base, &args.out)?;
-        let report = report_scenario(&e, &e.configure(&base), &states, summary, &args.out)?;
+        let Some((states, summary)) = record_scenario(&e, &base, &args.out, interrupt, kept)?
+        else {
+            return Ok(Ended::Interrupted {
+                during: format!("running {}: its partial CSV and record removed", e.name),
+            });
+        };
+        if interrupt.signal().is_some() {
+            return Ok(Ended::Interrupted {
+                during: format!("writing {}'s CSV and record: finished them", e.name),
+            });
+        }
+        let report = report_scenario(&e, &e.configure(&base), &states, summary, &args.out, kept)?;
         runs.push((e, report));
+        if interrupt.signal().is_some() {
+            return Ok(Ended::Interrupted {
+                during: format!(
+                    "drawing {}: finished it",
+                    kept.last()
+                        .map_or(String::new(), |p| p.display().to_string())
+                ),
+            });
+        }
     }
-    write_summaries(&args.out, &runs)?;
-    Ok(runs.iter().all(|(_, r)| r.checks.iter().all(|c| c.pass)))
+    write_summaries(&args.out, &runs, kept)?;
+    if interrupt.signal().is_some() {
+        return Ok(Ended::Interrupted {
+            during: "writing the summaries: finished them".to_owned(),
+        });
+    }
+    Ok(Ended::Done {
+        all_pass: runs.iter().all(|(_, r)| r.checks.iter().all(|c| c.pass)),
+    })
 }
 
 /// The experiments `scenario` names (e1, e2, e3 or all).
@@ -105,30 +160,66 @@ fn refuse_existing(args: &Args, chosen: &[Experiment]) -> anyhow::Result<()> {
 }
 
 /// Runs `e` on `base` in lockstep, writing its CSV and its MCAP record
-/// into `out`; returns its ticks and figures.
+/// into `out` under their partial names, then renamed (and added to
+/// `kept`); returns its ticks and figures, or `None` when an interrupt
+/// came during the run (its partial files removed).
 fn record_scenario(
     e: &Experiment,
     base: &Config,
     out: &Path,
-) -> anyhow::Result<(Vec<TickState>, Summary)> {
+    interrupt: &Interrupt,
+    kept: &mut Vec<PathBuf>,
+) -> anyhow::Result<Option<(Vec<TickState>, Summary)>> {
     let csv_path = out.join(format!("{}.csv", e.name));
     let mcap_path = out.join(format!("{}.mcap", e.name));
+    // Partial files a killed run left are this program's own.
+    whole::discard(&csv_path);
+    whole::discard(&mcap_path);
+    let written = write_scenario(e, base, &csv_path, &mcap_path, interrupt);
+    let done = matches!(written, Ok(Some(_)));
+    if !done {
+        whole::discard(&csv_path);
+        whole::discard(&mcap_path);
+        return written;
+    }
+    // The record replaces an earlier one (asked for with --overwrite,
+    // checked before) only now that it is whole.
+    for path in [&csv_path, &mcap_path] {
+        whole::commit(path).with_context(|| format!("{}: cannot write", path.display()))?;
+        kept.push(path.clone());
+    }
+    written
+}
+
+/// [`record_scenario`]'s run, into the partial names of `csv_path` and
+/// `mcap_path`; `None` when interrupted (the run then writes no more).
+fn write_scenario(
+    e: &Experiment,
+    base: &Config,
+    csv_path: &Path,
+    mcap_path: &Path,
+    interrupt: &Interrupt,
+) -> anyhow::Result<Option<(Vec<TickState>, Summary)>> {
+    let csv_part = partial_name(csv_path);
     let mut csv_out = BufWriter::new(
-        File::create(&csv_path)
+        File::create(&csv_part)
             .with_context(|| format!("{}: cannot create", csv_path.display()))?,
     );
     csv::write_header(&mut csv_out)?;
-    // Asked for with --overwrite (checked before).
-    if mcap_path.exists() {
-        std::fs::remove_file(&mcap_path)
-            .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
-    }
-    let mut recorder = Recorder::create(&mcap_path, Split::default())?;
+    let mut recorder = Recorder::create(&partial_name(mcap_path), Split::default())
+        .with_context(|| format!("{}: cannot create", mcap_path.display()))?;
     let config = e.configure(base);
     recorder.set_metadata(metadata(e, &config))?;
     let mut states = Vec::new();
     let mut failure: Option<anyhow::Error> = None;
+    let mut stopped = false;
     let summary = e.run(base, |t| {
+        // An interrupt: the rest of the run is not written (it is
+        // removed), and runs out quickly.
+        stopped = stopped || interrupt.signal().is_some();
+        if stopped {
+            return;
+        }
         let s = t.state;
         if failure.is_none() {
             failure = csv::write_row(&mut csv_out, &s, 0)
@@ -142,6 +233,9 @@ fn record_scenario(
     })?;
     if let Some(err) = failure {
         return Err(err);
+    }
+    if stopped {
+        return Ok(None);
     }
     csv_out
         .flush()
@@ -162,7 +256,7 @@ fn record_scenario(
         })?;
     }
     recorder.finish()?;
-    Ok((states, summary))
+    Ok(Some((states, summary)))
 }
 
 /// The record's metadata: the configuration run, its calibration, the
@@ -190,6 +284,7 @@ fn report_scenario(
     states: &[TickState],
     summary: Summary,
     out: &Path,
+    kept: &mut Vec<PathBuf>,
 ) -> anyhow::Result<ScenarioReport> {
     let png_path = out.join(format!("{}.png", e.name));
     let title = format!(
@@ -208,6 +303,7 @@ fn report_scenario(
         },
     )
     .map_err(anyhow::Error::msg)?;
+    kept.push(png_path);
     let checks = e.checks(&summary);
     let verdict = if checks.iter().all(|c| c.pass) {
         "reproduced"
@@ -227,17 +323,21 @@ fn report_scenario(
 }
 
 /// summary.json and summary.md beside the paper's figures.
-fn write_summaries(out: &Path, runs: &[(Experiment, ScenarioReport)]) -> anyhow::Result<()> {
+fn write_summaries(
+    out: &Path,
+    runs: &[(Experiment, ScenarioReport)],
+    kept: &mut Vec<PathBuf>,
+) -> anyhow::Result<()> {
     let by_name: BTreeMap<String, ScenarioReport> = runs
         .iter()
         .map(|(e, r)| (e.name.to_owned(), r.clone()))
         .collect();
     let json_path = out.join("summary.json");
-    std::fs::write(&json_path, to_json(&by_name))
-        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    whole::write(&json_path, to_json(&by_name)).map_err(anyhow::Error::msg)?;
+    kept.push(json_path.clone());
     let md_path = out.join("summary.md");
-    std::fs::write(&md_path, to_markdown(runs))
-        .with_context(|| format!("{}: cannot write", md_path.display()))?;
+    whole::write(&md_path, to_markdown(runs)).map_err(anyhow::Error::msg)?;
+    kept.push(md_path.clone());
     println!("wrote {} and {}", json_path.display(), md_path.display());
     Ok(())
 }

@@ -727,3 +727,139 @@ fn a_flood_of_subscriptions_is_summarised_in_the_bridges_log() {
     };
     assert!(counted("unsubscri") >= 5000, "{lines:?}");
 }
+
+/// A client of the Foxglove protocol on a bare TCP socket: it upgrades,
+/// reads the bridge's advertisements, subscribes to every channel, and
+/// then never reads again.
+fn never_reading_client(port: u16) -> std::net::TcpStream {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    write!(
+        s,
+        "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    )
+    .unwrap();
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 65536];
+    let mut fill = |s: &mut std::net::TcpStream, buf: &mut Vec<u8>| match s.read(&mut chunk) {
+        Ok(0) => panic!("the bridge closed the connection during the handshake"),
+        Ok(n) => {
+            buf.extend_from_slice(&chunk[..n]);
+            true
+        }
+        Err(_) => false, // the read timeout: nothing more came
+    };
+    while !buf.windows(4).any(|w| w == b"\r\n\r\n") {
+        fill(&mut s, &mut buf);
+    }
+    let end = buf.windows(4).position(|w| w == b"\r\n\r\n").unwrap() + 4;
+    assert!(
+        buf.starts_with(b"HTTP/1.1 101"),
+        "{}",
+        String::from_utf8_lossy(&buf[..end])
+    );
+    buf.drain(..end);
+    // Server frames (unmasked): the advertisements first; after the first,
+    // whatever else comes within half a second.
+    let mut channels = Vec::new();
+    loop {
+        let frame = (buf.len() >= 2).then(|| {
+            let (len, at): (usize, usize) = match buf[1] & 0x7f {
+                126 if buf.len() >= 4 => (u16::from_be_bytes([buf[2], buf[3]]) as usize, 4),
+                127 if buf.len() >= 10 => (
+                    u64::from_be_bytes(buf[2..10].try_into().unwrap()) as usize,
+                    10,
+                ),
+                n if n < 126 => (n as usize, 2),
+                _ => (usize::MAX, 0),
+            };
+            (buf.len() >= at.saturating_add(len)).then_some((buf[0] & 0x0f, at, len))
+        });
+        match frame.flatten() {
+            Some((op, at, len)) => {
+                if op == 1 {
+                    let msg: Value = serde_json::from_slice(&buf[at..at + len]).unwrap();
+                    if msg["op"] == "advertise" {
+                        let ids = msg["channels"].as_array().unwrap().iter();
+                        channels.extend(ids.map(|c| c["id"].as_u64().unwrap()));
+                        s.set_read_timeout(Some(std::time::Duration::from_millis(500)))
+                            .unwrap();
+                    }
+                }
+                buf.drain(..at + len);
+            }
+            None => {
+                if !fill(&mut s, &mut buf) {
+                    break;
+                }
+            }
+        }
+    }
+    assert!(!channels.is_empty(), "no channel advertised");
+    let subscriptions: Vec<Value> = channels
+        .iter()
+        .enumerate()
+        .map(|(i, c)| serde_json::json!({"id": i + 1, "channelId": c}))
+        .collect();
+    let text = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string();
+    // A client frame: text, masked (with a zero mask: the payload as is).
+    let mut frame = vec![0x81u8];
+    match text.len() {
+        n if n < 126 => frame.push(0x80 | n as u8),
+        n => {
+            frame.push(0x80 | 126);
+            frame.extend_from_slice(&(n as u16).to_be_bytes());
+        }
+    }
+    frame.extend_from_slice(&[0, 0, 0, 0]);
+    frame.extend_from_slice(text.as_bytes());
+    s.write_all(&frame).unwrap();
+    s
+}
+
+/// The TCP state of `s` (TCP_INFO's first byte: 1 is established).
+fn tcp_state(s: &std::net::TcpStream) -> u8 {
+    use std::os::fd::AsRawFd;
+    let mut info = [0u8; 256];
+    let mut len = info.len() as libc::socklen_t;
+    // SAFETY: getsockopt(2) writes at most `len` bytes into `info`.
+    let asked = unsafe {
+        libc::getsockopt(
+            s.as_raw_fd(),
+            libc::IPPROTO_TCP,
+            libc::TCP_INFO,
+            info.as_mut_ptr().cast(),
+            &raw mut len,
+        )
+    };
+    assert_eq!(asked, 0, "TCP_INFO");
+    info[0]
+}
+
+#[test]
+fn a_client_that_never_reads_is_closed_and_its_outbox_freed() {
+    let prefix = unique_prefix("foxglove-idle");
+    let log = BridgeLog::new(&prefix);
+    let _daemon = daemon(&prefix);
+    let (_bridge, port) = bridge(&prefix, &[], &log);
+    let idle = never_reading_client(port);
+    let me = idle.local_addr().unwrap().to_string();
+    // Its outbox fills in a second, its socket buffers soon after; the
+    // bridge closes it once it has acknowledged nothing for STALL_LIMIT
+    // (10 s). Looked at every half second; the bridge's own --duration
+    // (120 s) is the guard against waiting for ever.
+    let closed = (0..240).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        tcp_state(&idle) != 1
+    });
+    let said = bridge_log(&log);
+    assert!(closed, "still connected after 120 s: {said}");
+    assert!(
+        said.contains(&format!(
+            "closed the connection of {me}: it read nothing for 10 s"
+        )),
+        "{said}"
+    );
+}

@@ -42,7 +42,8 @@ struct Args {
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
     /// Messages each client's outbox holds before the oldest are dropped (16 to 65536): what a
-    /// client that stops reading costs the bridge, about 0.6 kB each.
+    /// client that stops reading costs the bridge, about 0.6 kB each, until it is closed (10 s
+    /// without acknowledging anything).
     #[arg(long, value_name = "N", default_value_t = bridge::CLIENT_BACKLOG)]
     client_backlog: usize,
 }

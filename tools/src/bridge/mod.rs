@@ -12,12 +12,14 @@
 //! Neither a slow browser nor a slow server side ever stalls the
 //! subscriber: what is lost is counted where it is lost ([`BridgeStats`],
 //! published on `daq-foxglove/stats`), and a client sees its own losses as
-//! gaps in `rig/state`'s `seq`.
+//! gaps in `rig/state`'s `seq`. A client that stops reading altogether is
+//! closed after [`stalled::STALL_LIMIT`], its outbox freed.
 
 pub mod commands;
 pub mod nodelay;
 pub mod outlet;
 pub mod ring;
+pub mod stalled;
 
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -35,10 +37,12 @@ use ring::Ring;
 /// Messages the ring holds: 4 s of ticks at 1 kHz.
 pub const RING_CAPACITY: usize = 4096;
 /// Messages each client's outbox in the SDK holds before it drops the
-/// oldest, unless `--client-backlog` says otherwise (the SDK's default is
-/// 1024, one second of ticks). A client that stops reading holds this
-/// many messages in the bridge (about 0.6 kB each: 2.6 MB at 4096).
-pub const CLIENT_BACKLOG: usize = 4096;
+/// oldest, unless `--client-backlog` says otherwise: the SDK's default,
+/// one second of ticks, behind the kernel's socket buffers (which hold
+/// several seconds more for a client that pauses). A client that stops
+/// reading holds this many messages in the bridge (about 0.6 kB each) until
+/// it is closed ([`stalled::STALL_LIMIT`]).
+pub const CLIENT_BACKLOG: usize = 1024;
 
 /// What the bridge serves, and where.
 #[derive(Debug, Clone)]
@@ -79,6 +83,7 @@ struct Counts {
     unsubscribed: Summary,
     connected: Summary,
     left: Summary,
+    closed: Summary,
 }
 
 impl Default for Counts {
@@ -92,6 +97,7 @@ impl Default for Counts {
             unsubscribed: Summary::new("unsubscriptions"),
             connected: Summary::new("connections"),
             left: Summary::new("departures"),
+            closed: Summary::new("stalled clients closed"),
         }
     }
 }
@@ -218,10 +224,14 @@ fn serve(
     mut outlet: Outlet,
     counts: &Counts,
     gate: Option<&commands::Gate>,
+    port: u16,
 ) -> BridgeStats {
     let mut batch = Vec::with_capacity(RING_CAPACITY);
     let mut latest_ns = None;
     let mut reported = Instant::now();
+    let mut watched = Instant::now();
+    let mut watch = stalled::StallWatch::new();
+    let mut trim = false;
     while ring.drain_into(&mut batch, Duration::from_millis(100)) {
         for message in batch.drain(..) {
             match message {
@@ -250,6 +260,17 @@ fn serve(
         outlet.counts.missed_by_subscriber = counts.missed_by_subscriber.load(Ordering::Relaxed);
         outlet.counts.dropped_by_ring = ring.dropped();
         outlet.counts.clients = counts.clients.load(Ordering::Relaxed);
+        if watched.elapsed() >= Duration::from_secs(1) {
+            watched = Instant::now();
+            if trim {
+                // The clients closed a second ago are gone by now: give
+                // their outboxes' memory back to the system (glibc keeps
+                // freed memory otherwise).
+                // SAFETY: malloc_trim(3) only releases free heap memory.
+                unsafe { libc::malloc_trim(0) };
+            }
+            trim = close_stalled(port, &mut watch, watched, counts, &mut outlet.counts) > 0;
+        }
         if reported.elapsed() >= Duration::from_secs(1)
             && let Some(t) = latest_ns
         {
@@ -260,12 +281,44 @@ fn serve(
                 &counts.unsubscribed,
                 &counts.connected,
                 &counts.left,
+                &counts.closed,
             ] {
                 say(summary.flush(reported));
             }
         }
     }
     outlet.counts
+}
+
+/// Closes the connections on `port` that have acknowledged nothing of
+/// what waits for them for [`stalled::STALL_LIMIT`], saying so (at most a
+/// line a second) and counting them; how many it closed.
+fn close_stalled(
+    port: u16,
+    watch: &mut stalled::StallWatch<stalled::Connection>,
+    now: Instant,
+    counts: &Counts,
+    stats: &mut BridgeStats,
+) -> usize {
+    let samples = stalled::connections(port);
+    let stalled = watch.stalled(now, &samples, stalled::STALL_LIMIT);
+    for (fd, peer) in &stalled {
+        let (fd, peer) = (*fd, peer);
+        let waiting = samples
+            .iter()
+            .find(|(c, _)| c.0 == fd && &c.1 == peer)
+            .map_or(0, |(_, s)| s.unsent);
+        stalled::close(fd);
+        stats.closed_stalled_clients += 1;
+        say(counts.closed.note(
+            now,
+            format!(
+                "closed the connection of {peer}: it read nothing for {} s ({waiting} bytes waiting in its socket, its outbox full)",
+                stalled::STALL_LIMIT.as_secs()
+            ),
+        ));
+    }
+    stalled.len()
 }
 
 /// The URL a client opens: `ws://127.0.0.1:8765`, `ws://[::1]:8765`.
@@ -323,9 +376,10 @@ pub fn run(
         let ring = Arc::clone(&ring);
         let counts = Arc::clone(&counts);
         let gate = gate.clone();
+        let port = handle.port();
         std::thread::Builder::new()
             .name("daq-foxglove-serve".into())
-            .spawn(move || serve(&ring, outlet, &counts, gate.as_deref()))
+            .spawn(move || serve(&ring, outlet, &counts, gate.as_deref(), port))
             .map_err(|e| format!("cannot start the server side: {e}"))?
     };
 
@@ -370,6 +424,10 @@ pub fn run(
     let stats = server_side
         .join()
         .map_err(|_| "the server side panicked".to_owned())?;
+    let stuck = stalled::close_stuck(handle.port(), Duration::from_millis(500));
+    if stuck > 0 {
+        eprintln!("daq-foxglove: closed {stuck} clients that read nothing, to stop");
+    }
     handle.stop().wait_blocking();
     Ok(stats)
 }

@@ -12,8 +12,8 @@
 
 use std::mem::{size_of, zeroed};
 
-/// The local port of socket `fd`, if it is a listening TCP socket.
-fn listening_port(fd: i32) -> Option<u16> {
+/// The local port of socket `fd`, if it is a TCP (or any IP) socket.
+pub(crate) fn local_port(fd: i32) -> Option<u16> {
     // SAFETY: an all-zero sockaddr_storage is a valid value to be written.
     let mut addr: libc::sockaddr_storage = unsafe { zeroed() };
     let mut len = size_of::<libc::sockaddr_storage>() as libc::socklen_t;
@@ -36,6 +36,11 @@ fn listening_port(fd: i32) -> Option<u16> {
         }
         _ => return None,
     };
+    Some(port)
+}
+
+/// Whether socket `fd` listens.
+pub(crate) fn is_listening(fd: i32) -> bool {
     let mut listening: libc::c_int = 0;
     let mut size = size_of::<libc::c_int>() as libc::socklen_t;
     // SAFETY: getsockopt(2) writes one c_int into `listening`.
@@ -48,18 +53,32 @@ fn listening_port(fd: i32) -> Option<u16> {
             &raw mut size,
         )
     };
-    (asked == 0 && listening == 1).then_some(port)
+    asked == 0 && listening == 1
+}
+
+/// The local port of socket `fd`, if it is a listening TCP socket.
+fn listening_port(fd: i32) -> Option<u16> {
+    local_port(fd).filter(|_| is_listening(fd))
+}
+
+/// This process's open descriptors.
+pub(crate) fn own_fds() -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc/self/fd") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
+        .collect()
 }
 
 /// Sets TCP_NODELAY on this process's listening TCP sockets on `port`;
 /// how many it set it on.
 pub fn set_on_listener(port: u16) -> usize {
-    let Ok(entries) = std::fs::read_dir("/proc/self/fd") else {
-        return 0;
-    };
-    let fds = entries.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok());
     let mut set = 0;
-    for fd in fds.filter(|&fd| listening_port(fd) == Some(port)) {
+    for fd in own_fds()
+        .into_iter()
+        .filter(|&fd| listening_port(fd) == Some(port))
+    {
         let one: libc::c_int = 1;
         // SAFETY: setsockopt(2) reads one c_int from `one`.
         let done = unsafe {

@@ -45,6 +45,9 @@ pub struct BridgeStats {
     pub decimated_ticks: u64,
     /// Clients connected now.
     pub clients: u64,
+    /// Clients whose connections the bridge closed: they had read nothing
+    /// for `bridge::stalled::STALL_LIMIT` with messages waiting.
+    pub closed_stalled_clients: u64,
 }
 
 /// Schema of [`STATS_TOPIC`].
@@ -62,8 +65,9 @@ fn stats_schema() -> Vec<u8> {
             "served_ticks": count("ticks passed on to the clients"),
             "decimated_ticks": count("ticks left out by --state-rate"),
             "clients": count("clients connected now"),
+            "closed_stalled_clients": count("clients closed for reading nothing for 10 s with messages waiting"),
         },
-        "required": ["received_ticks", "missed_by_subscriber", "dropped_by_ring", "served_ticks", "decimated_ticks", "clients"],
+        "required": ["received_ticks", "missed_by_subscriber", "dropped_by_ring", "served_ticks", "decimated_ticks", "clients", "closed_stalled_clients"],
         "additionalProperties": false,
     });
     serde_json::to_vec_pretty(&schema).unwrap_or_default()

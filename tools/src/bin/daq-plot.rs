@@ -60,8 +60,9 @@ fn run(args: Args) -> Result<PathBuf, String> {
         ));
     }
     let marks = annotate::marks(&rec.states, &rec.events);
-    // A figure half drawn (a full disk) is removed, not left to be taken
-    // for the run.
+    // Drawn under a temporary name and renamed when whole: a failure (a
+    // full disk) leaves no half figure, and an earlier figure of that name
+    // as it was.
     draw_file(
         &output,
         &Figure {
@@ -71,10 +72,7 @@ fn run(args: Args) -> Result<PathBuf, String> {
             notes: &notes,
             marks: &marks,
         },
-    )
-    .inspect_err(|_| {
-        let _ = std::fs::remove_file(&output);
-    })?;
+    )?;
     Ok(output)
 }
 

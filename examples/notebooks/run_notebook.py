@@ -23,7 +23,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 
 #: The figures paper.ipynb saves.
-FIGURES = ("e1_e3", "gain_sweep", "live_session")
+FIGURES = ("e1_e3", "gain_sweep", "identification", "live_session")
 
 
 def main() -> int:

@@ -6,13 +6,16 @@
 - :func:`read_record` reads an MCAP record into pandas, CRC-checked, with
   its loss report;
 - :func:`lockstep` runs the mock rig in virtual time with a given
-  configuration.
+  configuration (and records it, when asked);
+- :func:`identify` identifies the rig's model from a record of an
+  excitation run, as ``daq-ident`` does.
 
 docs/python.md has the guide.
 """
 
 from ._native import (
     DamagedRecordError,
+    IdentificationError,
     NoDaemonError,
     NotMcapError,
     RecordError,
@@ -20,6 +23,7 @@ from ._native import (
     TruncatedRecordError,
 )
 from ._ticks import CSV_COLUMNS, STATES, TICK_DTYPE, ticks_array
+from .ident import Identification, Truth, identify
 from .live import Capture, Event, Health, Subscription, TickState
 from .records import Loss, Record, read_record
 from .rig import KINDS, RefusedError, Reply, Rig
@@ -31,6 +35,8 @@ __all__ = [
     "DamagedRecordError",
     "Event",
     "Health",
+    "Identification",
+    "IdentificationError",
     "KINDS",
     "Loss",
     "NoDaemonError",
@@ -46,6 +52,8 @@ __all__ = [
     "TICK_DTYPE",
     "TickState",
     "TruncatedRecordError",
+    "Truth",
+    "identify",
     "lockstep",
     "read_record",
     "ticks_array",

@@ -5,6 +5,7 @@ parameter sweeps without a daemon."""
 from __future__ import annotations
 
 import json
+import os
 from typing import TYPE_CHECKING, Any
 
 from . import _native
@@ -15,7 +16,8 @@ if TYPE_CHECKING:
 
 
 def lockstep(config: str | dict[str, Any] | None = None, seconds: float = 5.0,
-             scenario: str | None = None) -> pd.DataFrame:
+             scenario: str | None = None,
+             record: str | os.PathLike[str] | None = None) -> pd.DataFrame:
     """Runs the mock rig for ``seconds`` of virtual time and returns its
     ticks as the CSV export's columns (``t_s``, ``q_rad``, ``pxc_m``, ...).
 
@@ -24,12 +26,16 @@ def lockstep(config: str | dict[str, Any] | None = None, seconds: float = 5.0,
     take their defaults, and a bad key or value raises ``ValueError``
     naming it. ``scenario`` (``none``, ``e1``, ``e2``, ``e3``) sets up one
     of the paper's experiments first, as ``daqctl scenario`` does.
+    ``record`` names a new MCAP file that gets every tick, through
+    daq-log's recorder with the configuration in its metadata, as
+    ``daq-experiment`` records (:func:`read_record` and :func:`identify`
+    read it; an existing file is never written over: ``RigError``).
     ``attrs['config']`` holds the effective configuration (TOML).
     """
     if isinstance(config, dict):
-        raw = _native.lockstep(seconds, None, json.dumps(config), scenario)
+        raw = _native.lockstep(seconds, None, json.dumps(config), scenario, record)
     else:
-        raw = _native.lockstep(seconds, config, None, scenario)
+        raw = _native.lockstep(seconds, config, None, scenario, record)
     frame = ticks_frame(raw["ticks"])
     frame.attrs["config"] = raw["config"]
     return frame

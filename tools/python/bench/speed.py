@@ -7,8 +7,16 @@
    message of the same file into the same DataFrame: ticks/s and peak
    memory (each in a process of its own, its peak resident set);
 2. the live subscription from Python for 60 s, the daemon in timer pacing
-   at 1 kHz: ticks lost (gaps) and the worst delay from a tick's time to
-   its arrival in Python (both CLOCK_MONOTONIC).
+   at 1 kHz: ticks received per second, lost (gaps), and the delay from a
+   tick's time to its arrival in Python (both CLOCK_MONOTONIC), beside
+   what the daemon itself ran in the same window (its ticks and the
+   deadlines it skipped, from the ticks' own counters) and its own run
+   summary (daqd --summary-json): what Python lost against what the loop
+   lost.
+
+It first prints the machine (CPUs, model), the load average (again after
+each part: the machine may be shared), and which builds it measures (the
+package optimised or not, the daqd binary).
 
     python3 tools/python/bench/speed.py [--minutes 10] [--live-seconds 60] [--record FILE] [--only read|live]
 
@@ -19,6 +27,7 @@ Needs the workspace's daqd ($DAQ_BIN_DIR, else target/debug) and
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -37,7 +46,8 @@ cpu = lambda: sum(resource.getrusage(resource.RUSAGE_SELF)[:2])
 t, c = time.perf_counter(), cpu()
 rec = br.read_record(sys.argv[1])
 dt, dc = time.perf_counter() - t, cpu() - c
-print(len(rec.ticks), dt, dc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(len(rec.ticks), dt, dc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+      rec.ticks.memory_usage(deep=True).sum())
 """
 
 READ_MCAP = """
@@ -72,16 +82,33 @@ for ours, theirs in (("true_q_rad", "truth_q"), ("true_qd_rad_s", "truth_qd"), (
 df = pd.DataFrame(cols)
 dt, dc = time.perf_counter() - t, cpu() - c
 assert list(df.columns) == list(br.CSV_COLUMNS)
-print(len(df), dt, dc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(len(df), dt, dc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, df.memory_usage(deep=True).sum())
 """
 
 
-def measure(program: str, path: Path) -> tuple[int, float, float, float]:
+def measure(program: str, path: Path) -> tuple[int, float, float, float, float]:
     out = subprocess.run([sys.executable, "-c", program, str(path)], capture_output=True, text=True, cwd="/")
     if out.returncode != 0:
         sys.exit(f"speed.py: reading {path} failed: {out.stderr}")
-    ticks, seconds, cpu, rss_kib = out.stdout.split()
-    return int(ticks), float(seconds), float(cpu), int(rss_kib) / 1024
+    ticks, seconds, cpu, rss_kib, frame_bytes = out.stdout.split()
+    return int(ticks), float(seconds), float(cpu), int(rss_kib) / 1024, int(frame_bytes) / 1e6
+
+
+def load() -> str:
+    """The load average over 1, 5 and 15 minutes."""
+    return "load average {:.2f}, {:.2f}, {:.2f}".format(*os.getloadavg())
+
+
+def machine() -> None:
+    """What is measured on what: the CPUs, the load, the builds."""
+    import balance_rig as br
+
+    model = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                  if line.startswith("model name")), "unknown CPU")
+    print(f"machine: {os.cpu_count()} CPUs ({model}), {load()}")
+    build = ("optimised" if br._native.OPTIMISED
+             else "UNOPTIMISED (a dev build: pip install ./tools/python builds the optimised one)")
+    print(f"builds: balance_rig {build} from {Path(br.__file__).parent}; daqd {DAQD}")
 
 
 def record(minutes: float, folder: Path) -> Path:
@@ -102,8 +129,10 @@ def live(seconds: float, folder: Path) -> None:
 
     (folder / "timer.toml").write_text(CONFIG.format(pacing="timer"))
     prefix = f"speed-live-{os.getpid()}/"
+    summary = folder / "daqd-summary.json"
     daqd = subprocess.Popen([DAQD, "--config", folder / "timer.toml", "--ipc-prefix", prefix,
-                             "--duration", str(seconds + 30)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             "--duration", str(seconds + 30), "--summary-json", summary],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         rig = br.Rig(prefix)
         for _ in range(200):
@@ -113,22 +142,39 @@ def live(seconds: float, folder: Path) -> None:
             except br.NoDaemonError:
                 time.sleep(0.1)
         sub = rig.subscribe()
-        worst, delays, end = 0, [], time.monotonic() + seconds
+        sub.receive(timeout=1.0)  # what was queued before the window
+        first_seq = last_seq = None
+        skipped, delays, end = 0, [], time.monotonic() + seconds
+        started = time.monotonic()
         while time.monotonic() < end:
             batch = sub.receive(timeout=1.0)
             now = time.monotonic_ns()
             if len(batch):
-                d = now - batch["time_ns"].astype(np.int64)
-                delays.append(d)
-                worst = max(worst, int(d.max()))
+                delays.append(now - batch["time_ns"].astype(np.int64))
+                skipped += int(batch["skipped"].sum())
+                first_seq = int(batch["seq"][0]) if first_seq is None else first_seq
+                last_seq = int(batch["seq"][-1])
+        window = time.monotonic() - started
         all_delays = np.concatenate(delays) / 1e6
-        print(f"live: {seconds:g} s of timer pacing at 1 kHz from Python: {sub.received} ticks received, "
-              f"{sub.lost} lost in {sub.gaps} gaps; tick-to-Python delay p50 {np.percentile(all_delays, 50):.3f} ms, "
+        ran = last_seq - first_seq + 1
+        received = sum(len(d) for d in delays)
+        print(f"live: daqd in the {window:.1f} s window: ran {ran} ticks (seq {first_seq}..{last_seq}), "
+              f"skipped {skipped} deadlines ({ran + skipped} of {window * 1000:.0f} at 1 kHz)")
+        print(f"live: Python in the same window: received {received} of the daemon's {ran} ticks "
+              f"({received / window:,.0f} ticks/s), lost {ran - received} ({sub.lost} counted by the "
+              f"subscription, in {sub.gaps} gaps)")
+        print(f"live: tick-to-Python delay p50 {np.percentile(all_delays, 50):.3f} ms, "
               f"p99 {np.percentile(all_delays, 99):.3f} ms, p99.9 {np.percentile(all_delays, 99.9):.3f} ms, "
-              f"worst {worst / 1e6:.3f} ms")
+              f"worst {all_delays.max():.3f} ms")
+        print(f"load: {load()} after the live window")
     finally:
         daqd.send_signal(2)
         daqd.wait(timeout=60)
+    s = json.loads(summary.read_text())
+    print(f"live: daqd's own summary of its whole run ({s['wall_s']:.1f} s, start and stop included): "
+          f"{s['ticks']} ticks, {s['skipped']} deadlines skipped, {s['overruns']} overruns, wake latency "
+          f"p99 {s['wake_latency_us']['p99']:.0f} us, max {s['wake_latency_us']['max']:.0f} us; "
+          f"real time: {'SCHED_FIFO' if s['rt']['fifo'] else 'not SCHED_FIFO'}")
 
 
 def main() -> int:
@@ -146,6 +192,7 @@ def main() -> int:
         parser.error(f"--record: expected a record file, got {args.record} (no such file)")
     if not DAQD.is_file():
         sys.exit(f"speed.py: {DAQD} is not built (cargo build --workspace, or set DAQ_BIN_DIR)")
+    machine()
     with tempfile.TemporaryDirectory(prefix="balance-rig-speed-") as tmp:
         if args.only != "live":
             read(args, Path(tmp))
@@ -159,10 +206,13 @@ def read(args: argparse.Namespace, tmp: Path) -> None:
     path = args.record if args.record else record(args.minutes, tmp)
     if args.record:
         print(f"record: {path}, {path.stat().st_size / 1e6:.1f} MB")
+    size_mb = path.stat().st_size / 1e6
     for name, program in (("balance_rig.read_record", READ_OURS), ("mcap + json.loads", READ_MCAP)):
-        ticks, seconds, cpu, rss = measure(program, path)
+        ticks, seconds, cpu, rss, frame_mb = measure(program, path)
         print(f"read: {name}: {ticks} ticks into a DataFrame in {seconds:.2f} s ({cpu:.2f} s of CPU), "
-              f"{ticks / seconds:,.0f} ticks/s ({ticks / cpu:,.0f} per CPU second), peak RSS {rss:.0f} MB")
+              f"{ticks / seconds:,.0f} ticks/s ({ticks / cpu:,.0f} per CPU second), peak RSS {rss:.0f} MB "
+              f"({rss / size_mb:.1f} times the {size_mb:.1f} MB file; the DataFrame {frame_mb:.0f} MB)")
+        print(f"load: {load()} after {name}")
 
 
 if __name__ == "__main__":

@@ -48,6 +48,13 @@ create_exception!(
     "A chunk or another part fails its CRC; `lenient=True` reads past it."
 );
 
+create_exception!(
+    _native,
+    IdentificationError,
+    RecordError,
+    "A record that does not identify the rig's model (daq-ident's refusal: what it lacks and the way out)."
+);
+
 /// Adds the exceptions to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -55,6 +62,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NoDaemonError", py.get_type::<NoDaemonError>())?;
     m.add("RefusedError", py.get_type::<RefusedError>())?;
     m.add("RecordError", py.get_type::<RecordError>())?;
+    m.add(
+        "IdentificationError",
+        py.get_type::<IdentificationError>(),
+    )?;
     m.add("NotMcapError", py.get_type::<NotMcapError>())?;
     m.add(
         "TruncatedRecordError",

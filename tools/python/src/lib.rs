@@ -13,7 +13,9 @@
 //! - [`record`]: `daq_record::read_recording` with its CRC checks and the
 //!   record's loss report, its ticks as NumPy columns;
 //! - [`lockstep`]: `daq::Lockstep`, the mock rig and the daemon's control
-//!   stack in virtual time;
+//!   stack in virtual time, recorded to MCAP when asked;
+//! - [`ident`]: daq-ident's fit of the rig's Eq. 12 (`calib::ident`) on a
+//!   record, with the fit's segments simulated for a figure;
 //! - [`columns`]: tick states as the CSV export's columns.
 
 use pyo3::prelude::*;
@@ -22,6 +24,7 @@ pub mod capture;
 pub mod columns;
 pub mod commands;
 pub mod errors;
+pub mod ident;
 pub mod live;
 pub mod lockstep;
 pub mod record;
@@ -33,6 +36,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IPC_VERSION", daq_ipc::IPC_VERSION)?;
     m.add("TICK_STATE_SIZE", size_of::<daq_ipc::TickState>())?;
     m.add("CSV_HEADER", tools::csv::HEADER)?;
+    // Whether this module was built optimised (`[profile.python]`) or as a
+    // dev build, for the figures bench/speed.py prints.
+    m.add("OPTIMISED", !cfg!(debug_assertions))?;
     // Each command kind by daqctl's name for it (`arm`, `clear-fault`, ...).
     let kinds = pyo3::types::PyDict::new(m.py());
     for kind in 1..=daq_ipc::command_kind::EXCITE {
@@ -47,5 +53,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<capture::Capture>()?;
     m.add_function(wrap_pyfunction!(record::read_record, m)?)?;
     m.add_function(wrap_pyfunction!(lockstep::lockstep, m)?)?;
+    m.add_function(wrap_pyfunction!(ident::identify, m)?)?;
     Ok(())
 }

@@ -1,9 +1,16 @@
 //! The mock rig in lockstep for Python: `daq::Lockstep` (the mock rig and
 //! the daemon's control stack, tick by tick in virtual time), each tick as
-//! the daemon would publish it (`tools::tick::from_lockstep`), returned as
-//! the CSV export's NumPy columns.
+//! the daemon would publish it, returned as the CSV export's NumPy columns
+//! and, when asked, recorded to MCAP by daq-log's recorder as
+//! daq-experiment records its runs (the configuration in the metadata, the
+//! stop at the duration), so that `daq-ident` and `read_record` take it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use daq::Config;
+use daq_ipc::TickState;
+use daq_record::{Recorder, Split};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -37,16 +44,19 @@ fn config(toml_text: Option<&str>, json_text: Option<&str>) -> PyResult<Config> 
 /// configuration `config_toml` (TOML text) or `config_json` (a dict as
 /// JSON; neither: the defaults), set up first for `scenario` (`none`,
 /// `e1`, `e2`, `e3`: the paper's experiment's disturbance, controller and
-/// compensation) when given. Returns a dict of `ticks` (the CSV export's
-/// columns) and `config` (the effective configuration as TOML).
+/// compensation) when given; every tick recorded to the new MCAP file
+/// `record` when given (never over an existing file). Returns a dict of
+/// `ticks` (the CSV export's columns) and `config` (the effective
+/// configuration as TOML).
 #[pyfunction]
-#[pyo3(signature = (seconds, config_toml = None, config_json = None, scenario = None))]
+#[pyo3(signature = (seconds, config_toml = None, config_json = None, scenario = None, record = None))]
 pub fn lockstep<'py>(
     py: Python<'py>,
     seconds: f64,
     config_toml: Option<&str>,
     config_json: Option<&str>,
     scenario: Option<&str>,
+    record: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if !(seconds.is_finite() && seconds > 0.0 && seconds <= LONGEST_S) {
         return Err(PyValueError::new_err(format!(
@@ -59,18 +69,90 @@ pub fn lockstep<'py>(
         config = daq::experiment::scenario(&config, name)
             .map_err(|e| PyValueError::new_err(format!("scenario: {e}")))?;
     }
-    let run = |config: &Config| -> Result<Vec<daq_ipc::TickState>, String> {
-        let mut sim = daq::Lockstep::new(config).map_err(|e| format!("config: {e}"))?;
-        let mut states = Vec::with_capacity((seconds / sim.period()).round() as usize);
-        sim.run(seconds, |t| {
-            states.push(t.state);
-        })
-        .map_err(|e| format!("the mock rig failed: {e}"))?;
-        Ok(states)
-    };
-    let states = py.detach(|| run(&config)).map_err(RigError::new_err)?;
+    let mut recorder = record.as_deref().map(start_record).transpose()?;
+    if let Some(r) = &mut recorder {
+        r.set_metadata(metadata(&config))
+            .map_err(|e| RigError::new_err(format!("record: {e}")))?;
+    }
+    let states = py
+        .detach(|| run(&config, seconds, recorder))
+        .map_err(RigError::new_err)?;
     let d = PyDict::new(py);
     d.set_item("ticks", crate::columns::columns(py, &states)?)?;
     d.set_item("config", config.to_toml())?;
     Ok(d)
+}
+
+/// A new record at `path`, refused (the message names it) when it exists.
+fn start_record(path: &Path) -> PyResult<Recorder> {
+    Recorder::create(path, Split::default()).map_err(|e| RigError::new_err(e.to_string()))
+}
+
+/// The record's metadata, as daq-experiment writes it: the configuration
+/// run, its calibration, what ran, the version.
+fn metadata(config: &Config) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("config".to_owned(), config.to_toml()),
+        (
+            "calibration".to_owned(),
+            toml::to_string_pretty(&config.calibration).unwrap_or_default(),
+        ),
+        (
+            "experiment".to_owned(),
+            "balance_rig.lockstep: the mock rig in lockstep from Python".to_owned(),
+        ),
+        (
+            "daemon_version".to_owned(),
+            env!("CARGO_PKG_VERSION").to_owned(),
+        ),
+    ])
+}
+
+/// Runs `config` for `seconds`, each tick kept and recorded to `recorder`
+/// when given; the record ends with the stop at the duration (docs/ipc.md,
+/// E4: readers then know it whole to its end).
+fn run(
+    config: &Config,
+    seconds: f64,
+    mut recorder: Option<Recorder>,
+) -> Result<Vec<TickState>, String> {
+    let mut sim = daq::Lockstep::new(config).map_err(|e| format!("config: {e}"))?;
+    let mut states = Vec::with_capacity((seconds / sim.period()).round() as usize);
+    let mut failure = None;
+    sim.run(seconds, |t| {
+        if let Some(r) = &mut recorder
+            && failure.is_none()
+        {
+            failure = r.state(&t.state).err();
+        }
+        states.push(t.state);
+    })
+    .map_err(|e| format!("the mock rig failed: {e}"))?;
+    let Some(mut r) = recorder else {
+        return Ok(states);
+    };
+    if let Some(e) = failure {
+        return Err(format!("record: {e}"));
+    }
+    if let Some(last) = states.last() {
+        r.event(&stop_event(last))
+            .map_err(|e| format!("record: {e}"))?;
+    }
+    r.finish().map_err(|e| format!("record: {e}"))?;
+    Ok(states)
+}
+
+/// The stop at the run's duration after its `last` tick.
+fn stop_event(last: &TickState) -> daq_ipc::Event {
+    daq_ipc::Event {
+        version: daq_ipc::IPC_VERSION,
+        kind: daq_ipc::event_kind::STOP,
+        seq: 1,
+        time_ns: last.time_ns,
+        tick_seq: last.seq,
+        state: last.state,
+        faults: last.faults,
+        code: daq_ipc::stop_code::DURATION,
+        reserved: 0,
+    }
 }

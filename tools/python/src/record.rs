@@ -13,7 +13,7 @@ use crate::errors::{DamagedRecordError, NotMcapError, RecordError, TruncatedReco
 
 /// The exception for a record that cannot be read, with the reader's
 /// message (it names the file).
-fn raise(e: ReadError) -> PyErr {
+pub(crate) fn raise(e: ReadError) -> PyErr {
     let text = e.to_string();
     match e {
         ReadError::NotMcap { .. } => NotMcapError::new_err(text),

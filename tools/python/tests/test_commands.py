@@ -67,6 +67,12 @@ def test_every_command_is_answered_accepted_or_refused_with_the_daemons_reason(t
     assert reply.accepted and reply.state == "disabled" and reply.reason == "disarmed: output off"
     status = rig.status()
     assert status.state_name == "disabled" and status.v_applied == 0.0
+    # A good calibration file (daq-calib's format: calibration_file.rs) is put in force.
+    good = tmp_path / "calibration.toml"
+    good.write_text('version = 1\ndate = "2026-12-13T05:10:00Z"\n[cells]\nx = [0.04, -0.04, -0.04, 0.04]\n'
+                    'y = [0.04, 0.04, -0.04, -0.04]\ngain = [2.06e-4, 1.93e-4, 2.11e-4, 1.97e-4]\n'
+                    'offset = [412.0, -287.0, 153.0, -96.0]\n')
+    assert rig.load_calibration(good).reason == "calibration in force"
 
 
 def test_a_fault_refuses_arm_until_it_is_cleared(timer_daemon):

@@ -164,3 +164,39 @@ def test_a_record_with_a_restart_goes_on_in_a_new_file(tmp_path):
     for rec in runs:
         assert rec.loss.first_seq == 1 and rec.loss.last_seq == 1001 and rec.loss.ticks_missing == 0
         assert rec.loss.runs == 1
+
+
+def assert_same_ticks(ticks: pd.DataFrame, csv: pd.DataFrame) -> None:
+    """The reader's ticks and a tool's CSV of the same run, column by column."""
+    assert list(ticks.columns) == list(csv.columns) == list(br.CSV_COLUMNS)
+    assert len(ticks) == len(csv)
+    for column in csv.columns:
+        np.testing.assert_allclose(ticks[column].to_numpy(dtype=float), csv[column].to_numpy(dtype=float),
+                                   atol=1e-6, equal_nan=True, err_msg=column)
+
+
+def test_daq_experiment_and_daq_resim_records_read_as_their_own_csv(tmp_path):
+    out = tmp_path / "exp"
+    run(binary("daq-experiment"), "e1", "--out", out)
+    rec = br.read_record(out / "e1.mcap")
+    assert_same_ticks(rec.ticks, pd.read_csv(out / "e1.csv"))
+    assert rec.loss.ticks_missing == 0 and rec.loss.runs == 1
+    assert rec.metadata["experiment"].startswith("e1")
+    # daq-resim's record of what another configuration computes on the same
+    # sensors, and its CSV of the same.
+    other = tmp_path / "other.toml"
+    other.write_text("[control.joint]\nkp = 0.08\nkv = 0.003\n")
+    run(binary("daq-resim"), out / "e1.mcap", "--config", other, "-o", tmp_path / "resim.mcap")
+    run(binary("daq-resim"), out / "e1.mcap", "--config", other, "--csv", tmp_path / "resim.csv")
+    resim = br.read_record(tmp_path / "resim.mcap")
+    assert_same_ticks(resim.ticks, pd.read_csv(tmp_path / "resim.csv"))
+    assert len(resim.ticks) == len(rec.ticks) and resim.config["control"]["joint"]["kp"] == 0.08
+    assert not np.array_equal(resim.ticks["u_N_m"], rec.ticks["u_N_m"])
+
+
+def test_a_lockstep_record_from_python_re_simulates_bit_for_bit(tmp_path):
+    path = tmp_path / "lockstep.mcap"
+    ticks = br.lockstep({"excitation": {"at_start": True, "duration_s": 2.0}}, seconds=3.0, record=path)
+    assert_same_ticks(br.read_record(path).ticks, ticks)
+    out = run(binary("daq-resim"), path).stdout
+    assert "3000 ticks re-simulated, all identical" in out, out

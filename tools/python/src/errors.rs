@@ -62,10 +62,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NoDaemonError", py.get_type::<NoDaemonError>())?;
     m.add("RefusedError", py.get_type::<RefusedError>())?;
     m.add("RecordError", py.get_type::<RecordError>())?;
-    m.add(
-        "IdentificationError",
-        py.get_type::<IdentificationError>(),
-    )?;
+    m.add("IdentificationError", py.get_type::<IdentificationError>())?;
     m.add("NotMcapError", py.get_type::<NotMcapError>())?;
     m.add(
         "TruncatedRecordError",

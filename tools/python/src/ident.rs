@@ -49,7 +49,11 @@ fn torque_scale(scale: &str) -> PyResult<TorqueScale> {
 fn recording(path: &Path, config_toml: Option<&str>) -> PyResult<Recording> {
     let mut rec = read_recording(path, false).map_err(crate::record::raise)?;
     if let Some(text) = config_toml {
-        if rec.metadata.get("config").is_some_and(|t| !t.trim().is_empty()) {
+        if rec
+            .metadata
+            .get("config")
+            .is_some_and(|t| !t.trim().is_empty())
+        {
             return Err(PyValueError::new_err(format!(
                 "{}: carries the configuration it was taken with: config is only for a record without one (a recovered copy)",
                 path.display()
@@ -198,8 +202,8 @@ fn figures(d: &Bound<'_, PyDict>, id: &Identification) -> PyResult<()> {
         )
     });
     d.set_item("early_end", early)?;
-    let warning = calib::ident::mock_disturbance(&id.data.config)
-        .map(|k| calib::ident::disturbed_hint(&k));
+    let warning =
+        calib::ident::mock_disturbance(&id.data.config).map(|k| calib::ident::disturbed_hint(&k));
     d.set_item("warning", warning)
 }
 

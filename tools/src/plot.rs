@@ -16,7 +16,6 @@ use plotters::style::FontStyle;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::annotate::{Mark, MarkKind};
-use crate::whole::partial_name;
 
 pub mod axis;
 pub mod labels;
@@ -364,28 +363,25 @@ pub fn format_of(path: &Path) -> Result<Format, String> {
 /// never leaves a partial (or empty) figure under `path`.
 pub fn draw_file(path: &Path, fig: &Figure<'_>) -> Result<(), String> {
     let format = format_of(path)?;
-    let part = partial_name(path);
-    draw_into(&part, format, fig, path)
-        .inspect_err(|_| crate::whole::discard(path))
-        .and_then(|()| {
-            crate::whole::commit(path)
-                .map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
-        })
+    let bytes = draw_bytes(format, fig, path)?;
+    crate::whole::write(path, bytes)
+        .map_err(|e| e.replace(": cannot write:", ": cannot write the figure:"))
 }
 
-/// Draws `fig` in memory and writes it to `file`; `path`, the figure's
-/// own name, is the one its errors give.
-fn draw_into(file: &Path, format: Format, fig: &Figure<'_>, path: &Path) -> Result<(), String> {
+/// Draws `fig` in memory, encoded in `format`; `path`, the figure's own
+/// name, is the one its errors give.
+fn draw_bytes(format: Format, fig: &Figure<'_>, path: &Path) -> Result<Vec<u8>, String> {
     const SIZE: (u32, u32) = (1200, 1400);
-    let written = match format {
+    let cannot_draw = |e: String| format!("{}: cannot draw: {e}", path.display());
+    match format {
         Format::Svg => {
             let mut text = String::new();
             draw(
                 &SVGBackend::with_string(&mut text, SIZE).into_drawing_area(),
                 fig,
             )
-            .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
-            std::fs::write(file, text).map_err(|e| e.to_string())
+            .map_err(|e| cannot_draw(e.to_string()))?;
+            Ok(text.into_bytes())
         }
         Format::Png => {
             let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
@@ -393,22 +389,20 @@ fn draw_into(file: &Path, format: Format, fig: &Figure<'_>, path: &Path) -> Resu
                 &BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area(),
                 fig,
             )
-            .map_err(|e| format!("{}: cannot draw: {e}", path.display()))?;
-            image::save_buffer_with_format(
-                file,
+            .map_err(|e| cannot_draw(e.to_string()))?;
+            let mut png = std::io::Cursor::new(Vec::new());
+            image::write_buffer_with_format(
+                &mut png,
                 &pixels,
                 SIZE.0,
                 SIZE.1,
                 image::ColorType::Rgb8,
                 image::ImageFormat::Png,
             )
-            .map_err(|e| match e {
-                image::ImageError::IoError(io) => io.to_string(),
-                other => other.to_string(),
-            })
+            .map_err(|e| cannot_draw(e.to_string()))?;
+            Ok(png.into_inner())
         }
-    };
-    written.map_err(|e| format!("{}: cannot write the figure: {e}", path.display()))
+    }
 }
 
 #[cfg(test)]
@@ -426,6 +420,39 @@ mod tests {
     }
 
     #[test]
+    fn a_link_or_a_file_at_the_temporary_name_is_kept_and_named() {
+        let dir = std::env::temp_dir().join(format!("plot-planted-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let states: Vec<TickState> = (0..10)
+            .map(|i| TickState {
+                seq: i,
+                ..TickState::default()
+            })
+            .collect();
+        let keep = dir.join("keep.txt");
+        std::fs::write(&keep, "the user's\n").unwrap();
+        let fig = dir.join("f.png");
+        let part = crate::whole::partial_name(&fig);
+        std::os::unix::fs::symlink(&keep, &part).unwrap();
+        let e = draw_file(&fig, &figure_of(&states)).unwrap_err();
+        assert!(
+            e.contains("its temporary name") && e.contains("is kept"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&keep).unwrap(), "the user's\n");
+        assert_eq!(std::fs::read_link(&part).unwrap(), keep, "the link kept");
+        assert!(!fig.exists());
+        std::fs::remove_file(&part).unwrap();
+        std::fs::write(&part, "a file of the user's\n").unwrap();
+        assert!(draw_file(&fig, &figure_of(&states)).is_err());
+        assert_eq!(
+            std::fs::read_to_string(&part).unwrap(),
+            "a file of the user's\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn a_figure_is_written_whole_under_its_name_or_not_at_all() {
         let dir = std::env::temp_dir().join(format!("plot-partial-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -439,14 +466,17 @@ mod tests {
         let good = dir.join("fig.svg");
         draw_file(&good, &figure_of(&states)).unwrap();
         assert!(std::fs::metadata(&good).unwrap().len() > 0);
-        assert!(!partial_name(&good).exists(), "the temporary name is gone");
+        assert!(
+            !crate::whole::partial_name(&good).exists(),
+            "the temporary name is gone"
+        );
         // A folder in the figure's place: the rename fails, and neither a
         // partial figure nor the temporary file is left.
         let taken = dir.join("taken.svg");
         std::fs::create_dir_all(&taken).unwrap();
         let e = draw_file(&taken, &figure_of(&states)).unwrap_err();
         assert!(e.contains("taken.svg: cannot write the figure"), "{e}");
-        assert!(taken.is_dir() && !partial_name(&taken).exists());
+        assert!(taken.is_dir() && !crate::whole::partial_name(&taken).exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -33,12 +33,39 @@ pub fn discard(path: &Path) {
     let _ = std::fs::remove_file(partial_name(path));
 }
 
-/// Writes `bytes` to `path` whole: to its partial name, then renamed.
+/// Creates the partial file of `path` ([`partial_name`]) to write: always
+/// a new file (`O_EXCL`), so a link planted at that name is not followed
+/// and a file already there is neither written nor removed: it is named in
+/// the error, for the user to look at and remove.
+pub fn create_part(path: &Path) -> Result<std::fs::File, String> {
+    let part = partial_name(path);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&part)
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                format!(
+                    "{}: cannot write: its temporary name {} exists (left by an interrupted run, or not this program's); it is kept: remove it and run again",
+                    path.display(),
+                    part.display()
+                )
+            } else {
+                format!("{}: cannot create: {e}", path.display())
+            }
+        })
+}
+
+/// Writes `bytes` to `path` whole: to a new partial file
+/// ([`create_part`]), then renamed.
 pub fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), String> {
-    std::fs::write(partial_name(path), bytes).map_err(|e| {
+    use std::io::Write;
+    let mut file = create_part(path)?;
+    file.write_all(bytes.as_ref()).map_err(|e| {
         discard(path);
         format!("{}: cannot write: {e}", path.display())
     })?;
+    drop(file);
     commit(path).map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }
 

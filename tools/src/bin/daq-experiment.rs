@@ -4,7 +4,6 @@
 //! paper's figures (`summary.json`, `summary.md`).
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -172,10 +171,19 @@ fn record_scenario(
 ) -> anyhow::Result<Option<(Vec<TickState>, Summary)>> {
     let csv_path = out.join(format!("{}.csv", e.name));
     let mcap_path = out.join(format!("{}.mcap", e.name));
-    // Partial files a killed run left are this program's own.
-    whole::discard(&csv_path);
-    whole::discard(&mcap_path);
-    let written = write_scenario(e, base, &csv_path, &mcap_path, interrupt);
+    // Both partial files new (a file or a link at either name is kept, and
+    // named): only what this run created is removed when it fails.
+    let csv_out = BufWriter::new(whole::create_part(&csv_path).map_err(anyhow::Error::msg)?);
+    let recorder = match Recorder::create(&partial_name(&mcap_path), Split::default()) {
+        Ok(r) => r,
+        Err(err) => {
+            whole::discard(&csv_path);
+            return Err(
+                anyhow::Error::new(err).context(format!("{}: cannot create", mcap_path.display()))
+            );
+        }
+    };
+    let written = write_scenario(e, base, csv_out, recorder, &csv_path, interrupt);
     let done = matches!(written, Ok(Some(_)));
     if !done {
         whole::discard(&csv_path);
@@ -191,23 +199,18 @@ fn record_scenario(
     written
 }
 
-/// [`record_scenario`]'s run, into the partial names of `csv_path` and
-/// `mcap_path`; `None` when interrupted (the run then writes no more).
+/// [`record_scenario`]'s run, into the partial files of its CSV
+/// (`csv_path`'s) and its record; `None` when interrupted (the run then
+/// writes no more).
 fn write_scenario(
     e: &Experiment,
     base: &Config,
+    mut csv_out: BufWriter<std::fs::File>,
+    mut recorder: Recorder,
     csv_path: &Path,
-    mcap_path: &Path,
     interrupt: &Interrupt,
 ) -> anyhow::Result<Option<(Vec<TickState>, Summary)>> {
-    let csv_part = partial_name(csv_path);
-    let mut csv_out = BufWriter::new(
-        File::create(&csv_part)
-            .with_context(|| format!("{}: cannot create", csv_path.display()))?,
-    );
     csv::write_header(&mut csv_out)?;
-    let mut recorder = Recorder::create(&partial_name(mcap_path), Split::default())
-        .with_context(|| format!("{}: cannot create", mcap_path.display()))?;
     let config = e.configure(base);
     recorder.set_metadata(metadata(e, &config))?;
     let mut states = Vec::new();

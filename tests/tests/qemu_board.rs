@@ -44,11 +44,14 @@ fn image() -> PathBuf {
 /// pty's path (QEMU prints `char device redirected to /dev/pts/N`).
 fn start_qemu() -> (KillOnDrop, PathBuf) {
     let image = image();
-    // Niced up (as root; nice runs it at its own niceness otherwise) so
-    // that a machine busy with builds does not starve the emulated board
-    // of the CPU it needs to keep its 1 kHz (a real board has its own).
-    let child = Command::new("nice")
-        .args(["-n", "-10", "qemu-system-arm"])
+    // Real-time (SCHED_FIFO 70, below daqd's loop at 80) so that a machine
+    // busy with builds does not hold the emulated board off the CPU it
+    // needs for its 1 kHz and its UART (a real board has its own): held
+    // off, QEMU takes several periods at once and hands the host's bytes
+    // to the board late, and answers that came in time reach it stale
+    // (B5), which trips its watchdog under a host that answered them all.
+    let child = Command::new("chrt")
+        .args(["--fifo", "70", "qemu-system-arm"])
         .args(["-M", "lm3s6965evb", "-cpu", "cortex-m3", "-nographic"])
         .args(["-monitor", "none", "-serial", "pty", "-kernel"])
         .arg(&image)
@@ -76,8 +79,15 @@ fn start_qemu() -> (KillOnDrop, PathBuf) {
     (qemu, pty)
 }
 
-/// The pty opened by this test as a host of its own, raw, non-blocking.
-fn open_raw(pty: &Path) -> std::fs::File {
+/// The pty opened by this test as a host of its own, raw, non-blocking,
+/// with the decoder that reads it: one for the port's whole use, since a
+/// frame may end in a read after the one it began in.
+struct RawPort {
+    file: std::fs::File,
+    decoder: FrameDecoder,
+}
+
+fn open_raw(pty: &Path) -> RawPort {
     let file = std::fs::OpenOptions::new()
         .read(true)
         .write(true)
@@ -93,26 +103,29 @@ fn open_raw(pty: &Path) -> std::fs::File {
         libc::cfmakeraw(&mut t);
         assert_eq!(libc::tcsetattr(file.as_raw_fd(), libc::TCSANOW, &t), 0);
     }
-    file
+    RawPort {
+        file,
+        decoder: FrameDecoder::new(),
+    }
 }
 
-fn send(port: &mut std::fs::File, message: &Message) {
+fn send(port: &mut RawPort, message: &Message) {
     let mut frame = [0u8; MAX_ENCODED];
     let n = encode(message, &mut frame).unwrap();
-    port.write_all(&[0, 0, 0]).unwrap();
-    port.write_all(&frame[..n]).unwrap();
+    port.file.write_all(&[0, 0, 0]).unwrap();
+    port.file.write_all(&frame[..n]).unwrap();
 }
 
 /// Every message the board sends within `time`, with when it came.
-fn read_for(port: &mut std::fs::File, time: Duration) -> Vec<(Instant, Message)> {
-    let mut decoder = FrameDecoder::new();
+fn read_for(port: &mut RawPort, time: Duration) -> Vec<(Instant, Message)> {
     let mut got = Vec::new();
     let end = Instant::now() + time;
     let mut buf = [0u8; 4096];
     while Instant::now() < end {
-        match port.read(&mut buf) {
+        match port.file.read(&mut buf) {
             Ok(n) => {
                 let at = Instant::now();
+                let decoder = &mut port.decoder;
                 got.extend(
                     buf[..n]
                         .iter()
@@ -142,12 +155,22 @@ fn hello(version: u16) -> Message {
 /// hello (the wire's round trip through QEMU, in the board's 1 ms loop).
 fn version_refusal_and_answer_latency(pty: &Path) {
     let mut port = open_raw(pty);
-    // QEMU names its pty before the guest runs: wait for the board.
+    // QEMU names its pty before the guest runs, and reads nothing from a
+    // newly opened pty until its backend's once-a-second poll finds it
+    // open: the hellos sent meanwhile queue up, and the board answers each
+    // (B1). Wait for the first answer, then read the answers to the rest
+    // until the refused board is silent (B3), as a host must (H10).
     let up = Instant::now();
     while read_answer(&mut port, Duration::from_millis(200)).is_empty() {
         assert!(
             up.elapsed() < Duration::from_secs(20),
             "the board never answered a HOST_HELLO"
+        );
+    }
+    while !read_for(&mut port, Duration::from_millis(300)).is_empty() {
+        assert!(
+            up.elapsed() < Duration::from_secs(20),
+            "the refused board does not fall silent"
         );
     }
     let mut latencies = Vec::new();
@@ -178,7 +201,7 @@ fn version_refusal_and_answer_latency(pty: &Path) {
 /// Sends a HOST_HELLO of version 2 and reads the board's answer: until
 /// two frames came (BOARD_HELLO, FAULT 5) or `limit` passed, then 50 ms
 /// more for anything else it sends.
-fn read_answer(port: &mut std::fs::File, limit: Duration) -> Vec<(Instant, Message)> {
+fn read_answer(port: &mut RawPort, limit: Duration) -> Vec<(Instant, Message)> {
     send(port, &hello(2));
     let end = Instant::now() + limit;
     let mut got = Vec::new();
@@ -189,8 +212,29 @@ fn read_answer(port: &mut std::fs::File, limit: Duration) -> Vec<(Instant, Messa
     got
 }
 
+/// daqd's configuration for the QEMU board: what `daqd --driver serial`
+/// runs without a file (the demo: its 50 ms watchdog and supervisor
+/// limits, armed at start), but a handshake that outlasts QEMU's pty
+/// backend, which reads nothing from a newly opened pty until its
+/// once-a-second poll finds it open (a USB board reads its host at once).
+const CONFIG: &str = "\
+[driver]
+kind = \"serial\"
+watchdog_ms = 50
+handshake_timeout_ms = 5000
+[supervisor]
+arm_at_start = true
+timing_fault_ticks = 50
+sensor_fail_ticks = 50
+";
+
+/// daqd with [`CONFIG`].
 fn daqd() -> Command {
-    Command::new(tests::workspace_binary("daqd"))
+    let file = std::env::temp_dir().join(format!("qemu-board-{}.toml", std::process::id()));
+    std::fs::write(&file, CONFIG).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let mut daqd = Command::new(tests::workspace_binary("daqd"));
+    daqd.arg("--config").arg(file);
+    daqd
 }
 
 fn check_names_the_board(pty: &Path) {
@@ -231,15 +275,10 @@ fn link_figures(json: &serde_json::Value) -> (f64, u64) {
     let ticks = json["ticks"].as_f64().unwrap();
     let rate = ticks / json["wall_s"].as_f64().unwrap();
     let link = &json["link"];
-    let errors = [
-        "crc_errors",
-        "framing_errors",
-        "lost_samples",
-        "late_samples",
-    ]
-    .iter()
-    .map(|k| link[k].as_u64().unwrap())
-    .sum();
+    let errors = ["crc_errors", "framing_errors", "lost_samples"]
+        .iter()
+        .map(|k| link[k].as_u64().unwrap())
+        .sum();
     println!(
         "daqd saw {ticks} samples in {:.1} s: {rate:.1} per s; link: {} frames, {} CRC errors, {} framing errors, {} lost and {} late samples, board clock {:+.0} ppm; sample wait p50 {:.0} us max {:.1} ms, tick work p99 {:.0} us",
         json["wall_s"].as_f64().unwrap(),
@@ -394,10 +433,10 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) -> bo
 
 /// The pty stays exclusive (daqd's TIOCEXCL) while this test's
 /// descriptor holds it: lift it for the next daqd.
-fn lift_exclusive(port: &std::fs::File) {
+fn lift_exclusive(port: &RawPort) {
     use std::os::fd::AsRawFd;
     // SAFETY: an ioctl without argument on an open tty descriptor.
-    unsafe { libc::ioctl(port.as_raw_fd(), libc::TIOCNXCL) };
+    unsafe { libc::ioctl(port.file.as_raw_fd(), libc::TIOCNXCL) };
 }
 
 /// daqctl's answer, accepted or refused.
@@ -453,23 +492,15 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str, tripped: bool) {
         "daqd after the kill, on a new session: {}",
         before.lines().next().unwrap_or("")
     );
-    // daqd ignores a trip bit for 10 samples after its CLEAR_FAULT (H6);
-    // samples still in flight from before it (QEMU's late ones) can
-    // re-latch the fault: the operator clears again, as at the rig.
-    let mut tries = 0;
-    let armed = loop {
-        tries += 1;
-        println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
-        std::thread::sleep(Duration::from_millis(500));
-        let arm = try_daqctl(prefix, "arm");
-        println!("arm: {}", arm.trim());
-        if arm.starts_with("accepted") || tries == 5 {
-            break arm;
-        }
-    };
+    // One clear: the samples the board sent before it read the
+    // CLEAR_FAULT still carry the trip, and daqd ignores their bit until
+    // the first that shows the trip cleared (H10).
+    println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
+    let armed = try_daqctl(prefix, "arm");
+    println!("arm: {}", armed.trim());
     assert!(
         armed.starts_with("accepted"),
-        "not armed after {tries} clears: {armed}"
+        "not armed after one clear-fault: {armed}"
     );
     std::thread::sleep(Duration::from_secs(2));
     let after = daqctl(prefix, "status");

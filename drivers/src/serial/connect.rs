@@ -3,11 +3,10 @@
 //! runs on the real-time thread: a new session reaches the loop through a
 //! lock-free queue, and a dead one goes back the same way to be dropped.
 //!
-//! The host answers every sample from the session's start (the board's
-//! watchdog counts from its HOST_HELLO, docs/protocol.md): until the loop
-//! takes a new session, the thread holds it and answers each sample with a
-//! COMMAND that keeps the bridge open, counting gaps and latching fault
-//! reports as the loop would.
+//! The host answers every sample from the session's start (H4,
+//! docs/protocol.md): until the loop takes a new session, the thread holds
+//! it and answers each sample with a COMMAND that keeps the bridge open,
+//! counting gaps and latching fault reports as the loop would.
 
 use std::os::fd::AsRawFd;
 use std::sync::Arc;
@@ -18,6 +17,7 @@ use std::time::{Duration, Instant};
 use crossbeam::queue::ArrayQueue;
 use serialport::TTYPort;
 
+use super::clear_wait::{ClearWait, Cleared};
 use super::stream_check::StreamCheck;
 use super::{SerialConfig, SerialError};
 use crate::BoardFaults;
@@ -69,15 +69,16 @@ impl Session {
     /// Reads what the port holds and decodes it. Each new sample becomes
     /// `latest` (a gap before it counted lost) and goes to `on_sample`;
     /// each FAULT report, and each trip bit of a sample, latches its class
-    /// in the tally, except the trip bits of samples up to
-    /// `trips_ignored_until` (a board that has not read the CLEAR_FAULT
-    /// yet), and a watchdog expiry while the host drives nothing
-    /// (`host_drives`: whether its last COMMAND drove the bridge). Returns
-    /// how many new samples came; `Err` on a hang-up.
+    /// in the tally, except the trip bits of samples the board sent before
+    /// it read the CLEAR_FAULT of `clear` (which ends when a sample shows
+    /// it read it, H10), and a watchdog expiry while the host drives
+    /// nothing (`host_drives`: whether its last COMMAND drove the bridge).
+    /// A BOARD_HELLO starts the session anew ([`Self::restart`]). Returns
+    /// how many new samples of the session came; `Err` on a hang-up.
     pub(crate) fn pump(
         &mut self,
         rx: &mut [u8],
-        trips_ignored_until: Option<u32>,
+        clear: &mut Option<ClearWait>,
         host_drives: bool,
         mut on_sample: impl FnMut(&Sample),
     ) -> Result<u32, ()> {
@@ -106,10 +107,12 @@ impl Session {
                                 self.tally.lost_samples += u64::from(gap - 1);
                             }
                         }
-                        let ignored = trips_ignored_until
-                            .is_some_and(|until| until.wrapping_sub(s.seq) < u32::MAX / 2);
-                        if !ignored {
-                            self.tally.faults |= BoardFaults::from_status(s.status);
+                        match clear.map(|wait| wait.sample(&s)) {
+                            Some(Cleared::InFlight) => {}
+                            Some(Cleared::Done) | None => {
+                                *clear = None;
+                                self.tally.faults |= BoardFaults::from_status(s.status);
+                            }
                         }
                         self.latest = Some(s);
                         on_sample(&s);
@@ -127,18 +130,40 @@ impl Session {
                             self.tally.faults |= BoardFaults::from_fault_code(f.code);
                         }
                     }
-                    // A repeated hello, or the host's own kinds: nothing to do.
+                    Some(Ok(Message::BoardHello(h))) => {
+                        self.restart(&h, host_drives);
+                        got = 0;
+                    }
+                    // The host's own kinds, garbage: nothing to do.
                     Some(Ok(_)) | Some(Err(_)) | None => {}
                 }
             }
         }
     }
 
+    /// A BOARD_HELLO within the session: the board's answer to a repeated
+    /// HOST_HELLO that the link held back (QEMU's pty delivers up to a
+    /// second of them at once), which began its session anew (B1, H10).
+    /// Its samples count from `seq` 0 again: what was known of the stream
+    /// is dropped, and no sample before it is answered. A board that now
+    /// announces otherwise, or that restarted while the host drove (the
+    /// bridge opened under it, B1), latches a fault.
+    fn restart(&mut self, hello: &BoardHello, host_drives: bool) {
+        if *hello != self.hello {
+            self.tally.faults |= BoardFaults::PROTOCOL;
+        }
+        if host_drives {
+            self.tally.faults |= BoardFaults::SAMPLING;
+        }
+        self.latest = None;
+        self.stream = StreamCheck::default();
+    }
+
     /// Held by the thread: answers the newest sample, if a new one came,
     /// with a COMMAND that keeps the bridge open. `Err` on a hang-up.
     fn answer_idle(&mut self, rx: &mut [u8]) -> Result<(), ()> {
         // The thread that holds a session never drives it.
-        if self.pump(rx, None, false, |_| {})? == 0 {
+        if self.pump(rx, &mut None, false, |_| {})? == 0 {
             return Ok(());
         }
         let Some(s) = self.latest else {

@@ -23,6 +23,7 @@
 //! ([`BoardFaults`], `Rig::board_faults`) until `clear_fault`, and makes
 //! `set_voltage` fail meanwhile.
 
+mod clear_wait;
 mod clock;
 mod connect;
 mod error;
@@ -35,6 +36,7 @@ use std::time::{Duration, Instant};
 
 use std::os::fd::AsRawFd;
 
+use clear_wait::ClearWait;
 use connect::{Reconnector, Session};
 
 use crate::fdio::{self, Io};
@@ -72,10 +74,6 @@ const LINK_LOST: DriverError = DriverError::new(Device::SampleClock, ErrorKind::
 /// A wait that ended with no sample.
 const NO_SAMPLE: DriverError = DriverError::new(Device::SampleClock, ErrorKind::Timeout);
 
-/// Samples after a CLEAR_FAULT during which a trip bit still shown is the
-/// board not having read it yet.
-const CLEAR_GRACE_SAMPLES: u32 = 10;
-
 /// How long a wait retries taking a session the helper thread is
 /// answering for at that moment.
 const TAKE_RETRY: Duration = Duration::from_micros(50);
@@ -100,8 +98,9 @@ pub struct SerialRig {
     /// What the bridge drives while `enabled`, V (held when no sample
     /// came).
     applied_v: f64,
-    /// Trip bits are ignored up to this sample after a CLEAR_FAULT.
-    clear_grace_until: Option<u32>,
+    /// A CLEAR_FAULT the board has not shown it read yet: the trip bits
+    /// of the samples it sent before are ignored (H10).
+    clear_wait: Option<ClearWait>,
     /// The board's faults, latched until `clear_fault`.
     board_faults: BoardFaults,
     stats: LinkStats,
@@ -139,7 +138,7 @@ impl SerialRig {
             watchdog_ms,
             enabled: false,
             applied_v: 0.0,
-            clear_grace_until: None,
+            clear_wait: None,
             board_faults: BoardFaults::NONE,
             stats: LinkStats {
                 connected: true,
@@ -164,7 +163,7 @@ impl SerialRig {
         self.catching_up = true;
         self.clock = clock::ClockEstimate::new();
         self.enabled = false;
-        self.clear_grace_until = None;
+        self.clear_wait = None;
         self.stats.connected = true;
     }
 
@@ -221,7 +220,7 @@ impl SerialRig {
             return Err(());
         };
         let clock = &mut self.clock;
-        let got = session.pump(&mut self.rx, self.clear_grace_until, self.enabled, |s| {
+        let got = session.pump(&mut self.rx, &mut self.clear_wait, self.enabled, |s| {
             clock.sample(s.timestamp_us, Instant::now());
         });
         self.drain(&mut session);
@@ -362,7 +361,14 @@ impl VoltageOutput for SerialRig {
     /// board that was not told still has its latch.
     fn clear_fault(&mut self) -> Result<(), DriverError> {
         self.send(&Message::ClearFault)?;
-        self.clear_grace_until = Some(self.answered_seq().wrapping_add(CLEAR_GRACE_SAMPLES));
+        // The board reads it within what the host waits for its hello:
+        // one that still shows its trip after that did not read it.
+        let bound =
+            self.config.handshake_timeout.as_millis() * u128::from(self.config.rate_hz) / 1000;
+        self.clear_wait = Some(ClearWait::new(
+            self.latest().map(|s| s.seq),
+            u32::try_from(bound).unwrap_or(u32::MAX),
+        ));
         self.board_faults = BoardFaults::NONE;
         Ok(())
     }

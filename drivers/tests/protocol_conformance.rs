@@ -202,8 +202,8 @@ fn every_frame_of_the_conformance_sequences_is_what_the_doc_says_it_is() {
     println!("{} sequences", sequences.len());
     assert_eq!(
         sequences.len(),
-        5,
-        "normal, stall, fault, reconnect, refusal"
+        7,
+        "normal, stall, fault, reconnect, refusal, repeated hello, clear in flight"
     );
     let mut checked = 0;
     for step in sequences.iter().flatten() {

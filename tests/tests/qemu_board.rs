@@ -494,7 +494,7 @@ fn clear_fault_and_rearm(pty: &Path, prefix: &str, tripped: bool) {
     );
     // One clear: the samples the board sent before it read the
     // CLEAR_FAULT still carry the trip, and daqd ignores their bit until
-    // the first that shows the trip cleared (H10).
+    // the first that shows the trip cleared (H11).
     println!("clear-fault: {}", daqctl(prefix, "clear-fault").trim());
     let armed = try_daqctl(prefix, "arm");
     println!("arm: {}", armed.trim());

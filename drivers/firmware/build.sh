@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the DAQ board's firmware: the QEMU build (lm3s6965evb, Cortex-M3)
 # and the Raspberry Pi Pico build (RP2040, Cortex-M0+), each with --locked,
-# and prints each image's size. Installs the Debian packages it needs
+# linted first by Debian's clippy with -D warnings, and prints each image's
+# size. Installs the Debian packages it needs
 # (Debian's own Rust, which ships the library source build-std compiles
 # `core` from; the ARM linker; QEMU) when they are missing.
 # See docs/board.md ("How CI builds it").
@@ -9,7 +10,7 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 
-packages=(rustc-web cargo-web rust-web-src binutils-arm-none-eabi qemu-system-arm)
+packages=(rustc-web cargo-web rust-web-src rust-web-clippy binutils-arm-none-eabi qemu-system-arm)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -39,7 +40,10 @@ unset RUSTFLAGS CARGO_BUILD_RUSTFLAGS
 
 build() {
     local crate="$1" target="$2" bin="$3"
-    echo "== firmware: $crate ($target)"
+    echo "== firmware: $crate ($target), clippy -D warnings, then the build"
+    # cargo finds `cargo clippy` on PATH, where rustup's comes first: put
+    # Debian's (rust-web-clippy, the compiler's own version) before it.
+    (cd "$here/$crate" && PATH="/usr/bin:$PATH" /usr/bin/cargo clippy --release --locked --quiet -- -D warnings)
     (cd "$here/$crate" && /usr/bin/cargo build --release --locked --quiet)
     local elf="$CARGO_TARGET_DIR/$target/release/$bin"
     arm-none-eabi-size "$elf"

@@ -153,7 +153,8 @@ fn hello(version: u16) -> Message {
 /// A host of protocol 2: the board names its own version, refuses with
 /// FAULT 5 and then stays silent. Also times the board's answer to a
 /// hello (the wire's round trip through QEMU, in the board's 1 ms loop).
-fn version_refusal_and_answer_latency(pty: &Path) {
+/// Returns the answer's median and largest latency, ms.
+fn version_refusal_and_answer_latency(pty: &Path) -> (f64, f64) {
     let mut port = open_raw(pty);
     // QEMU names its pty before the guest runs, and reads nothing from a
     // newly opened pty until its backend's once-a-second poll finds it
@@ -191,11 +192,14 @@ fn version_refusal_and_answer_latency(pty: &Path) {
     let silent = read_for(&mut port, Duration::from_millis(300));
     assert!(silent.is_empty(), "the refused board spoke: {silent:?}");
     latencies.sort_by(f64::total_cmp);
-    println!(
-        "version 2 refused 20 times (BOARD_HELLO version 1, FAULT 5 detail 2, then silence); hello answered in {:.2} ms median, {:.2} ms max",
+    let (median, max) = (
         latencies[latencies.len() / 2],
-        latencies[latencies.len() - 1]
+        latencies[latencies.len() - 1],
     );
+    println!(
+        "version 2 refused 20 times (BOARD_HELLO version 1, FAULT 5 detail 2, then silence); hello answered in {median:.2} ms median, {max:.2} ms max"
+    );
+    (median, max)
 }
 
 /// Sends a HOST_HELLO of version 2 and reads the board's answer: until
@@ -315,7 +319,8 @@ fn stalled_beyond_the_watchdog(json: &serde_json::Value) -> bool {
     stalled
 }
 
-fn balances_for_30_s(pty: &Path, prefix: &str) {
+/// Returns the sample rate daqd saw, per s, and the link's errors.
+fn balances_for_30_s(pty: &Path, prefix: &str) -> (f64, u64) {
     let file = std::env::temp_dir().join(format!("qemu-board-{}.json", std::process::id()));
     let mut daemon = KillOnDrop(
         daqd()
@@ -354,6 +359,7 @@ fn balances_for_30_s(pty: &Path, prefix: &str) {
         "{json}"
     );
     println!("balanced 30 s on the QEMU board: {rate:.1} samples/s, {errors} link errors");
+    (rate, errors)
 }
 
 /// daqd drives; it is SIGKILLed; the board's watchdog opens the bridge
@@ -533,12 +539,15 @@ fn daqd_drives_the_firmware_on_an_emulated_cortex_m() {
         "QEMU lm3s6965evb with the firmware, UART0 on {}",
         pty.display()
     );
-    version_refusal_and_answer_latency(&pty);
+    let (median_ms, max_ms) = version_refusal_and_answer_latency(&pty);
     check_names_the_board(&pty);
-    balances_for_30_s(&pty, &tests::unique_prefix("qemu-balance"));
+    let (rate, errors) = balances_for_30_s(&pty, &tests::unique_prefix("qemu-balance"));
     let tripped =
         watchdog_opens_the_bridge_when_daqd_is_killed(&pty, &tests::unique_prefix("qemu-kill"));
     clear_fault_and_rearm(&pty, &tests::unique_prefix("qemu-rearm"), tripped);
+    println!(
+        "QEMU board figures: a hello answered in {median_ms:.2} ms median, {max_ms:.2} ms max (20 hellos); daqd saw {rate:.1} samples/s over the 30 s run, {errors} link errors (CRC, framing, lost samples)"
+    );
 }
 
 /// Whether the run ended driving (armed, or balancing after the ramp).

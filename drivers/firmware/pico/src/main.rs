@@ -252,10 +252,10 @@ fn run<B: usb_device::bus::UsbBus>(
     let mut bytes = [0u8; 64];
     loop {
         watchdog.feed();
-        if usb.poll(&mut [&mut *serial]) {
-            if let Ok(n) = serial.read(&mut bytes) {
-                board.on_bytes(&bytes[..n], parts, &mut UsbWire(&mut *serial));
-            }
+        if usb.poll(&mut [&mut *serial])
+            && let Ok(n) = serial.read(&mut bytes)
+        {
+            board.on_bytes(&bytes[..n], parts, &mut UsbWire(&mut *serial));
         }
         if parts.now_low().wrapping_sub(next) as i32 >= 0 {
             next = next.wrapping_add(period_us);

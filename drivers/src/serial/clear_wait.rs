@@ -1,4 +1,4 @@
-//! The wait for the board to read a CLEAR_FAULT (docs/protocol.md, H10).
+//! The wait for the board to read a CLEAR_FAULT (docs/protocol.md, H11).
 //!
 //! The samples the board sent before it read the CLEAR_FAULT still carry
 //! the trip bits it cleared: they were in flight, or queued on a loaded

@@ -71,7 +71,7 @@ impl Session {
     /// each FAULT report, and each trip bit of a sample, latches its class
     /// in the tally, except the trip bits of samples the board sent before
     /// it read the CLEAR_FAULT of `clear` (which ends when a sample shows
-    /// it read it, H10), and a watchdog expiry while the host drives
+    /// it read it, H11), and a watchdog expiry while the host drives
     /// nothing (`host_drives`: whether its last COMMAND drove the bridge).
     /// A BOARD_HELLO starts the session anew ([`Self::restart`]). Returns
     /// how many new samples of the session came; `Err` on a hang-up.

@@ -99,7 +99,7 @@ pub struct SerialRig {
     /// came).
     applied_v: f64,
     /// A CLEAR_FAULT the board has not shown it read yet: the trip bits
-    /// of the samples it sent before are ignored (H10).
+    /// of the samples it sent before are ignored (H11).
     clear_wait: Option<ClearWait>,
     /// The board's faults, latched until `clear_fault`.
     board_faults: BoardFaults,

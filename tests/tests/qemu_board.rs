@@ -383,6 +383,13 @@ fn watchdog_opens_the_bridge_when_daqd_is_killed(pty: &Path, prefix: &str) -> bo
     child.0.kill().unwrap();
     let killed = Instant::now();
     child.0.wait().unwrap();
+    // SIGKILL leaves the daemon's stop socket behind: removed as an
+    // operator would after a crash.
+    let ipc = daq_ipc::IpcConfig {
+        prefix: prefix.to_owned(),
+        ..daq_ipc::IpcConfig::default()
+    };
+    let _ = std::fs::remove_file(daq_ipc::stop::socket_path(&ipc));
     let after: Vec<Message> = read_for(&mut port, Duration::from_millis(1000))
         .into_iter()
         .map(|(_, m)| m)

@@ -696,6 +696,18 @@ impl Watch {
         }
     }
 
+    /// Collects until `n` ticks have come since index `from` (a count, not
+    /// a time: a loaded machine delivers them later, not fewer), with a
+    /// 60 s hang guard.
+    fn ticks_after(&mut self, from: usize, n: usize) {
+        let end = Instant::now() + Duration::from_secs(60);
+        while self.states.len() < from + n {
+            assert!(Instant::now() < end, "hang guard: {n} ticks never came");
+            (self.drain)(&mut self.states);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
     /// Collects for `time`.
     fn wait(&mut self, time: Duration) {
         let end = Instant::now() + time;
@@ -797,9 +809,8 @@ fn board_fault_latches(test: &str, fault: InjectedFault, bit: u32, disabled_firs
             assert!(s.faults & bit != 0, "seq {}", s.seq);
             assert!(!driving(s) && s.v_applied == 0.0, "output at seq {}", s.seq);
         }
-        watch.wait(Duration::from_millis(300));
+        watch.ticks_after(cleared, 300);
         let after = &watch.states[cleared..];
-        assert!(after.len() > 200, "{}", after.len());
         for s in after {
             assert_eq!(
                 (State::from_code(s.state), s.faults),

@@ -342,8 +342,9 @@ impl Config {
     ) -> Result<Self, ConfigError> {
         let mut config: Config = toml::from_str(text)
             .map_err(|e| ConfigError::Syntax(describe_config_toml_error(text, &e)))?;
-        flags(&mut config);
         let table: toml::Table = toml::from_str(text).unwrap_or_default();
+        sections_are_tables(text, &table).map_err(ConfigError::Syntax)?;
+        flags(&mut config);
         config.fill_rig_defaults(&table);
         config.validate().map_err(|e| default_named(text, e))?;
         Ok(config)
@@ -584,6 +585,37 @@ fn sets(table: &toml::Table, key: &str) -> bool {
 /// A configuration's TOML error as [`describe_toml_error`] says it, except
 /// that a section written as an array of tables (`[[loop]]`) is named as
 /// the table it is: the configuration has no arrays of tables.
+/// Every section the file gives is a table: `loop = []` (which serde
+/// would take as an empty `[loop]`) or `loop = 5` is refused by name.
+fn sections_are_tables(text: &str, table: &toml::Table) -> Result<(), String> {
+    let sections = match toml::Table::try_from(Config::default()) {
+        Ok(defaults) => defaults,
+        Err(_) => return Ok(()),
+    };
+    for (key, value) in table {
+        if !sections.get(key).is_some_and(toml::Value::is_table) || value.is_table() {
+            continue;
+        }
+        let line = text
+            .lines()
+            .position(|l| {
+                l.trim_start()
+                    .strip_prefix(key.as_str())
+                    .is_some_and(|rest| rest.trim_start().starts_with('='))
+            })
+            .map_or(String::new(), |i| format!("line {}: ", i + 1));
+        return Err(format!(
+            "{line}{key}: expected a table, written [{key}], got {} {value}",
+            match value {
+                toml::Value::Array(_) => "an array",
+                toml::Value::String(_) => "a string",
+                _ => "a value",
+            }
+        ));
+    }
+    Ok(())
+}
+
 fn describe_config_toml_error(text: &str, error: &toml::de::Error) -> String {
     let header = text.lines().enumerate().find_map(|(i, line)| {
         let name = line.trim().strip_prefix("[[")?.split("]]").next()?.trim();
@@ -629,6 +661,17 @@ mod tests {
         assert_eq!((c.observer.k1z, c.observer.k2z), (50.0, 50.0));
         assert_eq!(c.control.v_max, 24.0);
         c.validate().unwrap();
+    }
+
+    #[test]
+    fn a_section_given_as_a_value_is_refused_by_name() {
+        let e = Config::from_toml_str("loop = []\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "line 1: loop: expected a table, written [loop], got an array []"
+        );
     }
 
     #[test]

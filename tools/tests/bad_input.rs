@@ -248,3 +248,29 @@ fn a_closed_pipe_ends_the_board_emulator_quietly() {
     assert_ne!(out.status.code(), Some(101), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn a_replay_as_fast_as_possible_with_nothing_waiting_says_a_recorder_loses_ticks() {
+    let record = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/golden/e1.mcap");
+    let prefix = format!("replay0_{}/", std::process::id());
+    let run = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+            .arg(&record)
+            .args(["--speed", "0", "--ipc-prefix", &prefix])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let warned = "daq-replay: --speed 0 without --wait-for-subscribers: nothing waits for a subscriber, so one that reads slower than the replay (a recorder) loses ticks";
+    assert!(run(&[]).contains(warned));
+    // At the recorded pace it does not: a reader keeps up with 1 kHz.
+    let paced = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+        .arg(&record)
+        .args(["--speed", "100", "--ipc-prefix", &prefix])
+        .output()
+        .unwrap();
+    assert!(paced.status.success(), "{paced:?}");
+    assert!(!String::from_utf8_lossy(&paced.stderr).contains("nothing waits"));
+}

@@ -117,8 +117,17 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("whole-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("summary.json");
+        // A file at the temporary name (an interrupted run's, or anyone's)
+        // is named and kept, never written over or removed.
         std::fs::write(partial_name(&path), b"{\"half").unwrap();
+        let e = write(&path, b"{}").unwrap_err();
+        assert!(
+            e.contains("its temporary name") && e.contains("is kept"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read(partial_name(&path)).unwrap(), b"{\"half");
         assert!(!path.exists());
+        std::fs::remove_file(partial_name(&path)).unwrap();
         write(&path, b"{}").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"{}");
         assert!(!partial_name(&path).exists());

@@ -226,7 +226,9 @@ impl Session {
             })?;
         let config_sub =
             ipc::open_config_subscriber(&node, ipc_config).map_err(|e| e.to_string())?;
-        eprintln!("{}", daq::cli::waiting_on("daq-calib", ipc_config));
+        if let Some(line) = daq::cli::waiting_unless_served("daq-calib", ipc_config) {
+            eprintln!("{line}");
+        }
         Ok(Self {
             _node: node,
             state,

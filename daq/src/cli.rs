@@ -59,6 +59,13 @@ pub fn waiting_on(program: &str, ipc: &daq_ipc::IpcConfig) -> String {
     )
 }
 
+/// The line of [`waiting_on`] when no daqd serves the prefix under its root
+/// yet (its stop socket is not there), `None` when one does: a program
+/// that finds the daemon running says nothing of waiting.
+pub fn waiting_unless_served(program: &str, ipc: &daq_ipc::IpcConfig) -> Option<String> {
+    (!daq_ipc::stop::socket_path(ipc).exists()).then(|| waiting_on(program, ipc))
+}
+
 /// Refuses an output path that exists as a FIFO, a socket, a directory or
 /// a block device: opening a FIFO to write waits for a reader (for ever if
 /// none comes), and none of them holds a file. A regular file or a

@@ -29,6 +29,25 @@ fn daemon(prefix: &str) -> KillOnDrop {
     )
 }
 
+/// Waits until the daemon on `prefix` serves its stop socket (60 s hang
+/// guard).
+fn serving(prefix: &str) {
+    let ipc = daq_ipc::IpcConfig {
+        prefix: prefix.to_owned(),
+        ..daq_ipc::IpcConfig::default()
+    };
+    let socket = daq_ipc::stop::socket_path(&ipc);
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !socket.exists() {
+        assert!(
+            std::time::Instant::now() < end,
+            "hang guard: daqd never served {}",
+            socket.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 fn daqctl(prefix: &str, args: &[&str]) -> (Option<i32>, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_daqctl"))
         .args(["--ipc-prefix", prefix])
@@ -51,12 +70,11 @@ fn prefix(test: &str) -> String {
 fn echo_prints_every_tick_as_the_recorders_json_lines() {
     let p = prefix("echo");
     let _daemon = daemon(&p);
+    serving(&p);
     let (code, out, err) = daqctl(&p, &["echo", "state", "--count", "200"]);
     assert_eq!(code, Some(0), "{err}");
-    assert!(
-        err.contains(&format!("waiting for daqd on prefix {p} (iceoryx2 root ")),
-        "{err}"
-    );
+    // The daemon serves: nothing is said of waiting.
+    assert!(!err.contains("waiting for daqd"), "{err}");
     let ticks: Vec<Value> = out
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
@@ -236,4 +254,37 @@ fn the_announced_configuration_follows_controller_compensation_and_scenario_comm
         (Operational, true, DisturbanceConfig::None),
         "no scenario: the disturbance off, the rest kept",
     );
+}
+
+/// With no daemon on the prefix yet, a subscriber says where it waits (and
+/// gets the ticks once one starts); with one running it says nothing of
+/// waiting (the other test here).
+#[test]
+fn echo_before_the_daemon_says_where_it_waits_then_gets_the_ticks() {
+    let p = prefix("before");
+    let mut echo = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_daqctl"))
+            .args(["--ipc-prefix", &p, "echo", "state", "--count", "5"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("daqctl runs"),
+    );
+    let mut first = String::new();
+    BufReader::new(echo.0.stderr.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(
+        first.starts_with(&format!(
+            "daqctl: waiting for daqd on prefix {p} (iceoryx2 root "
+        )),
+        "{first}"
+    );
+    let _daemon = daemon(&p);
+    let lines = BufReader::new(echo.0.stdout.take().unwrap())
+        .lines()
+        .map_while(Result::ok)
+        .count();
+    assert_eq!(lines, 5);
+    assert!(echo.0.wait().unwrap().success());
 }

@@ -123,7 +123,9 @@ fn record_and_report(
 ) -> Result<(), String> {
     let stop = stop_flag()?;
     let report = record(ipc, options, &stop, |first| {
-        eprintln!("{}", daq::cli::waiting_on("daq-log", ipc));
+        if let Some(line) = daq::cli::waiting_unless_served("daq-log", ipc) {
+            eprintln!("{line}");
+        }
         // The file written: with splitting (or --keep-total) the
         // first split file, not the name given.
         eprintln!("daq-log: recording {} to {}", ipc.prefix, first.display());

@@ -43,7 +43,9 @@ fn run(args: Args) -> Result<(), String> {
     let health = ipc::open_health_subscriber(&node, &ipc_config).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, &ipc_config).map_err(|e| e.to_string())?;
     // Above the dashboard, on the terminal's main screen: seen after it.
-    eprintln!("{}", daq::cli::waiting_on("daq-monitor", &ipc_config));
+    if let Some(line) = daq::cli::waiting_unless_served("daq-monitor", &ipc_config) {
+        eprintln!("{line}");
+    }
     let mut model = MonitorState::new(Config::default().model.half_base());
     let mut terminal = ratatui::init();
     let started = Instant::now();

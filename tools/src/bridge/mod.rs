@@ -339,7 +339,9 @@ pub fn run(
     let health = ipc::open_health_subscriber(&node, c).map_err(|e| e.to_string())?;
     let events = ipc::open_events_subscriber(&node, c).map_err(|e| e.to_string())?;
     let config = ipc::open_config_subscriber(&node, c).map_err(|e| e.to_string())?;
-    eprintln!("{}", daq::cli::waiting_on("daq-foxglove", c));
+    if let Some(line) = daq::cli::waiting_unless_served("daq-foxglove", c) {
+        eprintln!("{line}");
+    }
 
     let counts = Arc::new(Counts::default());
     let outlet = Outlet::new(options.state_rate_hz)?;

@@ -105,7 +105,9 @@ impl Follow {
                 Port::Config(ipc::open_config_subscriber(&node, c).map_err(|e| e.to_string())?)
             }
         };
-        eprintln!("{}", daq::cli::waiting_on("daqctl", c));
+        if let Some(line) = daq::cli::waiting_unless_served("daqctl", c) {
+            eprintln!("{line}");
+        }
         Ok(Self {
             port,
             _node: node,

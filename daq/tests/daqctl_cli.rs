@@ -299,6 +299,13 @@ fn status_on_a_stalled_loop_says_that_the_loop_stalls() {
         ) && !text.contains("is daqd running?"),
         "{text}"
     );
+    // A command the stalled loop cannot answer says so too.
+    let (code, text) = daqctl(&prefix, &["--timeout", "0.5", "arm"]);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(
+        text.contains("no reply within 0.5 s: the loop stalls: daqd answers on its stop socket"),
+        "{text}"
+    );
     // SAFETY: kill(2) on our own child's pid.
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     let _ = child.wait();

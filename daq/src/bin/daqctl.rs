@@ -318,15 +318,16 @@ fn disarm(config: &Config, timeout: Duration) -> ExitCode {
 /// How long without a tick the stop socket's status counts as a stall, ms.
 const STALLED_AFTER_MS: u64 = 100;
 
-/// The status the stop socket gives when the state service does not: its
-/// subscriber slots all held (`why`), or no tick within the timeout. A
-/// loop that stalls or has not started says so; no answer at all is `why`.
-fn status_from_stop_socket(config: &Config, timeout: Duration, why: String) -> Result<(), String> {
-    let Ok(s) = ipc::stop::status(&config.ipc, timeout) else {
-        return Err(why);
-    };
+/// What the stop socket says of the loop when a service does not answer:
+/// `Err` names a loop that has not started or stalls; `Ok` is a loop that
+/// ticked `ms` ago (its state and faults), `None` no answer there.
+fn loop_by_stop_socket(
+    config: &Config,
+    timeout: Duration,
+) -> Option<Result<(String, String, u64), String>> {
+    let s = ipc::stop::status(&config.ipc, timeout).ok()?;
     let faults = fault::describe(s.faults);
-    match s.silent_ms {
+    Some(match s.silent_ms {
         None => Err(format!(
             "daqd answers on its stop socket, but its loop has not started yet (state {}, faults: {faults})",
             s.state
@@ -336,10 +337,20 @@ fn status_from_stop_socket(config: &Config, timeout: Duration, why: String) -> R
             ms as f64 * 1e-3,
             s.state
         )),
-        Some(ms) => {
+        Some(ms) => Ok((s.state, faults, ms)),
+    })
+}
+
+/// The status the stop socket gives when the state service does not: its
+/// subscriber slots all held (`why`), or no tick within the timeout. A
+/// loop that stalls or has not started says so; no answer at all is `why`.
+fn status_from_stop_socket(config: &Config, timeout: Duration, why: String) -> Result<(), String> {
+    match loop_by_stop_socket(config, timeout) {
+        None => Err(why),
+        Some(Err(silent)) => Err(silent),
+        Some(Ok((state, faults, ms))) => {
             println!(
-                "state {} faults {faults} (from the stop socket, the loop ticked {ms} ms ago: {why})",
-                s.state
+                "state {state} faults {faults} (from the stop socket, the loop ticked {ms} ms ago: {why})"
             );
             Ok(())
         }
@@ -556,11 +567,16 @@ fn main() -> ExitCode {
             }
         }
         Err(e) => {
-            eprintln!(
-                "daqctl: {e} (prefix {}, iceoryx2 root {})",
-                config.ipc.prefix_dir(),
-                daq_ipc::root::root_dir(&config.ipc).display()
-            );
+            // A loop that stalls (or has not started) cannot answer: the
+            // stop socket, served off the loop, says which.
+            match loop_by_stop_socket(&config, Duration::from_millis(500)) {
+                Some(Err(silent)) => eprintln!("daqctl: {e}: {silent}"),
+                _ => eprintln!(
+                    "daqctl: {e} (prefix {}, iceoryx2 root {})",
+                    config.ipc.prefix_dir(),
+                    daq_ipc::root::root_dir(&config.ipc).display()
+                ),
+            }
             ExitCode::from(2)
         }
     }

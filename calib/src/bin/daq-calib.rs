@@ -680,6 +680,7 @@ fn run(args: Args) -> Result<(), String> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    daq::cli::end_quietly_on_a_closed_pipe();
     if let Err(e) = args.ipc.check() {
         eprintln!("daq-calib: {e}");
         return ExitCode::from(2);

@@ -44,6 +44,9 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // A closed standard output (`| head`) ends it as it ends any Unix tool;
+    // the partial files it leaves are named, and kept, by the next run.
+    tools::cli::end_quietly_on_a_closed_pipe();
     let interrupt = match Interrupt::install() {
         Ok(i) => i,
         Err(e) => {

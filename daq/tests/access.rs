@@ -230,7 +230,14 @@ fn as_root_an_outsider_is_refused_with_permission_and_a_group_member_can_disarm(
         .spawn()
         .unwrap();
     wait_driving(&c, &mut child);
-    // The default root is the daemon's (root's), mode 0750.
+    // The daemon's root is root's own default (/tmp/iceoryx2-0), mode
+    // 0750: another user names it (their own default is theirs).
+    let daemon_root = ipc::root::root_dir(&c).display().to_string();
+    let daqctl = || {
+        let mut d = daqctl();
+        d.args(["--ipc-root", &daemon_root]);
+        d
+    };
     let (code, text) = output(as_user(
         daqctl().args(["--ipc-prefix", &prefix, "status"]),
         NOBODY,

@@ -32,6 +32,7 @@ impl IpcFlags {
         if let Some(root) = &self.ipc_root {
             ipc.root = root.clone();
             ipc.validate().map_err(|e| format!("--ipc-root: {e}"))?;
+            not_a_folder(root).map_err(|e| format!("--ipc-root: {e}"))?;
         }
         if let Some(prefix) = &self.ipc_prefix {
             ipc.prefix = prefix.clone();
@@ -45,6 +46,19 @@ impl IpcFlags {
     /// not the configuration file's are refused once the file is read).
     pub fn check(&self) -> Result<(), String> {
         self.apply(&mut daq_ipc::IpcConfig::default())
+    }
+}
+
+/// A root given that exists as anything but a folder (a regular file, a
+/// device) can hold no service files: refused by name, before iceoryx2
+/// reads it as a folder it may not enter. A root not there yet is made by
+/// the daemon.
+fn not_a_folder(root: &str) -> Result<(), String> {
+    match std::fs::metadata(root) {
+        Ok(m) if !m.is_dir() => Err(format!(
+            "{root}: exists and is not a folder (iceoryx2's root holds its service files)"
+        )),
+        _ => Ok(()),
     }
 }
 

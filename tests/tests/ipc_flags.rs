@@ -39,10 +39,14 @@ fn run(bin: &str, args: &[&str], flags: &[&str]) -> (Option<i32>, String) {
 #[test]
 fn a_root_daqd_refuses_is_refused_by_every_program_naming_the_flag() {
     let long = format!("/{}", "r".repeat(100));
+    let file = std::env::temp_dir().join(format!("ipc-flags-file-{}", std::process::id()));
+    std::fs::write(&file, "a user's file\n").unwrap();
+    let file = file.display().to_string();
     for (bin, args) in PROGRAMS {
         for (root, why) in [
             ("relative/root", "ipc.root: expected an absolute folder"),
             (long.as_str(), "short enough for the stop socket's path"),
+            (file.as_str(), "exists and is not a folder"),
         ] {
             let (code, err) = run(bin, args, &["--ipc-root", root]);
             assert_eq!(code, Some(2), "{bin} --ipc-root {root}: {err}");
@@ -59,6 +63,8 @@ fn a_root_daqd_refuses_is_refused_by_every_program_naming_the_flag() {
             "{bin}: {err}"
         );
     }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "a user's file\n");
+    let _ = std::fs::remove_file(&file);
 }
 
 #[test]

@@ -333,7 +333,7 @@ fn loop_by_stop_socket(
             s.state
         )),
         Some(ms) if ms >= STALLED_AFTER_MS => Err(format!(
-            "the loop stalls: daqd answers on its stop socket, but its loop has not ticked for {:.1} s (state {}, faults: {faults}; `daqctl disarm` still reaches it)",
+            "the loop stalls: daqd answers on its stop socket, but its loop has not ticked for {:.1} s (state {}, faults: {faults}; a disarm reaches its stop socket, but is applied only when the loop ticks again; a board's watchdog opens its bridge meanwhile)",
             ms as f64 * 1e-3,
             s.state
         )),

@@ -274,3 +274,20 @@ fn a_replay_as_fast_as_possible_with_nothing_waiting_says_a_recorder_loses_ticks
     assert!(paced.status.success(), "{paced:?}");
     assert!(!String::from_utf8_lossy(&paced.stderr).contains("nothing waits"));
 }
+
+#[test]
+fn a_replay_waiting_for_more_subscribers_than_can_come_is_refused_at_once() {
+    let record = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/golden/e1.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_daq-replay"))
+        .arg(&record)
+        .args(["--wait-for-subscribers", "9", "--ipc-prefix"])
+        .arg(format!("replay9_{}/", std::process::id()))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(
+        err.trim_end(),
+        "daq-replay: --wait-for-subscribers: 9 can never come: [ipc] max_subscribers is 8"
+    );
+}

@@ -109,6 +109,12 @@ fn run(args: Args) -> Result<(usize, f64), String> {
         ));
     }
     let ipc_config = ipc_config(args.config.as_deref(), &args.ipc)?;
+    if args.wait_for_subscribers > ipc_config.max_subscribers {
+        return Err(format!(
+            "--wait-for-subscribers: {} can never come: [ipc] max_subscribers is {}",
+            args.wait_for_subscribers, ipc_config.max_subscribers
+        ));
+    }
     let stop = stop_flag()?;
     let node = ipc::node(&ipc_config, "daq_replay").map_err(|e| e.to_string())?;
     // As fast as it goes, to subscribers it waited for: each gets every

@@ -135,11 +135,15 @@ fn config(port: PathBuf) -> SerialConfig {
     }
 }
 
+/// How long the host waits for a sample the board has already sent: a
+/// hang guard, not a figure (a loaded machine delivers a pty's bytes late).
+const SENT_SAMPLE_WAIT_NS: u64 = 10_000_000_000;
+
 /// The board sends `seqs` with `status`, the host takes each.
 fn stream(board: &mut ScriptedBoard, rig: &mut SerialRig, seqs: std::ops::Range<u32>, status: u16) {
     for seq in seqs {
         board.sample(seq, status);
-        rig.wait_for_sample(2_000_000).unwrap();
+        rig.wait_for_sample(SENT_SAMPLE_WAIT_NS).unwrap();
     }
 }
 

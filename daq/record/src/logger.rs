@@ -188,11 +188,21 @@ pub fn record_reporting(
                 recorder.state(sample.payload())?;
                 busy = true;
             }
+            // A report or event of a new run (its seq went back) can come
+            // while ticks of the run before still wait in the state buffer:
+            // those are recorded first, in the run they belong to (the new
+            // run's first tick among them then starts its file).
             while let Ok(Some(sample)) = health.receive() {
+                if recorder.health_starts_a_run(sample.payload()) {
+                    record_waiting_ticks(&mut recorder, &state)?;
+                }
                 recorder.health(sample.payload())?;
                 busy = true;
             }
             while let Ok(Some(sample)) = events.receive() {
+                if recorder.event_starts_a_run(sample.payload()) {
+                    record_waiting_ticks(&mut recorder, &state)?;
+                }
                 recorder.event(sample.payload())?;
                 busy = true;
             }
@@ -219,6 +229,17 @@ pub fn record_reporting(
             Ok(recorder.held(&e))
         }
     }
+}
+
+/// Records every tick waiting in the state subscriber's buffer.
+fn record_waiting_ticks(
+    recorder: &mut Recorder,
+    state: &ipc::StateSubscriber,
+) -> Result<(), RecordError> {
+    while let Ok(Some(sample)) = state.receive() {
+        recorder.state(sample.payload())?;
+    }
+    Ok(())
 }
 
 /// A recorder running on its own thread.

@@ -530,11 +530,24 @@ impl Recorder {
         self.emit(|c| c.state, s.time_ns, s)
     }
 
+    /// Whether `h` is a new run's report (its seq went back): the caller
+    /// first records every tick it still holds of the run before, so that
+    /// the old run's last ticks are not taken into the new run's file.
+    pub fn health_starts_a_run(&self, h: &Health) -> bool {
+        h.seq != 0 && h.seq < self.run_health_seq
+    }
+
+    /// Whether `e` is a new run's event (its seq went back), as
+    /// [`Self::health_starts_a_run`].
+    pub fn event_starts_a_run(&self, e: &Event) -> bool {
+        e.seq != 0 && e.seq < self.run_event_seq
+    }
+
     /// Records health figures.
     pub fn health(&mut self, h: &Health) -> Result<(), RecordError> {
         // Reports number from 1 in a run: one that goes back is a new
         // run's (it can come before the new run's first tick).
-        if h.seq != 0 && h.seq < self.run_health_seq {
+        if self.health_starts_a_run(h) {
             self.restart(format!(
                 "health seq went back from {} to {}",
                 self.run_health_seq, h.seq
@@ -548,7 +561,7 @@ impl Recorder {
 
     /// Records an event.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordError> {
-        if e.seq != 0 && e.seq < self.run_event_seq {
+        if self.event_starts_a_run(e) {
             self.restart(format!(
                 "event seq went back from {} to {}",
                 self.run_event_seq, e.seq

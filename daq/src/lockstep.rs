@@ -143,6 +143,23 @@ impl Lockstep {
     }
 }
 
+/// The event a recorded lockstep run ends with: the stop at its duration
+/// after its `last` tick, as a daemon's `--duration` says it (docs/ipc.md,
+/// E4), so that readers know the record is whole to its end.
+pub fn duration_stop(last: &TickState) -> daq_ipc::Event {
+    daq_ipc::Event {
+        version: daq_ipc::IPC_VERSION,
+        kind: daq_ipc::event_kind::STOP,
+        seq: 1,
+        time_ns: last.time_ns,
+        tick_seq: last.seq,
+        state: last.state,
+        faults: last.faults,
+        code: daq_ipc::stop_code::DURATION,
+        reserved: 0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -135,24 +135,9 @@ fn run(
         return Err(format!("record: {e}"));
     }
     if let Some(last) = states.last() {
-        r.event(&stop_event(last))
+        r.event(&daq::lockstep::duration_stop(last))
             .map_err(|e| format!("record: {e}"))?;
     }
     r.finish().map_err(|e| format!("record: {e}"))?;
     Ok(states)
-}
-
-/// The stop at the run's duration after its `last` tick.
-fn stop_event(last: &TickState) -> daq_ipc::Event {
-    daq_ipc::Event {
-        version: daq_ipc::IPC_VERSION,
-        kind: daq_ipc::event_kind::STOP,
-        seq: 1,
-        time_ns: last.time_ns,
-        tick_seq: last.seq,
-        state: last.state,
-        faults: last.faults,
-        code: daq_ipc::stop_code::DURATION,
-        reserved: 0,
-    }
 }

@@ -249,17 +249,7 @@ fn write_scenario(
     // The run ended at its duration, as a daemon's `--duration` says it
     // (docs/ipc.md, E4): readers then know the record is whole to its end.
     if let Some(last) = states.last() {
-        recorder.event(&daq_ipc::Event {
-            version: daq_ipc::IPC_VERSION,
-            kind: daq_ipc::event_kind::STOP,
-            seq: 1,
-            time_ns: last.time_ns,
-            tick_seq: last.seq,
-            state: last.state,
-            faults: last.faults,
-            code: daq_ipc::stop_code::DURATION,
-            reserved: 0,
-        })?;
+        recorder.event(&daq::lockstep::duration_stop(last))?;
     }
     recorder.finish()?;
     Ok(Some((states, summary)))

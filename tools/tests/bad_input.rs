@@ -2,6 +2,10 @@
 //! line naming the file and the problem, a non-zero exit, no panic. And an
 //! existing record in the way of `daq-experiment`: refused, kept.
 
+// The daemon's tests' helpers: a closed pipe.
+#[path = "../../daq/tests/common/mod.rs"]
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -236,17 +240,9 @@ fn a_figure_named_neither_png_nor_svg_is_refused_by_name() {
 #[test]
 fn a_closed_pipe_ends_the_board_emulator_quietly() {
     // `daq-board-sim | head -1`, the pipe closed before its first line.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_daq-board-sim"))
-        .args(["--duration", "0.5", "--quiet"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_ne!(out.status.code(), Some(101), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    common::ends_quietly_on_a_closed_pipe(
+        Command::new(env!("CARGO_BIN_EXE_daq-board-sim")).args(["--duration", "0.5", "--quiet"]),
+    );
 }
 
 #[test]
